@@ -1,0 +1,74 @@
+"""granplug: waves in two-dimensional granular crystals, with pluggable basins, contact laws,
+strikers, observers and solvers, integrated by SUNDIALS CVODE.
+
+The public API: the plugin base classes and hooks, the ODE layer (``ODEProblem``, ``solve``,
+``Solution``, callbacks, ``remake``), system assembly, and scenarios (``load_scenario``).
+"""
+
+from .errors import GranplugError, ObserverError, PluginError, ScenarioError, SolverError
+from .geometry import Basin, Corner, Edge, Geometry, Wall, lattice_rows
+from .hookspecs import hookimpl
+from .laws import ContactLaw, PairLaw, WallLaw
+from .materials import Material
+from .observers import Observer, State
+from .ode import (
+    Algorithm,
+    CallbackSet,
+    ContinuousCallback,
+    Event,
+    Integrator,
+    ODEFunction,
+    ODEProblem,
+    PresetTimeCallback,
+    Solution,
+    VectorContinuousCallback,
+    remake,
+    solve,
+)
+from .options import Option
+from .strikers import Striker
+
+__version__ = "0.1.0"
+
+__all__ = [
+    "Algorithm",
+    "Basin",
+    "CallbackSet",
+    "ContactLaw",
+    "ContinuousCallback",
+    "Corner",
+    "Edge",
+    "Event",
+    "Geometry",
+    "GranplugError",
+    "Integrator",
+    "Material",
+    "ODEFunction",
+    "ODEProblem",
+    "Observer",
+    "ObserverError",
+    "Option",
+    "PairLaw",
+    "PluginError",
+    "PresetTimeCallback",
+    "ScenarioError",
+    "Solution",
+    "SolverError",
+    "State",
+    "Striker",
+    "VectorContinuousCallback",
+    "Wall",
+    "WallLaw",
+    "hookimpl",
+    "lattice_rows",
+    "load_scenario",
+    "remake",
+    "solve",
+]
+
+
+def load_scenario(path, **overrides):
+    """Read a scenario TOML file (see ``docs/scenarios.md``) into a :class:`Scenario`."""
+    from .scenario import load_scenario as _load
+
+    return _load(path, **overrides)

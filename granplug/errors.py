@@ -1,0 +1,63 @@
+"""Exceptions raised by granplug, each naming what went wrong in the user's terms."""
+
+from __future__ import annotations
+
+
+class GranplugError(Exception):
+    """Base class of every error granplug raises on purpose."""
+
+
+class ScenarioError(GranplugError, ValueError):
+    """A scenario (TOML file or Python dict) is malformed or holds an impossible value.
+
+    ``path`` is the file (or ``None``), ``key`` the dotted key path the problem is at.
+    """
+
+    def __init__(self, message: str, *, key: str | None = None, path: str | None = None):
+        self.key = key
+        self.path = path
+        where = ""
+        if path:
+            where += f"{path}: "
+        if key:
+            where += f"[{key}] "
+        super().__init__(f"{where}{message}")
+
+
+class PluginError(GranplugError):
+    """A plugin is broken, registered twice, or asked for by a name nobody registered."""
+
+
+class UnknownNameError(PluginError, KeyError):
+    """No plugin registered ``name`` in the asked-for ``kind``; ``known`` lists what is."""
+
+    def __init__(self, kind: str, name: str, known: list[str]):
+        self.kind = kind
+        self.name = name
+        self.known = known
+        listing = ", ".join(sorted(known)) or "(none)"
+        super().__init__(f"unknown {kind} {name!r}; known {kind}s: {listing}")
+
+    def __str__(self) -> str:  # KeyError would quote the message
+        return self.args[0]
+
+
+class SolverError(GranplugError, RuntimeError):
+    """The integrator stopped before the end of the time span.
+
+    ``solution`` holds every sample saved up to ``t_reached``.
+    """
+
+    def __init__(self, message: str, *, t_reached: float, solution=None):
+        self.t_reached = t_reached
+        self.solution = solution
+        super().__init__(f"{message} (integration reached t = {t_reached:.6g} s)")
+
+
+class ObserverError(GranplugError):
+    """An observer raised; ``observer`` names it and ``solution`` keeps the samples saved so far."""
+
+    def __init__(self, observer: str, cause: BaseException, *, solution=None):
+        self.observer = observer
+        self.solution = solution
+        super().__init__(f"observer {observer!r} failed: {type(cause).__name__}: {cause}")

@@ -1,0 +1,221 @@
+"""The compiled right-hand side, its Jacobian–vector product and the potential energy.
+
+One pass over flat arrays (structure of arrays, :class:`KernelArrays`): bead–bead contacts
+(strikers are spheres too), bead–fixed-wall contacts, and bead–moving-wall contacts. The
+kernels are specialised at compile time on the contact laws' numba functions; the core never
+looks at a law's name. Nothing is allocated per call, and memory is linear in the bead count.
+
+State layout, with ``nq`` generalised coordinates: ``y = [q, dq/dt]``. Sphere ``s`` (a bead or
+an exterior striker) owns ``q[2s], q[2s+1]``, its displacement in m; a moving wall owns one
+coordinate, its displacement along its normal.
+"""
+
+from __future__ import annotations
+
+import math
+from typing import Any, NamedTuple
+
+import numba as nb
+import numpy as np
+
+
+class KernelArrays(NamedTuple):
+    """Everything the kernels read, as flat arrays. Units: m, kg, N (law coefficients as the
+    law defines them)."""
+
+    inv_mass: np.ndarray  # (nq,) 1/mass per coordinate; 0 for a frozen wall
+    pair_i: np.ndarray  # (P,) int64 sphere index
+    pair_j: np.ndarray  # (P,) int64 sphere index
+    pair_rest: np.ndarray  # (P, 2) (R_i + R_j − δ0)·e_ij: centre i → centre j at u = 0
+    pair_reach: np.ndarray  # (P,) R_i + R_j
+    pair_k: np.ndarray  # (P,) pair-law coefficient; 0 switches the contact off
+    wall_bead: np.ndarray  # (W,) int64 sphere index
+    wall_normal: np.ndarray  # (W, 2) unit normal from the wall into the basin
+    wall_gap: np.ndarray  # (W,) centre-to-wall distance at u = 0
+    wall_radius: np.ndarray  # (W,) bead radius
+    wall_k: np.ndarray  # (W,) wall-law coefficient
+    mwall_dof: np.ndarray  # (M,) int64 index into q of the moving wall's coordinate
+    mwall_bead: np.ndarray  # (M,) int64 sphere index of the bead it pushes
+    mwall_normal: np.ndarray  # (M, 2) the wall's direction of motion, towards the bead
+    mwall_gap: np.ndarray  # (M,) centre-to-wall distance at zero displacements
+    mwall_radius: np.ndarray  # (M,) bead radius
+    mwall_k: np.ndarray  # (M,) wall-law coefficient
+    calls: np.ndarray  # (2,) int64 counters: rhs calls, jvp calls
+
+
+class Kernels(NamedTuple):
+    """Compiled functions for one pair of laws. ``rhs(t, y, dy, p)`` and
+    ``jvp(t, y, dy, v, jv, p)`` fill their output in place; ``potential(y, p)`` returns J."""
+
+    rhs: Any
+    jvp: Any
+    potential: Any
+    forces: Any
+
+
+_CACHE: dict[tuple, Kernels] = {}
+
+
+def compile_kernels(pair_fns: tuple, wall_fns: tuple) -> Kernels:
+    """Kernels specialised on ``pair_fns`` and ``wall_fns`` (each ``(force, potential,
+    stiffness)`` numba functions of ``(delta, k)``), compiled once per process per law pair."""
+    key = (*pair_fns, *wall_fns)
+    if key not in _CACHE:
+        _CACHE[key] = _build(pair_fns, wall_fns)
+    return _CACHE[key]
+
+
+def _build(pair_fns: tuple, wall_fns: tuple) -> Kernels:
+    pf, pu, pk = pair_fns
+    wf, wu, wk = wall_fns
+
+    @nb.njit(cache=False, nogil=True)
+    def forces(q, out, p):
+        """Generalised forces at displacements ``q`` into ``out`` (N), overwritten."""
+        out[:] = 0.0
+        for c in range(p.pair_i.shape[0]):
+            k = p.pair_k[c]
+            if k == 0.0:
+                continue
+            i = p.pair_i[c]
+            j = p.pair_j[c]
+            lx = p.pair_rest[c, 0] + q[2 * j] - q[2 * i]
+            ly = p.pair_rest[c, 1] + q[2 * j + 1] - q[2 * i + 1]
+            r = math.sqrt(lx * lx + ly * ly)
+            delta = p.pair_reach[c] - r
+            if delta > 0.0:
+                s = pf(delta, k) / r
+                fx = s * lx
+                fy = s * ly
+                out[2 * i] -= fx
+                out[2 * i + 1] -= fy
+                out[2 * j] += fx
+                out[2 * j + 1] += fy
+        for c in range(p.wall_bead.shape[0]):
+            i = p.wall_bead[c]
+            nx = p.wall_normal[c, 0]
+            ny = p.wall_normal[c, 1]
+            delta = p.wall_radius[c] - (p.wall_gap[c] + nx * q[2 * i] + ny * q[2 * i + 1])
+            if delta > 0.0:
+                f = wf(delta, p.wall_k[c])
+                out[2 * i] += f * nx
+                out[2 * i + 1] += f * ny
+        for c in range(p.mwall_bead.shape[0]):
+            i = p.mwall_bead[c]
+            w = p.mwall_dof[c]
+            nx = p.mwall_normal[c, 0]
+            ny = p.mwall_normal[c, 1]
+            gap = p.mwall_gap[c] + nx * q[2 * i] + ny * q[2 * i + 1] - q[w]
+            delta = p.mwall_radius[c] - gap
+            if delta > 0.0:
+                f = wf(delta, p.mwall_k[c])
+                out[2 * i] += f * nx
+                out[2 * i + 1] += f * ny
+                out[w] -= f
+
+    @nb.njit(cache=False, nogil=True)
+    def rhs(t, y, dy, p):
+        nq = p.inv_mass.shape[0]
+        p.calls[0] += 1
+        for a in range(nq):
+            dy[a] = y[nq + a]
+        acc = dy[nq:]
+        forces(y[:nq], acc, p)
+        for a in range(nq):
+            acc[a] *= p.inv_mass[a]
+
+    @nb.njit(cache=False, nogil=True)
+    def jvp(t, y, dy, v, jv, p):
+        """J·v for J = ∂(rhs)/∂y: [v_dot; M⁻¹ (∂F/∂q) v_q]."""
+        nq = p.inv_mass.shape[0]
+        p.calls[1] += 1
+        for a in range(nq):
+            jv[a] = v[nq + a]
+            jv[nq + a] = 0.0
+        out = jv[nq:]
+        for c in range(p.pair_i.shape[0]):
+            k = p.pair_k[c]
+            if k == 0.0:
+                continue
+            i = p.pair_i[c]
+            j = p.pair_j[c]
+            lx = p.pair_rest[c, 0] + y[2 * j] - y[2 * i]
+            ly = p.pair_rest[c, 1] + y[2 * j + 1] - y[2 * i + 1]
+            r = math.sqrt(lx * lx + ly * ly)
+            delta = p.pair_reach[c] - r
+            if delta > 0.0:
+                nx = lx / r
+                ny = ly / r
+                f = pf(delta, k)
+                kk = pk(delta, k)
+                # force on j is f·n; d(f·n)/dl = −f'(δ) n nᵀ + (f/r)(I − n nᵀ)
+                dlx = v[2 * j] - v[2 * i]
+                dly = v[2 * j + 1] - v[2 * i + 1]
+                ndl = nx * dlx + ny * dly
+                g = f / r
+                fx = -kk * ndl * nx + g * (dlx - ndl * nx)
+                fy = -kk * ndl * ny + g * (dly - ndl * ny)
+                out[2 * j] += fx
+                out[2 * j + 1] += fy
+                out[2 * i] -= fx
+                out[2 * i + 1] -= fy
+        for c in range(p.wall_bead.shape[0]):
+            i = p.wall_bead[c]
+            nx = p.wall_normal[c, 0]
+            ny = p.wall_normal[c, 1]
+            delta = p.wall_radius[c] - (p.wall_gap[c] + nx * y[2 * i] + ny * y[2 * i + 1])
+            if delta > 0.0:
+                s = -wk(delta, p.wall_k[c]) * (nx * v[2 * i] + ny * v[2 * i + 1])
+                out[2 * i] += s * nx
+                out[2 * i + 1] += s * ny
+        for c in range(p.mwall_bead.shape[0]):
+            i = p.mwall_bead[c]
+            w = p.mwall_dof[c]
+            nx = p.mwall_normal[c, 0]
+            ny = p.mwall_normal[c, 1]
+            gap = p.mwall_gap[c] + nx * y[2 * i] + ny * y[2 * i + 1] - y[w]
+            delta = p.mwall_radius[c] - gap
+            if delta > 0.0:
+                s = -wk(delta, p.mwall_k[c]) * (nx * v[2 * i] + ny * v[2 * i + 1] - v[w])
+                out[2 * i] += s * nx
+                out[2 * i + 1] += s * ny
+                out[w] -= s
+        for a in range(nq):
+            out[a] *= p.inv_mass[a]
+
+    @nb.njit(cache=False, nogil=True)
+    def potential(q, p):
+        """Elastic energy stored in every contact at displacements ``q``, J."""
+        e = 0.0
+        for c in range(p.pair_i.shape[0]):
+            k = p.pair_k[c]
+            if k == 0.0:
+                continue
+            i = p.pair_i[c]
+            j = p.pair_j[c]
+            lx = p.pair_rest[c, 0] + q[2 * j] - q[2 * i]
+            ly = p.pair_rest[c, 1] + q[2 * j + 1] - q[2 * i + 1]
+            delta = p.pair_reach[c] - math.sqrt(lx * lx + ly * ly)
+            if delta > 0.0:
+                e += pu(delta, k)
+        for c in range(p.wall_bead.shape[0]):
+            i = p.wall_bead[c]
+            delta = p.wall_radius[c] - (
+                p.wall_gap[c] + p.wall_normal[c, 0] * q[2 * i] + p.wall_normal[c, 1] * q[2 * i + 1]
+            )
+            if delta > 0.0:
+                e += wu(delta, p.wall_k[c])
+        for c in range(p.mwall_bead.shape[0]):
+            i = p.mwall_bead[c]
+            gap = (
+                p.mwall_gap[c]
+                + p.mwall_normal[c, 0] * q[2 * i]
+                + p.mwall_normal[c, 1] * q[2 * i + 1]
+                - q[p.mwall_dof[c]]
+            )
+            delta = p.mwall_radius[c] - gap
+            if delta > 0.0:
+                e += wu(delta, p.mwall_k[c])
+        return e
+
+    return Kernels(rhs=rhs, jvp=jvp, potential=potential, forces=forces)

@@ -1,0 +1,65 @@
+"""What is measured (MODEL.md): energies and the wave-front speed."""
+
+from __future__ import annotations
+
+import numpy as np
+
+FRONT_FIRST_ROW = 1
+FRONT_LAST_ROW = 10
+
+
+def first_peak_time(t: np.ndarray, m: np.ndarray) -> float:
+    """Time of the first local maximum of ``m(t)`` reaching at least half of max(m).
+
+    The peak is refined by a parabola through the sample and its two neighbours, so the time is
+    accurate to much better than the sample spacing. NaN when ``m`` never rises.
+    """
+    m = np.asarray(m, dtype=float)
+    t = np.asarray(t, dtype=float)
+    if len(m) < 3 or not np.max(m) > 0:
+        return float("nan")
+    half = 0.5 * np.max(m)
+    rising = np.r_[True, m[1:] > m[:-1]]
+    falling = np.r_[m[:-1] >= m[1:], True]
+    idx = np.nonzero(rising & falling & (m >= half))[0]
+    if not len(idx):
+        return float("nan")
+    k = int(idx[0])
+    if 0 < k < len(m) - 1:
+        y0, y1, y2 = m[k - 1], m[k], m[k + 1]
+        denom = y0 - 2 * y1 + y2
+        h0, h1 = t[k] - t[k - 1], t[k + 1] - t[k]
+        if denom < 0 and abs(h0 - h1) <= 1e-9 * h0:
+            return float(t[k] + 0.5 * h0 * (y0 - y2) / denom)
+    return float(t[k])
+
+
+def front_speed(t: np.ndarray, row_max: np.ndarray, radius: float) -> float:
+    """9h / (t_10 − t_1) from the row-maximum speeds ``row_max`` (T, ≥10), column k−1 being
+    row k counted from the struck row; h = √3R. NaN when the front has not reached row 10."""
+    if row_max.shape[1] < FRONT_LAST_ROW:
+        return float("nan")
+    h = np.sqrt(3.0) * radius
+    t1 = first_peak_time(t, row_max[:, FRONT_FIRST_ROW - 1])
+    t10 = first_peak_time(t, row_max[:, FRONT_LAST_ROW - 1])
+    if not (np.isfinite(t1) and np.isfinite(t10)) or t10 <= t1:
+        return float("nan")
+    return float((FRONT_LAST_ROW - FRONT_FIRST_ROW) * h / (t10 - t1))
+
+
+def row_maxima(speed: np.ndarray, rows: np.ndarray, n_rows: int = FRONT_LAST_ROW) -> np.ndarray:
+    """Per sample, the largest |v| in rows 1..n_rows: ``speed`` (..., N), ``rows`` (N,) -> (..., n_rows)."""
+    out = np.zeros((*speed.shape[:-1], n_rows))
+    for k in range(1, n_rows + 1):
+        members = rows == k
+        if members.any():
+            out[..., k - 1] = speed[..., members].max(axis=-1)
+    return out
+
+
+def energy_drift(total_energy: np.ndarray) -> float:
+    """max |E(t) − E(0)| / E(0)."""
+    e = np.asarray(total_energy, dtype=float)
+    if not len(e) or e[0] == 0:
+        return float("nan")
+    return float(np.max(np.abs(e - e[0])) / abs(e[0]))

@@ -1,0 +1,100 @@
+"""Observers: plugins that watch a run while it goes (energy, fronts, pictures, recordings).
+
+The runner calls, in order: ``on_start(system, problem)`` once, ``on_sample(t, state)`` at every
+saved time while the integrator runs, ``on_event(event)`` when a callback fires, and
+``on_finish(solution)`` once. An observer keeps only what it needs: a :class:`State` is a view
+valid during the call.
+"""
+
+from __future__ import annotations
+
+from functools import cached_property
+from pathlib import Path
+from typing import TYPE_CHECKING, Any, ClassVar
+
+import numpy as np
+
+from .options import Option
+
+if TYPE_CHECKING:
+    from .ode import Event, ODEProblem, Solution
+    from .system import System
+
+
+class State:
+    """The crystal at one saved time ``t`` (s), read from the state vector ``u``."""
+
+    def __init__(self, system: System, t: float, u: np.ndarray):
+        self.system = system
+        self.t = t
+        self.u = u
+
+    @cached_property
+    def displacement(self) -> np.ndarray:
+        """(N, 2) bead displacements, m."""
+        return self.system.displacement(self.u)
+
+    @cached_property
+    def velocity(self) -> np.ndarray:
+        """(N, 2) bead velocities, m/s."""
+        return self.system.velocity(self.u)
+
+    @cached_property
+    def speed(self) -> np.ndarray:
+        """(N,) |v| per bead, m/s."""
+        return np.hypot(self.velocity[:, 0], self.velocity[:, 1])
+
+    @cached_property
+    def position(self) -> np.ndarray:
+        """(N, 2) current bead centres, m."""
+        return self.system.geometry.sites + self.displacement
+
+    @cached_property
+    def kinetic_energy(self) -> float:
+        """Kinetic energy of the basin's beads, J."""
+        return float(self.system.kinetic_energy(self.u))
+
+    @cached_property
+    def total_energy(self) -> float:
+        """Kinetic energy of every body plus elastic energy of every contact, J."""
+        return float(self.system.total_energy(self.u))
+
+
+class Observer:
+    """Base class of observer plugins.
+
+    A subclass sets ``name`` and ``options`` and overrides any of the four ``on_*`` methods.
+    ``self.opts`` holds the validated options of its ``[[observers]]`` table and ``self.out``
+    the run's output folder (file options are relative to it).
+    """
+
+    name: ClassVar[str] = ""
+    options: ClassVar[dict[str, Option]] = {}
+
+    def __init__(self, out: str | Path = ".", **options: Any):
+        self.out = Path(out)
+        self.opts = options
+
+    def path(self, key: str) -> Path:
+        """The file named by option ``key``, inside the output folder."""
+        return self.out / self.opts[key]
+
+    def wanted_times(self, t_end: float) -> list[float]:
+        """Times (s) this observer needs samples at, added to the run's saved times."""
+        return []
+
+    def on_start(self, system: System, problem: ODEProblem) -> None:
+        """Called once before the first sample."""
+
+    def on_sample(self, t: float, state: State) -> None:
+        """Called at every saved time, during the integration."""
+
+    def on_event(self, event: Event) -> None:
+        """Called when a callback fires (a wall freezing, a delayed strike starting)."""
+
+    def on_finish(self, solution: Solution) -> None:
+        """Called once after the last sample, also after a solver failure."""
+
+    def result(self) -> dict:
+        """Numbers this observer measured, merged into ``metrics.json`` (default: none)."""
+        return {}

@@ -1,0 +1,73 @@
+"""What an integration algorithm provides: a :class:`Stepper` that advances to an output time,
+stops at a hard stop time, and locates the zeros of the event functions. The shared driver in
+:mod:`granplug.ode.solve` does the saving, callbacks, observers and progress bar."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Any, Callable, ClassVar, Protocol
+
+import numpy as np
+
+from ..options import Option
+
+
+@dataclass
+class StepResult:
+    """Where a stepper stopped: time ``t``, state ``u`` (a view the stepper may reuse),
+    ``status`` ("ok" at the asked-for time, "root" at an event, "fail"), ``roots`` the event
+    components that fired, and ``message``."""
+
+    t: float
+    u: np.ndarray
+    status: str
+    roots: tuple[int, ...] = ()
+    message: str = ""
+
+
+@dataclass(frozen=True)
+class EventFunction:
+    """All continuous conditions as one function ``g(t, u, out, p)`` with a direction each."""
+
+    g: Callable[[float, np.ndarray, np.ndarray, Any], None]
+    directions: tuple[int, ...]
+
+    @property
+    def n(self) -> int:
+        return len(self.directions)
+
+
+class Stepper(Protocol):
+    def reset(self, t: float, u: np.ndarray) -> None:
+        """(Re)start at ``(t, u)``, forgetting history (after an event changed the state)."""
+
+    def advance(self, tout: float, tstop: float) -> StepResult:
+        """Integrate towards ``tout`` without passing ``tstop``; stop early at an event."""
+
+    def stats(self) -> dict:
+        """Counts of work done so far."""
+
+
+class Algorithm:
+    """Base class of solver plugins: ``name``, ``options`` and :meth:`stepper`.
+
+    An instance carries its settings (``CVODE_Adams(max_order=5)``); ``solve`` passes it the
+    problem, tolerances and event function.
+    """
+
+    name: ClassVar[str] = ""
+    options: ClassVar[dict[str, Option]] = {}
+
+    def __init__(self, **options: Any):
+        from ..options import resolve_options
+
+        self.opts = resolve_options(self.options, options, prefix=f"solver {self.name}")
+
+    def stepper(
+        self, prob: Any, *, rtol: float, atol: float | np.ndarray, events: EventFunction | None
+    ) -> Stepper:
+        raise NotImplementedError
+
+    def __repr__(self) -> str:
+        args = ", ".join(f"{k}={v!r}" for k, v in self.opts.items())
+        return f"{type(self).__name__}({args})"

@@ -1,0 +1,70 @@
+"""``ODEProblem`` and ``ODEFunction``: the equations, the initial state, the time span and the
+parameters, checked when they are made."""
+
+from __future__ import annotations
+
+import dataclasses
+from dataclasses import dataclass, field
+from typing import Any, Callable
+
+import numpy as np
+
+
+@dataclass(frozen=True)
+class ODEFunction:
+    """The right-hand side ``f(t, u, du, p)``, filling ``du`` in place, and optionally its
+    Jacobian–vector product ``jvp(t, u, du, v, jv, p)`` filling ``jv = (∂f/∂u)·v``.
+
+    Both may be numba-compiled functions: an algorithm then calls them with no Python in between.
+    """
+
+    f: Callable
+    jvp: Callable | None = None
+
+    def __call__(self, t: float, u: np.ndarray, du: np.ndarray, p: Any) -> None:
+        self.f(t, u, du, p)
+
+
+@dataclass(frozen=True)
+class ODEProblem:
+    """du/dt = f(t, u, p) on ``tspan = (t0, t1)`` from ``u0``.
+
+    ``callback`` (a callback or a :class:`~granplug.ode.CallbackSet`) belongs to the problem, as
+    in Julia; ``kwargs`` are default keyword arguments of :func:`~granplug.ode.solve` (e.g.
+    per-component ``atol``) that a call to ``solve`` may override.
+    """
+
+    f: ODEFunction | Callable
+    u0: np.ndarray
+    tspan: tuple[float, float]
+    p: Any = None
+    callback: Any = None
+    kwargs: dict[str, Any] = field(default_factory=dict)
+
+    def __post_init__(self) -> None:
+        if not isinstance(self.f, ODEFunction):
+            if not callable(self.f):
+                raise TypeError(f"f must be callable f(t, u, du, p), got {self.f!r}")
+            object.__setattr__(self, "f", ODEFunction(self.f))
+        u0 = np.array(self.u0, dtype=float)
+        if u0.ndim != 1 or u0.size == 0:
+            raise ValueError(f"u0 must be a non-empty 1-D array, got shape {u0.shape}")
+        if not np.all(np.isfinite(u0)):
+            raise ValueError("u0 holds non-finite values")
+        object.__setattr__(self, "u0", u0)
+        try:
+            t0, t1 = (float(x) for x in self.tspan)
+        except (TypeError, ValueError):
+            raise ValueError(f"tspan must be (t0, t1), got {self.tspan!r}") from None
+        if not t1 > t0:
+            raise ValueError(f"tspan must have t1 > t0, got {self.tspan!r}")
+        object.__setattr__(self, "tspan", (t0, t1))
+
+
+def remake(prob: ODEProblem, **changes: Any) -> ODEProblem:
+    """A copy of ``prob`` with some of ``f``, ``u0``, ``tspan``, ``p``, ``callback`` or
+    ``kwargs`` replaced; nothing is rebuilt or recompiled."""
+    unknown = set(changes) - {f.name for f in dataclasses.fields(ODEProblem)}
+    if unknown:
+        raise TypeError(f"remake got unknown fields {sorted(unknown)}")
+    return dataclasses.replace(prob, **changes)

@@ -1,0 +1,85 @@
+"""The result of :func:`~granplug.ode.solve`: saved times and states, statistics, events, and
+interpolation between saved points."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+
+
+@dataclass(frozen=True)
+class Event:
+    """A callback that fired: time ``t`` (s), the callback's ``name``, the component ``index``
+    of a vector callback (else 0), and what the affect put in ``integrator.info``."""
+
+    t: float
+    name: str
+    index: int = 0
+    info: dict = field(default_factory=dict)
+
+
+@dataclass
+class Solution:
+    """Saved times ``t`` (T,) and states ``u`` (T, n) of a solve.
+
+    ``retcode`` is ``"Success"``, ``"Terminated"`` (a callback ended it) or ``"Failure"`` (then
+    ``message`` says why and ``t[-1]`` is the last time reached). ``stats`` counts the work
+    (RHS and Jacobian–vector evaluations, wall time in s, ...). ``sol(t)`` interpolates.
+    """
+
+    t: np.ndarray
+    u: np.ndarray
+    prob: Any
+    alg: str
+    retcode: str = "Success"
+    message: str = ""
+    t_reached: float = float("nan")
+    stats: dict = field(default_factory=dict)
+    events: list[Event] = field(default_factory=list)
+    # (t_start, p) for each stretch between events: the parameters in force there
+    segments: list[tuple[float, Any]] = field(default_factory=list)
+
+    @property
+    def success(self) -> bool:
+        return self.retcode in ("Success", "Terminated")
+
+    def __len__(self) -> int:
+        return len(self.t)
+
+    def __call__(self, t: float | np.ndarray) -> np.ndarray:
+        """The state at time(s) ``t``: cubic Hermite interpolation between the bracketing saved
+        samples, with derivatives from the problem's right-hand side (the parameters in force
+        at each sample). Accurate to O(Δt⁴) in the sample spacing Δt."""
+        ts = np.atleast_1d(np.asarray(t, dtype=float))
+        if len(self.t) < 2:
+            raise ValueError("interpolation needs at least two saved samples")
+        if ts.min() < self.t[0] or ts.max() > self.t[-1]:
+            raise ValueError(
+                f"t outside the saved range [{self.t[0]:.6g}, {self.t[-1]:.6g}] s"
+            )
+        out = np.empty((len(ts), self.u.shape[1]))
+        for m, tm in enumerate(ts):
+            k = int(np.clip(np.searchsorted(self.t, tm, side="right") - 1, 0, len(self.t) - 2))
+            t0, t1 = self.t[k], self.t[k + 1]
+            u0, u1 = self.u[k], self.u[k + 1]
+            f0 = self._derivative(t0, u0)
+            f1 = self._derivative(t1, u1)
+            h = t1 - t0
+            s = (tm - t0) / h
+            h00 = (1 + 2 * s) * (1 - s) ** 2
+            h10 = s * (1 - s) ** 2
+            h01 = s * s * (3 - 2 * s)
+            h11 = s * s * (s - 1)
+            out[m] = h00 * u0 + h10 * h * f0 + h01 * u1 + h11 * h * f1
+        return out[0] if np.ndim(t) == 0 else out
+
+    def _derivative(self, t: float, u: np.ndarray) -> np.ndarray:
+        p = self.prob.p
+        for t_start, p_seg in self.segments:
+            if t >= t_start:
+                p = p_seg
+        du = np.empty_like(u)
+        self.prob.f(t, u, du, p)
+        return du

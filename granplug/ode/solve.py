@@ -1,0 +1,291 @@
+"""``solve(prob, alg, ...)``: the one driver loop every algorithm shares.
+
+It asks the algorithm's stepper for each saved time in turn, stops exactly at preset times,
+hands located events to their callbacks and restarts the stepper from the changed state, feeds
+every saved sample to the observers while the integration runs, and keeps the samples saved so
+far whatever goes wrong.
+"""
+
+from __future__ import annotations
+
+import copy
+import time
+from typing import Any, Iterable
+
+import numpy as np
+
+from ..errors import ObserverError
+from .algorithm import Algorithm, EventFunction
+from .callbacks import (
+    ContinuousCallback,
+    Integrator,
+    PresetTimeCallback,
+    VectorContinuousCallback,
+    flatten,
+)
+from .problem import ODEProblem
+from .solution import Event, Solution
+
+
+def solve(
+    prob: ODEProblem,
+    alg: Algorithm | str | None = None,
+    *,
+    saveat: float | Iterable[float] | None = None,
+    callback: Any = None,
+    rtol: float | None = None,
+    atol: float | np.ndarray | None = None,
+    observers: Iterable[Any] = (),
+    save_samples: bool = True,
+    progress: bool | str = "auto",
+    **alg_options: Any,
+) -> Solution:
+    """Integrate ``prob`` with ``alg`` (an :class:`Algorithm`, a registered solver's name, or
+    None for the default ``"cvode-adams"``).
+
+    - ``saveat``: a spacing in s (samples at t0, t0+Δ, ..., t1) or explicit times; None saves
+      t0 and t1 only.
+    - ``callback``: added to the problem's own callbacks.
+    - ``rtol``, ``atol``: tolerances; ``atol`` may be one value per component. They default to
+      the problem's ``kwargs`` and then to 1e-6 and 1e-9.
+    - ``observers``: objects with any of ``on_start(prob)``, ``on_sample(t, u)``,
+      ``on_event(event)``, ``on_finish(solution)``, called during the run; ``u`` is only valid
+      during the call (copy it to keep it).
+    - ``save_samples``: False keeps only the last sample in the solution (observers still see
+      every one), so memory does not grow with the run's length.
+    - ``progress``: a progress bar over simulated time; "auto" shows it when a run lasts over
+      two seconds.
+
+    A failure of the integrator returns a solution with ``retcode == "Failure"`` holding every
+    sample saved so far; a failing observer raises :class:`~granplug.errors.ObserverError`
+    carrying that partial solution.
+    """
+    from ..plugins import get_solver
+
+    opts = {**prob.kwargs}
+    if rtol is not None:
+        opts["rtol"] = rtol
+    if atol is not None:
+        opts["atol"] = atol
+    rtol_v = float(opts.pop("rtol", 1e-6))
+    atol_v = opts.pop("atol", 1e-9)
+    if isinstance(alg, str) or alg is None:
+        alg = get_solver(alg or "cvode-adams")(**{**opts, **alg_options})
+    elif alg_options or opts:
+        alg = type(alg)(**{**alg.opts, **opts, **alg_options})
+
+    t0, t1 = prob.tspan
+    times = _sample_times(saveat, t0, t1)
+    callbacks = flatten(prob.callback) + flatten(callback)
+    presets = sorted(
+        {(t, i) for i, cb in enumerate(callbacks) if isinstance(cb, PresetTimeCallback)
+         for t in cb.times if t0 < t <= t1}
+    )
+    continuous, events = _event_function(callbacks)
+
+    p = prob.p
+    observers = list(observers)
+    n = prob.u0.size
+    store = np.empty((len(times) if save_samples else 1, n))
+    store.fill(0.0)  # touch the pages in one sweep: faulting them row by row is ~10x slower
+    saved_t: list[float] = []
+    record = _Recorder(store, saved_t, save_samples)
+    sol = Solution(t=np.zeros(0), u=np.zeros((0, n)), prob=prob, alg=alg.name)
+    sol.segments.append((t0, p))
+
+    wall0 = time.perf_counter()
+    for obs in observers:
+        _call(obs, "on_start", prob, sol=sol)
+    stepper = alg.stepper(prob, rtol=rtol_v, atol=atol_v, events=events)
+    stepper.reset(t0, prob.u0)
+    bar = _progress_bar(progress, t0, t1)
+
+    t = t0
+    i = 0
+    if len(times) and times[0] == t0:
+        record.save(t0, prob.u0)
+        _notify(observers, t0, prob.u0, record, sol)
+        i = 1
+    j = 0  # next preset
+    retcode, message = "Success", ""
+    try:
+        while t < t1:
+            tstop = presets[j][0] if j < len(presets) else t1
+            tout = min(times[i], tstop) if i < len(times) else tstop
+            res = stepper.advance(tout, tstop)
+            if res.status == "fail":
+                retcode, message = "Failure", res.message
+                break
+            t = res.t
+            if res.status == "root":
+                integ = Integrator(t=t, u=np.array(res.u), p=p)
+                for k in res.roots:
+                    cb, comp = continuous[k]
+                    integ.info = {}
+                    if isinstance(cb, VectorContinuousCallback):
+                        cb.affect(integ, comp)
+                    else:
+                        cb.affect(integ)
+                    _event(sol, observers, Event(t, cb.name, comp, integ.info), record)
+                if integ.terminated:
+                    record.save(t, integ.u)
+                    retcode = "Terminated"
+                    break
+                stepper.reset(t, integ.u)
+                sol.segments.append((t, copy.deepcopy(p)))
+                continue
+            if i < len(times) and t >= times[i]:
+                record.save(t, res.u)
+                _notify(observers, t, res.u, record, sol)
+                i += 1
+                if bar is not None:
+                    bar.update(t)
+            if j < len(presets) and t >= presets[j][0]:
+                integ = Integrator(t=t, u=np.array(res.u), p=p)
+                while j < len(presets) and presets[j][0] <= t:
+                    cb = callbacks[presets[j][1]]
+                    integ.info = {}
+                    cb.affect(integ)
+                    _event(sol, observers, Event(t, cb.name, 0, integ.info), record)
+                    j += 1
+                stepper.reset(t, integ.u)
+                sol.segments.append((t, copy.deepcopy(p)))
+    except ObserverError as err:
+        _finish(sol, record, stepper, wall0, "Failure", str(err), t)
+        err.solution = sol
+        raise
+    finally:
+        if bar is not None:
+            bar.close()
+    _finish(sol, record, stepper, wall0, retcode, message, t)
+    for obs in observers:
+        _call(obs, "on_finish", sol, sol=sol)
+    return sol
+
+
+class _Recorder:
+    def __init__(self, store: np.ndarray, saved_t: list[float], keep: bool):
+        self.store, self.saved_t, self.keep = store, saved_t, keep
+        self.count = 0
+
+    def save(self, t: float, u: np.ndarray) -> None:
+        if self.keep:
+            if self.count == len(self.store):  # a terminal event adds one last sample
+                self.store = np.concatenate([self.store, u[None, :]])
+            else:
+                self.store[self.count] = u
+            self.saved_t.append(t)
+        else:
+            self.store[0] = u
+            self.saved_t[:] = [t]
+        self.count += 1
+
+    def arrays(self) -> tuple[np.ndarray, np.ndarray]:
+        k = len(self.saved_t)
+        return np.asarray(self.saved_t), self.store[:k]
+
+
+def _finish(sol, record, stepper, wall0, retcode, message, t) -> None:
+    sol.t, sol.u = record.arrays()
+    sol.retcode, sol.message, sol.t_reached = retcode, message, float(t)
+    sol.stats = {**stepper.stats(), "samples": record.count, "events": len(sol.events),
+                 "wall_time": time.perf_counter() - wall0}
+
+
+def _notify(observers, t, u, record, sol) -> None:
+    for obs in observers:
+        _call(obs, "on_sample", t, u, sol=sol, record=record)
+
+
+def _event(sol, observers, event, record) -> None:
+    sol.events.append(event)
+    for obs in observers:
+        _call(obs, "on_event", event, sol=sol, record=record)
+
+
+def _call(obs, method, *args, sol, record=None) -> None:
+    fn = getattr(obs, method, None)
+    if fn is None:
+        return
+    try:
+        fn(*args)
+    except Exception as exc:  # noqa: BLE001 - re-raised with the observer's name
+        name = getattr(obs, "name", None) or type(obs).__name__
+        if record is not None:
+            sol.t, sol.u = record.arrays()
+        raise ObserverError(name, exc, solution=sol) from exc
+
+
+def _sample_times(saveat, t0: float, t1: float) -> np.ndarray:
+    if saveat is None:
+        return np.array([t0, t1])
+    if np.ndim(saveat) == 0:
+        dt = float(saveat)
+        if not dt > 0:
+            raise ValueError(f"saveat spacing must be > 0, got {saveat!r}")
+        n = int(np.floor((t1 - t0) / dt * (1 + 1e-12))) + 1
+        times = t0 + dt * np.arange(n)
+        if t1 - times[-1] > 1e-9 * dt:
+            times = np.append(times, t1)
+        return times
+    times = np.unique(np.asarray(list(saveat), dtype=float))
+    if times.size and (times[0] < t0 or times[-1] > t1):
+        raise ValueError(f"saveat times must lie in [{t0}, {t1}]")
+    return times
+
+
+def _event_function(callbacks: list) -> tuple[list, EventFunction | None]:
+    """Map the continuous callbacks onto one vector of conditions, component k -> (cb, comp)."""
+    slots: list[tuple[Any, int]] = []
+    dirs: list[int] = []
+    parts: list[tuple[Any, int, int]] = []
+    for cb in callbacks:
+        if isinstance(cb, ContinuousCallback):
+            parts.append((cb, len(slots), 1))
+            slots.append((cb, 0))
+            dirs.append(cb.direction)
+        elif isinstance(cb, VectorContinuousCallback):
+            parts.append((cb, len(slots), cb.n))
+            slots.extend((cb, k) for k in range(cb.n))
+            dirs.extend(cb.directions())
+    if not slots:
+        return slots, None
+
+    def g(t, u, out, p):
+        for cb, start, width in parts:
+            if width == 1 and isinstance(cb, ContinuousCallback):
+                out[start] = cb.condition(t, u, p)
+            else:
+                cb.condition(out[start : start + width], t, u, p)
+
+    return slots, EventFunction(g, tuple(dirs))
+
+
+class _Bar:
+    def __init__(self, bar, t0: float):
+        self.bar, self.t0, self.done = bar, t0, 0.0
+
+    def update(self, t: float) -> None:
+        ms = (t - self.t0) * 1e3
+        self.bar.update(ms - self.done)
+        self.done = ms
+
+    def close(self) -> None:
+        self.bar.close()
+
+
+def _progress_bar(progress, t0: float, t1: float):
+    if not progress:
+        return None
+    from tqdm.auto import tqdm
+
+    bar = tqdm(
+        total=(t1 - t0) * 1e3,
+        unit="ms",
+        desc="simulated",
+        bar_format="{desc}: {percentage:3.0f}%|{bar}| {n:.3f}/{total:.3f} ms "
+        "[{elapsed}<{remaining}]",
+        delay=2.0 if progress == "auto" else 0.0,
+        leave=False,
+    )
+    return _Bar(bar, t0)

@@ -1,0 +1,158 @@
+"""The plugin manager: built-ins and installed packages, loaded through one path.
+
+Built-in modules (:data:`DEFAULT_PLUGINS`) and every entry point in the ``granplug`` group are
+registered with the same pluggy manager; each registration hook is then called once per plugin
+with a ``register`` callable that records who registered what. ``GRANPLUG_TRACE_PLUGINS=1``
+prints every hook call and what it registered.
+"""
+
+from __future__ import annotations
+
+import importlib
+import os
+import sys
+from dataclasses import dataclass
+from importlib import metadata
+from typing import Any
+
+import pluggy
+
+from . import hookspecs
+from .errors import PluginError
+from .geometry import Basin
+from .laws import ContactLaw
+from .materials import Material
+from .ode.algorithm import Algorithm
+from .observers import Observer
+from .registry import Registry
+from .strikers import Striker
+
+DEFAULT_PLUGINS = (
+    "granplug_plugins.basins.hexagon",
+    "granplug_plugins.materials",
+    "granplug_plugins.laws.hertz",
+    "granplug_plugins.laws.wall_hertz",
+    "granplug_plugins.strikers.single",
+    "granplug_plugins.solvers.cvode",
+    "granplug_plugins.solvers.scipy_ivp",
+    "granplug_plugins.observers.energy",
+    "granplug_plugins.observers.front",
+    "granplug_plugins.observers.snapshots",
+    "granplug_plugins.observers.rerun",
+)
+
+# hook name -> (registry kind, base class)
+KINDS = {
+    "register_basins": ("basin", Basin),
+    "register_materials": ("material", Material),
+    "register_contact_laws": ("contact law", ContactLaw),
+    "register_strikers": ("striker", Striker),
+    "register_observers": ("observer", Observer),
+    "register_solvers": ("solver", Algorithm),
+}
+
+
+@dataclass(frozen=True)
+class PluginInfo:
+    """A loaded plugin: its name in the manager, the distribution and version it came from."""
+
+    name: str
+    distribution: str
+    version: str
+
+
+class Plugins:
+    """A pluggy manager plus one :class:`Registry` per kind, filled by the registration hooks."""
+
+    def __init__(self, *, entry_points: bool = True, builtins: bool = True):
+        self.pm = pluggy.PluginManager("granplug")
+        self.pm.add_hookspecs(hookspecs)
+        self.info: dict[str, PluginInfo] = {}
+        self.registries: dict[str, Registry] = {
+            kind: Registry(kind, base) for kind, base in KINDS.values()
+        }
+        if os.environ.get("GRANPLUG_TRACE_PLUGINS"):
+            self.pm.trace.root.setwriter(lambda msg: print(msg, end="", file=sys.stderr))
+            self.pm.enable_tracing()
+        if builtins:
+            version = _version("granplug")
+            for modname in DEFAULT_PLUGINS:
+                self.add(importlib.import_module(modname), name=modname,
+                         distribution="granplug", version=version)
+        if entry_points:
+            for ep in metadata.entry_points(group="granplug"):
+                dist = ep.dist.name if ep.dist else "?"
+                try:
+                    module = ep.load()
+                except Exception as exc:
+                    raise PluginError(
+                        f"plugin {ep.name!r} (distribution {dist!r}) failed to import "
+                        f"{ep.value!r}: {type(exc).__name__}: {exc}"
+                    ) from exc
+                self.add(module, name=ep.name, distribution=dist,
+                         version=ep.dist.version if ep.dist else "")
+
+    def add(self, plugin: Any, *, name: str | None = None, distribution: str = "(local)",
+            version: str = "") -> None:
+        """Register ``plugin`` (a module or object with hook implementations) and run its
+        registration hooks now. A hook implementation with a wrong signature is refused."""
+        name = name or getattr(plugin, "__name__", None) or repr(plugin)
+        try:
+            self.pm.register(plugin, name=name)
+        except (pluggy.PluginValidationError, ValueError) as exc:
+            raise PluginError(
+                f"plugin {name!r} (distribution {distribution!r}) is invalid: {exc}"
+            ) from exc
+        self.info[name] = PluginInfo(name, distribution, version)
+        for hook_name, (kind, _) in KINDS.items():
+            registry = self.registries[kind]
+            for impl in getattr(self.pm.hook, hook_name).get_hookimpls():
+                if impl.plugin_name != name:
+                    continue
+
+                def register(obj: Any, _r=registry) -> None:
+                    _r.add(obj, plugin=name, distribution=distribution, version=version)
+
+                impl.function(register=register)
+
+    def get(self, kind: str, name: str) -> Any:
+        """The object of ``kind`` (basin, material, contact law, striker, observer, solver)
+        registered as ``name``; an unknown name lists the known ones."""
+        return self.registries[kind].get(name)
+
+    def describe(self) -> list[dict]:
+        """One row per registered thing: kind, name, plugin, distribution, version."""
+        rows = []
+        for kind, registry in self.registries.items():
+            for e in registry.entries():
+                rows.append({"kind": kind, "name": e.name, "plugin": e.plugin,
+                             "distribution": e.distribution, "version": e.version})
+        return rows
+
+
+def _version(dist: str) -> str:
+    try:
+        return metadata.version(dist)
+    except metadata.PackageNotFoundError:
+        return ""
+
+
+_PLUGINS: Plugins | None = None
+
+
+def get_plugins() -> Plugins:
+    """The process-wide plugin manager, loaded on first use."""
+    global _PLUGINS
+    if _PLUGINS is None:
+        _PLUGINS = Plugins()
+    return _PLUGINS
+
+
+def reset_plugins(plugins: Plugins | None = None) -> None:
+    """Replace the process-wide manager (tests use this to add plugins in isolation)."""
+    global _PLUGINS
+    _PLUGINS = plugins
+
+
+def get_solver(name: str) -> type[Algorithm]:
+    return get_plugins().get("solver", name)

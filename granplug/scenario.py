@@ -1,0 +1,307 @@
+"""Scenario files (``SCENARIO.md`` is the contract): reading, checking, overriding, building.
+
+Every key is checked when the scenario is loaded, against the core's tables below and the
+options each named plugin declares, so a bad file fails before anything is computed, with the
+file, the key path and what was expected in the message.
+"""
+
+from __future__ import annotations
+
+import copy
+import math
+import tomllib
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from .errors import ScenarioError
+from .ode import ODEProblem
+from .options import Option, non_negative, positive, resolve_options
+from .plugins import Plugins, get_plugins
+from .system import DEFAULT_ATOL_SCALE
+
+TOP = {
+    "title": Option(str, "", "a one-line description"),
+    "basin": Option(dict, None, "the basin table"),
+    "materials": Option(dict, {}, "the materials table"),
+    "contact": Option(dict, {}, "the contact table"),
+    "strikers": Option(list, [], "the [[strikers]] tables"),
+    "run": Option(dict, {}, "the run table"),
+    "observers": Option(list, [], "the [[observers]] tables"),
+}
+MATERIALS = {
+    "beads": Option(str, "steel", "material of the beads (a registered material)"),
+    "walls": Option(str, "steel", "material of the walls"),
+    "regions": Option(list, [], "[[materials.regions]]: half-planes of another bead material"),
+}
+REGION = {
+    "material": Option(str, None, "the region's bead material"),
+    "normal": Option(list, None, "unit normal [nx, ny] of the interface",
+                     check=lambda v: len(v) == 2 and all(isinstance(x, int | float) for x in v)
+                     and math.hypot(*v) > 0, expect="a non-zero vector [nx, ny]"),
+    "offset": Option(float, 0.0, "beads with dot(centre, normal) > offset are in the region, m"),
+}
+CONTACT = {
+    "law": Option(str, "hertz", "bead-bead contact law (a registered law)"),
+    "wall_law": Option(str, "wall-hertz", "bead-wall contact law"),
+    "precompression": Option(float, 0.0, "δ0/R for touching bead pairs", check=non_negative,
+                             expect="a number ≥ 0"),
+}
+RUN = {
+    "t_end": Option(float, 2.0e-3, "end of the simulated time, s", check=positive,
+                    expect="a time > 0 (s)"),
+    "save_every": Option(float, 2.5e-7, "spacing of saved samples, s", check=positive,
+                         expect="a spacing > 0 (s)"),
+    "saveat": Option(list, None, "explicit sample times, s (instead of save_every)",
+                     check=lambda v: all(isinstance(x, int | float) and x >= 0 for x in v),
+                     expect="a list of times ≥ 0 (s)"),
+    "rtol": Option(float, 1e-6, "relative tolerance", check=lambda x: 0 < x < 1,
+                   expect="a number in (0, 1)"),
+    "atol_scale": Option(float, DEFAULT_ATOL_SCALE, "absolute tolerances as a multiple of "
+                         "rtol × the characteristic displacement and velocity", check=positive,
+                         expect="a number > 0"),
+    "solver": Option(str, "cvode-adams", "integration algorithm (a registered solver)"),
+    "solver_options": Option(dict, {}, "options of the solver (see its docs)"),
+    "keep_samples": Option(bool, True, "keep every sample in memory and in solution.npz"),
+}
+
+
+@dataclass
+class Scenario:
+    """A checked scenario: ``data`` holds every key with defaults filled in."""
+
+    data: dict
+    path: str | None = None
+    plugins: Plugins | None = None
+
+    @property
+    def title(self) -> str:
+        return self.data["title"]
+
+    def _plugins(self) -> Plugins:
+        return self.plugins or get_plugins()
+
+    # --- building ------------------------------------------------------------------------
+    def build_system(self):
+        """Assemble the crystal: basin, materials, laws and strikers (no integration yet)."""
+        from .system import SystemBuilder
+
+        pl = self._plugins()
+        d = self.data
+        b = d["basin"]
+        basin_cls = pl.get("basin", b["shape"])
+        opts = {k: v for k, v in b.items() if k != "shape"}
+        geometry = _at("basin", self.path, lambda: basin_cls(**opts).geometry())
+        mats = d["materials"]
+        beads = [pl.get("material", mats["beads"])] * geometry.n_beads
+        for region in mats["regions"]:
+            normal = np.asarray(region["normal"], dtype=float)
+            normal /= np.hypot(*normal)
+            inside = geometry.sites @ normal > region["offset"]
+            mat = pl.get("material", region["material"])
+            for i in np.nonzero(inside)[0]:
+                beads[i] = mat
+        c = d["contact"]
+        pair_law = pl.get("contact law", c["law"])(**c["law_options"])
+        wall_law = pl.get("contact law", c["wall_law"])(**c["wall_law_options"])
+        builder = SystemBuilder(
+            geometry, beads, pl.get("material", mats["walls"]), pair_law, wall_law,
+            precompression=c["precompression"],
+        )
+        for n, s in enumerate(d["strikers"]):
+            cls = pl.get("striker", s["kind"])
+            kwargs = {k: v for k, v in s.items() if k != "kind"}
+            striker = cls(**kwargs)
+            _at(f"strikers.{n}", self.path, lambda striker=striker: striker.apply(builder))
+        return builder.build()
+
+    def sample_times(self) -> np.ndarray | float:
+        r = self.data["run"]
+        return np.asarray(r["saveat"], dtype=float) if r["saveat"] is not None else r["save_every"]
+
+    def problem(self, system=None) -> ODEProblem:
+        """The ODE problem of this scenario (builds the system if not given)."""
+        system = system or self.build_system()
+        r = self.data["run"]
+        return system.ode_problem((0.0, r["t_end"]), rtol=r["rtol"], atol_scale=r["atol_scale"])
+
+    def algorithm(self):
+        r = self.data["run"]
+        cls = self._plugins().get("solver", r["solver"])
+        return _at("run.solver_options", self.path, lambda: cls(**r["solver_options"]))
+
+    def observers(self, out: str | Path = ".") -> list:
+        pl = self._plugins()
+        result = []
+        for o in self.data["observers"]:
+            cls = pl.get("observer", o["kind"])
+            result.append(cls(out=out, **{k: v for k, v in o.items() if k != "kind"}))
+        return result
+
+    def run(self, out: str | Path | None = None, *, progress: bool | str = "auto"):
+        """Build, integrate and (if ``out`` is given) write ``solution.npz``, ``metrics.json``
+        and the observers' files into ``out``. Returns a :class:`~granplug.runner.RunResult`."""
+        from .runner import run_scenario
+
+        return run_scenario(self, out, progress=progress)
+
+
+def _at(key: str, path: str | None, fn):
+    """Run ``fn``; a ValueError from a plugin becomes a ScenarioError at ``key``."""
+    try:
+        return fn()
+    except ScenarioError as err:
+        if err.key is not None and not err.key.startswith(key):
+            raise ScenarioError(str(err).split("] ", 1)[-1], key=f"{key}.{err.key}",
+                                path=path) from None
+        raise
+    except (ValueError, NotImplementedError) as err:
+        raise ScenarioError(str(err), key=key, path=path) from err
+
+
+def load_scenario(path: str | Path, *, overrides: dict | None = None,
+                  plugins: Plugins | None = None, **kw: Any) -> Scenario:
+    """Read and check the TOML file at ``path``. ``overrides`` maps dotted key paths
+    (``"strikers.0.v0"``) to values applied before checking."""
+    path = str(path)
+    try:
+        text = Path(path).read_text()
+    except OSError as err:
+        raise ScenarioError(f"cannot read the scenario: {err.strerror}", path=path) from None
+    try:
+        raw = tomllib.loads(text)
+    except tomllib.TOMLDecodeError as err:
+        raise ScenarioError(f"not valid TOML: {err}", path=path) from None
+    return scenario_from_dict(raw, path=path, overrides=overrides, plugins=plugins)
+
+
+def scenario_from_dict(raw: dict, *, path: str | None = None, overrides: dict | None = None,
+                       plugins: Plugins | None = None) -> Scenario:
+    """Check a scenario given as nested dicts (the TOML file's structure)."""
+    raw = copy.deepcopy(raw)
+    for key, value in (overrides or {}).items():
+        set_key(raw, key, value, path=path)
+    pl = plugins or get_plugins()
+    d = resolve_options(TOP, raw, prefix="", path=path)
+    if d["basin"] is None:
+        raise ScenarioError("a [basin] table with `shape` is required", key="basin", path=path)
+    d["basin"] = _plugin_table(pl, "basin", "shape", d["basin"], "basin", path, required=True)
+    m = resolve_options(MATERIALS, d["materials"], prefix="materials", path=path)
+    for name_key in ("beads", "walls"):
+        _known(pl, "material", m[name_key], f"materials.{name_key}", path)
+    regions = []
+    for n, region in enumerate(_tables(m["regions"], "materials.regions", path)):
+        reg = resolve_options(REGION, region, prefix=f"materials.regions.{n}", path=path)
+        if reg["material"] is None or reg["normal"] is None:
+            raise ScenarioError("a region needs `material` and `normal`",
+                                key=f"materials.regions.{n}", path=path)
+        _known(pl, "material", reg["material"], f"materials.regions.{n}.material", path)
+        regions.append(reg)
+    m["regions"] = regions
+    d["materials"] = m
+    d["contact"] = _contact(pl, d["contact"], path)
+    d["strikers"] = [
+        _plugin_table(pl, "striker", "kind", s, f"strikers.{n}", path, default="single")
+        for n, s in enumerate(_tables(d["strikers"], "strikers", path))
+    ]
+    run = resolve_options(RUN, d["run"], prefix="run", path=path)
+    solver_cls = _known(pl, "solver", run["solver"], "run.solver", path)
+    resolve_options(solver_cls.options, run["solver_options"], prefix="run.solver_options",
+                    path=path)
+    if run["saveat"] is not None:
+        if any(t > run["t_end"] for t in run["saveat"]):
+            raise ScenarioError(f"sample times must not pass t_end = {run['t_end']} s",
+                                key="run.saveat", path=path)
+    d["run"] = run
+    d["observers"] = [
+        _plugin_table(pl, "observer", "kind", o, f"observers.{n}", path, required=True)
+        for n, o in enumerate(_tables(d["observers"], "observers", path))
+    ]
+    return Scenario(d, path=path, plugins=plugins)
+
+
+def _tables(value: list, key: str, path: str | None) -> list[dict]:
+    for n, item in enumerate(value):
+        if not isinstance(item, dict):
+            raise ScenarioError(f"expected a table, got {item!r}", key=f"{key}.{n}", path=path)
+    return value
+
+
+def _known(pl: Plugins, kind: str, name: str, key: str, path: str | None):
+    try:
+        return pl.get(kind, name)
+    except KeyError as err:
+        raise ScenarioError(str(err), key=key, path=path) from None
+
+
+def _plugin_table(pl, kind, name_key, table, prefix, path, *, required=False, default=None):
+    if name_key not in table:
+        if required or default is None:
+            raise ScenarioError(f"`{name_key}` is required", key=f"{prefix}.{name_key}",
+                                path=path)
+        table = {**table, name_key: default}
+    name = table[name_key]
+    if not isinstance(name, str):
+        raise ScenarioError(f"expected a string, got {name!r}", key=f"{prefix}.{name_key}",
+                            path=path)
+    cls = _known(pl, kind, name, f"{prefix}.{name_key}", path)
+    declared = {**getattr(cls, "common_options", {}), **cls.options}
+    out = resolve_options(declared, table, prefix=prefix, path=path, ignore=(name_key,))
+    out[name_key] = name
+    return out
+
+
+def _contact(pl, table, path):
+    from .laws import PairLaw, WallLaw
+
+    base = resolve_options(CONTACT, {k: v for k, v in table.items() if k in CONTACT},
+                           prefix="contact", path=path)
+    law_cls = _known(pl, "contact law", base["law"], "contact.law", path)
+    wall_cls = _known(pl, "contact law", base["wall_law"], "contact.wall_law", path)
+    if not issubclass(law_cls, PairLaw):
+        raise ScenarioError(f"{base['law']!r} is not a bead-bead law", key="contact.law",
+                            path=path)
+    if not issubclass(wall_cls, WallLaw):
+        raise ScenarioError(f"{base['wall_law']!r} is not a bead-wall law",
+                            key="contact.wall_law", path=path)
+    declared = {**CONTACT, **law_cls.options, **wall_cls.options}
+    out = resolve_options(declared, table, prefix="contact", path=path)
+    out["law_options"] = {k: out[k] for k in law_cls.options}
+    out["wall_law_options"] = {k: out[k] for k in wall_cls.options}
+    return out
+
+
+def parse_value(text: str) -> Any:
+    """A command-line value read as TOML (numbers, booleans, lists, quoted strings), else
+    the text itself."""
+    try:
+        return tomllib.loads(f"v = {text}")["v"]
+    except tomllib.TOMLDecodeError:
+        return text
+
+
+def set_key(raw: dict, dotted: str, value: Any, *, path: str | None = None) -> None:
+    """Set ``raw[a][b]...`` for the dotted key path ``a.b...``; list items by index."""
+    parts = dotted.split(".")
+    node: Any = raw
+    for n, part in enumerate(parts[:-1]):
+        nxt = parts[n + 1]
+        if isinstance(node, list):
+            if not part.isdigit() or int(part) >= len(node):
+                raise ScenarioError(f"no item {part!r} to override", key=dotted, path=path)
+            node = node[int(part)]
+        else:
+            if part not in node:
+                node[part] = [] if nxt.isdigit() else {}
+            node = node[part]
+    last = parts[-1]
+    if isinstance(node, list):
+        if not last.isdigit() or int(last) >= len(node):
+            raise ScenarioError(f"no item {last!r} to override", key=dotted, path=path)
+        node[int(last)] = value
+    elif isinstance(node, dict):
+        node[last] = value
+    else:
+        raise ScenarioError("cannot override inside a value", key=dotted, path=path)

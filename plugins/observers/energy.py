@@ -1,0 +1,52 @@
+"""Kinetic and total energy over time, streamed to ``energy.csv`` (and ``energy.png``)."""
+
+from __future__ import annotations
+
+import numpy as np
+
+from granplug import Observer, Option, hookimpl
+from granplug.measures import energy_drift
+
+
+class Energy(Observer):
+    """Records the basin's kinetic energy and the total energy at every sample; writes a CSV
+    (t in s, energies in J) and a plot, and reports the drift and maximum kinetic energy."""
+
+    name = "energy"
+    options = {
+        "path": Option(str, "energy.csv", "CSV file of t, kinetic and total energy"),
+        "plot": Option(str, "energy.png", "PNG plot of the energies ('' for none)"),
+    }
+
+    def on_start(self, system, problem):
+        self.t: list[float] = []
+        self.ke: list[float] = []
+        self.te: list[float] = []
+
+    def on_sample(self, t, state):
+        self.t.append(t)
+        self.ke.append(state.kinetic_energy)
+        self.te.append(state.total_energy)
+
+    def on_finish(self, solution):
+        data = np.column_stack([self.t, self.ke, self.te])
+        self.out.mkdir(parents=True, exist_ok=True)
+        np.savetxt(self.path("path"), data, delimiter=",",
+                   header="t_s,kinetic_energy_J,total_energy_J", comments="")
+        if self.opts["plot"]:
+            from granplug.pictures import energy_plot
+
+            energy_plot(np.asarray(self.t), {"kinetic": np.asarray(self.ke),
+                                             "total": np.asarray(self.te)},
+                        self.path("plot"))
+
+    def result(self):
+        if not self.t:
+            return {}
+        return {"max_kinetic_energy": float(np.max(self.ke)),
+                "energy_drift": energy_drift(np.asarray(self.te))}
+
+
+@hookimpl
+def register_observers(register):
+    register(Energy)

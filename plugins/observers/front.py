@@ -1,0 +1,60 @@
+"""The wave-front speed of MODEL.md, measured as the run goes (memory: 10 numbers a sample)."""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+
+from granplug import Observer, Option, hookimpl
+from granplug.measures import FRONT_LAST_ROW, first_peak_time, front_speed, row_maxima
+
+
+class Front(Observer):
+    """Tracks m_k(t), the largest |v| in row k (rows counted along the first striker's
+    direction from its target's row), for k = 1..10; writes ``front.json`` with the speed
+    9h/(t_10 − t_1) in m/s and each row's first-peak time."""
+
+    name = "front"
+    options = {
+        "path": Option(str, "front.json", "JSON file with the front speed and row times"),
+    }
+
+    def on_start(self, system, problem):
+        self.radius = system.geometry.radius
+        self.rows = None
+        if system.strikers:
+            s = system.strikers[0]
+            self.rows = system.rows_from(s.target, s.direction)
+        self.t: list[float] = []
+        self.m: list[np.ndarray] = []
+
+    def on_sample(self, t, state):
+        if self.rows is not None:
+            self.t.append(t)
+            self.m.append(row_maxima(state.speed, self.rows))
+
+    def speed(self) -> float:
+        if self.rows is None or len(self.t) < 3:
+            return float("nan")
+        return front_speed(np.asarray(self.t), np.asarray(self.m), self.radius)
+
+    def on_finish(self, solution):
+        t = np.asarray(self.t)
+        m = np.asarray(self.m).reshape(len(t), FRONT_LAST_ROW) if self.t else np.zeros((0, 10))
+        times = [first_peak_time(t, m[:, k]) for k in range(m.shape[1])] if len(t) else []
+        speed = self.speed()
+        self.out.mkdir(parents=True, exist_ok=True)
+        self.path("path").write_text(json.dumps({
+            "front_speed": speed if np.isfinite(speed) else None,
+            "row_peak_times": [x if np.isfinite(x) else None for x in times],
+        }, indent=2))
+
+    def result(self):
+        s = self.speed()
+        return {"front_speed": s} if np.isfinite(s) else {}
+
+
+@hookimpl
+def register_observers(register):
+    register(Front)

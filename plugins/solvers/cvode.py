@@ -1,0 +1,117 @@
+"""SUNDIALS CVODE through scikit-sundae (the default algorithm).
+
+scikit-sundae always solves CVODE's implicit stage with Newton's method and a linear solver,
+and its default is a dense, finite-difference Jacobian: O(n²) memory and n RHS calls per
+Jacobian, ruinous here. The default linear solver is therefore matrix-free GMRES with the
+system's analytic Jacobian–vector product: for this non-stiff problem the Newton matrix
+I − γJ is close to the identity, GMRES converges in one or two iterations, and a Jv costs about
+one RHS evaluation with no extra memory.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from sksundae.cvode import CVODE, CVODEJacTimes
+
+from granplug import Algorithm, Option, hookimpl
+from granplug.ode import StepResult
+
+_ITERATIVE = ("gmres", "bicgstab", "tfqmr")
+_LINSOLVERS = (*_ITERATIVE, "dense")
+
+
+class CVODEAdams(Algorithm):
+    """CVODE's variable-order Adams–Moulton method (orders 1–12), for non-stiff problems."""
+
+    name = "cvode-adams"
+    method = "Adams"
+    options = {
+        "linear_solver": Option(str, "gmres", "linear solver of the Newton iteration",
+                                check=lambda s: s in _LINSOLVERS,
+                                expect=" | ".join(_LINSOLVERS)),
+        "krylov_dim": Option(int, 5, "Krylov basis size of an iterative linear solver",
+                             check=lambda n: n >= 1, expect="an integer ≥ 1"),
+        "analytic_jvp": Option(bool, True, "use the problem's Jacobian–vector product "
+                               "(else CVODE's difference quotient)"),
+        "max_order": Option(int, 0, "maximum method order (0: the method's own maximum)",
+                            check=lambda n: n >= 0, expect="an integer ≥ 0"),
+        "max_step": Option(float, 0.0, "largest step, s (0: unbounded)",
+                           check=lambda x: x >= 0, expect="a step ≥ 0 (s)"),
+        "max_num_steps": Option(int, 1_000_000, "steps allowed between two saved samples",
+                                check=lambda n: n >= 1, expect="an integer ≥ 1"),
+    }
+
+    def stepper(self, prob, *, rtol, atol, events):
+        return _Stepper(self, prob, rtol, atol, events)
+
+
+class CVODEBDF(CVODEAdams):
+    """CVODE's BDF method (orders 1–5), for stiff problems."""
+
+    name = "cvode-bdf"
+    method = "BDF"
+
+
+class _Stepper:
+    def __init__(self, alg: CVODEAdams, prob, rtol, atol, events):
+        o = alg.opts
+        kw = dict(
+            method=alg.method,
+            rtol=rtol,
+            atol=atol,
+            userdata=prob.p,
+            linsolver=o["linear_solver"],
+            max_num_steps=o["max_num_steps"],
+            max_step=o["max_step"],
+        )
+        if o["max_order"]:
+            kw["max_order"] = o["max_order"]
+        if o["linear_solver"] in _ITERATIVE:
+            kw["krylov_dim"] = o["krylov_dim"]
+            if o["analytic_jvp"] and prob.f.jvp is not None:
+                kw["jactimes"] = CVODEJacTimes(None, prob.f.jvp)
+        if events is not None:
+            g = events.g
+
+            def eventsfn(t, y, out, p):
+                g(t, y, out, p)
+
+            eventsfn.terminal = [True] * events.n
+            eventsfn.direction = list(events.directions)
+            kw.update(eventsfn=eventsfn, num_events=events.n)
+        self._f = prob.f.f
+        self.solver = CVODE(prob.f.f, **kw)
+        self._counts = {"nfev": 0, "njev": 0, "restarts": -1}
+        self._last = None
+
+    def reset(self, t, u):
+        self._bank()
+        self._counts["restarts"] += 1
+        self._last = self.solver.init_step(t, np.ascontiguousarray(u, dtype=float))
+
+    def advance(self, tout, tstop):
+        res = self.solver.step(tout, tstop=tstop)
+        self._last = res
+        if res.status < 0:
+            return StepResult(float(res.t), res.y, "fail", message=f"CVODE: {res.message}")
+        if res.status == 2:  # CV_ROOT_RETURN
+            roots = tuple(int(k) for k in np.nonzero(res.i_events[-1])[0])
+            return StepResult(float(res.t), res.y, "root", roots)
+        return StepResult(float(res.t), res.y, "ok")
+
+    def _bank(self):
+        # CVodeReInit zeroes CVODE's counters: add them up across restarts.
+        if self._last is not None:
+            self._counts["nfev"] += int(self._last.nfev)
+            self._counts["njev"] += int(self._last.njev)
+            self._last = None
+
+    def stats(self):
+        self._bank()
+        return {**self._counts, "restarts": max(self._counts["restarts"], 0)}
+
+
+@hookimpl
+def register_solvers(register):
+    register(CVODEAdams)
+    register(CVODEBDF)

@@ -1,0 +1,136 @@
+"""The ``granplug`` command: ``run`` a scenario, list ``plugins``."""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+from pathlib import Path
+
+from .errors import GranplugError, ObserverError, PluginError, ScenarioError, SolverError
+
+
+def _overrides(args: argparse.Namespace) -> dict:
+    from .scenario import parse_value
+
+    out: dict = {}
+    if args.t_end is not None:
+        out["run.t_end"] = args.t_end
+    if args.save_every is not None:
+        out["run.save_every"] = args.save_every
+    if args.saveat is not None:
+        try:
+            out["run.saveat"] = [float(x) for x in args.saveat.split(",") if x.strip()]
+        except ValueError:
+            raise ScenarioError(f"--saveat wants numbers separated by commas, got "
+                                f"{args.saveat!r}", key="run.saveat") from None
+    if args.rtol is not None:
+        out["run.rtol"] = args.rtol
+    for item in args.set or []:
+        key, sep, value = item.partition("=")
+        if not sep or not key:
+            raise ScenarioError(f"--set wants key.path=value, got {item!r}")
+        out[key.strip()] = parse_value(value.strip())
+    return out
+
+
+def cmd_run(args: argparse.Namespace) -> int:
+    from .scenario import load_scenario
+
+    overrides = _overrides(args)
+    if args.v0 is not None:
+        import tomllib
+
+        try:
+            n = len(tomllib.loads(Path(args.file).read_text()).get("strikers", []))
+        except (OSError, tomllib.TOMLDecodeError):
+            n = 0  # load_scenario reports the file's problem
+        if n == 0 and Path(args.file).exists():
+            raise ScenarioError("--v0 given but the scenario has no [[strikers]]", key="strikers",
+                                path=args.file)
+        overrides.update({f"strikers.{k}.v0": args.v0 for k in range(n)})
+    scenario = load_scenario(args.file, overrides=overrides)
+    progress = False if args.no_progress else ("auto" if not args.progress else True)
+    result = scenario.run(args.out, progress=progress)
+    m = result.metrics
+    fs = m["front_speed"]
+    front = f"{fs:.4g} m/s" if fs is not None else "undefined (the front did not reach row 10)"
+    print(f"{scenario.title or args.file}: {m['n_beads']} beads, "
+          f"t = {m['t_reached'] * 1e3:.4g} ms, {m['solver']['nfev']} RHS evaluations, "
+          f"{m['solver']['wall_time']:.2f} s")
+    print(f"  front speed {front}")
+    print(f"  max kinetic energy {m['max_kinetic_energy']:.4g} J, "
+          f"energy drift {m['energy_drift']:.2e}")
+    print(f"  outputs in {args.out}/")
+    return 0
+
+
+def cmd_plugins(args: argparse.Namespace) -> int:
+    from .plugins import get_plugins
+
+    rows = get_plugins().describe()
+    if args.json:
+        print(json.dumps(rows, indent=2))
+        return 0
+    widths = {k: max(len(k), *(len(str(r[k])) for r in rows)) for k in rows[0]}
+    header = "  ".join(k.ljust(widths[k]) for k in widths)
+    print(header)
+    print("  ".join("-" * widths[k] for k in widths))
+    for r in rows:
+        print("  ".join(str(r[k]).ljust(widths[k]) for k in widths))
+    return 0
+
+
+def parser() -> argparse.ArgumentParser:
+    p = argparse.ArgumentParser(
+        prog="granplug",
+        description="Waves in two-dimensional granular crystals (see docs/).",
+    )
+    sub = p.add_subparsers(dest="command", required=True)
+
+    r = sub.add_parser("run", help="run a scenario file", description=(
+        "Run a scenario and write solution.npz, metrics.json and the observers' files "
+        "into --out. Nothing is written if the scenario is invalid."))
+    r.add_argument("file", help="scenario TOML file")
+    r.add_argument("--out", "-o", default="out", help="output folder (default: out)")
+    r.add_argument("--t-end", type=float, help="override run.t_end (s)")
+    r.add_argument("--saveat", help="override the sample times: T1,T2,... (s)")
+    r.add_argument("--save-every", type=float, help="override run.save_every (s)")
+    r.add_argument("--v0", type=float, help="override every striker's v0 (m/s)")
+    r.add_argument("--rtol", type=float, help="override run.rtol")
+    r.add_argument("--set", action="append", metavar="KEY.PATH=VALUE",
+                   help="override any key, e.g. --set strikers.0.edge='\"bottom\"' "
+                        "(values read as TOML; repeatable)")
+    g = r.add_mutually_exclusive_group()
+    g.add_argument("--progress", action="store_true", help="always show the progress bar")
+    g.add_argument("--no-progress", action="store_true", help="never show the progress bar")
+    r.set_defaults(func=cmd_run)
+
+    pl = sub.add_parser("plugins", help="list loaded plugins and where they come from")
+    pl.add_argument("--json", action="store_true", help="print JSON")
+    pl.set_defaults(func=cmd_plugins)
+    return p
+
+
+def main(argv: list[str] | None = None) -> int:
+    args = parser().parse_args(argv)
+    try:
+        return args.func(args)
+    except ScenarioError as err:
+        print(f"granplug: error: {err}", file=sys.stderr)
+        return 2
+    except PluginError as err:
+        print(f"granplug: plugin error: {err}", file=sys.stderr)
+        return 2
+    except (SolverError, ObserverError) as err:
+        print(f"granplug: run failed: {err}", file=sys.stderr)
+        if getattr(args, "out", None):
+            print(f"granplug: the samples saved so far are in {args.out}/", file=sys.stderr)
+        return 1
+    except GranplugError as err:
+        print(f"granplug: error: {err}", file=sys.stderr)
+        return 1
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -7,7 +7,7 @@ thing it adds, e.g. ``register(Hexagon)``. The core keeps the registries; the bu
 
 from __future__ import annotations
 
-from typing import Callable
+from collections.abc import Callable
 
 import pluggy
 

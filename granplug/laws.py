@@ -19,7 +19,6 @@ from typing import Any, ClassVar
 from .materials import Material
 from .options import Option
 
-
 _FUNCTIONS = ("force", "potential", "stiffness")
 
 
@@ -61,5 +60,6 @@ class WallLaw(ContactLaw):
     """A bead–wall law."""
 
     def coefficient(self, mat_bead: Material, r_bead: float, mat_wall: Material) -> float:
-        """The contact's coefficient k from the bead's material and radius and the wall's material."""
+        """The contact's coefficient k from the bead's material and radius and the wall's
+        material."""
         raise NotImplementedError

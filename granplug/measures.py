@@ -48,7 +48,9 @@ def front_speed(t: np.ndarray, row_max: np.ndarray, radius: float) -> float:
 
 
 def row_maxima(speed: np.ndarray, rows: np.ndarray, n_rows: int = FRONT_LAST_ROW) -> np.ndarray:
-    """Per sample, the largest |v| in rows 1..n_rows: ``speed`` (..., N), ``rows`` (N,) -> (..., n_rows)."""
+    """Per sample, the largest |v| in rows 1..n_rows.
+
+    ``speed`` is (..., N) in m/s, ``rows`` (N,) row numbers; the result is (..., n_rows)."""
     out = np.zeros((*speed.shape[:-1], n_rows))
     for k in range(1, n_rows + 1):
         members = rows == k

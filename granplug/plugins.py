@@ -22,8 +22,8 @@ from .errors import PluginError
 from .geometry import Basin
 from .laws import ContactLaw
 from .materials import Material
-from .ode.algorithm import Algorithm
 from .observers import Observer
+from .ode.algorithm import Algorithm
 from .registry import Registry
 from .strikers import Striker
 
@@ -71,9 +71,7 @@ class Plugins:
         self.registries: dict[str, Registry] = {
             kind: Registry(kind, base) for kind, base in KINDS.values()
         }
-        if os.environ.get("GRANPLUG_TRACE_PLUGINS"):
-            self.pm.trace.root.setwriter(lambda msg: print(msg, end="", file=sys.stderr))
-            self.pm.enable_tracing()
+        self.trace = bool(os.environ.get("GRANPLUG_TRACE_PLUGINS"))
         if builtins:
             version = _version("granplug")
             for modname in DEFAULT_PLUGINS:
@@ -112,7 +110,13 @@ class Plugins:
 
                 def register(obj: Any, _r=registry) -> None:
                     _r.add(obj, plugin=name, distribution=distribution, version=version)
+                    if self.trace:
+                        print(f"granplug trace:   registered {_r.kind} {obj.name!r}: {obj!r}",
+                              file=sys.stderr)
 
+                if self.trace:
+                    print(f"granplug trace: {hook_name}() of plugin {name!r} "
+                          f"({distribution} {version})", file=sys.stderr)
                 impl.function(register=register)
 
     def get(self, kind: str, name: str) -> Any:

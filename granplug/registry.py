@@ -30,7 +30,7 @@ class Registry(Generic[T]):
         self._entries: dict[str, Entry[T]] = {}
 
     def add(self, obj: Any, *, plugin: str, distribution: str, version: str = "") -> None:
-        """Add ``obj`` under its ``name`` attribute; a second object of the same name is an error."""
+        """Add ``obj`` under its ``name``; a second object of the same name is an error."""
         name = getattr(obj, "name", None)
         if not isinstance(name, str) or not name:
             raise PluginError(

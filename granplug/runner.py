@@ -65,8 +65,16 @@ def sample_times(scenario, observers: list[Observer]) -> np.ndarray:
         times = base * np.arange(n)
     else:
         times = np.asarray(base, dtype=float)
-    extra = [t for o in observers for t in o.wanted_times(t_end)]
-    return np.unique(np.concatenate([times, [t_end], np.asarray(extra, dtype=float)]))
+    extra = np.asarray([t for o in observers for t in o.wanted_times(t_end)], dtype=float)
+    # an observer's exact time replaces a grid time a rounding error away (275e-6 vs 0.275e-3)
+    tol = 1e-9 * (float(np.min(np.diff(times))) if len(times) > 1 else t_end)
+    grid = np.append(times, t_end)
+    if len(extra):
+        near = np.min(np.abs(grid[:, None] - extra[None, :]), axis=1) <= tol
+        grid = grid[~near]
+    merged = np.sort(np.concatenate([grid, extra]))
+    keep = np.r_[True, np.diff(merged) > tol]
+    return merged[keep]
 
 
 def run_scenario(scenario, out: str | Path | None = None, *, progress: bool | str = "auto"):
@@ -75,7 +83,8 @@ def run_scenario(scenario, out: str | Path | None = None, *, progress: bool | st
     problem = scenario.problem(system)
     alg = scenario.algorithm()
     out_dir = Path(out) if out is not None else None
-    observers = scenario.observers(out_dir or Path("."))
+    # observers write files: without an output folder a run writes nothing, so none is attached
+    observers = scenario.observers(out_dir) if out_dir is not None else []
     times = sample_times(scenario, observers)
     keep = scenario.data["run"]["keep_samples"]
     if out_dir is not None:
@@ -130,7 +139,7 @@ def compute_metrics(scenario, system, sol: Solution, observers: list[Observer]) 
 
 
 def system_calls(sol: Solution) -> dict:
-    calls = getattr(sol.prob.p, "calls", None)
+    calls = getattr(sol.p, "calls", None)
     if calls is None:
         return {}
     return {"rhs_calls": int(calls[0]), "jvp_calls": int(calls[1])}

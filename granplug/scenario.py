@@ -142,7 +142,8 @@ class Scenario:
 
     def run(self, out: str | Path | None = None, *, progress: bool | str = "auto"):
         """Build, integrate and (if ``out`` is given) write ``solution.npz``, ``metrics.json``
-        and the observers' files into ``out``. Returns a :class:`~granplug.runner.RunResult`."""
+        and the observers' files into ``out``. Observers write files, so without ``out`` none
+        is attached and nothing is written. Returns a :class:`~granplug.runner.RunResult`."""
         from .runner import run_scenario
 
         return run_scenario(self, out, progress=progress)

@@ -32,5 +32,6 @@ class Striker:
         self.opts = options
 
     def apply(self, builder: SystemBuilder) -> None:
-        """Add this striker's bodies and contacts to ``builder`` (its geometry is ``builder.geometry``)."""
+        """Add this striker's bodies and contacts to ``builder`` (the basin is
+        ``builder.geometry``)."""
         raise NotImplementedError

@@ -4,8 +4,9 @@ change ``integrator.u`` and ``integrator.p``; the integration then restarts from
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass, field
-from typing import Any, Callable
+from typing import Any
 
 import numpy as np
 
@@ -68,7 +69,8 @@ class PresetTimeCallback:
     name: str = "preset"
 
     def __post_init__(self) -> None:
-        object.__setattr__(self, "times", tuple(sorted(float(t) for t in np.atleast_1d(self.times))))
+        times = sorted(float(t) for t in np.atleast_1d(self.times))
+        object.__setattr__(self, "times", tuple(times))
 
 
 @dataclass(frozen=True)

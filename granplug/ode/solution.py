@@ -38,6 +38,7 @@ class Solution:
     t_reached: float = float("nan")
     stats: dict = field(default_factory=dict)
     events: list[Event] = field(default_factory=list)
+    p: Any = None  # the parameters as the solve left them (callbacks may have changed them)
     # (t_start, p) for each stretch between events: the parameters in force there
     segments: list[tuple[float, Any]] = field(default_factory=list)
 
@@ -76,7 +77,7 @@ class Solution:
         return out[0] if np.ndim(t) == 0 else out
 
     def _derivative(self, t: float, u: np.ndarray) -> np.ndarray:
-        p = self.prob.p
+        p = self.segments[0][1] if self.segments else self.prob.p
         for t_start, p_seg in self.segments:
             if t >= t_start:
                 p = p_seg

@@ -10,7 +10,8 @@ from __future__ import annotations
 
 import copy
 import time
-from typing import Any, Iterable
+from collections.abc import Iterable
+from typing import Any
 
 import numpy as np
 
@@ -83,20 +84,23 @@ def solve(
     )
     continuous, events = _event_function(callbacks)
 
-    p = prob.p
+    # callbacks may change the parameters (a wall freezes): work on a copy, so that solving a
+    # problem twice gives the same answer; the copy used is ``solution.p``
+    p = copy.deepcopy(prob.p)
+    run_prob = prob if p is prob.p else _with_p(prob, p)
     observers = list(observers)
     n = prob.u0.size
     store = np.empty((len(times) if save_samples else 1, n))
     store.fill(0.0)  # touch the pages in one sweep: faulting them row by row is ~10x slower
     saved_t: list[float] = []
     record = _Recorder(store, saved_t, save_samples)
-    sol = Solution(t=np.zeros(0), u=np.zeros((0, n)), prob=prob, alg=alg.name)
-    sol.segments.append((t0, p))
+    sol = Solution(t=np.zeros(0), u=np.zeros((0, n)), prob=prob, alg=alg.name, p=p)
+    sol.segments.append((t0, copy.deepcopy(p) if callbacks else p))
 
     wall0 = time.perf_counter()
     for obs in observers:
         _call(obs, "on_start", prob, sol=sol)
-    stepper = alg.stepper(prob, rtol=rtol_v, atol=atol_v, events=events)
+    stepper = alg.stepper(run_prob, rtol=rtol_v, atol=atol_v, events=events)
     stepper.reset(t0, prob.u0)
     bar = _progress_bar(progress, t0, t1)
 
@@ -161,6 +165,12 @@ def solve(
     for obs in observers:
         _call(obs, "on_finish", sol, sol=sol)
     return sol
+
+
+def _with_p(prob: ODEProblem, p: Any) -> ODEProblem:
+    from .problem import remake
+
+    return remake(prob, p=p)
 
 
 class _Recorder:

@@ -9,6 +9,7 @@ import numpy as np
 from granplug import Basin, Corner, Edge, Geometry, Wall, hookimpl, lattice_rows
 from granplug.geometry import unit
 
+
 class Hexagon(Basin):
     """A regular hexagon of 3n(n−1)+1 beads (n = ``size``); 11 gives the paper's 331 beads.
 

@@ -34,7 +34,8 @@ class Hertz(PairLaw):
     stiffness = hertz_stiffness
 
     def coefficient(self, mat_i: Material, r_i: float, mat_j: Material, r_j: float) -> float:
-        return 4.0 / 3.0 / (mat_i.compliance + mat_j.compliance) * math.sqrt(r_i * r_j / (r_i + r_j))
+        reduced_radius = r_i * r_j / (r_i + r_j)
+        return 4.0 / 3.0 / (mat_i.compliance + mat_j.compliance) * math.sqrt(reduced_radius)
 
 
 @hookimpl

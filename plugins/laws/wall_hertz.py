@@ -5,8 +5,9 @@ from __future__ import annotations
 
 import math
 
-from granplug import Material, WallLaw, hookimpl
 from granplug_plugins.laws.hertz import hertz_force, hertz_potential, hertz_stiffness
+
+from granplug import Material, WallLaw, hookimpl
 
 
 class WallHertz(WallLaw):

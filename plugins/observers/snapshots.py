@@ -1,1 +1,95 @@
-"""placeholder"""
+"""The paper's snapshot figure: |v| of every bead at chosen times, drawn as coloured discs.
+
+Memory: one speed per bead per panel time, whatever the number of samples.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from granplug import Observer, Option, hookimpl
+
+PAPER_TIMES = [0.275e-3, 0.525e-3, 0.775e-3, 1.20e-3, 1.50e-3, 10.0e-3]
+
+
+def _times_ok(times) -> bool:
+    return all(
+        isinstance(t, int | float) and not isinstance(t, bool) and np.isfinite(t) and t >= 0
+        for t in times
+    )
+
+
+def _close(t: float, target: float) -> bool:
+    return abs(t - target) <= 1e-12 + 1e-9 * target
+
+
+def _us(t: float) -> str:
+    """``t`` (s) in µs for a file name: 0.275e-3 -> "275", 5e-7 -> "0.5"."""
+    return f"{t * 1e6:.6g}"
+
+
+class Snapshots(Observer):
+    """Keeps |v| (m/s) of every bead at the panel ``times`` and draws them, one panel per time
+    reached, with one shared colour scale (the paper's Fig. WaveHexUpOnestriker by default).
+    Times beyond the run's end are left out; if none was reached, nothing is written."""
+
+    name = "snapshots"
+    options = {
+        "times": Option(list, PAPER_TIMES, "times of the panels, s", check=_times_ok,
+                        expect="a list of times ≥ 0 (s)"),
+        "path": Option(str, "snapshots.png", "PNG file of the panels"),
+        "each": Option(bool, False, "also write one PNG per time, snapshot_<t in µs>us.png"),
+        "ncols": Option(int, 3, "panels per row", check=lambda n: n >= 1,
+                        expect="an integer ≥ 1"),
+    }
+
+    @property
+    def times(self) -> list[float]:
+        """The panel times (s), sorted, without repeats."""
+        return [float(t) for t in np.unique(np.asarray(self.opts["times"], dtype=float))]
+
+    def wanted_times(self, t_end):
+        return [t for t in self.times if t <= t_end]
+
+    def on_start(self, system, problem):
+        g = system.geometry
+        self.sites, self.radius = g.sites, g.radius
+        self.walls, self.strikers = list(g.walls), list(system.strikers)
+        self.targets = self.times
+        # panel index -> (|t - target|, speeds): a sample saved twice within the tolerance
+        # (grid time and requested time a rounding apart) keeps the nearer one.
+        self.captured: dict[int, tuple[float, np.ndarray]] = {}
+
+    def on_sample(self, t, state):
+        for k, target in enumerate(self.targets):
+            if not _close(t, target):
+                continue
+            gap = abs(t - target)
+            if k not in self.captured or gap < self.captured[k][0]:
+                self.captured[k] = (gap, np.array(state.speed, copy=True))
+
+    def reached(self) -> list[tuple[float, np.ndarray]]:
+        """(panel time in s, |v| per bead in m/s) of every panel time the run reached."""
+        return [(self.targets[k], self.captured[k][1]) for k in sorted(self.captured)]
+
+    def on_finish(self, solution):
+        panels = self.reached()
+        if not panels:
+            return
+        from granplug.pictures import snapshot_panels
+
+        self.out.mkdir(parents=True, exist_ok=True)
+        draw = {"walls": self.walls, "strikers": self.strikers}
+        times = [t for t, _ in panels]
+        speeds = np.array([v for _, v in panels])
+        snapshot_panels(self.sites, self.radius, times, speeds, self.path("path"),
+                        ncols=self.opts["ncols"], **draw)
+        if self.opts["each"]:
+            for t, v in panels:
+                snapshot_panels(self.sites, self.radius, [t], v[None, :],
+                                self.out / f"snapshot_{_us(t)}us.png", **draw)
+
+
+@hookimpl
+def register_observers(register):
+    register(Snapshots)

@@ -55,32 +55,49 @@ class CVODEBDF(CVODEAdams):
 class _Stepper:
     def __init__(self, alg: CVODEAdams, prob, rtol, atol, events):
         o = alg.opts
+        f, jvp, p = prob.f.f, prob.f.jvp, prob.p
         kw = dict(
             method=alg.method,
             rtol=rtol,
             atol=atol,
-            userdata=prob.p,
             linsolver=o["linear_solver"],
             max_num_steps=o["max_num_steps"],
             max_step=o["max_step"],
         )
+        # A non-empty tuple of arrays (granplug's kernel arrays) goes to CVODE as userdata and
+        # the compiled functions are called with no Python frame in between. scikit-sundae
+        # tests userdata's truth value, so anything else (None, an array) is closed over.
+        direct = isinstance(p, tuple) and len(p) > 0
+        if direct:
+            kw["userdata"] = p
+            rhs = f
+        else:
+
+            def rhs(t, y, yp):
+                f(t, y, yp, p)
+
         if o["max_order"]:
             kw["max_order"] = o["max_order"]
         if o["linear_solver"] in _ITERATIVE:
             kw["krylov_dim"] = o["krylov_dim"]
-            if o["analytic_jvp"] and prob.f.jvp is not None:
-                kw["jactimes"] = CVODEJacTimes(None, prob.f.jvp)
+            if o["analytic_jvp"] and jvp is not None:
+                jv = jvp if direct else (lambda t, y, yp, v, out: jvp(t, y, yp, v, out, p))
+                kw["jactimes"] = CVODEJacTimes(None, jv)
         if events is not None:
             g = events.g
+            if direct:
 
-            def eventsfn(t, y, out, p):
-                g(t, y, out, p)
+                def eventsfn(t, y, out, userdata):
+                    g(t, y, out, userdata)
+            else:
+
+                def eventsfn(t, y, out):
+                    g(t, y, out, p)
 
             eventsfn.terminal = [True] * events.n
             eventsfn.direction = list(events.directions)
             kw.update(eventsfn=eventsfn, num_events=events.n)
-        self._f = prob.f.f
-        self.solver = CVODE(prob.f.f, **kw)
+        self.solver = CVODE(rhs, **kw)
         self._counts = {"nfev": 0, "njev": 0, "restarts": -1}
         self._last = None
 

@@ -1,0 +1,331 @@
+"""The paper's pictures: crystals coloured by |v|, snapshot panels, energies and wave fronts.
+
+Inputs are in SI units (positions in m, times in s, speeds in m/s, energies in J); the pictures
+show positions in mm and times in ms. Figures are built on :class:`matplotlib.figure.Figure`
+directly, without pyplot, so nothing here needs or changes a display backend.
+"""
+
+from __future__ import annotations
+
+import math
+import os
+from collections.abc import Iterable, Mapping, Sequence
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+from matplotlib.axes import Axes
+from matplotlib.collections import EllipseCollection, LineCollection
+from matplotlib.figure import Figure
+from matplotlib.lines import Line2D
+
+from .measures import first_peak_time
+
+DPI = 150
+"""Resolution of every PNG written here, dots per inch."""
+
+PANEL_WIDTH = 3.0
+"""Width of one snapshot panel, inches."""
+
+COLORBAR_WIDTH = 1.0
+"""Room for the snapshot figure's colour bar and its label, inches."""
+
+LINE_FIGSIZE = (6.4, 4.0)
+"""Size of the energy and front figures, inches."""
+
+WALL_COLOR = "0.45"
+STRIKER_COLOR = "tab:red"
+_MM = 1e3
+_MS = 1e3
+
+PathLike = str | os.PathLike
+
+
+def draw_crystal(
+    ax: Axes,
+    sites: np.ndarray,
+    radius: float,
+    values: np.ndarray | None = None,
+    *,
+    walls: Iterable[Any] = (),
+    cmap: str = "viridis",
+    vmin: float | None = None,
+    vmax: float | None = None,
+    strikers: Iterable[Any] = (),
+) -> EllipseCollection:
+    """Draw the beads of a crystal on ``ax`` as discs of their true size, in mm.
+
+    ``sites`` (N, 2) are the bead centres in m and ``radius`` the bead radius in m. ``values``
+    (N,), typically |v| in m/s, colours the discs through ``cmap`` between ``vmin`` and
+    ``vmax`` (default: the values' range); without values the discs are light grey. ``walls``
+    (objects with ``.start`` and ``.end`` in m, e.g. :class:`granplug.Wall`) are drawn as thick
+    grey segments; ``strikers`` (objects with ``.target``, a bead index, and ``.direction``, a
+    unit vector into the basin) as arrows that end at their target bead.
+
+    All discs form a single :class:`~matplotlib.collections.EllipseCollection`, so a crystal of
+    100 000 beads draws as fast as one of 100. The axes get an equal aspect, mm on both axes and
+    limits that show the whole crystal. Returns the collection (pass it to ``colorbar``).
+    """
+    xy = np.asarray(sites, dtype=float).reshape(-1, 2) * _MM
+    r = float(radius) * _MM
+    strikers = list(strikers)
+    n = len(xy)
+    diam = np.full(n, 2.0 * r)
+    # Thin light outlines keep touching discs of one colour apart; on very large crystals the
+    # discs are too small for outlines to be anything but noise.
+    edge_width = 0.3 if n <= 5000 else 0.0
+    discs = EllipseCollection(
+        diam, diam, np.zeros(n), units="xy", offsets=xy, offset_transform=ax.transData,
+        cmap=cmap, edgecolors="white", linewidths=edge_width, zorder=2,
+    )
+    if values is not None:
+        vals = np.asarray(values, dtype=float).reshape(-1)
+        if len(vals) != n:
+            raise ValueError(f"got {len(vals)} values for {n} beads")
+        discs.set_array(vals)
+        discs.set_clim(vmin, vmax)
+    else:
+        discs.set_facecolor("0.8")
+        discs.set_edgecolor("0.55")
+    ax.add_collection(discs, autolim=False)
+
+    segments = [
+        (np.asarray(w.start, dtype=float) * _MM, np.asarray(w.end, dtype=float) * _MM)
+        for w in walls
+    ]
+    if segments:
+        # Beneath the discs: the line is centred on the wall, so the discs hide its inner half.
+        ax.add_collection(
+            LineCollection(segments, colors=WALL_COLOR, linewidths=3.0, capstyle="round",
+                           zorder=1),
+            autolim=False,
+        )
+    for s in strikers:
+        head, tail = _arrow(xy, r, s)
+        ax.annotate(
+            "", xy=tuple(head), xytext=tuple(tail), xycoords="data", textcoords="data",
+            arrowprops={"arrowstyle": "-|>", "color": STRIKER_COLOR, "lw": 1.8,
+                        "mutation_scale": 12, "shrinkA": 0, "shrinkB": 0},
+            zorder=3,
+        )
+    lo, hi = _extent(xy, r, segments, strikers)
+    ax.set_xlim(lo[0], hi[0])
+    ax.set_ylim(lo[1], hi[1])
+    ax.set_aspect("equal")
+    ax.set_xlabel("x (mm)")
+    ax.set_ylabel("y (mm)")
+    return discs
+
+
+def time_label(t: float) -> str:
+    """``t`` (s) as the paper writes it in panel titles: "t = 0.275 ms", "t = 10.0 ms"."""
+    ms = t * _MS
+    if ms == 0:
+        return "t = 0 ms"
+    text = f"{ms:.0f}" if abs(ms) >= 1000 else f"{ms:#.3g}".rstrip(".")
+    return f"t = {text} ms"
+
+
+def snapshot_figsize(
+    sites: np.ndarray,
+    radius: float,
+    n_panels: int,
+    ncols: int = 3,
+    *,
+    walls: Iterable[Any] = (),
+    strikers: Iterable[Any] = (),
+    title: bool = False,
+) -> tuple[float, float]:
+    """Size (width, height) in inches of :func:`snapshot_panels`' figure, in whole pixels at
+    ``DPI``: ``ncols`` panels of ``PANEL_WIDTH`` to a row, each as tall as the crystal drawn
+    with its ``walls`` and ``strikers`` (``sites`` and ``radius`` in m) asks for, plus room for
+    the panel titles, tick labels, the colour bar and the figure ``title`` if there is one."""
+    xy = np.asarray(sites, dtype=float).reshape(-1, 2) * _MM
+    segments = [(np.asarray(w.start, dtype=float) * _MM, np.asarray(w.end, dtype=float) * _MM)
+                for w in walls]
+    lo, hi = _extent(xy, float(radius) * _MM, segments, list(strikers))
+    width, height = hi - lo
+    aspect = float(height / width) if width > 0 else 1.0
+    cols = max(1, min(ncols, n_panels))
+    rows = math.ceil(n_panels / cols)
+    drawing = PANEL_WIDTH - 0.55  # the panel less its y tick labels
+    w = cols * PANEL_WIDTH + COLORBAR_WIDTH
+    h = rows * (drawing * aspect + 0.7) + 0.1 + (0.35 if title else 0.0)
+    return round(w * DPI) / DPI, round(h * DPI) / DPI
+
+
+def snapshot_panels(
+    sites: np.ndarray,
+    radius: float,
+    times: Sequence[float],
+    speeds: np.ndarray,
+    path: PathLike,
+    *,
+    walls: Iterable[Any] = (),
+    strikers: Iterable[Any] = (),
+    ncols: int = 3,
+    title: str | None = None,
+) -> Path:
+    """The paper's snapshot figure: one panel per time, the beads coloured by |v|.
+
+    ``sites`` (N, 2) are the bead centres in m, ``radius`` the bead radius in m, ``times`` the
+    panel times in s and ``speeds`` (len(times), N) the bead speeds |v| in m/s at those times.
+    Panels are laid out ``ncols`` to a row, titled "t = 0.275 ms", and share one colour scale
+    from 0 to the largest speed of all panels, shown by one colour bar labelled "|v| (m/s)".
+    ``walls`` and ``strikers`` are drawn in every panel (see :func:`draw_crystal`). Writes a PNG
+    at ``DPI`` dots per inch to ``path`` and returns it.
+    """
+    walls, strikers = list(walls), list(strikers)
+    times = [float(t) for t in times]
+    if not times:
+        raise ValueError("snapshot_panels needs at least one time")
+    speeds = np.asarray(speeds, dtype=float).reshape(len(times), -1)
+    vmax = float(np.max(speeds)) if speeds.size else 0.0
+    if not vmax > 0:
+        vmax = 1.0  # a crystal at rest: any non-empty scale, every disc at its bottom
+    cols = max(1, min(ncols, len(times)))
+    rows = math.ceil(len(times) / cols)
+    fig = Figure(
+        figsize=snapshot_figsize(sites, radius, len(times), cols, walls=walls,
+                                 strikers=strikers, title=title is not None),
+        layout="constrained",
+    )
+    axes = fig.subplots(rows, cols, squeeze=False)
+    used = []
+    discs = None
+    for k, ax in enumerate(axes.flat):
+        if k >= len(times):
+            ax.set_axis_off()
+            continue
+        discs = draw_crystal(ax, sites, radius, speeds[k], walls=walls, strikers=strikers,
+                             vmin=0.0, vmax=vmax)
+        ax.set_title(time_label(times[k]))
+        # Only the outer panels carry axis labels: the crystal is the same in all of them.
+        if k % cols:
+            ax.set_ylabel("")
+        if k + cols < len(times):
+            ax.set_xlabel("")
+        used.append(ax)
+    cbar = fig.colorbar(discs, ax=used, shrink=0.85 if rows > 1 else 0.95, aspect=25, pad=0.02)
+    cbar.set_label("|v| (m/s)")
+    if title is not None:
+        fig.suptitle(title)
+    return _save(fig, path)
+
+
+def energy_plot(
+    t: np.ndarray,
+    series: Mapping[str, np.ndarray],
+    path: PathLike,
+    *,
+    title: str | None = None,
+) -> Path:
+    """Energies against time: one line per entry of ``series`` (name -> energies in J, one per
+    time of ``t`` in s), time axis in ms, with a legend. Writes a PNG to ``path``; returns it."""
+    fig = Figure(figsize=LINE_FIGSIZE, layout="constrained")
+    ax = fig.subplots()
+    t_ms = np.asarray(t, dtype=float) * _MS
+    lowest = 0.0
+    for name, e in series.items():
+        e = np.asarray(e, dtype=float)
+        ax.plot(t_ms, e, label=name, lw=1.5)
+        if e.size:
+            lowest = min(lowest, float(np.nanmin(e)))
+    if lowest >= 0:
+        ax.set_ylim(bottom=0.0)
+    if t_ms.size:
+        ax.set_xlim(t_ms[0], t_ms[-1])
+    # Energies of a few mJ: a ×10⁻³ above the axis reads better than tick labels like 0.00175.
+    ax.ticklabel_format(axis="y", style="sci", scilimits=(-2, 3), useMathText=True)
+    ax.set_xlabel("t (ms)")
+    ax.set_ylabel("energy (J)")
+    if len(series):
+        ax.legend(frameon=False)
+    _clean(ax)
+    if title is not None:
+        ax.set_title(title)
+    return _save(fig, path)
+
+
+def front_plot(
+    t: np.ndarray,
+    row_max: np.ndarray,
+    path: PathLike,
+    *,
+    peak_times: Sequence[float | None] | None = None,
+    title: str | None = None,
+) -> Path:
+    """The wave front: m_k(t), the largest |v| (m/s) in row k, against t (``t`` in s, drawn in
+    ms), one line per column of ``row_max`` (T, K) for rows k = 1..K counted from the struck
+    row. Each row's first peak (MODEL.md; ``peak_times`` in s, None or NaN for a row the front
+    never reached; computed with :func:`granplug.measures.first_peak_time` when not given) is
+    marked with a dot. Writes a PNG to ``path`` and returns it."""
+    t = np.asarray(t, dtype=float)
+    m = np.asarray(row_max, dtype=float).reshape(len(t), -1)
+    n_rows = m.shape[1]
+    if peak_times is None:
+        peak_times = [first_peak_time(t, m[:, k]) for k in range(n_rows)]
+    fig = Figure(figsize=LINE_FIGSIZE, layout="constrained")
+    ax = fig.subplots()
+    cmap = _colormap("viridis")
+    colors = cmap(np.linspace(0.0, 0.9, max(n_rows, 1)))
+    for k in range(n_rows):
+        ax.plot(t * _MS, m[:, k], color=colors[k], lw=1.2, label=f"row {k + 1}")
+        tk = peak_times[k] if k < len(peak_times) else None
+        if tk is not None and np.isfinite(tk) and len(t):
+            ax.plot(tk * _MS, np.interp(tk, t, m[:, k]), "o", ms=5, color=colors[k],
+                    markeredgecolor="black", markeredgewidth=0.6, zorder=3)
+    ax.set_xlabel("t (ms)")
+    ax.set_ylabel("max |v| in row (m/s)")
+    ax.set_ylim(bottom=0.0)
+    if len(t):
+        ax.set_xlim(t[0] * _MS, t[-1] * _MS)
+    handles, labels = ax.get_legend_handles_labels()
+    handles.append(Line2D([], [], ls="", marker="o", ms=5, color="0.6",
+                          markeredgecolor="black", markeredgewidth=0.6))
+    labels.append("first peak")
+    ax.legend(handles, labels, frameon=False, ncols=2 if n_rows > 5 else 1, fontsize="small")
+    _clean(ax)
+    if title is not None:
+        ax.set_title(title)
+    return _save(fig, path)
+
+
+def _arrow(xy: np.ndarray, r: float, striker: Any) -> tuple[np.ndarray, np.ndarray]:
+    """Head and tail (mm) of a striker's arrow: outside its target, pointing along the strike,
+    its head just short of the target's surface."""
+    eta = np.asarray(striker.direction, dtype=float)
+    centre = xy[int(striker.target)]
+    return centre - 1.3 * r * eta, centre - 5.0 * r * eta
+
+
+def _extent(xy: np.ndarray, r: float, segments: list, strikers: list) -> tuple[np.ndarray,
+                                                                                 np.ndarray]:
+    """Lower-left and upper-right corners (mm) of a drawn crystal: the discs, the wall
+    segments and the arrow tails, with a margin of about half a radius."""
+    pts = [xy - r, xy + r]
+    pts += [np.asarray(seg, dtype=float).reshape(-1, 2) for seg in segments]
+    pts += [_arrow(xy, r, s)[1][None, :] for s in strikers]
+    allp = np.vstack(pts)
+    if not len(allp):
+        return np.array([-1.0, -1.0]), np.array([1.0, 1.0])
+    pad = 0.6 * r
+    return allp.min(axis=0) - pad, allp.max(axis=0) + pad
+
+
+def _colormap(name: str):
+    from matplotlib import colormaps
+
+    return colormaps[name]
+
+
+def _clean(ax: Axes) -> None:
+    for side in ("top", "right"):
+        ax.spines[side].set_visible(False)
+
+
+def _save(fig: Figure, path: PathLike) -> Path:
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fig.savefig(path, dpi=DPI, format="png")
+    return path

@@ -1,0 +1,39 @@
+"""Shared fixtures. Nothing here reaches the network: rerun's analytics are switched off once."""
+
+from __future__ import annotations
+
+import os
+import shutil
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+os.environ.setdefault("MPLBACKEND", "Agg")
+
+ROOT = Path(__file__).resolve().parents[1]
+EXAMPLES = ROOT / "examples"
+
+
+def pytest_configure(config):
+    rerun = shutil.which("rerun", path=str(Path(sys.executable).parent)) or shutil.which("rerun")
+    if rerun:
+        subprocess.run([rerun, "analytics", "disable"], capture_output=True, check=False,
+                       timeout=60)
+
+
+@pytest.fixture(scope="session")
+def paper_hexagon():
+    """The paper's crystal: 11 steel beads per edge, struck at the middle of the top edge."""
+    from granplug.scenario import scenario_from_dict
+
+    return scenario_from_dict(hexagon_dict(11))
+
+
+def hexagon_dict(size: int, v0: float = 0.4, t_end: float = 2e-3, **run) -> dict:
+    return {
+        "basin": {"shape": "hexagon", "size": size},
+        "strikers": [{"kind": "single", "edge": "top", "v0": v0}],
+        "run": {"t_end": t_end, **run},
+    }

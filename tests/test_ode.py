@@ -1,0 +1,194 @@
+"""The ODE layer on problems with known solutions, with both CVODE and scipy underneath."""
+
+from __future__ import annotations
+
+import math
+
+import numba as nb
+import numpy as np
+import pytest
+
+import granplug
+from granplug import (
+    CallbackSet,
+    ContinuousCallback,
+    ObserverError,
+    ODEProblem,
+    PresetTimeCallback,
+    VectorContinuousCallback,
+    remake,
+    solve,
+)
+
+ALGS = ["cvode-adams", "cvode-bdf", "scipy-dop853", "scipy-rk45"]
+
+
+@nb.njit
+def oscillator(t, u, du, p):
+    du[0] = u[1]
+    du[1] = -p[0] * u[0]
+
+
+def falling(t, u, du, p):
+    du[0] = u[1]
+    du[1] = -9.81
+
+
+@pytest.mark.parametrize("alg", ALGS)
+def test_harmonic_oscillator_and_interpolation(alg):
+    prob = ODEProblem(oscillator, [1.0, 0.0], (0.0, 10.0), np.array([1.0]))
+    sol = solve(prob, alg, saveat=0.01, rtol=1e-10, atol=1e-12, progress=False)
+    assert sol.retcode == "Success" and len(sol.t) == 1001
+    np.testing.assert_allclose(sol.u[:, 0], np.cos(sol.t), atol=1e-7)
+    # between saved points: cubic Hermite, error ~ h^4/384 ≈ 3e-11
+    ts = np.array([0.005, 3.14159, 7.777])
+    np.testing.assert_allclose(sol(ts)[:, 0], np.cos(ts), atol=1e-8)
+    assert sol(2.5)[1] == pytest.approx(-math.sin(2.5), abs=1e-8)
+    assert sol.stats["nfev"] > 0
+
+
+@pytest.mark.parametrize("alg", ALGS)
+def test_bouncing_ball_event_is_located(alg):
+    h, g = 1.0, 9.81
+    t_hit = math.sqrt(2 * h / g)
+
+    def bounce(integ):
+        integ.u[1] = -integ.u[1]
+        integ.info["speed"] = abs(integ.u[1])
+
+    cb = ContinuousCallback(lambda t, u, p: u[0], bounce, direction=-1, name="floor")
+    prob = ODEProblem(falling, [h, 0.0], (0.0, 2.5 * t_hit), callback=cb)
+    sol = solve(prob, alg, saveat=[0.0, 2 * t_hit], rtol=1e-10, atol=1e-12, progress=False)
+    assert [e.name for e in sol.events] == ["floor"]
+    assert sol.events[0].t == pytest.approx(t_hit, rel=1e-8)
+    assert sol.events[0].info["speed"] == pytest.approx(g * t_hit, rel=1e-7)
+    # elastic bounce: back at the top, at rest, at 2 t_hit
+    np.testing.assert_allclose(sol.u[-1], [h, 0.0], atol=1e-6)
+
+
+def test_vector_callback_and_time_order():
+    # two balls from different heights, each stopped (frozen) when it lands
+    def f(t, u, du, p):
+        du[:2] = u[2:] * p
+        du[2:] = -9.81 * p
+
+    def cond(out, t, u, p):
+        out[:] = u[:2] + (1 - p)  # a frozen ball's condition stays positive
+
+    def freeze(integ, k):
+        integ.u[2 + k] = 0.0
+        integ.p[k] = 0.0
+
+    cb = VectorContinuousCallback(cond, freeze, 2, direction=-1, name="land")
+    prob = ODEProblem(f, [2.0, 1.0, 0.0, 0.0], (0.0, 1.0), np.ones(2), callback=cb)
+    sol = solve(prob, "cvode-adams", rtol=1e-10, atol=1e-12, progress=False)
+    assert [e.index for e in sol.events] == [1, 0]
+    times = [e.t for e in sol.events]
+    assert times == sorted(times)
+    np.testing.assert_allclose(times, [math.sqrt(2 / 9.81), math.sqrt(4 / 9.81)], rtol=1e-8)
+    np.testing.assert_allclose(sol.u[-1], [0.0, 0.0, 0.0, 0.0], atol=1e-8)
+
+
+@pytest.mark.parametrize("alg", ["cvode-adams", "scipy-dop853"])
+def test_preset_time_callback_kicks_exactly_at_its_time(alg):
+    def kick(integ):
+        integ.u[1] += 1.0
+
+    prob = ODEProblem(lambda t, u, du, p: du.__setitem__(slice(None), [u[1], 0.0]),
+                      [0.0, 0.0], (0.0, 3.0))
+    cbs = CallbackSet(PresetTimeCallback([1.0], kick, name="kick"),
+                      PresetTimeCallback(2.0, kick, name="kick"))
+    sol = solve(prob, alg, saveat=0.5, callback=cbs, rtol=1e-10, atol=1e-12, progress=False)
+    assert [e.t for e in sol.events] == [1.0, 2.0]
+    # x = 0 until 1, then speed 1 until 2, then 2: x(3) = 1 + 2 = 3
+    assert sol.u[-1, 0] == pytest.approx(3.0, abs=1e-8)
+    assert sol(1.75)[0] == pytest.approx(0.75, abs=1e-8)
+
+
+def test_remake_changes_only_what_is_asked():
+    prob = ODEProblem(oscillator, [1.0, 0.0], (0.0, 1.0), np.array([1.0]))
+    faster = remake(prob, p=np.array([4.0]), tspan=(0.0, 2.0))
+    assert faster.f is prob.f and np.array_equal(faster.u0, prob.u0)
+    sol = solve(faster, saveat=[0.0, 2.0], rtol=1e-10, atol=1e-12, progress=False)
+    assert sol.u[-1, 0] == pytest.approx(math.cos(4.0), abs=1e-7)
+    assert prob.tspan == (0.0, 1.0)
+    with pytest.raises(TypeError, match="unknown fields"):
+        remake(prob, u1=[0.0])
+
+
+def test_observers_see_samples_while_the_solver_runs():
+    calls = {"n": 0}
+
+    def f(t, u, du, p):
+        calls["n"] += 1
+        du[0] = u[1]
+        du[1] = -u[0]
+
+    class Watch:
+        def __init__(self):
+            self.seen = []
+
+        def on_sample(self, t, u):
+            self.seen.append((t, calls["n"], u[0]))
+
+    w = Watch()
+    prob = ODEProblem(f, [1.0, 0.0], (0.0, 5.0))
+    sol = solve(prob, saveat=0.1, observers=[w], rtol=1e-8, progress=False)
+    counts = [c for _, c, _ in w.seen]
+    # the RHS count grows between consecutive samples: they were delivered during the solve
+    assert all(b > a for a, b in zip(counts[1:], counts[2:], strict=False))
+    assert counts[-1] <= calls["n"]
+    np.testing.assert_allclose([x for *_, x in w.seen], sol.u[:, 0])
+
+
+def test_save_samples_false_keeps_only_the_last():
+    prob = ODEProblem(oscillator, [1.0, 0.0], (0.0, 1.0), np.array([1.0]))
+    seen = []
+    sol = solve(prob, saveat=0.01, save_samples=False, progress=False,
+                observers=[type("O", (), {"on_sample": lambda self, t, u: seen.append(t)})()])
+    assert len(seen) == 101 and sol.u.shape == (1, 2) and sol.t[0] == 1.0
+
+
+def test_failing_observer_is_named_and_keeps_samples():
+    class Broken:
+        name = "broken-observer"
+
+        def on_sample(self, t, u):
+            if t > 0.5:
+                raise RuntimeError("disk full")
+
+    prob = ODEProblem(oscillator, [1.0, 0.0], (0.0, 1.0), np.array([1.0]))
+    with pytest.raises(ObserverError, match="'broken-observer'.*disk full") as err:
+        solve(prob, saveat=0.1, observers=[Broken()], progress=False)
+    kept = err.value.solution
+    assert kept is not None and len(kept.t) == 7  # 0.0 ... 0.6, the failing one included
+    np.testing.assert_allclose(kept.u[:, 0], np.cos(kept.t), atol=1e-5)
+
+
+def test_terminate_from_a_callback():
+    cb = ContinuousCallback(lambda t, u, p: u[0] - 0.5, lambda i: i.terminate(), name="half")
+    prob = ODEProblem(oscillator, [1.0, 0.0], (0.0, 10.0), np.array([1.0]), callback=cb)
+    sol = solve(prob, saveat=0.1, rtol=1e-10, atol=1e-12, progress=False)
+    assert sol.retcode == "Terminated" and sol.success
+    assert sol.t[-1] == pytest.approx(math.acos(0.5), rel=1e-8)
+
+
+def test_problem_checks_its_arguments():
+    with pytest.raises(ValueError, match="t1 > t0"):
+        ODEProblem(oscillator, [1.0], (1.0, 0.0))
+    with pytest.raises(ValueError, match="non-finite"):
+        ODEProblem(oscillator, [np.nan], (0.0, 1.0))
+    with pytest.raises(ValueError, match="direction"):
+        ContinuousCallback(lambda t, u, p: 0.0, lambda i: None, direction=2)
+    prob = ODEProblem(oscillator, [1.0, 0.0], (0.0, 1.0), np.array([1.0]))
+    with pytest.raises(ValueError, match="saveat"):
+        solve(prob, saveat=[2.0], progress=False)
+    with pytest.raises(KeyError, match="known solvers"):
+        solve(prob, "euler", progress=False)
+
+
+def test_progress_bar_runs(capsys):
+    prob = ODEProblem(oscillator, [1.0, 0.0], (0.0, 1.0), np.array([1.0]))
+    sol = granplug.solve(prob, saveat=0.1, progress=True)
+    assert sol.success
+    assert "simulated" in capsys.readouterr().err

@@ -1,0 +1,109 @@
+"""Bad input: each a clear error naming the key, raised before anything is written."""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pytest
+
+from granplug.cli import main
+
+GOOD = """
+[basin]
+shape = "hexagon"
+size = 4
+[[strikers]]
+kind = "single"
+edge = "top"
+v0 = 0.4
+[run]
+t_end = 1e-5
+save_every = 1e-6
+"""
+
+
+def _run(tmp_path, text, *extra):
+    f = tmp_path / "s.toml"
+    f.write_text(text)
+    out = tmp_path / "out"
+    rc = main(["run", str(f), "--out", str(out), "--no-progress", *extra])
+    return rc, out
+
+
+@pytest.mark.parametrize(
+    ("text", "key", "words"),
+    [
+        ("[basin\nshape = 'hexagon'", None, "not valid TOML"),
+        (GOOD.replace("size = 4", "size = 4\ncolour = 'red'"), "basin.colour", "unknown key"),
+        (GOOD.replace("size = 4", "size = 'big'"), "basin.size", "expected an integer"),
+        (GOOD.replace('"hexagon"', '"octagon"'), "basin.shape", "known basins: hexagon"),
+        (GOOD + "[materials]\nbeads = 'gold'\n", "materials.beads", "steel"),
+        (GOOD.replace('kind = "single"', 'kind = "hammer"'), "strikers.0.kind", "single"),
+        (GOOD.replace("size = 4", "size = 1"), "basin.size", "≥ 2"),
+        (GOOD.replace("size = 4", "size = 4\nradius = 0.0"), "basin.radius", "> 0"),
+        (GOOD.replace("v0 = 0.4", "v0 = -0.4"), "strikers.0.v0", "> 0"),
+        (GOOD.replace("t_end = 1e-5", "t_end = 0.0"), "run.t_end", "> 0"),
+        (GOOD.replace('edge = "top"', 'edge = "left"'), "strikers.0.edge",
+         "upper-left, upper-right"),
+        (GOOD.replace("v0 = 0.4", "v0 = true"), "strikers.0.v0", "expected a number"),
+        (GOOD + "[contact]\nlaw = 'wall-hertz'\n", "contact.law", "not a bead-bead law"),
+        (GOOD.replace("save_every = 1e-6", "solver = 'rk4'"), "run.solver", "cvode-adams"),
+    ],
+)
+def test_bad_input_names_the_key_and_writes_nothing(tmp_path, capsys, text, key, words):
+    rc, out = _run(tmp_path, text)
+    err = capsys.readouterr().err
+    assert rc == 2
+    assert not out.exists()
+    assert "s.toml" in err
+    if key:
+        assert f"[{key}]" in err
+    assert words in err
+
+
+def test_override_with_bad_value_is_named(tmp_path, capsys):
+    rc, out = _run(tmp_path, GOOD, "--set", "basin.size=0")
+    assert rc == 2 and not out.exists()
+    assert "[basin.size]" in capsys.readouterr().err
+
+
+def test_missing_file(tmp_path, capsys):
+    rc = main(["run", str(tmp_path / "nope.toml"), "--out", str(tmp_path / "o")])
+    assert rc == 2
+    assert "cannot read the scenario" in capsys.readouterr().err
+
+
+def test_solver_failure_reports_time_and_keeps_samples(tmp_path, capsys):
+    # a step cap of 10 ns and 500 steps per interval: the first two 1 µs intervals pass, the
+    # third (to 100 µs) cannot
+    text = GOOD.replace("save_every = 1e-6", "saveat = [0.0, 1e-6, 2e-6, 1e-5]").replace(
+        "t_end = 1e-5", "t_end = 1e-5\nsolver_options = {max_step = 1e-8, max_num_steps = 500}")
+    rc, out = _run(tmp_path, text)
+    err = capsys.readouterr().err
+    assert rc == 1
+    assert "integration reached t = " in err
+    data = np.load(out / "solution.npz")
+    assert list(data["t"][:3]) == [0.0, 1e-6, 2e-6]
+    assert data["velocity"].shape[1:] == (37, 2)
+    metrics = json.loads((out / "metrics.json").read_text())
+    assert metrics["retcode"] == "Failure"
+    assert 2e-6 <= metrics["t_reached"] < 1e-5
+
+
+def test_good_run_writes_the_contracted_outputs(tmp_path):
+    rc, out = _run(tmp_path, GOOD)
+    assert rc == 0
+    data = np.load(out / "solution.npz")
+    assert data["t"].shape == (11,)
+    for name, shape in [("position", (37, 2)), ("displacement", (11, 37, 2)),
+                        ("velocity", (11, 37, 2)), ("kinetic_energy", (11,)),
+                        ("total_energy", (11,)), ("material", (37,)), ("row", (37,))]:
+        assert data[name].shape == shape, name
+    assert set(data["material"]) == {"steel"}
+    assert data["row"].min() == 1  # the struck row
+    m = json.loads((out / "metrics.json").read_text())
+    for key in ("front_speed", "max_kinetic_energy", "energy_drift", "solver", "scenario"):
+        assert key in m
+    assert m["solver"]["nfev"] > 0 and m["solver"]["wall_time"] > 0
+    assert m["scenario"]["basin"]["size"] == 4

@@ -17,6 +17,8 @@ from typing import Any, NamedTuple
 
 import numba as nb
 import numpy as np
+from numba import types
+from numba.experimental import jitclass
 
 
 class KernelArrays(NamedTuple):
@@ -43,9 +45,59 @@ class KernelArrays(NamedTuple):
     calls: np.ndarray  # (2,) int64 counters: rhs calls, jvp calls
 
 
+_F1, _F2, _I1 = types.float64[::1], types.float64[:, ::1], types.int64[::1]
+_FIELD_TYPES = {
+    "inv_mass": _F1, "pair_i": _I1, "pair_j": _I1, "pair_rest": _F2, "pair_reach": _F1,
+    "pair_k": _F1, "wall_bead": _I1, "wall_normal": _F2, "wall_gap": _F1, "wall_radius": _F1,
+    "wall_k": _F1, "mwall_dof": _I1, "mwall_bead": _I1, "mwall_normal": _F2, "mwall_gap": _F1,
+    "mwall_radius": _F1, "mwall_k": _F1, "calls": _I1,
+}
+assert tuple(_FIELD_TYPES) == KernelArrays._fields
+
+
+@jitclass(list(_FIELD_TYPES.items()))
+class KernelData:
+    """The kernel arrays as one compiled object: handing it to a kernel unboxes one pointer
+    instead of eighteen arrays (about 0.7 µs per call instead of 2–5 µs). It shares memory
+    with the :class:`KernelArrays` it was made from."""
+
+    def __init__(self, inv_mass, pair_i, pair_j, pair_rest, pair_reach, pair_k, wall_bead,
+                 wall_normal, wall_gap, wall_radius, wall_k, mwall_dof, mwall_bead,
+                 mwall_normal, mwall_gap, mwall_radius, mwall_k, calls):
+        self.inv_mass = inv_mass
+        self.pair_i = pair_i
+        self.pair_j = pair_j
+        self.pair_rest = pair_rest
+        self.pair_reach = pair_reach
+        self.pair_k = pair_k
+        self.wall_bead = wall_bead
+        self.wall_normal = wall_normal
+        self.wall_gap = wall_gap
+        self.wall_radius = wall_radius
+        self.wall_k = wall_k
+        self.mwall_dof = mwall_dof
+        self.mwall_bead = mwall_bead
+        self.mwall_normal = mwall_normal
+        self.mwall_gap = mwall_gap
+        self.mwall_radius = mwall_radius
+        self.mwall_k = mwall_k
+        self.calls = calls
+
+
+def pack(arrays: KernelArrays) -> KernelData:
+    """The :class:`KernelData` the kernels take, viewing the same memory as ``arrays`` (so a
+    callback that changes ``arrays`` in place changes what the kernels see)."""
+    for name, value in zip(KernelArrays._fields, arrays, strict=True):
+        want = np.int64 if _FIELD_TYPES[name] is _I1 else np.float64
+        if value.dtype != want or not value.flags.c_contiguous:
+            raise TypeError(f"kernel array {name} must be C-contiguous {want.__name__}")
+    return KernelData(*arrays)
+
+
 class Kernels(NamedTuple):
-    """Compiled functions for one pair of laws. ``rhs(t, y, dy, p)`` and
-    ``jvp(t, y, dy, v, jv, p)`` fill their output in place; ``potential(y, p)`` returns J."""
+    """Compiled functions for one pair of laws, taking a :class:`KernelData` ``d``:
+    ``rhs(t, y, dy, d)`` and ``jvp(t, y, dy, v, jv, d)`` fill their output in place;
+    ``potential(q, d)`` returns J; ``forces(q, out, d)`` fills generalised forces (N)."""
 
     rhs: Any
     jvp: Any

@@ -7,13 +7,14 @@ with its compiled kernels, initial state and the helpers that read a state vecto
 from __future__ import annotations
 
 from dataclasses import dataclass
+from functools import cached_property
 
 import numpy as np
 from scipy.optimize import brentq
 from scipy.spatial import cKDTree
 
 from .geometry import Geometry
-from .kernels import KernelArrays, Kernels, compile_kernels
+from .kernels import KernelArrays, KernelData, Kernels, compile_kernels, pack
 from .laws import PairLaw, WallLaw
 from .materials import Material
 from .ode import ODEFunction, ODEProblem
@@ -279,6 +280,11 @@ class System:
     def n_beads(self) -> int:
         return self.geometry.n_beads
 
+    @cached_property
+    def data(self) -> KernelData:
+        """:attr:`arrays` packed for the kernels (``self.kernels.rhs(t, y, dy, self.data)``)."""
+        return pack(self.arrays)
+
     @property
     def nq(self) -> int:
         """Number of generalised coordinates (the state has twice as many)."""
@@ -319,8 +325,8 @@ class System:
         nq = self.nq
         ke = 0.5 * (u[..., nq:] ** 2) @ self.masses
         if u.ndim == 1:
-            return float(ke) + self.kernels.potential(u[:nq], self.arrays)
-        pe = np.array([self.kernels.potential(row[:nq], self.arrays) for row in u])
+            return float(ke) + self.kernels.potential(u[:nq], self.data)
+        pe = np.array([self.kernels.potential(row[:nq], self.data) for row in u])
         return ke + pe
 
     # --- the ODE problem ------------------------------------------------------------------
@@ -363,8 +369,9 @@ class System:
         RHS and Jacobian–vector product, a private copy of the kernel arrays as ``p``, and
         default tolerances (``rtol`` and :meth:`default_atol`)."""
         p = KernelArrays(*(np.array(a) for a in self.arrays))
+        p.calls[:] = 0
         return ODEProblem(
-            ODEFunction(self.kernels.rhs, self.kernels.jvp),
+            ODEFunction(self.kernels.rhs, self.kernels.jvp, pack=pack),
             self.u0.copy(),
             tspan,
             p,

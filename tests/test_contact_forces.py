@@ -47,14 +47,14 @@ def test_pair_force_on_an_oblique_overlap():
     push = 1e-6
     y[2:4] = -push * e  # bead 1's displacement
     dy = np.zeros_like(y)
-    system.kernels.rhs(0.0, y, dy, system.arrays)
+    system.kernels.rhs(0.0, y, dy, system.data)
     acc = dy[system.nq:]
     force_on_1 = acc[2:4] * MASS
     expected = A_HAND * push**1.5 * e  # repulsive, along e, on bead 1
     # the overlap 2R - |l| loses ~log10(2R/δ) ≈ 4 digits to cancellation: 1e-9 is the honest bar
     np.testing.assert_allclose(force_on_1, expected, rtol=1e-9)
     np.testing.assert_allclose(acc[0:2] * MASS, -expected, rtol=1e-9)
-    assert system.kernels.potential(y[: system.nq], system.arrays) == pytest.approx(
+    assert system.kernels.potential(y[: system.nq], system.data) == pytest.approx(
         0.4 * A_HAND * push**2.5, rel=1e-9)
 
 
@@ -63,7 +63,7 @@ def test_pair_force_is_zero_when_separated():
     y = system.u0.copy()
     y[2] = 1e-7  # bead 1 moves away
     dy = np.ones_like(y)
-    system.kernels.rhs(0.0, y, dy, system.arrays)
+    system.kernels.rhs(0.0, y, dy, system.data)
     assert np.all(dy[system.nq:] == 0.0)
 
 
@@ -75,7 +75,7 @@ def test_wall_force_on_a_pressed_bead():
     y = system.u0.copy()
     y[1] = -2e-6
     dy = np.zeros_like(y)
-    system.kernels.rhs(0.0, y, dy, system.arrays)
+    system.kernels.rhs(0.0, y, dy, system.data)
     force = dy[system.nq : system.nq + 2] * MASS
     np.testing.assert_allclose(force, [0.0, B_HAND * (2e-6) ** 1.5], rtol=1e-12, atol=0)
 

@@ -16,14 +16,21 @@ class ODEFunction:
     """The right-hand side ``f(t, u, du, p)``, filling ``du`` in place, and optionally its
     Jacobian–vector product ``jvp(t, u, du, v, jv, p)`` filling ``jv = (∂f/∂u)·v``.
 
-    Both may be numba-compiled functions: an algorithm then calls them with no Python in between.
+    Both may be numba-compiled functions: an algorithm then calls them with no Python in
+    between. ``pack(p)``, if given, turns the problem's parameters into the object ``f`` and
+    ``jvp`` actually take (sharing memory with ``p``), once per solve rather than per call.
     """
 
     f: Callable
     jvp: Callable | None = None
+    pack: Callable | None = None
+
+    def packed(self, p: Any) -> Any:
+        """What ``f`` and ``jvp`` take for parameters ``p``."""
+        return self.pack(p) if self.pack is not None else p
 
     def __call__(self, t: float, u: np.ndarray, du: np.ndarray, p: Any) -> None:
-        self.f(t, u, du, p)
+        self.f(t, u, du, self.packed(p))
 
 
 @dataclass(frozen=True)

@@ -1,1 +1,258 @@
-"""placeholder"""
+"""A recording of the run for the Rerun viewer: bead positions, velocities, energies and
+events on a ``sim_time`` timeline (s), saved to an ``.rrd`` file or streamed to a viewer.
+
+Entities (coordinates in m, as in the basin's geometry):
+
+- ``crystal/walls``: the walls, static line segments;
+- ``crystal/beads``: bead centres, radius and a colour for |v| on a fixed viridis scale;
+- ``crystal/velocity``: one arrow per bead from its centre, its velocity times
+  ``arrow_scale_s`` (s);
+- ``energy/kinetic`` and ``energy/total``: the energies, J;
+- ``events``: the callbacks that fired;
+- ``info/strikers`` and ``info/scales``: the strikers' initial state and what the colours and
+  arrow lengths mean (also static ``AnyValues`` on ``crystal/beads`` and ``crystal/velocity``).
+
+Samples are buffered and sent with one ``send_columns`` call per entity every ``batch``
+samples, so a run of many samples costs a few calls per batch, not one per bead or sample.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from typing import TYPE_CHECKING
+
+import numpy as np
+
+from granplug import Observer, Option, hookimpl
+from granplug.options import positive
+
+if TYPE_CHECKING:
+    import rerun as rr
+    import rerun.blueprint as rrb
+
+    from granplug import Event, ODEProblem, Solution, State
+    from granplug.system import System
+
+MODES = ("save", "spawn", "connect")
+TIMELINE = "sim_time"
+COLORMAP = "viridis"
+_LUT_SIZE = 256
+_WALL_COLOR = 0x808080FF  # packed 0xRRGGBBAA
+_ARROW_COLOR = 0xFFFFFFFF
+_KINETIC_COLOR = 0x1F77B4FF
+_TOTAL_COLOR = 0xD62728FF
+
+
+def _sim_time(t: np.ndarray | list[float]) -> rr.TimeColumn:
+    """A ``sim_time`` duration column for times ``t`` (s), rounded to the nanosecond."""
+    import rerun as rr
+
+    # Rerun truncates float seconds to ns (3e-6 s would land on 2999 ns): round first.
+    ns = np.rint(np.asarray(t, dtype=float) * 1e9).astype(np.int64)
+    return rr.TimeColumn(TIMELINE, duration=ns.astype("timedelta64[ns]"))
+
+
+def speed_colors(name: str = COLORMAP, n: int = _LUT_SIZE) -> np.ndarray:
+    """(n,) uint32 packed 0xRRGGBBAA colours of matplotlib colormap ``name``, low to high."""
+    import matplotlib
+
+    rgba = np.rint(matplotlib.colormaps[name](np.linspace(0.0, 1.0, n)) * 255).astype(np.uint32)
+    return (rgba[:, 0] << 24) | (rgba[:, 1] << 16) | (rgba[:, 2] << 8) | rgba[:, 3]
+
+
+class Rerun(Observer):
+    """Records the run for the Rerun viewer (see the module doc for what goes where).
+
+    Bead colours map |v| linearly from 0 to ``v_max`` (m/s; faster beads get the top colour);
+    a bead moving at ``v_max`` gets an arrow ``arrow`` bead radii long.
+    """
+
+    name = "rerun"
+    options = {
+        "path": Option(str, "run.rrd", "the .rrd file of mode 'save', in the output folder"),
+        "mode": Option(str, "save", "'save' to the file, 'spawn' a viewer or 'connect' to one",
+                       check=lambda m: m in MODES, expect="one of " + ", ".join(MODES)),
+        "url": Option(str, "", "viewer URL for mode 'connect' ('' for Rerun's default, "
+                               "rerun+http://127.0.0.1:9876/proxy)"),
+        "every": Option(int, 1, "log every n-th sample", check=positive,
+                        expect="an integer ≥ 1"),
+        "batch": Option(int, 256, "samples per send_columns batch (bounds the memory held)",
+                        check=positive, expect="an integer ≥ 1"),
+        "v_max": Option(float, 0.0, "speed at the top of the colour scale, m/s (0 for the "
+                                    "fastest striker's v0)",
+                        check=lambda v: v >= 0, expect="a speed ≥ 0 (m/s)"),
+        "arrow": Option(float, 2.0, "length of the velocity arrow of a bead moving at v_max, "
+                                    "in bead radii", check=positive, expect="a length > 0"),
+    }
+
+    def on_start(self, system: System, problem: ODEProblem) -> None:
+        import rerun as rr  # imported here: loading it costs ~0.4 s, paid only by runs using it
+
+        g = system.geometry
+        self.n_beads = g.n_beads
+        self.v_max = self.opts["v_max"] or _fastest_striker(system)
+        self.arrow_scale = self.opts["arrow"] * g.radius / self.v_max
+        self.lut = speed_colors()
+        self.samples = 0
+        self._new_buffer()
+
+        # Not rr.init's global stream: several runs in one process each get their own.
+        self.rec = rr.RecordingStream(application_id="granplug")
+        mode = self.opts["mode"]
+        blueprint = _blueprint()
+        if mode == "save":
+            self.out.mkdir(parents=True, exist_ok=True)
+            self.rec.save(self.path("path"), default_blueprint=blueprint)
+        elif mode == "spawn":
+            self.rec.spawn(default_blueprint=blueprint)
+        else:
+            self.rec.connect_grpc(self.opts["url"] or None, default_blueprint=blueprint)
+
+        log = self.rec.log
+        for entity in ("crystal/walls", "crystal/beads", "crystal/velocity"):
+            # Rerun's 2D view draws y downwards; the basin's y points up.
+            log(entity, rr.Transform3D(scale=[1.0, -1.0, 1.0]), static=True)
+        log("crystal/walls", rr.LineStrips2D(
+            [[w.start, w.end] for w in g.walls], radii=0.05 * g.radius, colors=_WALL_COLOR,
+            labels=[w.name for w in g.walls]), static=True)
+        # Static radii hold for every time; positions and colours are per sample.
+        log("crystal/beads", rr.Points2D.from_fields(radii=g.radius), static=True)
+        log("crystal/beads", rr.AnyValues(
+            bead_radius_m=g.radius, colormap=COLORMAP, color_speed_min_m_s=0.0,
+            color_speed_max_m_s=self.v_max), static=True)
+        log("crystal/velocity", rr.AnyValues(arrow_scale_s=self.arrow_scale), static=True)
+        # Arrows are drawn below points by default, hidden under the beads.
+        log("crystal/velocity", rr.Arrows2D.from_fields(draw_order=40.0, colors=_ARROW_COLOR),
+            static=True)
+        log("energy/kinetic", rr.SeriesLines(names="kinetic energy (J)", colors=_KINETIC_COLOR),
+            static=True)
+        log("energy/total", rr.SeriesLines(names="total energy (J)", colors=_TOTAL_COLOR),
+            static=True)
+        log("info/scales", rr.TextDocument(self._scales_text(g.radius),
+                                           media_type=rr.MediaType.MARKDOWN), static=True)
+        log("info/strikers", rr.TextDocument(_strikers_text(system),
+                                             media_type=rr.MediaType.MARKDOWN), static=True)
+
+    def on_sample(self, t: float, state: State) -> None:
+        k = self.samples
+        self.samples += 1
+        if k % self.opts["every"]:
+            return
+        i = self.fill
+        self.t[i] = t
+        # Assignment copies: the state's arrays are views valid only during this call.
+        self.position[i] = state.position
+        self.velocity[i] = state.velocity
+        self.kinetic[i] = state.kinetic_energy
+        self.total[i] = state.total_energy
+        self.fill += 1
+        if self.fill == self.opts["batch"]:
+            self._flush()
+
+    def on_event(self, event: Event) -> None:
+        import rerun as rr
+
+        info = ", ".join(f"{k} = {v}" for k, v in event.info.items())
+        text = f"{event.name}[{event.index}] at t = {event.t:.9g} s" + (f": {info}" if info else "")
+        self.rec.send_columns("events", indexes=[_sim_time([event.t])],
+                              columns=rr.TextLog.columns(text=[text], level=["INFO"]))
+
+    def on_finish(self, solution: Solution) -> None:
+        try:
+            self._flush()
+            # Raises if a viewer never answered (modes spawn and connect).
+            self.rec.flush()
+        finally:
+            # Closing the sink writes the .rrd footer; without it the file stays incomplete
+            # until the stream is garbage-collected.
+            self.rec.disconnect()
+
+    # --- internals ----------------------------------------------------------------------
+    def _new_buffer(self) -> None:
+        # Fresh arrays for every batch rather than reused ones: Arrow may share the previous
+        # batch's memory with Rerun's send queue.
+        b, n = self.opts["batch"], self.n_beads
+        self.fill = 0
+        self.t = np.empty(b)
+        self.position = np.empty((b, n, 2), dtype=np.float32)
+        self.velocity = np.empty((b, n, 2), dtype=np.float32)
+        self.kinetic = np.empty(b)
+        self.total = np.empty(b)
+
+    def _flush(self) -> None:
+        """Send the buffered samples: one send_columns call per entity."""
+        import rerun as rr
+
+        m, n = self.fill, self.n_beads
+        if m == 0:
+            return
+        times = [_sim_time(self.t[:m])]
+        lengths = np.full(m, n)
+        positions = self.position[:m].reshape(m * n, 2)
+        velocity = self.velocity[:m].reshape(m * n, 2)
+        # Colours and arrows for the whole batch at once: cheaper than per sample.
+        speed = np.hypot(velocity[:, 0], velocity[:, 1])
+        level = np.minimum(speed * ((_LUT_SIZE - 1) / self.v_max), _LUT_SIZE - 1)
+        send = self.rec.send_columns
+        send("crystal/beads", indexes=times, columns=rr.Points2D.columns(
+            positions=positions, colors=self.lut[level.astype(np.intp)]).partition(lengths))
+        send("crystal/velocity", indexes=times, columns=rr.Arrows2D.columns(
+            origins=positions, vectors=velocity * np.float32(self.arrow_scale)).partition(lengths))
+        send("energy/kinetic", indexes=times, columns=rr.Scalars.columns(scalars=self.kinetic[:m]))
+        send("energy/total", indexes=times, columns=rr.Scalars.columns(scalars=self.total[:m]))
+        self._new_buffer()
+
+    def _scales_text(self, radius: float) -> str:
+        return (
+            "## Scales\n\n"
+            f"- Bead colour: |v| on the {COLORMAP} colormap, linear from 0 m/s (dark purple) "
+            f"to {self.v_max:.6g} m/s (yellow); faster beads are yellow too.\n"
+            f"- Velocity arrows: vector = v × {self.arrow_scale:.6g} s, so a bead at "
+            f"{self.v_max:.6g} m/s has an arrow {self.opts['arrow']:.6g} radii "
+            f"({self.opts['arrow'] * radius:.6g} m) long.\n"
+            f"- Bead radius: {radius:.6g} m. Coordinates in m; time `{TIMELINE}` in s.\n"
+        )
+
+
+def _fastest_striker(system: System) -> float:
+    """The fastest striker's v0 (m/s), else the crystal's characteristic velocity."""
+    v = max((s.v0 for s in system.strikers), default=0.0)
+    return v if v > 0 else system.scales()[1]
+
+
+def _strikers_text(system: System) -> str:
+    if not system.strikers:
+        return "## Strikers\n\nnone\n"
+    rows = [
+        f"| {s.kind} | {s.target} | ({s.direction[0]:.4g}, {s.direction[1]:.4g}) | {s.v0:.6g} "
+        f"| {s.at:.6g} | {s.radius:.6g} | {s.material.name} |"
+        for s in system.strikers
+    ]
+    return "\n".join([
+        "## Strikers at t = 0\n",
+        "| kind | target bead | direction | v0 (m/s) | starts at (s) | radius (m) | material |",
+        "|---|---|---|---|---|---|---|",
+        *rows,
+    ]) + "\n"
+
+
+def _blueprint() -> rrb.Blueprint:
+    import rerun.blueprint as rrb
+
+    return rrb.Blueprint(
+        rrb.Horizontal(
+            rrb.Spatial2DView(origin="crystal", name="crystal"),
+            rrb.Vertical(
+                rrb.TimeSeriesView(origin="energy", name="energy (J)"),
+                rrb.TextLogView(origin="events", name="events"),
+                rrb.Tabs(rrb.TextDocumentView(origin="info/scales", name="scales"),
+                         rrb.TextDocumentView(origin="info/strikers", name="strikers")),
+            ),
+            column_shares=[3, 2],
+        ),
+    )
+
+
+@hookimpl
+def register_observers(register: Callable[[type[Observer]], None]) -> None:
+    register(Rerun)

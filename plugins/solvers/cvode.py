@@ -55,7 +55,7 @@ class CVODEBDF(CVODEAdams):
 class _Stepper:
     def __init__(self, alg: CVODEAdams, prob, rtol, atol, events):
         o = alg.opts
-        f, jvp, p = prob.f.f, prob.f.jvp, prob.p
+        f, jvp, p = prob.f.f, prob.f.jvp, prob.f.packed(prob.p)
         kw = dict(
             method=alg.method,
             rtol=rtol,
@@ -64,10 +64,10 @@ class _Stepper:
             max_num_steps=o["max_num_steps"],
             max_step=o["max_step"],
         )
-        # A non-empty tuple of arrays (granplug's kernel arrays) goes to CVODE as userdata and
-        # the compiled functions are called with no Python frame in between. scikit-sundae
-        # tests userdata's truth value, so anything else (None, an array) is closed over.
-        direct = isinstance(p, tuple) and len(p) > 0
+        # Packed parameters (granplug's KernelData) or a non-empty tuple go to CVODE as
+        # userdata, and the compiled functions are called with no Python frame in between.
+        # scikit-sundae tests userdata's truth value, so None or an array is closed over.
+        direct = prob.f.pack is not None or (isinstance(p, tuple) and len(p) > 0)
         if direct:
             kw["userdata"] = p
             rhs = f
@@ -85,14 +85,15 @@ class _Stepper:
                 kw["jactimes"] = CVODEJacTimes(None, jv)
         if events is not None:
             g = events.g
+            p_user = prob.p  # conditions see the problem's own parameters
             if direct:
 
                 def eventsfn(t, y, out, userdata):
-                    g(t, y, out, userdata)
+                    g(t, y, out, p_user)
             else:
 
                 def eventsfn(t, y, out):
-                    g(t, y, out, p)
+                    g(t, y, out, p_user)
 
             eventsfn.terminal = [True] * events.n
             eventsfn.direction = list(events.directions)

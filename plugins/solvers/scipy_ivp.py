@@ -44,12 +44,12 @@ class ScipyLSODA(ScipyRK45):
 
 class _Stepper:
     def __init__(self, alg, prob, rtol, atol, events):
-        f, p = prob.f.f, prob.p
-        self.p = p
+        f, packed = prob.f.f, prob.f.packed(prob.p)
+        self.p = prob.p
 
         def fun(t, y):
             du = np.empty_like(y)
-            f(t, y, du, p)
+            f(t, y, du, packed)
             return du
 
         self.fun = fun

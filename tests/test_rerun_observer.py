@@ -1,0 +1,248 @@
+"""The built-in ``rerun`` observer: the .rrd file it writes, read back with Rerun's own reader.
+
+Every recording here goes to a file (mode "save"): nothing opens a network connection. Rerun's
+analytics stay off through ``CI`` (its analytics pipeline turns itself off when ``CI`` is set,
+unless ``FORCE_RERUN_ANALYTICS`` is), set for this module and for the ``rerun`` CLI it runs.
+"""
+
+from __future__ import annotations
+
+import os
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pyarrow as pa
+import pytest
+import rerun_cli
+from granplug_plugins.observers.rerun import speed_colors
+from rerun.chunk import RrdReader
+
+from granplug import PresetTimeCallback, ScenarioError, solve
+from granplug.runner import observe
+from granplug.scenario import scenario_from_dict
+
+
+def _rerun_cli() -> Path:
+    """The ``rerun`` console script next to the interpreter, else the binary it wraps."""
+    script = Path(sys.executable).with_name("rerun")
+    return script if script.is_file() else Path(rerun_cli.__file__).with_name("rerun")
+
+
+RERUN_CLI = _rerun_cli()
+SAVE_EVERY = 1e-6
+T_END = 1e-4
+
+
+@pytest.fixture(autouse=True, scope="module")
+def _no_analytics():
+    with pytest.MonkeyPatch.context() as mp:
+        mp.setenv("CI", "1")
+        mp.delenv("FORCE_RERUN_ANALYTICS", raising=False)
+        yield
+
+
+def scenario(t_end: float = T_END, **rerun_opts):
+    """The size-4 hexagon struck on its top edge at 0.4 m/s, recorded to run.rrd."""
+    return scenario_from_dict({
+        "basin": {"shape": "hexagon", "size": 4},
+        "strikers": [{"kind": "single", "edge": "top", "v0": 0.4}],
+        "run": {"t_end": t_end, "save_every": SAVE_EVERY},
+        "observers": [{"kind": "rerun", "path": "run.rrd", **rerun_opts}],
+    })
+
+
+def temporal(path: Path, entity: str) -> dict[str, np.ndarray]:
+    """Every temporal row of ``entity`` in the .rrd file, sorted by sim_time (ns), with each
+    component column as an array of shape (rows, ...)."""
+    chunks = RrdReader(path).stream().filter(content=entity, is_static=False).to_chunks()
+    batches = [c.to_record_batch() for c in chunks]
+    assert batches, f"no temporal data at {entity}"
+    table = pa.Table.from_batches(batches).combine_chunks()
+    t = table.column("sim_time").cast(pa.int64()).to_numpy()
+    order = np.argsort(t, kind="stable")
+    out = {"sim_time": t[order]}
+    for name in table.column_names:
+        if name in ("sim_time", "rerun.controls.RowId"):
+            continue
+        rows = table.column(name).to_pylist()
+        out[name] = np.asarray([rows[i] for i in order])
+    return out
+
+
+def static(path: Path, entity: str) -> dict:
+    """The static components of ``entity``: name -> the logged list."""
+    chunks = RrdReader(path).stream().filter(content=entity, is_static=True).to_chunks()
+    out = {}
+    for c in chunks:
+        for name, rows in c.to_record_batch().to_pydict().items():
+            if name != "rerun.controls.RowId":
+                out[name] = rows[0]
+    return out
+
+
+def sim_time_ns(t: np.ndarray) -> np.ndarray:
+    return np.rint(np.asarray(t) * 1e9).astype(np.int64)
+
+
+@pytest.fixture(scope="module")
+def run(tmp_path_factory):
+    """One short run, batches of 16 samples (so several batches and a partial last one)."""
+    out = tmp_path_factory.mktemp("rerun")
+    res = scenario(batch=16).run(out=out, progress=False)
+    return res, out / "run.rrd"
+
+
+def test_file_written_and_verified(run):
+    _, path = run
+    assert path.is_file()
+    assert path.stat().st_size > 10_000  # 101 samples × 37 beads of positions alone: ~30 kB
+    assert RERUN_CLI.is_file(), "rerun-sdk ships the rerun CLI"
+    proc = subprocess.run([str(RERUN_CLI), "rrd", "verify", str(path)], capture_output=True,
+                          text=True, timeout=120, env={**os.environ, "CI": "1"})
+    assert proc.returncode == 0, proc.stderr
+    # verify also exits 0 on a file it does not recognise ("0 files verified").
+    assert "1 file verified without error" in proc.stderr + proc.stdout
+
+
+def test_one_recording_of_application_granplug(run):
+    _, path = run
+    recordings = RrdReader(path).recordings()
+    assert len(recordings) == 1
+    assert recordings[0].application_id == "granplug"
+
+
+def test_bead_positions_match_the_samples(run):
+    res, path = run
+    sol, system = res.solution, res.system
+    assert len(sol.t) == round(T_END / SAVE_EVERY) + 1
+    beads = temporal(path, "/crystal/beads")
+    np.testing.assert_array_equal(beads["sim_time"], sim_time_ns(sol.t))
+    expected = (system.geometry.sites + system.displacement(sol.u)).astype(np.float32)
+    got = beads["Points2D:positions"]
+    assert got.shape == (len(sol.t), system.n_beads, 2)
+    np.testing.assert_array_equal(got.astype(np.float32), expected)
+    # The strike moved beads: the check compares motion, not only the lattice.
+    assert np.abs(system.displacement(sol.u)).max() > 1e-7
+
+
+def test_velocity_arrows_and_colours(run):
+    res, path = run
+    sol, system = res.solution, res.system
+    arrows = temporal(path, "/crystal/velocity")
+    scale = static(path, "/crystal/velocity")["arrow_scale_s"][0]
+    radius = system.geometry.radius
+    assert scale == pytest.approx(2.0 * radius / 0.4)  # default: 2 radii at v_max = v0
+    v = system.velocity(sol.u)
+    np.testing.assert_allclose(arrows["Arrows2D:vectors"], v * scale, rtol=1e-6,
+                               atol=1e-7 * radius)
+    np.testing.assert_array_equal(arrows["Arrows2D:origins"],
+                                  temporal(path, "/crystal/beads")["Points2D:positions"])
+
+    colours = temporal(path, "/crystal/beads")["Points2D:colors"].astype(np.uint32)
+    info = static(path, "/crystal/beads")
+    assert info["colormap"] == ["viridis"]
+    assert info["color_speed_min_m_s"] == [0.0]
+    assert info["color_speed_max_m_s"] == [0.4]
+    assert info["Points2D:radii"] == [pytest.approx(radius)]
+    # Each colour is viridis at |v| / 0.4 m/s (one level either way for float32 rounding).
+    lut = speed_colors().tolist()
+    first, last = {}, {}
+    for level, c in enumerate(lut):
+        first.setdefault(c, level)
+        last[c] = level
+    expected = np.minimum(system.speed(sol.u) / 0.4 * 255, 255).astype(int)
+    low = np.vectorize(first.get)(colours)
+    high = np.vectorize(last.get)(colours)
+    assert np.all((low - 1 <= expected) & (expected <= high + 1))
+    assert np.all(colours[system.speed(sol.u) == 0.0] == lut[0])
+    assert expected.max() > 100  # the struck bead reaches well up the scale
+
+
+def test_batches_of_send_columns(run):
+    """One chunk per entity and batch: 101 samples in batches of 16 are 7 chunks."""
+    _, path = run
+    for entity in ("/crystal/beads", "/crystal/velocity", "/energy/kinetic", "/energy/total"):
+        chunks = RrdReader(path).stream().filter(content=entity, is_static=False).to_chunks()
+        assert sorted(c.num_rows for c in chunks) == [5] + [16] * 6
+
+
+def test_energies_match(run):
+    res, path = run
+    sol, system = res.solution, res.system
+    ke = temporal(path, "/energy/kinetic")
+    te = temporal(path, "/energy/total")
+    np.testing.assert_array_equal(ke["sim_time"], sim_time_ns(sol.t))
+    np.testing.assert_array_equal(te["sim_time"], sim_time_ns(sol.t))
+    np.testing.assert_allclose(ke["Scalars:scalars"][:, 0], system.kinetic_energy(sol.u),
+                               rtol=1e-12)
+    np.testing.assert_allclose(te["Scalars:scalars"][:, 0], system.total_energy(sol.u),
+                               rtol=1e-12)
+    assert te["Scalars:scalars"][0, 0] == pytest.approx(0.5 * system.masses[-1] * 0.4**2)
+
+
+def test_static_walls_and_striker_text(run):
+    res, path = run
+    walls = static(path, "/crystal/walls")
+    g = res.system.geometry
+    assert len(walls["LineStrips2D:strips"]) == len(g.walls) == 6
+    for strip, wall in zip(walls["LineStrips2D:strips"], g.walls, strict=True):
+        np.testing.assert_allclose(strip, [wall.start, wall.end], rtol=1e-6)
+    for entity in ("/crystal/walls", "/crystal/beads", "/crystal/velocity"):
+        # y up on screen: Rerun's 2D view draws y downwards.
+        np.testing.assert_array_equal(static(path, entity)["Transform3D:scale"], [[1, -1, 1]])
+    scales = static(path, "/info/scales")["TextDocument:text"][0]
+    assert "viridis" in scales and "to 0.4 m/s" in scales
+    text = static(path, "/info/strikers")["TextDocument:text"][0]
+    s = res.system.strikers[0]
+    assert "| single |" in text and f"| {s.target} |" in text and "| 0.4 |" in text
+
+
+def test_every_nth_sample(tmp_path):
+    res = scenario(t_end=3e-5, every=4, batch=3).run(out=tmp_path, progress=False)
+    sol = res.solution
+    assert len(sol.t) == 31
+    beads = temporal(tmp_path / "run.rrd", "/crystal/beads")
+    np.testing.assert_array_equal(beads["sim_time"], sim_time_ns(sol.t[::4]))
+    assert len(beads["sim_time"]) == 8
+    expected = res.system.geometry.sites + res.system.displacement(sol.u[::4])
+    np.testing.assert_array_equal(beads["Points2D:positions"], expected.astype(np.float32))
+
+
+def test_events_logged_at_their_sim_time(tmp_path):
+    sc = scenario(t_end=3e-5)
+    system = sc.build_system()
+    problem = sc.problem(system)
+    (observer,) = sc.observers(tmp_path)
+
+    def affect(integrator):
+        integrator.info["note"] = "marked"
+
+    mark = PresetTimeCallback((1.2e-5,), affect, name="mark")
+    sol = solve(problem, saveat=SAVE_EVERY, callback=mark, observers=observe(system, [observer]),
+                progress=False)
+    assert [e.name for e in sol.events] == ["mark"]
+    events = temporal(tmp_path / "run.rrd", "/events")
+    np.testing.assert_array_equal(events["sim_time"], [12_000])
+    assert events["TextLog:text"][0] == ["mark[0] at t = 1.2e-05 s: note = marked"]
+    assert events["TextLog:level"][0] == ["INFO"]
+    assert len(temporal(tmp_path / "run.rrd", "/crystal/beads")["sim_time"]) == len(sol.t)
+
+
+def test_two_runs_in_one_process_get_their_own_recordings(tmp_path):
+    a, b = tmp_path / "a", tmp_path / "b"
+    scenario(t_end=1e-5).run(out=a, progress=False)
+    scenario(t_end=2e-5).run(out=b, progress=False)
+    ra = RrdReader(a / "run.rrd").recordings()[0]
+    rb = RrdReader(b / "run.rrd").recordings()[0]
+    assert ra.recording_id != rb.recording_id
+    assert len(temporal(a / "run.rrd", "/crystal/beads")["sim_time"]) == 11
+    assert len(temporal(b / "run.rrd", "/crystal/beads")["sim_time"]) == 21
+
+
+def test_bad_options_are_rejected():
+    with pytest.raises(ScenarioError, match="mode"):
+        scenario(mode="stream")
+    with pytest.raises(ScenarioError, match="every"):
+        scenario(every=0)

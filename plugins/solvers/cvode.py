@@ -2,14 +2,20 @@
 
 scikit-sundae always solves CVODE's implicit stage with Newton's method and a linear solver,
 and its default is a dense, finite-difference Jacobian: O(n²) memory and n RHS calls per
-Jacobian, ruinous here. The default linear solver is therefore matrix-free GMRES with the
-system's analytic Jacobian–vector product: for this non-stiff problem the Newton matrix
-I − γJ is close to the identity, GMRES converges in one or two iterations, and a Jv costs about
-one RHS evaluation with no extra memory.
+Jacobian, ruinous here. The linear solver is therefore matrix-free GMRES, and the option
+``jacobian`` says what GMRES multiplies by:
+
+- ``"none"`` (default): J·v = 0. GMRES then returns the residual in one iteration and Newton's
+  method becomes the functional (fixed-point) iteration that Adams methods use on non-stiff
+  problems; each iteration costs one RHS call and O(n) vector work. For the paper's strike
+  this is the fastest setting at equal error (benchmarks/work_precision.py).
+- ``"analytic"``: the system's compiled Jacobian–vector product (about one RHS evaluation).
+- ``"difference"``: CVODE's difference quotient (one extra RHS call per product).
 """
 
 from __future__ import annotations
 
+import numba as nb
 import numpy as np
 from sksundae.cvode import CVODE, CVODEJacTimes
 
@@ -18,6 +24,13 @@ from granplug.ode import StepResult
 
 _ITERATIVE = ("gmres", "bicgstab", "tfqmr")
 _LINSOLVERS = (*_ITERATIVE, "dense")
+_JACOBIANS = ("none", "analytic", "difference")
+
+
+@nb.njit(cache=True)
+def _zero_jv(t, y, fy, v, jv, p):
+    jv[:] = 0.0
+
 
 
 class CVODEAdams(Algorithm):
@@ -31,8 +44,10 @@ class CVODEAdams(Algorithm):
                                 expect=" | ".join(_LINSOLVERS)),
         "krylov_dim": Option(int, 5, "Krylov basis size of an iterative linear solver",
                              check=lambda n: n >= 1, expect="an integer ≥ 1"),
-        "analytic_jvp": Option(bool, True, "use the problem's Jacobian–vector product "
-                               "(else CVODE's difference quotient)"),
+        "jacobian": Option(str, "none", "what the Newton iteration's GMRES multiplies by: "
+                           "none (functional iteration), analytic (the problem's jvp) or "
+                           "difference (CVODE's difference quotient)",
+                           check=lambda s: s in _JACOBIANS, expect=" | ".join(_JACOBIANS)),
         "max_order": Option(int, 0, "maximum method order (0: the method's own maximum)",
                             check=lambda n: n >= 0, expect="an integer ≥ 0"),
         "max_step": Option(float, 0.0, "largest step, s (0: unbounded)",
@@ -46,10 +61,16 @@ class CVODEAdams(Algorithm):
 
 
 class CVODEBDF(CVODEAdams):
-    """CVODE's BDF method (orders 1–5), for stiff problems."""
+    """CVODE's BDF method (orders 1–5), for stiff problems: Newton's method needs the true
+    Jacobian there, so ``jacobian`` defaults to ``"analytic"``."""
 
     name = "cvode-bdf"
     method = "BDF"
+    options = {
+        **CVODEAdams.options,
+        "jacobian": Option(str, "analytic", CVODEAdams.options["jacobian"].doc,
+                           check=lambda s: s in _JACOBIANS, expect=" | ".join(_JACOBIANS)),
+    }
 
 
 class _Stepper:
@@ -80,7 +101,11 @@ class _Stepper:
             kw["max_order"] = o["max_order"]
         if o["linear_solver"] in _ITERATIVE:
             kw["krylov_dim"] = o["krylov_dim"]
-            if o["analytic_jvp"] and jvp is not None:
+            if o["jacobian"] == "none":
+                jvp = _zero_jv
+            elif o["jacobian"] == "analytic" and jvp is None:
+                raise ValueError("jacobian = 'analytic' needs a problem with a jvp")
+            if o["jacobian"] != "difference":
                 jv = jvp if direct else (lambda t, y, yp, v, out: jvp(t, y, yp, v, out, p))
                 kw["jactimes"] = CVODEJacTimes(None, jv)
         if events is not None:

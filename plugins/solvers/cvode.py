@@ -11,6 +11,7 @@ Jacobian, ruinous here. The linear solver is therefore matrix-free GMRES, and th
   this is the fastest setting at equal error (benchmarks/work_precision.py).
 - ``"analytic"``: the system's compiled Jacobian–vector product (about one RHS evaluation).
 - ``"difference"``: CVODE's difference quotient (one extra RHS call per product).
+- ``"auto"``: analytic when the problem has a jvp, else difference (the BDF default).
 """
 
 from __future__ import annotations
@@ -24,7 +25,7 @@ from granplug.ode import StepResult
 
 _ITERATIVE = ("gmres", "bicgstab", "tfqmr")
 _LINSOLVERS = (*_ITERATIVE, "dense")
-_JACOBIANS = ("none", "analytic", "difference")
+_JACOBIANS = ("none", "analytic", "difference", "auto")
 
 
 @nb.njit(cache=True)
@@ -46,7 +47,8 @@ class CVODEAdams(Algorithm):
                              check=lambda n: n >= 1, expect="an integer ≥ 1"),
         "jacobian": Option(str, "none", "what the Newton iteration's GMRES multiplies by: "
                            "none (functional iteration), analytic (the problem's jvp) or "
-                           "difference (CVODE's difference quotient)",
+                           "difference (CVODE's difference quotient) or auto (analytic if the problem "
+                           "has a jvp, else difference)",
                            check=lambda s: s in _JACOBIANS, expect=" | ".join(_JACOBIANS)),
         "max_order": Option(int, 0, "maximum method order (0: the method's own maximum)",
                             check=lambda n: n >= 0, expect="an integer ≥ 0"),
@@ -62,13 +64,14 @@ class CVODEAdams(Algorithm):
 
 class CVODEBDF(CVODEAdams):
     """CVODE's BDF method (orders 1–5), for stiff problems: Newton's method needs the true
-    Jacobian there, so ``jacobian`` defaults to ``"analytic"``."""
+    Jacobian there, so ``jacobian`` defaults to ``"auto"`` (analytic where the problem has a
+    Jacobian–vector product)."""
 
     name = "cvode-bdf"
     method = "BDF"
     options = {
         **CVODEAdams.options,
-        "jacobian": Option(str, "analytic", CVODEAdams.options["jacobian"].doc,
+        "jacobian": Option(str, "auto", CVODEAdams.options["jacobian"].doc,
                            check=lambda s: s in _JACOBIANS, expect=" | ".join(_JACOBIANS)),
     }
 
@@ -101,11 +104,14 @@ class _Stepper:
             kw["max_order"] = o["max_order"]
         if o["linear_solver"] in _ITERATIVE:
             kw["krylov_dim"] = o["krylov_dim"]
-            if o["jacobian"] == "none":
+            jacobian = o["jacobian"]
+            if jacobian == "auto":
+                jacobian = "analytic" if jvp is not None else "difference"
+            if jacobian == "none":
                 jvp = _zero_jv
-            elif o["jacobian"] == "analytic" and jvp is None:
+            elif jacobian == "analytic" and jvp is None:
                 raise ValueError("jacobian = 'analytic' needs a problem with a jvp")
-            if o["jacobian"] != "difference":
+            if jacobian != "difference":
                 jv = jvp if direct else (lambda t, y, yp, v, out: jvp(t, y, yp, v, out, p))
                 kw["jactimes"] = CVODEJacTimes(None, jv)
         if events is not None:

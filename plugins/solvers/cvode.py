@@ -46,9 +46,9 @@ class CVODEAdams(Algorithm):
         "krylov_dim": Option(int, 5, "Krylov basis size of an iterative linear solver",
                              check=lambda n: n >= 1, expect="an integer ≥ 1"),
         "jacobian": Option(str, "none", "what the Newton iteration's GMRES multiplies by: "
-                           "none (functional iteration), analytic (the problem's jvp) or "
-                           "difference (CVODE's difference quotient) or auto (analytic if the problem "
-                           "has a jvp, else difference)",
+                           "none (functional iteration), analytic (the problem's jvp), "
+                           "difference (CVODE's difference quotient), or auto (analytic if "
+                           "the problem has a jvp, else difference)",
                            check=lambda s: s in _JACOBIANS, expect=" | ".join(_JACOBIANS)),
         "max_order": Option(int, 0, "maximum method order (0: the method's own maximum)",
                             check=lambda n: n >= 0, expect="an integer ≥ 0"),

@@ -17,7 +17,7 @@ import time
 import numba as nb
 import numpy as np
 from scipy.integrate import solve_ivp
-from sksundae.cvode import CVODE
+from sksundae.cvode import CVODE, CVODEJacTimes
 
 import granplug
 from granplug.scenario import scenario_from_dict
@@ -115,6 +115,11 @@ def _jvp_loop(jvp, y, dy, v, jv, p, n):
 
 
 @nb.njit
+def _zero_jv(t, y, dy, v, jv, p):
+    jv[:] = 0.0
+
+
+@nb.njit
 def _noop(t, y, dy, p):
     dy[:] = 0.0
 
@@ -140,13 +145,13 @@ def breakdown(system, reps=20000):
         _noop(0.0, y, dy, p)
     t_dispatch = (time.perf_counter() - t0) / reps
     # CVODE with a no-op RHS, forced to take small steps: its own per-call work + the wrapper
+    # (three output times: with two, scikit-sundae keeps every step by concatenation)
     solver = CVODE(_noop, method="Adams", userdata=p, linsolver="gmres", rtol=1e-6, atol=1e-12,
-                   max_step=1e-9, max_num_steps=10**7)
-    calls0 = 0
+                   max_step=1e-9, max_num_steps=10**7, max_order=5,
+                   jactimes=CVODEJacTimes(None, _zero_jv))
     t0 = time.perf_counter()
-    res = solver.solve(np.array([0.0, 2e-5]), np.zeros(y.size))
-    t_noop_total = time.perf_counter() - t0
-    t_cvode_call = t_noop_total / max(res.nfev - calls0, 1)
+    res = solver.solve(np.array([0.0, 1e-5, 2e-5]), np.zeros(y.size))
+    t_cvode_call = (time.perf_counter() - t0) / res.nfev
     return {
         "kernel_us": t_kernel * 1e6,
         "jvp_us": t_jvp * 1e6,
@@ -158,13 +163,15 @@ def breakdown(system, reps=20000):
 
 
 def time_at_error(rows, target):
-    """Wall time at ``target`` error, by log-log interpolation between the table's rows."""
-    pts = sorted((r["error"], r["time"]) for r in rows if r["error"] > 0)
-    for (e0, t0), (e1, t1) in zip(pts, pts[1:], strict=False):
-        if e0 <= target <= e1:
-            w = np.log(target / e0) / np.log(e1 / e0)
-            return float(np.exp(np.log(t0) + w * (np.log(t1) - np.log(t0))))
-    return float("nan")
+    """Wall time at ``target`` error from a least-squares line through log(time) against
+    log(error). The error of this chaotic system scatters by a factor of about 2 around its
+    trend from one tolerance to the next, so a fit over the whole table is a steadier
+    comparison than interpolating between two neighbouring rows."""
+    pts = np.array([(r["error"], r["time"]) for r in rows if 1e-5 <= r["error"] <= 1e-1])
+    if len(pts) < 2:
+        return float("nan")
+    slope, intercept = np.polyfit(np.log(pts[:, 0]), np.log(pts[:, 1]), 1)
+    return float(np.exp(intercept + slope * np.log(target)))
 
 
 def main(argv=None):
@@ -187,7 +194,8 @@ def main(argv=None):
                     atol=system.default_atol(1e-12), t_eval=TIMES).y.T
     print(f"  {time.perf_counter() - t0:.1f} s")
 
-    rtols = [1e-4, 1e-5, 1e-6, 1e-7] if args.quick else [1e-3, 1e-4, 1e-5, 1e-6, 1e-7, 1e-8]
+    rtols = [1e-4, 1e-5, 1e-6, 1e-7] if args.quick else [
+        1e-4, 3e-5, 1e-5, 3e-6, 1e-6, 3e-7, 1e-7, 3e-8, 1e-8]
     entries = {
         "granplug cvode-adams (default)": lambda r: run_granplug(system, r),
         "granplug cvode-adams, analytic Jv": lambda r: run_granplug(system, r,
@@ -217,7 +225,7 @@ def main(argv=None):
     target = 2e-3
     t_at = {name: time_at_error(rows, target) for name, rows in table.items()}
     ours = t_at["granplug cvode-adams (default)"]
-    lines2 = [f"| method | wall time at error {target:g} (s) | ratio to granplug default |",
+    lines2 = [f"| method | wall time at error {target:g} (s, fitted) | ratio to granplug default |",
               "|---|---|---|"]
     for name, t in t_at.items():
         lines2.append(f"| {name} | {t:.4f} | {t / ours:.2f} |")
@@ -225,21 +233,22 @@ def main(argv=None):
     default_rows = table["granplug cvode-adams (default)"]
     mid = min(default_rows, key=lambda r: abs(np.log(r["error"] / target)))
     kernel_s = (mid["nfev"] * b["kernel_us"] + mid["njv"] * b["jvp_us"]) * 1e-6
-    calls = mid["nfev"] + mid["njv"]
+    cvode_s = mid["nfev"] * b["cvode_noop_per_call_us"] * 1e-6
     lines3 = [
         "| per call | µs |", "|---|---|",
         f"| RHS kernel ({b['contacts']} contacts; {b['contacts_per_s'] / 1e6:.0f} M contacts/s) "
         f"| {b['kernel_us']:.2f} |",
         f"| Jacobian–vector product kernel | {b['jvp_us']:.2f} |",
         f"| Python → numba call (dispatch, unboxing 4 arguments) | {b['dispatch_us']:.2f} |",
-        f"| CVODE with a no-op RHS of the same size, per RHS call (its vector work + "
-        f"scikit-sundae's wrapper + dispatch) | {b['cvode_noop_per_call_us']:.2f} |",
+        f"| CVODE Adams with a no-op RHS of the same size, per RHS call (its vector work, "
+        f"scikit-sundae's wrappers, dispatch) | {b['cvode_noop_per_call_us']:.2f} |",
         "",
         f"At rtol {mid['rtol']:.0e} (error {mid['error']:.1e}) the default run takes "
-        f"{mid['time'] * 1e3:.1f} ms for {calls} kernel calls: kernels "
-        f"{kernel_s * 1e3:.1f} ms ({100 * kernel_s / mid['time']:.0f}%), the rest "
-        f"({(mid['time'] - kernel_s) * 1e3:.1f} ms) is CVODE's own work, the calls between "
-        f"CVODE and the kernels, and the driver's Python per sample.",
+        f"{mid['time'] * 1e3:.1f} ms for {mid['nfev']} RHS and {mid['njv']} analytic Jv calls: "
+        f"kernels {kernel_s * 1e3:.1f} ms ({100 * kernel_s / mid['time']:.0f}%), CVODE's own "
+        f"work and the wrappers around each call about {cvode_s * 1e3:.1f} ms "
+        f"({100 * cvode_s / mid['time']:.0f}%), the rest "
+        f"({(mid['time'] - kernel_s - cvode_s) * 1e3:.1f} ms) the driver's Python.",
     ]
     out = "\n".join(["## Work–precision: paper hexagon, 2 ms", "", *lines, "",
                      f"## Time to reach an error of {target:g}", "", *lines2, "",

@@ -59,9 +59,21 @@ def row_maxima(speed: np.ndarray, rows: np.ndarray, n_rows: int = FRONT_LAST_ROW
     return out
 
 
-def energy_drift(total_energy: np.ndarray) -> float:
-    """max |E(t) − E(0)| / E(0)."""
+def energy_drift(total_energy: np.ndarray, t: np.ndarray | None = None,
+                 event_times: list[float] = ()) -> float:
+    """max |E(t) − E(t_s)| / max |E|, where t_s starts each stretch between events that change
+    the energy on purpose (a strike starting, a wall freezing); with no events, t_s = 0 and the
+    reference is E(0) for a strike. NaN for a run with no energy."""
     e = np.asarray(total_energy, dtype=float)
-    if not len(e) or e[0] == 0:
+    if not len(e) or not np.max(np.abs(e)) > 0:
         return float("nan")
-    return float(np.max(np.abs(e - e[0])) / abs(e[0]))
+    if t is None or not len(event_times):
+        starts = [0]
+    else:
+        t = np.asarray(t, dtype=float)
+        starts = sorted({0, *(int(np.searchsorted(t, te, side="right")) for te in event_times)})
+    worst = 0.0
+    for a, b in zip(starts, [*starts[1:], len(e)], strict=True):
+        if a < b:
+            worst = max(worst, float(np.max(np.abs(e[a:b] - e[a]))))
+    return worst / float(np.max(np.abs(e)))

@@ -33,6 +33,7 @@ DEFAULT_PLUGINS = (
     "granplug_plugins.laws.hertz",
     "granplug_plugins.laws.wall_hertz",
     "granplug_plugins.strikers.single",
+    "granplug_plugins.strikers.interior",
     "granplug_plugins.solvers.cvode",
     "granplug_plugins.solvers.scipy_ivp",
     "granplug_plugins.observers.energy",

@@ -124,7 +124,8 @@ def compute_metrics(scenario, system, sol: Solution, observers: list[Observer]) 
         ke = system.kinetic_energy(sol.u)
         te = system.total_energy(sol.u)
         m["max_kinetic_energy"] = float(np.max(ke))
-        m["energy_drift"] = measures.energy_drift(te)
+        m["energy_drift"] = _finite(
+            measures.energy_drift(te, sol.t, [e.t for e in sol.events]))
         if system.strikers:
             s = system.strikers[0]
             rows = system.rows_from(s.target, s.direction)

@@ -96,10 +96,19 @@ class Scenario:
         geometry = _at("basin", self.path, lambda: basin_cls(**opts).geometry())
         mats = d["materials"]
         beads = [pl.get("material", mats["beads"])] * geometry.n_beads
-        for region in mats["regions"]:
+        owner = np.full(geometry.n_beads, -1)
+        for n, region in enumerate(mats["regions"]):
             normal = np.asarray(region["normal"], dtype=float)
             normal /= np.hypot(*normal)
             inside = geometry.sites @ normal > region["offset"]
+            clash = inside & (owner >= 0)
+            if clash.any():
+                other = int(owner[np.argmax(clash)])
+                raise ScenarioError(
+                    f"regions {other} and {n} overlap: {int(clash.sum())} beads would have two "
+                    f"materials (e.g. the bead at {geometry.sites[np.argmax(clash)]} m)",
+                    key=f"materials.regions.{n}", path=self.path)
+            owner[inside] = n
             mat = pl.get("material", region["material"])
             for i in np.nonzero(inside)[0]:
                 beads[i] = mat
@@ -216,6 +225,11 @@ def scenario_from_dict(raw: dict, *, path: str | None = None, overrides: dict | 
             raise ScenarioError(f"sample times must not pass t_end = {run['t_end']} s",
                                 key="run.saveat", path=path)
     d["run"] = run
+    for n, striker in enumerate(d["strikers"]):
+        if striker.get("at", 0.0) >= run["t_end"]:
+            raise ScenarioError(f"the strike would start at {striker['at']} s, not before "
+                                f"run.t_end = {run['t_end']} s", key=f"strikers.{n}.at",
+                                path=path)
     d["observers"] = [
         _plugin_table(pl, "observer", "kind", o, f"observers.{n}", path, required=True)
         for n, o in enumerate(_tables(d["observers"], "observers", path))

@@ -6,18 +6,19 @@ with its compiled kernels, initial state and the helpers that read a state vecto
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field, replace
 from functools import cached_property
 
 import numpy as np
 from scipy.optimize import brentq
 from scipy.spatial import cKDTree
 
-from .geometry import Geometry
+from .geometry import Corner, Edge, Geometry
 from .kernels import KernelArrays, KernelData, Kernels, compile_kernels, pack
 from .laws import PairLaw, WallLaw
 from .materials import Material
-from .ode import ODEFunction, ODEProblem
+from .ode import ODEFunction, ODEProblem, PresetTimeCallback, VectorContinuousCallback
+from .ode.callbacks import CallbackSet
 
 _INT = np.int64
 DEFAULT_ATOL_SCALE = 0.1
@@ -26,7 +27,8 @@ DEFAULT_ATOL_SCALE = 0.1
 @dataclass(frozen=True)
 class StrikerBody:
     """An exterior striker as built: sphere index, target bead, unit direction, speed (m/s),
-    start time (s), radius (m), material and the kind that made it."""
+    start time (s), radius (m), material, the kind that made it, and the index of its contact
+    in the pair arrays."""
 
     sphere: int
     target: int
@@ -36,13 +38,41 @@ class StrikerBody:
     radius: float
     material: Material
     kind: str
+    contact: int = -1
+
+
+@dataclass(frozen=True)
+class MovingWall:
+    """A flat wall that moves along its unit ``normal`` (towards the bead it pushes): its
+    coordinate ``dof`` in q, the ``bead`` it pushes, initial speed ``v0`` (m/s, along the
+    normal), ``mass`` (kg), ``material``, and the kind that made it."""
+
+    dof: int
+    bead: int
+    normal: tuple[float, float]
+    v0: float
+    mass: float
+    material: Material
+    kind: str
+
+
+@dataclass
+class _PendingWall:
+    bead: int
+    normal: tuple[float, float]
+    v0: float
+    mass: float
+    material: Material
+    gap: float
+    kind: str
 
 
 class SystemBuilder:
     """Collects the bodies and contacts of one crystal.
 
     ``bead_materials`` holds one :class:`Material` per site of ``geometry``; ``precompression``
-    is δ0/R for touching bead pairs.
+    is δ0/R for touching bead pairs. Striker plugins call :meth:`add_striker`,
+    :meth:`remove_bead` and :meth:`add_moving_wall`; bead indices are those of ``geometry``.
     """
 
     def __init__(
@@ -63,6 +93,15 @@ class SystemBuilder:
         self.wall_law = wall_law
         self.precompression = precompression
         self._strikers: list[StrikerBody] = []
+        self._walls: list[_PendingWall] = []
+        self._removed: set[int] = set()
+
+    def _check_bead(self, index: int, what: str) -> int:
+        if not 0 <= index < self.geometry.n_beads:
+            raise ValueError(f"{what} {index} is not a bead of this basin")
+        if index in self._removed:
+            raise ValueError(f"{what} {index} was removed by another striker")
+        return int(index)
 
     def add_striker(
         self,
@@ -77,18 +116,14 @@ class SystemBuilder:
     ) -> StrikerBody:
         """Add a free sphere that hits bead ``target`` moving at ``v0`` (m/s) along the unit
         ``direction`` (into the basin), touching it with zero overlap when it starts at ``at``
-        (s). Radius and material default to the target's."""
-        if not 0 <= target < self.geometry.n_beads:
-            raise ValueError(f"striker target {target} is not a bead of this basin")
-        d = np.asarray(direction, dtype=float)
-        if abs(np.hypot(*d) - 1.0) > 1e-9:
-            raise ValueError(f"striker direction {direction} is not a unit vector")
-        if at != 0.0:
-            raise NotImplementedError("strikers starting at at > 0 are not supported yet")
+        (s; later than 0, it is placed against the target's position at that instant). Radius
+        and material default to the target's."""
+        self._check_bead(target, "striker target")
+        d = _unit_vector(direction, "striker direction")
         body = StrikerBody(
-            sphere=self.geometry.n_beads + len(self._strikers),
+            sphere=-1,
             target=int(target),
-            direction=(float(d[0]), float(d[1])),
+            direction=d,
             v0=float(v0),
             at=float(at),
             radius=float(radius if radius is not None else self.geometry.radius),
@@ -98,23 +133,53 @@ class SystemBuilder:
         self._strikers.append(body)
         return body
 
+    def remove_bead(self, index: int) -> None:
+        """Take bead ``index`` out of the crystal (an interior striker replaces it)."""
+        self._check_bead(index, "bead")
+        self._removed.add(int(index))
+
+    def add_moving_wall(
+        self,
+        bead: int,
+        normal: tuple[float, float],
+        v0: float,
+        *,
+        mass: float,
+        material: Material,
+        gap: float | None = None,
+        kind: str = "interior",
+    ) -> None:
+        """Add a flat wall facing bead ``bead`` that moves along the unit ``normal`` (pointing
+        at the bead), starting at ``v0`` (m/s) along it. ``gap`` is the distance from the
+        bead's centre to the wall at t = 0 (default: one radius, touching); ``mass`` in kg;
+        ``material`` is the wall's, for the wall law's coefficient."""
+        self._check_bead(bead, "moving wall's bead")
+        self._walls.append(_PendingWall(
+            int(bead), _unit_vector(normal, "moving wall normal"), float(v0), float(mass),
+            material, float(gap if gap is not None else self.geometry.radius), kind))
+
     def build(self, kernels: Kernels | None = None) -> System:
         """Find the contacts, compute every coefficient and pack the kernel arrays."""
-        g = self.geometry
+        g0 = self.geometry
+        keep = np.ones(g0.n_beads, dtype=bool)
+        keep[list(self._removed)] = False
+        new_index = np.cumsum(keep) - 1
+        g = _without(g0, keep, new_index)
         n = g.n_beads
+        mats = [m for m, k in zip(self.bead_materials, keep, strict=True) if k]
         radius = np.full(n, g.radius)
-        mats = self.bead_materials
         delta0 = self.precompression * g.radius
 
         # Bead-bead contacts: lattice neighbours touching at t = 0 (tree search, no N×N).
         tree = cKDTree(g.sites)
         pairs = tree.query_pairs(r=2.0 * g.radius * (1.0 + 1e-6), output_type="ndarray")
+        pairs = pairs.reshape(-1, 2)
         pairs = pairs[np.lexsort((pairs[:, 1], pairs[:, 0]))].astype(_INT)
         e = g.sites[pairs[:, 1]] - g.sites[pairs[:, 0]]
         e /= np.linalg.norm(e, axis=1)[:, None]
         reach = radius[pairs[:, 0]] + radius[pairs[:, 1]]
         rest = (reach - delta0)[:, None] * e
-        k_pair = self._pair_coefficients(pairs, radius)
+        k_pair = self._pair_coefficients(pairs, radius, mats)
 
         # Bead-wall contacts: beads one radius from a wall's line, over its segment.
         wall_bead, wall_normal, wall_index = _wall_contacts(g)
@@ -125,38 +190,37 @@ class SystemBuilder:
         wall_gap = np.full(len(wall_bead), g.radius) - wall_overlap
 
         # Strikers: extra spheres in contact with their target only.
-        s_sites = [
-            np.asarray(g.sites[s.target]) - (s.radius + g.radius) * np.asarray(s.direction)
-            for s in self._strikers
-        ]
+        strikers = []
+        for s in self._strikers:
+            target = int(new_index[s.target])
+            strikers.append(replace(s, sphere=n + len(strikers), target=target,
+                                    contact=len(pairs) + len(strikers)))
+        # A striker that starts later waits one radius further back (out of contact whatever
+        # the crystal does meanwhile); at its start it is moved against its target.
+        park = [g.radius if s.at > 0 else 0.0 for s in strikers]
+        s_sites = [g.sites[s.target] - (s.radius + g.radius + d) * np.asarray(s.direction)
+                   for s, d in zip(strikers, park, strict=True)]
         sphere_sites = np.vstack([g.sites, *s_sites]) if s_sites else g.sites.copy()
-        sphere_radius = np.concatenate([radius, [s.radius for s in self._strikers]])
-        if self._strikers:
-            sp = np.array([[s.sphere, s.target] for s in self._strikers], dtype=_INT)
-            s_reach = np.array([s.radius + g.radius for s in self._strikers])
-            s_rest = s_reach[:, None] * np.array([s.direction for s in self._strikers])
-            s_k = np.array(
-                [
-                    self.pair_law.coefficient(s.material, s.radius, mats[s.target], g.radius)
-                    for s in self._strikers
-                ]
-            )
-            pairs = np.vstack([pairs, sp])
+        sphere_radius = np.concatenate([radius, [s.radius for s in strikers]])
+        s_k = np.array([self.pair_law.coefficient(s.material, s.radius, mats[s.target], g.radius)
+                        for s in strikers])
+        if strikers:
+            pairs = np.vstack([pairs, [[s.sphere, s.target] for s in strikers]]).astype(_INT)
+            s_reach = np.array([s.radius + g.radius for s in strikers])
+            s_rest = (s_reach + park)[:, None] * np.array([s.direction for s in strikers])
             rest = np.vstack([rest, s_rest])
             reach = np.concatenate([reach, s_reach])
             k_pair = np.concatenate([k_pair, s_k])
 
         n_spheres = len(sphere_sites)
-        masses = np.array(
-            [m.sphere_mass(g.radius) for m in mats]
-            + [s.material.sphere_mass(s.radius) for s in self._strikers]
-        )
-        inv_mass = np.repeat(1.0 / masses, 2)
-        nq = 2 * n_spheres
-        empty_i = np.zeros(0, dtype=_INT)
-        empty_f = np.zeros(0)
+        masses = np.array([m.sphere_mass(g.radius) for m in mats]
+                          + [s.material.sphere_mass(s.radius) for s in strikers])
+        walls = [MovingWall(2 * n_spheres + k, int(new_index[w.bead]), w.normal, w.v0, w.mass,
+                            w.material, w.kind) for k, w in enumerate(self._walls)]
+        dof_mass = np.concatenate([np.repeat(masses, 2), [w.mass for w in walls]])
+        nq = len(dof_mass)
         arrays = KernelArrays(
-            inv_mass=inv_mass,
+            inv_mass=1.0 / dof_mass,
             pair_i=np.ascontiguousarray(pairs[:, 0]),
             pair_j=np.ascontiguousarray(pairs[:, 1]),
             pair_rest=np.ascontiguousarray(rest),
@@ -167,17 +231,25 @@ class SystemBuilder:
             wall_gap=wall_gap,
             wall_radius=np.full(len(wall_bead), g.radius),
             wall_k=k_wall,
-            mwall_dof=empty_i,
-            mwall_bead=empty_i,
-            mwall_normal=np.zeros((0, 2)),
-            mwall_gap=empty_f,
-            mwall_radius=empty_f,
-            mwall_k=empty_f,
+            mwall_dof=np.array([w.dof for w in walls], dtype=_INT),
+            mwall_bead=np.array([w.bead for w in walls], dtype=_INT),
+            mwall_normal=np.array([w.normal for w in walls], dtype=float).reshape(-1, 2),
+            mwall_gap=np.array([w.gap for w in self._walls], dtype=float),
+            mwall_radius=np.full(len(walls), g.radius),
+            mwall_k=np.array([self.wall_law.coefficient(mats[w.bead], g.radius, w.material)
+                              for w in walls], dtype=float),
             calls=np.zeros(2, dtype=_INT),
         )
         u0 = np.zeros(2 * nq)
-        for s in self._strikers:
-            u0[nq + 2 * s.sphere : nq + 2 * s.sphere + 2] = s.v0 * np.asarray(s.direction)
+        for s in strikers:
+            if s.at == 0:
+                u0[nq + 2 * s.sphere : nq + 2 * s.sphere + 2] = s.v0 * np.asarray(s.direction)
+        for w in walls:
+            u0[nq + w.dof] = w.v0
+        callbacks = [_start_striker(s, nq, d) for s, d in zip(strikers, park, strict=True)
+                     if s.at > 0]
+        if walls:
+            callbacks.append(_freeze_walls(walls, nq))
         if kernels is None:
             kernels = compile_kernels(self.pair_law.functions(), self.wall_law.functions())
         return System(
@@ -187,18 +259,21 @@ class SystemBuilder:
             pair_law=self.pair_law,
             wall_law=self.wall_law,
             precompression=self.precompression,
-            strikers=tuple(self._strikers),
+            strikers=tuple(strikers),
+            moving_walls=tuple(walls),
+            removed_sites=g0.sites[~keep].copy(),
             sphere_sites=sphere_sites,
             sphere_radius=sphere_radius,
-            masses=np.repeat(masses, 2),
+            masses=dof_mass,
             wall_index=wall_index,
             arrays=arrays,
             kernels=kernels,
             u0=u0,
+            callbacks=tuple(callbacks),
         )
 
-    def _pair_coefficients(self, pairs: np.ndarray, radius: np.ndarray) -> np.ndarray:
-        mats = self.bead_materials
+    def _pair_coefficients(self, pairs: np.ndarray, radius: np.ndarray,
+                           mats: list[Material]) -> np.ndarray:
         # One coefficient per distinct (material, material) couple: all beads share one radius.
         cache: dict[tuple[str, str], float] = {}
         out = np.empty(len(pairs))
@@ -227,6 +302,59 @@ class SystemBuilder:
         while gap(hi) < 0:
             hi *= 2.0
         return brentq(gap, 0.0 + 1e-300, hi, xtol=1e-18, rtol=1e-14)
+
+
+def _unit_vector(v, what: str) -> tuple[float, float]:
+    d = np.asarray(v, dtype=float)
+    if d.shape != (2,) or abs(np.hypot(*d) - 1.0) > 1e-9:
+        raise ValueError(f"{what} {v} is not a unit vector")
+    return (float(d[0]), float(d[1]))
+
+
+def _without(g: Geometry, keep: np.ndarray, new_index: np.ndarray) -> Geometry:
+    """``g`` with the beads not in ``keep`` taken out and every index renumbered."""
+    if keep.all():
+        return g
+    edges = {
+        name: Edge(tuple(int(new_index[b]) for b in e.beads if keep[b]), e.normal)
+        for name, e in g.edges.items()
+    }
+    corners = {name: Corner(int(new_index[c.bead]), c.direction)
+               for name, c in g.corners.items() if keep[c.bead]}
+    return Geometry(g.basin, g.sites[keep], g.radius, list(g.walls), edges, corners)
+
+
+def _start_striker(s: StrikerBody, nq: int, park: float) -> PresetTimeCallback:
+    """At ``s.at``: move the waiting striker (``park`` m behind its touching position) against
+    its target's current position, moving at v0."""
+    a, b = 2 * s.sphere, 2 * s.target
+    eta = np.asarray(s.direction)
+
+    def start(integ) -> None:
+        integ.u[a : a + 2] = integ.u[b : b + 2] + park * eta  # touching, zero overlap
+        integ.u[nq + a : nq + a + 2] = s.v0 * eta
+        integ.info["striker"] = s.sphere
+
+    return PresetTimeCallback((s.at,), start, name="strike")
+
+
+def _freeze_walls(walls: tuple | list, nq: int) -> VectorContinuousCallback:
+    """Each moving wall freezes where its displacement comes back to 0 moving inwards."""
+    dofs = np.array([w.dof for w in walls], dtype=_INT)
+
+    def condition(out, t, u, p) -> None:
+        # a frozen wall (infinite mass) reports a constant, so it never fires again
+        out[:] = np.where(p.inv_mass[dofs] > 0.0, u[dofs], 1.0)
+
+    def freeze(integ, k: int) -> None:
+        w = walls[k]
+        v = float(integ.u[nq + w.dof])
+        integ.info.update(wall=k, velocity=v, kinetic_energy=0.5 * w.mass * v * v)
+        integ.u[w.dof] = 0.0
+        integ.u[nq + w.dof] = 0.0
+        integ.p.inv_mass[w.dof] = 0.0
+
+    return VectorContinuousCallback(condition, freeze, len(walls), direction=-1, name="freeze")
 
 
 def _wall_contacts(g: Geometry) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -275,6 +403,9 @@ class System:
     arrays: KernelArrays
     kernels: Kernels
     u0: np.ndarray
+    moving_walls: tuple[MovingWall, ...] = ()
+    removed_sites: np.ndarray = field(default_factory=lambda: np.zeros((0, 2)))
+    callbacks: tuple = ()
 
     @property
     def n_beads(self) -> int:
@@ -337,7 +468,7 @@ class System:
         pair law stores the kinetic energy ½μv² of two colliding beads (for Hertz,
         (5μv²/4A)^{2/5}), or the precompression overlap if larger.
         """
-        v = max((s.v0 for s in self.strikers), default=0.0)
+        v = max([s.v0 for s in self.strikers] + [w.v0 for w in self.moving_walls], default=0.0)
         mass = self.masses[0]
         k = float(np.median(self.arrays.pair_k[self.arrays.pair_k > 0]))
         delta0 = self.precompression * self.geometry.radius
@@ -366,16 +497,18 @@ class System:
     def ode_problem(self, tspan: tuple[float, float], *, rtol: float = 1e-6,
                     atol_scale: float = DEFAULT_ATOL_SCALE, callback=None) -> ODEProblem:
         """The equations of motion as an :class:`~granplug.ode.ODEProblem` with the compiled
-        RHS and Jacobian–vector product, a private copy of the kernel arrays as ``p``, and
+        RHS and Jacobian–vector product, a private copy of the kernel arrays as ``p``, the
+        system's own callbacks (delayed strikes, freezing walls) plus ``callback``, and
         default tolerances (``rtol`` and :meth:`default_atol`)."""
         p = KernelArrays(*(np.array(a) for a in self.arrays))
         p.calls[:] = 0
+        callbacks = [*self.callbacks, *([callback] if callback is not None else [])]
         return ODEProblem(
             ODEFunction(self.kernels.rhs, self.kernels.jvp, pack=pack),
             self.u0.copy(),
             tspan,
             p,
-            callback=callback,
+            callback=CallbackSet(*callbacks) if callbacks else None,
             kwargs={"rtol": rtol, "atol": self.default_atol(rtol, atol_scale)},
         )
 

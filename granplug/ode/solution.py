@@ -12,12 +12,15 @@ import numpy as np
 @dataclass(frozen=True)
 class Event:
     """A callback that fired: time ``t`` (s), the callback's ``name``, the component ``index``
-    of a vector callback (else 0), and what the affect put in ``integrator.info``."""
+    of a vector callback (else 0), what the affect put in ``integrator.info``, and the state
+    just before and just after the affect (``u_before``, ``u_after``)."""
 
     t: float
     name: str
     index: int = 0
     info: dict = field(default_factory=dict)
+    u_before: np.ndarray | None = field(default=None, repr=False)
+    u_after: np.ndarray | None = field(default=None, repr=False)
 
 
 @dataclass

@@ -126,11 +126,13 @@ def solve(
                 for k in res.roots:
                     cb, comp = continuous[k]
                     integ.info = {}
+                    before = integ.u.copy()
                     if isinstance(cb, VectorContinuousCallback):
                         cb.affect(integ, comp)
                     else:
                         cb.affect(integ)
-                    _event(sol, observers, Event(t, cb.name, comp, integ.info), record)
+                    _event(sol, observers, Event(t, cb.name, comp, integ.info, before,
+                                                 integ.u.copy()), record)
                 if integ.terminated:
                     record.save(t, integ.u)
                     retcode = "Terminated"
@@ -149,8 +151,10 @@ def solve(
                 while j < len(presets) and presets[j][0] <= t:
                     cb = callbacks[presets[j][1]]
                     integ.info = {}
+                    before = integ.u.copy()
                     cb.affect(integ)
-                    _event(sol, observers, Event(t, cb.name, 0, integ.info), record)
+                    _event(sol, observers, Event(t, cb.name, 0, integ.info, before,
+                                                 integ.u.copy()), record)
                     j += 1
                 stepper.reset(t, integ.u)
                 sol.segments.append((t, copy.deepcopy(p)))

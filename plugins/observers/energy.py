@@ -10,7 +10,8 @@ from granplug.measures import energy_drift
 
 class Energy(Observer):
     """Records the basin's kinetic energy and the total energy at every sample; writes a CSV
-    (t in s, energies in J) and a plot, and reports the drift and maximum kinetic energy."""
+    (t in s, energies in J) and a plot, and reports the maximum kinetic energy and the energy
+    drift (measured between the events that change the energy on purpose)."""
 
     name = "energy"
     options = {
@@ -22,11 +23,15 @@ class Energy(Observer):
         self.t: list[float] = []
         self.ke: list[float] = []
         self.te: list[float] = []
+        self.event_times: list[float] = []
 
     def on_sample(self, t, state):
         self.t.append(t)
         self.ke.append(state.kinetic_energy)
         self.te.append(state.total_energy)
+
+    def on_event(self, event):
+        self.event_times.append(event.t)
 
     def on_finish(self, solution):
         data = np.column_stack([self.t, self.ke, self.te])
@@ -44,7 +49,8 @@ class Energy(Observer):
         if not self.t:
             return {}
         return {"max_kinetic_energy": float(np.max(self.ke)),
-                "energy_drift": energy_drift(np.asarray(self.te))}
+                "energy_drift": energy_drift(np.asarray(self.te), np.asarray(self.t),
+                                             self.event_times)}
 
 
 @hookimpl

@@ -29,6 +29,8 @@ from .strikers import Striker
 
 DEFAULT_PLUGINS = (
     "granplug_plugins.basins.hexagon",
+    "granplug_plugins.basins.triangle",
+    "granplug_plugins.basins.circle",
     "granplug_plugins.materials",
     "granplug_plugins.laws.hertz",
     "granplug_plugins.laws.wall_hertz",

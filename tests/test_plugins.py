@@ -82,7 +82,7 @@ def test_unknown_name_lists_the_known_ones(plugins):
     with pytest.raises(UnknownNameError) as err:
         plugins.get("basin", "octagon")
     assert "chain" in str(err.value) and "hexagon" in str(err.value)
-    with pytest.raises(ScenarioError, match=r"\[basin.shape\].*known basins: chain, hexagon"):
+    with pytest.raises(ScenarioError, match=r"\[basin.shape\].*known basins: chain, .*hexagon"):
         scenario_from_dict({"basin": {"shape": "octagon"}}, plugins=plugins)
 
 

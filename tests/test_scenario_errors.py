@@ -37,7 +37,7 @@ def _run(tmp_path, text, *extra):
         ("[basin\nshape = 'hexagon'", None, "not valid TOML"),
         (GOOD.replace("size = 4", "size = 4\ncolour = 'red'"), "basin.colour", "unknown key"),
         (GOOD.replace("size = 4", "size = 'big'"), "basin.size", "expected an integer"),
-        (GOOD.replace('"hexagon"', '"octagon"'), "basin.shape", "known basins: hexagon"),
+        (GOOD.replace('"hexagon"', '"octagon"'), "basin.shape", "known basins:"),
         (GOOD + "[materials]\nbeads = 'gold'\n", "materials.beads", "steel"),
         (GOOD.replace('kind = "single"', 'kind = "hammer"'), "strikers.0.kind", "single"),
         (GOOD.replace("size = 4", "size = 1"), "basin.size", "≥ 2"),

@@ -1,4 +1,4 @@
-"""The ``granplug`` command: ``run`` a scenario, list ``plugins``."""
+"""The ``granplug`` command: ``run`` a scenario, ``show`` its set-up, list ``plugins``."""
 
 from __future__ import annotations
 
@@ -65,6 +65,26 @@ def cmd_run(args: argparse.Namespace) -> int:
     return 0
 
 
+def cmd_show(args: argparse.Namespace) -> int:
+    """Build the scenario's system (no integration), draw it to ``args.output`` and print a
+    one-line summary."""
+    from .pictures import draw_setup
+    from .scenario import load_scenario
+
+    scenario = load_scenario(args.file, overrides=_overrides(args))
+    system = scenario.build_system()
+    title = args.title if args.title is not None else (scenario.title or Path(args.file).name)
+    path = draw_setup(system, args.output, title=title)
+    n = len(system.strikers)
+    parts = [f"{system.n_beads} beads", f"{system.n_contacts} contacts",
+             f"{system.n_wall_contacts} wall contacts", f"{n} striker{'' if n == 1 else 's'}"]
+    n_moving = len(getattr(system, "moving_walls", ()))
+    if n_moving:
+        parts.append(f"{n_moving} moving walls")
+    print(f"{scenario.title or args.file}: {', '.join(parts)} -> {path}")
+    return 0
+
+
 def cmd_plugins(args: argparse.Namespace) -> int:
     from .plugins import get_plugins
 
@@ -105,6 +125,17 @@ def parser() -> argparse.ArgumentParser:
     g.add_argument("--progress", action="store_true", help="always show the progress bar")
     g.add_argument("--no-progress", action="store_true", help="never show the progress bar")
     r.set_defaults(func=cmd_run)
+
+    sh = sub.add_parser("show", help="draw a scenario's set-up (no integration)", description=(
+        "Build the scenario's crystal without integrating it and draw the beads coloured by "
+        "material, the walls and the strikers to a PNG."))
+    sh.add_argument("file", help="scenario TOML file")
+    sh.add_argument("--output", "-o", default="setup.png", help="PNG to write "
+                    "(default: setup.png)")
+    sh.add_argument("--title", help="figure title (default: the scenario's title)")
+    sh.add_argument("--set", action="append", metavar="KEY.PATH=VALUE",
+                    help="override any key, as for run (repeatable)")
+    sh.set_defaults(func=cmd_show, t_end=None, save_every=None, saveat=None, rtol=None)
 
     pl = sub.add_parser("plugins", help="list loaded plugins and where they come from")
     pl.add_argument("--json", action="store_true", help="print JSON")

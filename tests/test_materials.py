@@ -7,7 +7,15 @@ import math
 
 import numpy as np
 import pytest
-from scipy.integrate import solve_ivp
+from independent import (
+    POLYCARBONATE,
+    STEEL,
+    R,
+    compliance,
+    reference_velocities,
+    touching_walls,
+    worst_error,
+)
 
 import granplug
 from granplug import Geometry, Wall
@@ -15,13 +23,8 @@ from granplug.plugins import get_plugins
 from granplug.scenario import scenario_from_dict
 from granplug.system import SystemBuilder
 
-R = 9.025e-3
-STEEL = (8000.0, 193e9, 0.3)
-PC = (1200.0, 2.3e9, 0.37)  # polycarbonate, paper's Table 1
-
-
-def _compliance(m):
-    return (1 - m[2] ** 2) / m[1]
+PC = POLYCARBONATE
+_compliance = compliance
 
 
 def test_steel_polycarbonate_pair_and_wall_forces_by_hand():
@@ -60,6 +63,14 @@ def _hexagon_sites(n):
     return np.array(rows)
 
 
+def _solve(sc, t_end, n_times=7):
+    system = sc.build_system()
+    times = np.linspace(0, t_end, n_times)
+    sol = granplug.solve(system.ode_problem((0, t_end), rtol=1e-8), saveat=times,
+                         progress=False)
+    return system, sol, times
+
+
 def test_two_material_hexagon_matches_dop853_on_independent_equations():
     n, v0, t_end = 4, 0.4, 3e-4
     sc = scenario_from_dict({
@@ -69,62 +80,44 @@ def test_two_material_hexagon_matches_dop853_on_independent_equations():
         "strikers": [{"kind": "single", "edge": "top", "v0": v0}],
         "run": {"t_end": t_end},
     })
-    system = sc.build_system()
-    times = np.linspace(0, t_end, 7)
-    sol = granplug.solve(system.ode_problem((0, t_end), rtol=1e-8), saveat=times,
-                         progress=False)
-
-    # the same crystal from the paper's equations, written here with numpy
+    system, sol, times = _solve(sc, t_end)
     x = _hexagon_sites(n)
-    mat = [PC if p[1] < -1e-12 else STEEL for p in x]  # below the middle row: polycarbonate
-    assert sum(m is PC for m in mat) == 15
-    d = np.linalg.norm(x[:, None] - x[None], axis=2)
-    i, j = np.nonzero(np.triu(np.isclose(d, 2 * R, rtol=1e-9), 1))
-    a = np.array([4 / 3 / (_compliance(mat[p]) + _compliance(mat[q])) * math.sqrt(R / 2)
-                  for p, q in zip(i, j, strict=True)])
-    apothem = (n - 1) * math.sqrt(3) * R + R
-    wb, wn = [], []
+    mats = [POLYCARBONATE if p[1] < -1e-12 else STEEL for p in x]
+    assert sum(m is POLYCARBONATE for m in mats) == 15
+    h = (n - 1) * math.sqrt(3) * R  # bead-centre apothem
+    lines = []
     for k in range(6):
         ang = math.pi / 2 + k * math.pi / 3
         out = np.array([math.cos(ang), math.sin(ang)])
-        for bead in np.nonzero(np.isclose(apothem - x @ out, R, rtol=1e-9))[0]:
-            wb.append(bead)
-            wn.append(-out)
-    wb, wn = np.array(wb), np.array(wn)
-    bw = np.array([4 / 3 / (_compliance(mat[q]) + _compliance(STEEL)) * math.sqrt(R) for q in wb])
-    mass = np.array([m[0] * 4 / 3 * math.pi * R**3 for m in mat] + [STEEL[0] * 4 / 3 * math.pi
-                                                                    * R**3])
+        lines.append((-out, h * out))
+    walls = touching_walls(x, lines)
     top = int(np.argmax(x[:, 1] - 1e-6 * np.abs(x[:, 0])))
-    eta = np.array([0.0, -1.0])
-    a_s = 4 / 3 / (2 * _compliance(STEEL)) * math.sqrt(R / 2)
-    nb = len(x)
+    v_ref = reference_velocities(x, mats, walls, top, (0.0, -1.0), v0, times)
+    assert worst_error(system, sol, x, v_ref) <= 1e-4
 
-    def rhs(t, y):
-        q = y[: 2 * (nb + 1)].reshape(-1, 2)
-        f = np.zeros((nb + 1, 2))
-        lij = x[j] - x[i] + q[j] - q[i]
-        dist = np.linalg.norm(lij, axis=1)
-        fij = (a * np.clip(2 * R - dist, 0, None) ** 1.5 / dist)[:, None] * lij
-        np.add.at(f, j, fij)
-        np.add.at(f, i, -fij)
-        over = np.clip(R - (R + np.einsum("ij,ij->i", q[wb], wn)), 0, None)
-        np.add.at(f, wb, (bw * over**1.5)[:, None] * wn)
-        ls = 2 * R * eta + q[top] - q[nb]
-        fs = a_s * max(2 * R - np.linalg.norm(ls), 0.0) ** 1.5 / np.linalg.norm(ls) * ls
-        f[top] += fs
-        f[nb] -= fs
-        return np.concatenate([y[2 * (nb + 1) :], (f / mass[:, None]).ravel()])
 
-    y0 = np.zeros(4 * (nb + 1))
-    y0[-2:] = v0 * eta
-    ref = solve_ivp(rhs, (0, t_end), y0, method="DOP853", rtol=1e-11, atol=1e-16, t_eval=times)
-    assert ref.success
-    v_ref = ref.y[2 * (nb + 1) : 2 * (nb + 1) + 2 * nb].T.reshape(len(times), nb, 2)
-    order = [int(np.argmin(np.sum((system.geometry.sites - p) ** 2, axis=1))) for p in x]
-    v = system.velocity(sol.u)[:, order]
-    for k in range(1, len(times)):
-        err = np.linalg.norm(v[k] - v_ref[k]) / np.linalg.norm(v_ref[k])
-        assert err <= 1e-4, f"t = {times[k]:.1e} s: {err:.1e}"
+def test_triangle_matches_dop853_on_independent_equations():
+    n, v0, t_end = 6, 0.4, 3e-4
+    sc = scenario_from_dict({
+        "basin": {"shape": "triangle", "size": n},
+        "strikers": [{"kind": "single", "edge": "bottom", "v0": v0}],
+        "run": {"t_end": t_end},
+    })
+    system, sol, times = _solve(sc, t_end)
+    rows = [((m - (n - k - 1) / 2) * 2 * R, k * math.sqrt(3) * R)
+            for k in range(n) for m in range(n - k)]
+    x = np.array(rows)
+    x -= x.mean(axis=0)  # origin at the centroid of the bead centres (MODEL.md)
+    bottom_left, apex = x[0], x[-1]
+    lines = [((0.0, 1.0), bottom_left),
+             ((math.sqrt(3) / 2, -0.5), apex),
+             ((-math.sqrt(3) / 2, -0.5), apex)]
+    walls = touching_walls(x, lines)
+    assert len(walls) == system.n_wall_contacts == 3 * (n - 1) + 3
+    # the middle bead of the bottom row (six beads: the one just left of the middle)
+    target = int(np.argmin(np.abs(x[:n, 0] + R)))
+    v_ref = reference_velocities(x, [STEEL] * len(x), walls, target, (0.0, 1.0), v0, times)
+    assert worst_error(system, sol, x, v_ref) <= 1e-4
 
 
 def test_overlapping_regions_are_refused():

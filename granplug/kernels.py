@@ -43,6 +43,7 @@ class KernelArrays(NamedTuple):
     mwall_radius: np.ndarray  # (M,) bead radius
     mwall_k: np.ndarray  # (M,) wall-law coefficient
     calls: np.ndarray  # (2,) int64 counters: rhs calls, jvp calls
+    scratch: np.ndarray  # (C, nq) per-thread force buffers; C ≤ 1 means a serial kernel
 
 
 _F1, _F2, _I1 = types.float64[::1], types.float64[:, ::1], types.int64[::1]
@@ -50,7 +51,7 @@ _FIELD_TYPES = {
     "inv_mass": _F1, "pair_i": _I1, "pair_j": _I1, "pair_rest": _F2, "pair_reach": _F1,
     "pair_k": _F1, "wall_bead": _I1, "wall_normal": _F2, "wall_gap": _F1, "wall_radius": _F1,
     "wall_k": _F1, "mwall_dof": _I1, "mwall_bead": _I1, "mwall_normal": _F2, "mwall_gap": _F1,
-    "mwall_radius": _F1, "mwall_k": _F1, "calls": _I1,
+    "mwall_radius": _F1, "mwall_k": _F1, "calls": _I1, "scratch": _F2,
 }
 assert tuple(_FIELD_TYPES) == KernelArrays._fields
 
@@ -63,7 +64,7 @@ class KernelData:
 
     def __init__(self, inv_mass, pair_i, pair_j, pair_rest, pair_reach, pair_k, wall_bead,
                  wall_normal, wall_gap, wall_radius, wall_k, mwall_dof, mwall_bead,
-                 mwall_normal, mwall_gap, mwall_radius, mwall_k, calls):
+                 mwall_normal, mwall_gap, mwall_radius, mwall_k, calls, scratch):
         self.inv_mass = inv_mass
         self.pair_i = pair_i
         self.pair_j = pair_j
@@ -82,6 +83,7 @@ class KernelData:
         self.mwall_radius = mwall_radius
         self.mwall_k = mwall_k
         self.calls = calls
+        self.scratch = scratch
 
 
 def pack(arrays: KernelArrays) -> KernelData:
@@ -121,11 +123,9 @@ def _build(pair_fns: tuple, wall_fns: tuple) -> Kernels:
     pf, pu, pk = pair_fns
     wf, wu, wk = wall_fns
 
-    @nb.njit(cache=False, nogil=True)
-    def forces(q, out, p):
-        """Generalised forces at displacements ``q`` into ``out`` (N), overwritten."""
-        out[:] = 0.0
-        for c in range(p.pair_i.shape[0]):
+    @nb.njit(inline="always")
+    def pair_forces(q, out, p, lo, hi):
+        for c in range(lo, hi):
             k = p.pair_k[c]
             if k == 0.0:
                 continue
@@ -143,7 +143,10 @@ def _build(pair_fns: tuple, wall_fns: tuple) -> Kernels:
                 out[2 * i + 1] -= fy
                 out[2 * j] += fx
                 out[2 * j + 1] += fy
-        for c in range(p.wall_bead.shape[0]):
+
+    @nb.njit(inline="always")
+    def wall_forces(q, out, p, lo, hi):
+        for c in range(lo, hi):
             i = p.wall_bead[c]
             nx = p.wall_normal[c, 0]
             ny = p.wall_normal[c, 1]
@@ -152,6 +155,9 @@ def _build(pair_fns: tuple, wall_fns: tuple) -> Kernels:
                 f = wf(delta, p.wall_k[c])
                 out[2 * i] += f * nx
                 out[2 * i + 1] += f * ny
+
+    @nb.njit(inline="always")
+    def moving_wall_forces(q, out, p):
         for c in range(p.mwall_bead.shape[0]):
             i = p.mwall_bead[c]
             w = p.mwall_dof[c]
@@ -164,6 +170,43 @@ def _build(pair_fns: tuple, wall_fns: tuple) -> Kernels:
                 out[2 * i] += f * nx
                 out[2 * i + 1] += f * ny
                 out[w] -= f
+
+    @nb.njit(cache=False, nogil=True)
+    def forces_serial(q, out, p):
+        out[:] = 0.0
+        pair_forces(q, out, p, 0, p.pair_i.shape[0])
+        wall_forces(q, out, p, 0, p.wall_bead.shape[0])
+        moving_wall_forces(q, out, p)
+
+    @nb.njit(cache=False, nogil=True, parallel=True)
+    def forces_parallel(q, out, p):
+        # each chunk of contacts accumulates into its own row of scratch, then the rows are
+        # summed: no two threads write the same memory, and the result does not depend on
+        # how the chunks are scheduled
+        n_chunks = p.scratch.shape[0]
+        n_pairs = p.pair_i.shape[0]
+        n_walls = p.wall_bead.shape[0]
+        for c in nb.prange(n_chunks):
+            buf = p.scratch[c]
+            buf[:] = 0.0
+            pair_forces(q, buf, p, c * n_pairs // n_chunks, (c + 1) * n_pairs // n_chunks)
+            wall_forces(q, buf, p, c * n_walls // n_chunks, (c + 1) * n_walls // n_chunks)
+            if c == 0:
+                moving_wall_forces(q, buf, p)
+        for a in nb.prange(out.shape[0]):
+            total = 0.0
+            for c in range(n_chunks):
+                total += p.scratch[c, a]
+            out[a] = total
+
+    @nb.njit(cache=False, nogil=True)
+    def forces(q, out, p):
+        """Generalised forces at displacements ``q`` into ``out`` (N), overwritten; in
+        parallel when the data carry more than one scratch row."""
+        if p.scratch.shape[0] > 1:
+            forces_parallel(q, out, p)
+        else:
+            forces_serial(q, out, p)
 
     @nb.njit(cache=False, nogil=True)
     def rhs(t, y, dy, p):

@@ -9,6 +9,7 @@ from __future__ import annotations
 from dataclasses import dataclass, field, replace
 from functools import cached_property
 
+import numba as nb
 import numpy as np
 from scipy.optimize import brentq
 from scipy.spatial import cKDTree
@@ -22,6 +23,14 @@ from .ode.callbacks import CallbackSet
 
 _INT = np.int64
 DEFAULT_ATOL_SCALE = 0.1
+PARALLEL_MIN_BEADS = 20_000  # below this a thread launch costs more than it saves
+
+
+def _chunks(n_beads: int, parallel: bool | None) -> int:
+    """Scratch rows for the force kernel: one per numba thread when parallel, else 0."""
+    if parallel is None:
+        parallel = n_beads >= PARALLEL_MIN_BEADS
+    return nb.get_num_threads() if parallel and nb.get_num_threads() > 1 else 0
 
 
 @dataclass(frozen=True)
@@ -71,7 +80,8 @@ class SystemBuilder:
     """Collects the bodies and contacts of one crystal.
 
     ``bead_materials`` holds one :class:`Material` per site of ``geometry``; ``precompression``
-    is δ0/R for touching bead pairs. Striker plugins call :meth:`add_striker`,
+    is δ0/R for touching bead pairs. ``parallel`` runs the force kernel on every numba thread
+    (None: from ``PARALLEL_MIN_BEADS`` beads up). Striker plugins call :meth:`add_striker`,
     :meth:`remove_bead` and :meth:`add_moving_wall`; bead indices are those of ``geometry``.
     """
 
@@ -83,6 +93,7 @@ class SystemBuilder:
         pair_law: PairLaw,
         wall_law: WallLaw,
         precompression: float = 0.0,
+        parallel: bool | None = None,
     ):
         if len(bead_materials) != geometry.n_beads:
             raise ValueError("need one material per bead site")
@@ -92,6 +103,7 @@ class SystemBuilder:
         self.pair_law = pair_law
         self.wall_law = wall_law
         self.precompression = precompression
+        self.parallel = parallel
         self._strikers: list[StrikerBody] = []
         self._walls: list[_PendingWall] = []
         self._removed: set[int] = set()
@@ -182,7 +194,7 @@ class SystemBuilder:
         k_pair = self._pair_coefficients(pairs, radius, mats)
 
         # Bead-wall contacts: beads one radius from a wall's line, over its segment.
-        wall_bead, wall_normal, wall_index = _wall_contacts(g)
+        wall_bead, wall_normal, wall_index = _wall_contacts(g, tree)
         k_wall = np.array(
             [self.wall_law.coefficient(mats[b], g.radius, self.wall_material) for b in wall_bead]
         )
@@ -213,7 +225,8 @@ class SystemBuilder:
             k_pair = np.concatenate([k_pair, s_k])
 
         n_spheres = len(sphere_sites)
-        masses = np.array([m.sphere_mass(g.radius) for m in mats]
+        mass_of = {m.name: m.sphere_mass(g.radius) for m in set(mats)}
+        masses = np.array([mass_of[m.name] for m in mats]
                           + [s.material.sphere_mass(s.radius) for s in strikers])
         walls = [MovingWall(2 * n_spheres + k, int(new_index[w.bead]), w.normal, w.v0, w.mass,
                             w.material, w.kind) for k, w in enumerate(self._walls)]
@@ -239,6 +252,7 @@ class SystemBuilder:
             mwall_k=np.array([self.wall_law.coefficient(mats[w.bead], g.radius, w.material)
                               for w in walls], dtype=float),
             calls=np.zeros(2, dtype=_INT),
+            scratch=np.zeros((_chunks(n, self.parallel), nq)),
         )
         u0 = np.zeros(2 * nq)
         for s in strikers:
@@ -274,15 +288,16 @@ class SystemBuilder:
 
     def _pair_coefficients(self, pairs: np.ndarray, radius: np.ndarray,
                            mats: list[Material]) -> np.ndarray:
-        # One coefficient per distinct (material, material) couple: all beads share one radius.
-        cache: dict[tuple[str, str], float] = {}
-        out = np.empty(len(pairs))
-        for c, (i, j) in enumerate(pairs):
-            key = (mats[i].name, mats[j].name)
-            if key not in cache:
-                cache[key] = self.pair_law.coefficient(mats[i], radius[i], mats[j], radius[j])
-            out[c] = cache[key]
-        return out
+        # one coefficient per distinct (material, material) couple: the basin's beads share
+        # one radius, so a small table indexed by material replaces a loop over the contacts
+        names = sorted({m.name for m in mats})
+        by_name = {m.name: m for m in mats}
+        code = np.array([names.index(m.name) for m in mats]) if len(names) > 1 else \
+            np.zeros(len(mats), dtype=_INT)
+        r = float(radius[0]) if len(radius) else self.geometry.radius
+        table = np.array([[self.pair_law.coefficient(by_name[a], r, by_name[b], r)
+                           for b in names] for a in names])
+        return table[code[pairs[:, 0]], code[pairs[:, 1]]]
 
     def _balancing_wall_overlap(self, k_pair: np.ndarray, k_wall: np.ndarray) -> float:
         """Wall overlap that balances an edge bead pressed by two neighbours at 60° (MODEL.md).
@@ -357,9 +372,11 @@ def _freeze_walls(walls: tuple | list, nq: int) -> VectorContinuousCallback:
     return VectorContinuousCallback(condition, freeze, len(walls), direction=-1, name="freeze")
 
 
-def _wall_contacts(g: Geometry) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """(bead, unit normal, wall index) of every bead touching a wall at t = 0."""
+def _wall_contacts(g: Geometry, tree: cKDTree | None = None) -> tuple[np.ndarray, ...]:
+    """(bead, unit normal, wall index) of every bead touching a wall at t = 0. Each wall only
+    looks at the beads near its segment (a tree query), so the cost is linear in the beads."""
     tol = 1e-6 * g.radius
+    tree = tree if tree is not None else cKDTree(g.sites)
     beads, normals, index = [], [], []
     for w, wall in enumerate(g.walls):
         p0 = np.asarray(wall.start, dtype=float)
@@ -368,12 +385,13 @@ def _wall_contacts(g: Geometry) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         t_axis = p1 - p0
         length = float(np.hypot(*t_axis))
         t_axis = t_axis / length
-        rel = g.sites - p0
+        near = np.asarray(tree.query_ball_point(0.5 * (p0 + p1), 0.5 * length + 2 * g.radius),
+                          dtype=_INT)
+        rel = g.sites[near] - p0
         dist = rel @ nrm
         along = rel @ t_axis
-        hit = np.nonzero(
-            (np.abs(dist - g.radius) < tol) & (along > -tol) & (along < length + tol)
-        )[0]
+        hit = near[(np.abs(dist - g.radius) < tol) & (along > -tol) & (along < length + tol)]
+        hit.sort()
         beads.extend(hit.tolist())
         normals.extend([nrm] * len(hit))
         index.extend([w] * len(hit))

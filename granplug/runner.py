@@ -126,7 +126,7 @@ def compute_metrics(scenario, system, sol: Solution, observers: list[Observer]) 
         m["max_kinetic_energy"] = float(np.max(ke))
         m["energy_drift"] = _finite(
             measures.energy_drift(te, sol.t, [e.t for e in sol.events]))
-        if system.strikers:
+        if _one_direction(system):
             s = system.strikers[0]
             rows = system.rows_from(s.target, s.direction)
             speed = measures.row_maxima(system.speed(sol.u), rows)
@@ -137,6 +137,12 @@ def compute_metrics(scenario, system, sol: Solution, observers: list[Observer]) 
                 m[key] = value
     m["scenario"] = scenario.data
     return m
+
+
+def _one_direction(system) -> bool:
+    """The front speed is defined (MODEL.md) for strikes that share one direction."""
+    dirs = {tuple(np.round(s.direction, 12)) for s in system.strikers}
+    return len(dirs) == 1
 
 
 def system_calls(sol: Solution) -> dict:

@@ -23,7 +23,8 @@ class Front(Observer):
     def on_start(self, system, problem):
         self.radius = system.geometry.radius
         self.rows = None
-        if system.strikers:
+        directions = {tuple(np.round(s.direction, 12)) for s in system.strikers}
+        if len(directions) == 1:  # defined for strikes sharing one direction (MODEL.md)
             s = system.strikers[0]
             self.rows = system.rows_from(s.target, s.direction)
         self.t: list[float] = []

@@ -1,0 +1,552 @@
+"""Regenerate the paper's figures into docs/figures/ and write docs/gallery.md.
+
+Run from anywhere (paths are relative to the repository)::
+
+    python examples/paper/make_figures.py                   # every figure
+    python examples/paper/make_figures.py --only energy     # one figure (repeatable)
+    python examples/paper/make_figures.py --quick           # short runs, few points: a check
+
+What it makes, by the paper's figure labels (Hua & Van Gorder, ``../shared/paper/``):
+
+- the snapshot figures: every scenario file in this folder (named after its figure's label,
+  ``:`` written ``_``) is run with granplug's Python API and its snapshot PNG (|v| per bead at
+  the caption's times) copied to ``docs/figures/<file name>.png``; Fig. WaveHexAngle is two
+  files, ``WaveHexAngle_30`` and ``WaveHexAngle_60``. The run of WaveHexUpOnestriker also gives
+  ``WaveHexUpOnestriker.gif``, an animation of its first 2 ms;
+- Fig. IntGeom: the set-ups of the three two-material files (no integration);
+- Figs. velocity and accel: |v| and ü·η of the beads on the strike line of the paper's hexagon
+  (rows 1, 3, ..., 11 from the struck bead), 2 ms at 0.4 m/s, from the ``probes`` observer;
+- Figs. energy and wavespeed: one sweep of the paper's hexagon over v0 from 0.1 to 1.6 m/s
+  (2 ms each, samples every 0.25 us): kinetic energy over time for v0 = 0.1, 0.2, 0.4, 0.8 and
+  1.6 m/s, the largest kinetic energy against v0 with its power-law fit, the front speed against
+  v0 with the v0^(1/5) law, and the crystal when the front reaches row 10;
+- Fig. VaryingAngle: the front speed against the strike angle, 0 to 60° in steps of 10°.
+
+``docs/gallery.md`` shows each figure next to the paper's caption (read from the paper's LaTeX
+text by ``\\label``; kept in ``docs/figures/captions.json`` for machines without the paper)
+and the command that made it, with its wall time. ``--quick`` writes to ``out/paper-quick/``
+instead of ``docs/``, so a check never replaces the real figures. A timing table is printed at
+the end. Runs are plain loops, one after another.
+"""
+
+from __future__ import annotations
+
+import argparse
+import csv
+import json
+import math
+import re
+import shutil
+import sys
+import time
+import tomllib
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from datetime import date
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+import granplug
+from granplug import pictures
+
+HERE = Path(__file__).resolve().parent
+ROOT = HERE.parents[1]
+DEFAULT_PAPER = ROOT.parent / "shared" / "paper" / "000_ab21b3d2c52e099a.txt"
+BASE = HERE / "WaveHexUpOnestriker.toml"
+"""The paper's hexagon struck perpendicularly on its top edge: the sweeps' base scenario."""
+ANGLED = HERE / "WaveHexAngle_30.toml"
+"""The same hexagon struck by the angled striker: the angle sweep's base scenario."""
+INTERFACES = {"a": "WaveHexInter1", "b": "WaveHexInter3", "c": "WaveHexInter4"}
+"""Fig. IntGeom's panels and the scenario files whose set-ups they show."""
+
+SWEEP_T_END = 2.0e-3  # s
+SWEEP_SAVE_EVERY = 2.5e-7  # s
+V0S = [0.1, 0.15, 0.2, 0.3, 0.4, 0.6, 0.8, 1.2, 1.6]  # m/s
+ENERGY_V0S = [0.1, 0.2, 0.4, 0.8, 1.6]  # m/s: the curves of Fig. energy (a)
+ANGLES = [0.0, 10.0, 20.0, 30.0, 40.0, 50.0, 60.0]  # degrees
+PROBE_T_END = 2.0e-3  # s
+PROBE_SAVE_EVERY = 1.0e-6  # s
+PROBE_LINE = 6  # beads on the strike line: rows 1, 3, ..., 11
+ANIMATION_T_END = 2.0e-3  # s of WaveHexUpOnestriker shown in its GIF
+ANIMATION_FRAMES = 100  # 20 us apart, 10 s at 10 frames per second; ~2 MB
+ANIMATION_SCALE_FROM = 0.275e-3  # s: the GIF's colour scale is the fastest bead from then on
+
+QUICK = {
+    "t_end": 0.6e-3,  # s after the strike starts (at least up to the first panel)
+    "settle": 1.0e-3,  # s: a delayed strike starts this early instead
+    "save_every": 5.0e-6,  # s, snapshot runs
+    "sweep_t_end": 1.0e-3,  # s
+    "sweep_save_every": 1.0e-6,  # s
+    "v0s": [0.1, 0.4, 1.6],
+    "energy_v0s": [0.1, 0.4, 1.6],
+    "angles": [0.0, 30.0, 60.0],
+    "probe_t_end": 0.5e-3,  # s
+    "animation_frames": 40,
+}
+
+
+# --- the figures and their jobs -------------------------------------------------------------
+@dataclass
+class Context:
+    """Where things go and how long runs are."""
+
+    figures: Path
+    out: Path
+    quick: bool
+    runs: list[tuple[str, float]] = field(default_factory=list)  # (run name, wall time s)
+
+    def run(self, name: str, scenario_path: Path, overrides: dict | None = None,
+            out: Path | None = None) -> Any:
+        """Run the scenario file with ``overrides`` into ``out`` (default: out/<name>)."""
+        t0 = time.perf_counter()
+        sc = granplug.load_scenario(scenario_path, overrides=overrides or {})
+        res = sc.run(out=out or self.out / name, progress=False)
+        self.runs.append((name, time.perf_counter() - t0))
+        return res
+
+
+@dataclass
+class Figure:
+    """One figure of the paper: its ``label``, the files it makes (relative to the figures
+    folder), the job that makes them, the command that makes it, and what the gallery says
+    about the choices."""
+
+    label: str
+    files: list[str]
+    job: Callable[[Context], None]
+    command: str
+    note: str = ""
+
+
+def scenario_files() -> dict[str, list[Path]]:
+    """Paper label -> the scenario files of this folder that make its snapshot figure, from
+    each file's first line ``# Fig. <label> ...`` (else the file name)."""
+    out: dict[str, list[Path]] = {}
+    for path in sorted(HERE.glob("*.toml")):
+        first = path.read_text().splitlines()[0] if path.stat().st_size else ""
+        m = re.match(r"#\s*Fig\.\s*([^\s,(]+)", first)
+        label = m.group(1).rstrip(".,") if m else path.stem
+        out.setdefault(label, []).append(path)
+    return out
+
+
+def quick_overrides(path: Path) -> dict:
+    """Overrides that shorten the run of scenario file ``path`` for ``--quick``: a delayed
+    strike starts after ``QUICK['settle']`` instead (the panel times move with it), the run
+    ends ``QUICK['t_end']`` after the strike or at the first panel, samples are sparser and
+    the rerun recording is left out."""
+    raw = tomllib.loads(path.read_text())
+    run = raw.get("run", {})
+    strikers = raw.get("strikers", [])
+    start = max([s.get("at", 0.0) for s in strikers], default=0.0)
+    shift = max(0.0, start - QUICK["settle"])
+    observers = []
+    first_panel = math.inf
+    for o in raw.get("observers", []):
+        if o.get("kind") == "rerun":
+            continue
+        o = dict(o)
+        if o.get("kind") == "snapshots" and "times" in o:
+            o["times"] = [t - shift for t in o["times"] if t - shift >= 0]
+            first_panel = min(o["times"], default=math.inf)
+        observers.append(o)
+    t_end = min(run.get("t_end", 2e-3) - shift,
+                max(start - shift + QUICK["t_end"],
+                    first_panel if math.isfinite(first_panel) else 0.0))
+    over: dict[str, Any] = {
+        "run.t_end": t_end,
+        "run.save_every": max(run.get("save_every", 2.5e-7), QUICK["save_every"]),
+        "observers": observers,
+    }
+    for n, s in enumerate(strikers):
+        if s.get("at", 0.0) > 0:
+            over[f"strikers.{n}.at"] = s["at"] - shift
+    return over
+
+
+def snapshot_job(paths: list[Path], *, animation: bool = False) -> Callable[[Context], None]:
+    def job(ctx: Context) -> None:
+        for path in paths:
+            over = quick_overrides(path) if ctx.quick else {}
+            res = ctx.run(path.stem, path, over)
+            raw = tomllib.loads(path.read_text())
+            snaps = [o for o in raw.get("observers", []) if o.get("kind") == "snapshots"]
+            if not snaps:
+                raise RuntimeError(f"{path.name} has no snapshots observer")
+            src = res.out / snaps[0].get("path", "snapshots.png")
+            if not src.is_file():
+                raise RuntimeError(f"{path.name}: the run reached none of the panel times")
+            shutil.copyfile(src, ctx.figures / f"{path.stem}.png")
+            if animation:
+                make_animation(ctx, res, path.stem)
+    return job
+
+
+def make_animation(ctx: Context, res: Any, stem: str) -> None:
+    """``<stem>.gif``: the run's first ``ANIMATION_T_END`` from its solution.npz."""
+    data = np.load(res.out / "solution.npz")
+    t = data["t"]
+    keep = t <= ANIMATION_T_END * (1 + 1e-9)
+    speed = np.hypot(data["velocity"][keep, :, 0], data["velocity"][keep, :, 1])
+    frames = QUICK["animation_frames"] if ctx.quick else ANIMATION_FRAMES
+    # the scale of the travelling wave: the struck bead's first, faster pulse saturates it
+    late = t[keep] >= ANIMATION_SCALE_FROM
+    vmax = float(speed[late].max()) if late.any() else None
+    pictures.animate(res.system, t[keep], speed, ctx.figures / f"{stem}.gif", fps=10,
+                     max_frames=frames, dpi=90, vmax=vmax)
+
+
+def intgeom_job(ctx: Context) -> None:
+    for panel, stem in INTERFACES.items():
+        sc = granplug.load_scenario(HERE / f"{stem}.toml")
+        t0 = time.perf_counter()
+        pictures.draw_setup(sc.build_system(), ctx.figures / f"IntGeom_{panel}.png",
+                            title=f"({panel}) {stem}")
+        ctx.runs.append((f"IntGeom_{panel} (set-up only)", time.perf_counter() - t0))
+
+
+def probes_job(ctx: Context) -> None:
+    t_end = QUICK["probe_t_end"] if ctx.quick else PROBE_T_END
+    res = ctx.run("probes", BASE, {
+        "run.t_end": t_end, "run.save_every": PROBE_SAVE_EVERY, "run.keep_samples": False,
+        "observers": [{"kind": "probes", "line": PROBE_LINE}],
+    })
+    table = np.genfromtxt(res.out / "probes.csv", delimiter=",", names=True)
+    names = table.dtype.names
+    beads = [n.removesuffix("_speed_m_s") for n in names if n.endswith("_speed_m_s")]
+    s = res.system.strikers[0]
+    rows = res.system.rows_from(s.target, s.direction)
+    label = {b: f"row {rows[int(b.removeprefix('bead'))]}" for b in beads}
+    t = table["t_s"]
+    title = "hexagon 11 struck at 0.4 m/s: beads on the strike line"
+    pictures.traces(t, {label[b]: table[f"{b}_speed_m_s"] for b in beads},
+                    ctx.figures / "velocity.png", ylabel="|v| (m/s)", title=title)
+    pictures.traces(t, {label[b]: table[f"{b}_accel_m_s2"] for b in beads},
+                    ctx.figures / "accel.png", ylabel="ü·η (m/s²)", title=title)
+
+
+def sweep_overrides(ctx: Context) -> dict:
+    return {
+        "run.t_end": QUICK["sweep_t_end"] if ctx.quick else SWEEP_T_END,
+        "run.save_every": QUICK["sweep_save_every"] if ctx.quick else SWEEP_SAVE_EVERY,
+        "run.keep_samples": False,
+        "observers": [{"kind": "energy", "plot": ""}, {"kind": "front"}],
+    }
+
+
+def read_energy(out: Path) -> tuple[np.ndarray, np.ndarray]:
+    with open(out / "energy.csv") as f:
+        rows = list(csv.reader(f))[1:]
+    data = np.asarray(rows, dtype=float).reshape(-1, 3)
+    return data[:, 0], data[:, 1]
+
+
+def read_front(out: Path) -> dict:
+    return json.loads((out / "front.json").read_text())
+
+
+def v0_sweep_job(ctx: Context) -> None:
+    v0s = QUICK["v0s"] if ctx.quick else V0S
+    energy_v0s = QUICK["energy_v0s"] if ctx.quick else ENERGY_V0S
+    curves, emax, speeds, front04 = {}, [], [], None
+    for v0 in v0s:
+        res = ctx.run(f"v0_{v0:g}", BASE, {**sweep_overrides(ctx), "strikers.0.v0": v0})
+        t, ke = read_energy(res.out)
+        if v0 in energy_v0s:
+            curves[v0] = (t, ke)
+        emax.append(float(np.max(ke)))
+        front = read_front(res.out)
+        speeds.append(front["front_speed"])
+        if v0 == 0.4:
+            front04 = front
+    hexagon = "hexagon 11, perpendicular strike"
+    pictures.energy_curves(curves, ctx.figures / "energy_a.png", title=hexagon)
+    pictures.max_energy_vs_v0(v0s, emax, ctx.figures / "energy_b.png", title=hexagon)
+    pictures.front_speed_vs(v0s, speeds, ctx.figures / "wavespeed_a.png", xlabel="v0 (m/s)",
+                            title=hexagon)
+    # (b): the crystal when the front's peak reaches row 10 (v0 = 0.4 m/s)
+    t10 = (front04 or {}).get("row_peak_times", [None] * 10)[9]
+    if t10 is None:
+        raise RuntimeError("the front of the v0 = 0.4 m/s run did not reach row 10")
+    t10 = round(t10, 6)  # to the us: a round time in the panel's title
+    res = ctx.run("wavespeed_b", BASE, {
+        "run.t_end": t10, "run.save_every": 1e-5, "run.keep_samples": False,
+        "observers": [{"kind": "snapshots", "times": [t10], "path": "wavespeed_b.png"}],
+    })
+    shutil.copyfile(res.out / "wavespeed_b.png", ctx.figures / "wavespeed_b.png")
+
+
+def angle_job(ctx: Context) -> None:
+    angles = QUICK["angles"] if ctx.quick else ANGLES
+    speeds = []
+    for angle in angles:
+        res = ctx.run(f"angle_{angle:g}", ANGLED, {**sweep_overrides(ctx),
+                                                   "strikers.0.angle": angle})
+        speeds.append(read_front(res.out)["front_speed"])
+    pictures.front_speed_vs(angles, speeds, ctx.figures / "VaryingAngle.png",
+                            xlabel="strike angle θ from the normal (°)",
+                            title="hexagon 11, top edge struck at 0.4 m/s")
+
+
+def figures() -> list[Figure]:
+    """Every figure this script makes, in no particular order (the gallery follows the
+    paper's)."""
+    script = "python examples/paper/make_figures.py --only"
+    out: list[Figure] = []
+    for label, paths in scenario_files().items():
+        files = [f"{p.stem}.png" for p in paths]
+        animation = label == "WaveHexUpOnestriker"
+        if animation:
+            files.append("WaveHexUpOnestriker.gif")
+        runs = "; ".join(f"`granplug run examples/paper/{p.name} --out out/{p.stem}`"
+                         for p in paths)
+        out.append(Figure(label, files, snapshot_job(paths, animation=animation),
+                          f"`{script} {label}` (or {runs})",
+                          "The GIF: the first 2 ms of the same run, from its samples "
+                          "(colour scale: the fastest bead after 0.275 ms; the struck bead's "
+                          "first pulse is faster and shows at the top colour)."
+                          if animation else ""))
+    out.append(Figure("IntGeom", [f"IntGeom_{p}.png" for p in INTERFACES], intgeom_job,
+                      f"`{script} IntGeom` (or `granplug show examples/paper/<file>.toml`)",
+                      "Set-ups of " + ", ".join(f"({p}) {s}.toml"
+                                                for p, s in INTERFACES.items())
+                      + "; no integration."))
+    probe_note = (f"{BASE.name} run for {PROBE_T_END * 1e3:g} ms with samples every "
+                  f"{PROBE_SAVE_EVERY * 1e6:g} us and the probes observer on the first "
+                  f"{PROBE_LINE} beads of the strike line (every second row, straight below "
+                  "the struck bead); ü·η from the contact forces, η the strike direction.")
+    out.append(Figure("velocity", ["velocity.png"], probes_job, f"`{script} velocity`",
+                      probe_note))
+    out.append(Figure("accel", ["accel.png"], probes_job, f"`{script} accel`", probe_note))
+    sweep = (f"{BASE.name} with v0 = " + ", ".join(f"{v:g}" for v in V0S)
+             + f" m/s, {SWEEP_T_END * 1e3:g} ms each, samples every "
+             f"{SWEEP_SAVE_EVERY * 1e6:g} us, energy and front observers.")
+    out.append(Figure("energy", ["energy_a.png", "energy_b.png"], v0_sweep_job,
+                      f"`{script} energy`", sweep + " (a) shows v0 = "
+                      + ", ".join(f"{v:g}" for v in ENERGY_V0S) + " m/s; (b) all of them."))
+    out.append(Figure("wavespeed", ["wavespeed_a.png", "wavespeed_b.png"], v0_sweep_job,
+                      f"`{script} wavespeed`", sweep + " Front speed 9h/(t10 − t1) as in "
+                      "MODEL.md; (b) the v0 = 0.4 m/s crystal at t10, when the front's peak "
+                      "reaches row 10."))
+    out.append(Figure("VaryingAngle", ["VaryingAngle.png"], angle_job,
+                      f"`{script} VaryingAngle`",
+                      f"{ANGLED.name} with angle = " + ", ".join(f"{a:g}" for a in ANGLES)
+                      + f"°, v0 = 0.4 m/s, {SWEEP_T_END * 1e3:g} ms each. The paper's "
+                      "caption speaks of striker velocity; its text and figure compare "
+                      "angles, which is what is plotted: front speed against angle."))
+    return out
+
+
+# --- captions from the paper -----------------------------------------------------------------
+def _braced(text: str, start: int) -> tuple[str, int]:
+    """The text inside the braces opening at ``text[start]`` (nested braces kept), and the
+    index after the closing brace."""
+    depth = 0
+    for i in range(start, len(text)):
+        if text[i] == "{" and text[i - 1] != "\\":
+            depth += 1
+        elif text[i] == "}" and text[i - 1] != "\\":
+            depth -= 1
+            if depth == 0:
+                return text[start + 1 : i], i + 1
+    raise ValueError("unbalanced braces")
+
+
+def parse_captions(tex: str) -> dict[str, str]:
+    """Label -> caption of every figure environment of the LaTeX ``tex``, in the paper's
+    order, the caption turned into Markdown-friendly text (math kept between ``$``)."""
+    out: dict[str, str] = {}
+    for env in re.finditer(r"\\begin\{figure\*?\}(.*?)\\end\{figure\*?\}", tex, re.S):
+        body = env.group(1)
+        label = re.search(r"\\label\{([^}]*)\}", body)
+        at = body.find("\\caption{")
+        if not label or at < 0:
+            continue
+        caption, _ = _braced(body, at + len("\\caption"))
+        out[label.group(1)] = clean_latex(caption)
+    return out
+
+
+def clean_latex(text: str) -> str:
+    text = re.sub(r"\\label\{[^}]*\}", "", text)
+    text = re.sub(r"\\(?:ref|eqref)\{([^}]*)\}", r"\1", text)
+    text = re.sub(r"\\cite\{([^}]*)\}", r"[\1]", text)
+    text = text.replace("~", " ").replace("\\%", "%")
+    return re.sub(r"\s+", " ", text).strip()
+
+
+def load_captions(paper: Path, cache: Path) -> dict[str, str]:
+    """Captions from the paper at ``paper`` (and saved to ``cache``), else from ``cache``."""
+    if paper.is_file():
+        captions = parse_captions(paper.read_text())
+        cache.parent.mkdir(parents=True, exist_ok=True)
+        cache.write_text(json.dumps(captions, indent=1, ensure_ascii=False) + "\n")
+        return captions
+    if cache.is_file():
+        return json.loads(cache.read_text())
+    return {}
+
+
+# --- the gallery ---------------------------------------------------------------------------
+def write_gallery(path: Path, figs_dir: Path, figs: list[Figure], captions: dict[str, str],
+                  timings: dict[str, dict], *, quick: bool = False) -> None:
+    """``path``: each figure (its files in ``figs_dir``, if made) next to the paper's caption
+    and the command that made it, in the paper's order; ``timings`` (label -> seconds, runs,
+    date, quick) gives the wall times. A ``quick`` gallery says so at the top."""
+    order = {label: n for n, label in enumerate(captions)}
+    figs = sorted(figs, key=lambda f: order.get(f.label, len(order)))
+    rel = Path(_relpath(figs_dir, path.parent))
+    total = sum(t["seconds"] for t in timings.values())
+    lines = [
+        "# Gallery: the paper's figures, regenerated by granplug",
+        "",
+        "Every figure of Hua & Van Gorder's paper (`../shared/paper/`), made from the scenario "
+        "files in `examples/paper/` by",
+        "",
+        "```sh",
+        "python examples/paper/make_figures.py            # all of them",
+        "python examples/paper/make_figures.py --only LABEL",
+        "```",
+        "",
+        "Each figure is shown under its label with the paper's caption, the command that "
+        "made it, what was run, and its wall time on the machine that made it. The sum of "
+        f"the wall times below is {total / 60:.1f} min.",
+        "",
+    ]
+    if quick:
+        lines[2:2] = ["**Quick mode** (`--quick`): short runs and few points, a check of "
+                      "the script, not the paper's figures.", ""]
+    for f in figs:
+        lines += [f"## Fig. {f.label}", ""]
+        made = [name for name in f.files if (figs_dir / name).is_file()]
+        for name in made:
+            lines += [f"![{f.label}: {name}]({(rel / name).as_posix()})", ""]
+        if not made:
+            lines += ["*(not made yet: run the command below)*", ""]
+        cap = captions.get(f.label)
+        lines += [f"> {cap}" if cap else "> (caption not found in the paper)", ""]
+        lines += [f"- Command: {f.command}"]
+        if f.note:
+            lines += [f"- What was run: {f.note}"]
+        t = timings.get(f.label)
+        if t:
+            quick = ", **quick mode**" if t.get("quick") else ""
+            lines += [f"- Wall time: {t['seconds']:.1f} s for {t['runs']} run(s) "
+                      f"({t['date']}{quick})"]
+        lines += [""]
+    path.parent.mkdir(parents=True, exist_ok=True)
+    path.write_text("\n".join(lines))
+
+
+def _relpath(target: Path, start: Path) -> str:
+    import os
+
+    return os.path.relpath(target.resolve(), start.resolve())
+
+
+# --- main ----------------------------------------------------------------------------------
+def select(figs: list[Figure], only: list[str] | None) -> list[Figure]:
+    """The figures named by ``only`` (labels, with ``:`` or ``_``, or scenario file names),
+    all of them for None; an unknown name lists the known ones."""
+    if not only:
+        return figs
+    wanted = []
+    names = {f.label: f for f in figs}
+    for name in only:
+        key = name.removesuffix(".toml").removesuffix(".png")
+        hit = [f for f in figs if key in (f.label, f.label.replace(":", "_"))
+               or f"{key}.png" in f.files]
+        if not hit:
+            raise SystemExit(f"make_figures: no figure {name!r}; known: "
+                             + ", ".join(sorted(names)))
+        wanted += [f for f in hit if f not in wanted]
+    return wanted
+
+
+def main(argv: list[str] | None = None) -> int:
+    p = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    p.add_argument("--only", action="append", metavar="LABEL",
+                   help="make only this figure (a paper label such as WaveHexUpOnestriker, "
+                        "energy, velocity; repeatable, or comma-separated)")
+    p.add_argument("--quick", action="store_true",
+                   help="short runs and few points, into out/paper-quick/ (a check)")
+    p.add_argument("--figures", type=Path, help="folder of the figures (default: docs/figures, "
+                                                "or out/paper-quick/figures with --quick)")
+    p.add_argument("--gallery", type=Path, help="the gallery page (default: docs/gallery.md, "
+                                                "or out/paper-quick/gallery.md with --quick)")
+    p.add_argument("--out", type=Path, help="folder of the runs' outputs (default: out/paper, "
+                                            "or out/paper-quick/runs with --quick)")
+    p.add_argument("--paper", type=Path, default=DEFAULT_PAPER,
+                   help="the paper's LaTeX text, for the captions")
+    args = p.parse_args(argv)
+    quick_root = ROOT / "out" / "paper-quick"
+    figs_dir = args.figures or (quick_root / "figures" if args.quick else ROOT / "docs/figures")
+    gallery = args.gallery or (quick_root / "gallery.md" if args.quick
+                               else ROOT / "docs" / "gallery.md")
+    out = args.out or (quick_root / "runs" if args.quick else ROOT / "out" / "paper")
+    figs_dir.mkdir(parents=True, exist_ok=True)
+    _register_probes()
+
+    only = [x for item in args.only or [] for x in item.split(",") if x.strip()]
+    every = figures()
+    wanted = select(every, only)
+    ctx = Context(figures=figs_dir, out=out, quick=args.quick)
+    timings_path = figs_dir / "timings.json"
+    timings = json.loads(timings_path.read_text()) if timings_path.is_file() else {}
+    # a job shared by figures (velocity and accel, energy and wavespeed) runs once
+    done: dict[Callable, tuple[float, int, str]] = {}
+    table = []
+    failed = False
+    for f in wanted:
+        if f.job not in done:
+            start, n_runs = time.perf_counter(), len(ctx.runs)
+            status = "ok"
+            try:
+                f.job(ctx)
+            except Exception as err:  # noqa: BLE001 - reported in the table, the rest go on
+                status = f"FAILED: {type(err).__name__}: {err}"
+                failed = True
+            done[f.job] = (time.perf_counter() - start, len(ctx.runs) - n_runs, status)
+            print(f"{f.label}: {status} ({done[f.job][0]:.1f} s)", flush=True)
+            if status == "ok":
+                for g in every:
+                    if g.job is f.job:
+                        timings[g.label] = {"seconds": round(done[f.job][0], 2),
+                                            "runs": done[f.job][1],
+                                            "date": date.today().isoformat(),
+                                            "quick": args.quick}
+        seconds, runs, status = done[f.job]
+        table.append((f.label, runs, seconds, status))
+    timings_path.write_text(json.dumps(timings, indent=1) + "\n")
+    captions = load_captions(args.paper, figs_dir / "captions.json")
+    write_gallery(gallery, figs_dir, every, captions, timings, quick=args.quick)
+
+    print(f"\n{'figure':<40} {'runs':>4} {'wall (s)':>9}  status")
+    for label, runs, seconds, status in table:
+        print(f"{label:<40} {runs:>4} {seconds:>9.1f}  {status}")
+    total = sum(s for s, _, _ in done.values())
+    print(f"{'total':<40} {len(ctx.runs):>4} {total:>9.1f}")
+    print("\nruns:")
+    for name, seconds in ctx.runs:
+        print(f"  {name:<38} {seconds:8.1f} s")
+    print(f"\nfigures in {figs_dir}, gallery {gallery}")
+    return 1 if failed else 0
+
+
+def _register_probes() -> None:
+    """Make the ``probes`` observer available if the installed defaults lack it."""
+    from granplug.plugins import get_plugins
+
+    pl = get_plugins()
+    try:
+        pl.get("observer", "probes")
+    except KeyError:
+        from granplug_plugins.observers import probes
+
+        pl.add(probes, name="granplug_plugins.observers.probes")
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -512,22 +512,51 @@ class System:
         atol[nq:] = rtol * dv * scale
         return atol
 
+    def wave_fraction(self, duration: float) -> float:
+        """Fraction of the beads a wave can reach within ``duration`` (s) of its sources.
+
+        A solitary wave runs at about half of 2R·v/δ (v, δ from :meth:`scales`; 2R·v/δ follows
+        the v0^(1/5) law and is 783 m/s for the paper's strike, whose front runs at 425 m/s);
+        this takes the full 2R·v/δ as a safe bound and counts the beads within that distance
+        of the struck beads. Without a localised source (a precompressed crystal at rest) it
+        is 1.
+        """
+        sources = [s.target for s in self.strikers] + [w.bead for w in self.moving_walls]
+        if not sources:
+            return 1.0
+        dq, v = self.scales()
+        reach = 2.0 * self.geometry.radius * v / dq * duration
+        tree = cKDTree(self.geometry.sites)
+        near = tree.query_ball_point(self.geometry.sites[sources], reach)
+        count = len(set().union(*near)) if len(near) else 0
+        return min(1.0, max(count, 1) / self.n_beads)
+
     def ode_problem(self, tspan: tuple[float, float], *, rtol: float = 1e-6,
-                    atol_scale: float = DEFAULT_ATOL_SCALE, callback=None) -> ODEProblem:
+                    atol_scale: float = DEFAULT_ATOL_SCALE, callback=None,
+                    local_error: bool = True) -> ODEProblem:
         """The equations of motion as an :class:`~granplug.ode.ODEProblem` with the compiled
         RHS and Jacobian–vector product, a private copy of the kernel arrays as ``p``, the
         system's own callbacks (delayed strikes, freezing walls) plus ``callback``, and
-        default tolerances (``rtol`` and :meth:`default_atol`)."""
+        default tolerances (``rtol`` and :meth:`default_atol`).
+
+        CVODE tests the error in a root-mean-square norm over every component. When the wave
+        can only reach a fraction f of a large crystal in ``tspan`` (:meth:`wave_fraction`),
+        the errors of the moving beads are diluted by √f in that mean, so with
+        ``local_error`` (default) both tolerances are multiplied by √f: the error then stays
+        at ``rtol`` per moving bead. For the paper's crystals f = 1 and nothing changes.
+        """
         p = KernelArrays(*(np.array(a) for a in self.arrays))
         p.calls[:] = 0
         callbacks = [*self.callbacks, *([callback] if callback is not None else [])]
+        factor = np.sqrt(self.wave_fraction(tspan[1] - tspan[0])) if local_error else 1.0
         return ODEProblem(
             ODEFunction(self.kernels.rhs, self.kernels.jvp, pack=pack),
             self.u0.copy(),
             tspan,
             p,
             callback=CallbackSet(*callbacks) if callbacks else None,
-            kwargs={"rtol": rtol, "atol": self.default_atol(rtol, atol_scale)},
+            kwargs={"rtol": rtol * factor,
+                    "atol": self.default_atol(rtol, atol_scale) * factor},
         )
 
     def rows_from(self, target: int, direction: tuple[float, float]) -> np.ndarray:

@@ -45,6 +45,7 @@ DEFAULT_PLUGINS = (
     "granplug_plugins.observers.front",
     "granplug_plugins.observers.snapshots",
     "granplug_plugins.observers.rerun",
+    "granplug_plugins.observers.store",
 )
 
 # hook name -> (registry kind, base class)

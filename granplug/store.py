@@ -1,0 +1,97 @@
+"""Samples on disk as the run goes: an append-only store that survives an interrupted run and
+reads back lazily (memory-mapped), for runs whose samples do not fit in memory.
+
+A store is a folder holding ``meta.json`` (sizes and bead data), ``t.f64`` (the sample times,
+s) and ``u.f64`` (the state vectors, row after row), each written and flushed per sample. A
+run that stops half-way leaves every sample written so far; a half-written last row is ignored.
+"""
+
+from __future__ import annotations
+
+import json
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+_META = "meta.json"
+
+
+class SampleWriter:
+    """Appends ``(t, u)`` samples to the store folder ``path`` (created; a previous store
+    there is replaced). ``meta`` (small, JSON) and ``arrays`` (saved as ``NAME.npy``) are
+    written first and read back with the samples."""
+
+    def __init__(self, path: str | Path, n: int, meta: dict | None = None,
+                 arrays: dict[str, np.ndarray] | None = None):
+        self.path = Path(path)
+        self.path.mkdir(parents=True, exist_ok=True)
+        self.n = n
+        for name, value in (arrays or {}).items():
+            np.save(self.path / f"{name}.npy", np.asarray(value))
+        meta = {"n": n, **(meta or {}), "arrays": sorted(arrays or {})}
+        (self.path / _META).write_text(json.dumps(meta, indent=1))
+        self._t = open(self.path / "t.f64", "wb")  # noqa: SIM115 - closed in close()
+        self._u = open(self.path / "u.f64", "wb")  # noqa: SIM115
+        self.count = 0
+
+    def append(self, t: float, u: np.ndarray) -> None:
+        """Write one sample (``u`` of length n) and flush it to the operating system."""
+        if u.shape != (self.n,):
+            raise ValueError(f"expected a state of {self.n} values, got shape {u.shape}")
+        # the state first: a sample counts once its time is written
+        self._u.write(np.ascontiguousarray(u, dtype=np.float64).tobytes())
+        self._u.flush()
+        self._t.write(np.float64(t).tobytes())
+        self._t.flush()
+        self.count += 1
+
+    def close(self) -> None:
+        self._t.close()
+        self._u.close()
+
+
+@dataclass
+class Samples:
+    """A store read back: ``t`` (T,) and ``u`` (T, n) memory-mapped (nothing is loaded until
+    used), ``meta`` the writer's metadata, ``arrays`` its named arrays (e.g. ``position``),
+    and views of the beads' displacement and velocity (T, N, 2) in m and m/s when the
+    metadata give ``nq`` and ``n_beads``."""
+
+    t: np.ndarray
+    u: np.ndarray
+    meta: dict
+    arrays: dict
+
+    def __len__(self) -> int:
+        return len(self.t)
+
+    @property
+    def displacement(self) -> np.ndarray:
+        nb = self.meta["n_beads"]
+        return self.u[:, : 2 * nb].reshape(len(self.t), nb, 2)
+
+    @property
+    def velocity(self) -> np.ndarray:
+        nb, nq = self.meta["n_beads"], self.meta["nq"]
+        return self.u[:, nq : nq + 2 * nb].reshape(len(self.t), nb, 2)
+
+
+def load_samples(path: str | Path) -> Samples:
+    """Open the store at ``path`` lazily; only whole samples (time and state both written)."""
+    path = Path(path)
+    try:
+        meta = json.loads((path / _META).read_text())
+    except FileNotFoundError:
+        raise FileNotFoundError(f"{path} is not a granplug sample store (no {_META})") from None
+    n = int(meta["n"])
+    arrays = {name: np.load(path / f"{name}.npy", mmap_mode="r")
+              for name in meta.get("arrays", [])}
+    rows_u = (path / "u.f64").stat().st_size // (8 * n)
+    rows_t = (path / "t.f64").stat().st_size // 8
+    rows = min(rows_u, rows_t)
+    if rows == 0:
+        return Samples(np.zeros(0), np.zeros((0, n)), meta, arrays)
+    t = np.memmap(path / "t.f64", dtype=np.float64, mode="r", shape=(rows,))
+    u = np.memmap(path / "u.f64", dtype=np.float64, mode="r", shape=(rows, n))
+    return Samples(t, u, meta, arrays)

@@ -61,10 +61,19 @@ __all__ = [
     "WallLaw",
     "hookimpl",
     "lattice_rows",
+    "load_recording",
     "load_scenario",
     "remake",
     "solve",
 ]
+
+
+def load_recording(path):
+    """Read a granplug ``.rrd`` recording back into ``solution.npz``'s arrays (see
+    :func:`granplug.recording.load_recording`)."""
+    from .recording import load_recording as _load
+
+    return _load(path)
 
 
 def load_scenario(path, **overrides):

@@ -16,6 +16,7 @@ class ScenarioError(GranplugError, ValueError):
     def __init__(self, message: str, *, key: str | None = None, path: str | None = None):
         self.key = key
         self.path = path
+        self.message = message
         where = ""
         if path:
             where += f"{path}: "

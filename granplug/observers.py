@@ -79,6 +79,21 @@ class Observer:
         """The file named by option ``key``, inside the output folder."""
         return self.out / self.opts[key]
 
+    def validate(self, system: System) -> None:
+        """Raise a :class:`~granplug.errors.ScenarioError` (with ``key`` the option's name)
+        for options that do not fit ``system``. Called after the system is built and before
+        anything is written or integrated. The base class checks that every file option
+        (a name ending in ``path``) lies in the output folder or in a folder that exists."""
+        from .errors import ScenarioError
+
+        for key, option in self.options.items():
+            if not key.endswith("path") or option.kind is not str or not self.opts.get(key):
+                continue
+            parent = self.path(key).parent
+            if parent != self.out and not parent.is_dir():
+                raise ScenarioError(f"{self.opts[key]!r}: the folder {parent} does not exist",
+                                    key=key)
+
     def wanted_times(self, t_end: float) -> list[float]:
         """Times (s) this observer needs samples at, added to the run's saved times."""
         return []

@@ -255,11 +255,14 @@ def draw_setup(system: Any, path: PathLike, *, title: str | None = None) -> Path
 
 
 def time_label(t: float) -> str:
-    """``t`` (s) as the paper writes it in panel titles: "t = 0.275 ms", "t = 10.0 ms"."""
+    """``t`` (s) as the paper writes it in panel titles: "t = 0.275 ms", "t = 10.0 ms", with
+    more digits where three would round the time (10.275 ms stays 10.275, not 10.3)."""
     ms = t * _MS
     if ms == 0:
         return "t = 0 ms"
     text = f"{ms:.0f}" if abs(ms) >= 1000 else f"{ms:#.3g}".rstrip(".")
+    if abs(float(text) - ms) > 1e-9 * abs(ms):
+        text = f"{ms:.6f}".rstrip("0").rstrip(".")
     return f"t = {text} ms"
 
 
@@ -480,3 +483,265 @@ def _save(fig: Figure, path: PathLike) -> Path:
     path.parent.mkdir(parents=True, exist_ok=True)
     fig.savefig(path, dpi=DPI, format="png")
     return path
+
+
+# --- summary figures: energies, fits, front speeds, traces, animations ----------------------
+ANIMATION_MAX_FRAMES = 200
+"""Most frames :func:`animate` writes; longer runs are subsampled evenly."""
+
+
+def probe_panels(
+    t: np.ndarray,
+    speed: Mapping[str, np.ndarray],
+    accel: Mapping[str, np.ndarray],
+    path: PathLike,
+    *,
+    title: str | None = None,
+) -> Path:
+    """The probes observer's picture: |v| (m/s, top panel) and the acceleration along the
+    strike direction ü·η (m/s², bottom panel) of each probed bead against ``t`` (s, drawn in
+    ms), one line per entry of ``speed`` and ``accel`` (label -> one value per time). Writes a
+    PNG to ``path`` and returns it."""
+    fig = Figure(figsize=(LINE_FIGSIZE[0], 1.6 * LINE_FIGSIZE[1]), layout="constrained")
+    top, bottom = fig.subplots(2, 1, sharex=True)
+    t_ms = np.asarray(t, dtype=float) * _MS
+    colors = _line_colors(max(len(speed), len(accel)))
+    for ax, series, ylabel in ((top, speed, "|v| (m/s)"), (bottom, accel, "ü·η (m/s²)")):
+        for (name, y), color in zip(series.items(), colors, strict=False):
+            ax.plot(t_ms, np.asarray(y, dtype=float), lw=1.0, color=color, label=name)
+        ax.set_ylabel(ylabel)
+        _clean(ax)
+    if t_ms.size:
+        bottom.set_xlim(t_ms[0], t_ms[-1])
+    top.set_ylim(bottom=0.0)
+    bottom.axhline(0.0, color="0.7", lw=0.6, zorder=0)
+    bottom.set_xlabel("t (ms)")
+    if len(speed):
+        top.legend(frameon=False, fontsize="small", ncols=2 if len(speed) > 6 else 1)
+    if title is not None:
+        top.set_title(title)
+    return _save(fig, path)
+
+
+def traces(
+    t: np.ndarray,
+    series: Mapping[str, np.ndarray],
+    path: PathLike,
+    *,
+    ylabel: str,
+    title: str | None = None,
+) -> Path:
+    """Per-bead time series (the paper's Figs. velocity and accel): one line per entry of
+    ``series`` (label -> values, one per time of ``t`` in s) against t in ms, the y axis
+    labelled ``ylabel`` (with its unit, e.g. "|v| (m/s)"). Writes a PNG to ``path``; returns
+    it."""
+    fig = Figure(figsize=LINE_FIGSIZE, layout="constrained")
+    ax = fig.subplots()
+    t_ms = np.asarray(t, dtype=float) * _MS
+    lo = 0.0
+    for (name, y), color in zip(series.items(), _line_colors(len(series)), strict=True):
+        y = np.asarray(y, dtype=float)
+        ax.plot(t_ms, y, lw=1.0, color=color, label=name)
+        if y.size:
+            lo = min(lo, float(np.nanmin(y)))
+    if lo < 0:
+        ax.axhline(0.0, color="0.7", lw=0.6, zorder=0)
+    else:
+        ax.set_ylim(bottom=0.0)
+    if t_ms.size:
+        ax.set_xlim(t_ms[0], t_ms[-1])
+    ax.set_xlabel("t (ms)")
+    ax.set_ylabel(ylabel)
+    if len(series):
+        ax.legend(frameon=False, fontsize="small", ncols=2 if len(series) > 6 else 1)
+    _clean(ax)
+    if title is not None:
+        ax.set_title(title)
+    return _save(fig, path)
+
+
+def v0_label(v0: float) -> str:
+    """A striker speed (m/s) as a legend entry: "v0 = 0.4 m/s"."""
+    return f"v0 = {v0:g} m/s"
+
+
+def energy_curves(
+    curves: Mapping[float, tuple[np.ndarray, np.ndarray]],
+    path: PathLike,
+    *,
+    title: str | None = None,
+) -> Path:
+    """Kinetic energy over time for several striker speeds (the paper's Fig. energy (a)):
+    ``curves`` maps v0 (m/s) to ``(t, ke)``, times in s (drawn in ms) and kinetic energies in
+    J; one line per v0, in increasing v0, labelled "v0 = 0.4 m/s". Writes a PNG to ``path``
+    and returns it."""
+    fig = Figure(figsize=LINE_FIGSIZE, layout="constrained")
+    ax = fig.subplots()
+    speeds = sorted(curves)
+    t_end = 0.0
+    for v0, color in zip(speeds, _line_colors(len(speeds)), strict=True):
+        t, ke = curves[v0]
+        t_ms = np.asarray(t, dtype=float) * _MS
+        ax.plot(t_ms, np.asarray(ke, dtype=float), lw=1.3, color=color, label=v0_label(v0))
+        if t_ms.size:
+            t_end = max(t_end, float(t_ms[-1]))
+    ax.set_ylim(bottom=0.0)
+    if t_end > 0:
+        ax.set_xlim(0.0, t_end)
+    ax.ticklabel_format(axis="y", style="sci", scilimits=(-2, 3), useMathText=True)
+    ax.set_xlabel("t (ms)")
+    ax.set_ylabel("kinetic energy (J)")
+    if speeds:
+        ax.legend(frameon=False)
+    _clean(ax)
+    if title is not None:
+        ax.set_title(title)
+    return _save(fig, path)
+
+
+def power_law_fit(x: Sequence[float], y: Sequence[float]) -> tuple[float, float]:
+    """Least-squares fit of y = c·x^p on log–log axes (a straight line through (ln x, ln y)):
+    returns (c, p). Points with x ≤ 0, y ≤ 0 or a NaN are left out; fewer than two points left
+    give (NaN, NaN)."""
+    x = np.asarray(x, dtype=float)
+    y = np.asarray(y, dtype=float)
+    ok = np.isfinite(x) & np.isfinite(y) & (x > 0) & (y > 0)
+    if np.count_nonzero(ok) < 2 or np.ptp(x[ok]) == 0:
+        return float("nan"), float("nan")
+    p, ln_c = np.polyfit(np.log(x[ok]), np.log(y[ok]), 1)
+    return float(np.exp(ln_c)), float(p)
+
+
+def max_energy_vs_v0(
+    v0s: Sequence[float],
+    emax: Sequence[float],
+    path: PathLike,
+    *,
+    title: str | None = None,
+) -> Path:
+    """The largest kinetic energy of a run (J) against its striker speed v0 (m/s) on log–log
+    axes (the paper's Fig. energy (b)), with the least-squares power law c·v0^p through the
+    points drawn as a line; the legend gives the fitted exponent p to two decimals
+    ("fit: E_max ∝ v0^2.00"). Writes a PNG to ``path`` and returns it."""
+    fig = Figure(figsize=LINE_FIGSIZE, layout="constrained")
+    ax = fig.subplots()
+    x = np.asarray(v0s, dtype=float)
+    y = np.asarray(emax, dtype=float)
+    ax.loglog(x, y, "o", color="tab:blue", ms=6, label="runs")
+    c, p = power_law_fit(x, y)
+    if np.isfinite(p):
+        xs = np.geomspace(x[x > 0].min(), x[x > 0].max(), 100)
+        ax.loglog(xs, c * xs**p, "-", color="tab:red", lw=1.2,
+                  label=f"fit: E_max ∝ v0^{p:.2f}")
+    ax.set_xlabel("v0 (m/s)")
+    ax.set_ylabel("max kinetic energy (J)")
+    ax.legend(frameon=False)
+    _clean(ax)
+    if title is not None:
+        ax.set_title(title)
+    return _save(fig, path)
+
+
+NESTERENKO_EXPONENT = 0.2
+"""The front speed grows like v0^(1/5) (MODEL.md)."""
+
+
+def front_speed_vs(
+    x: Sequence[float],
+    speeds: Sequence[float | None],
+    path: PathLike,
+    *,
+    xlabel: str,
+    fit: bool | None = None,
+    title: str | None = None,
+) -> Path:
+    """Wave-front speed (m/s) against ``x``: the striker speed v0 (m/s, the paper's Fig.
+    wavespeed) or the strike angle (degrees, Fig. VaryingAngle); ``xlabel`` names the axis
+    with its unit. Speeds that are None or NaN (the front never reached row 10) are left out.
+    With ``fit`` (default: when ``xlabel`` starts with "v0"), the Nesterenko law c·v0^(1/5) is
+    fitted by least squares for c and drawn, and the freely fitted exponent is given in the
+    legend too. Writes a PNG to ``path`` and returns it."""
+    x = np.asarray(x, dtype=float)
+    y = np.asarray([np.nan if s is None else s for s in speeds], dtype=float)
+    ok = np.isfinite(x) & np.isfinite(y)
+    if fit is None:
+        fit = xlabel.strip().lower().startswith("v0")
+    fig = Figure(figsize=LINE_FIGSIZE, layout="constrained")
+    ax = fig.subplots()
+    ax.plot(x[ok], y[ok], "o-", color="tab:blue", ms=5, lw=1.0, label="runs")
+    if fit and np.count_nonzero(ok & (x > 0)) >= 2:
+        xs, ys = x[ok & (x > 0)], y[ok & (x > 0)]
+        q = NESTERENKO_EXPONENT
+        c = float(np.sum(ys * xs**q) / np.sum(xs ** (2 * q)))
+        grid = np.linspace(xs.min(), xs.max(), 100)
+        _, p = power_law_fit(xs, ys)
+        ax.plot(grid, c * grid**q, "-", color="tab:red", lw=1.2,
+                label=f"{c:.4g}·v0^(1/5) (free fit: v0^{p:.3f})")
+    ax.set_xlabel(xlabel)
+    ax.set_ylabel("front speed (m/s)")
+    ax.legend(frameon=False)
+    _clean(ax)
+    if title is not None:
+        ax.set_title(title)
+    return _save(fig, path)
+
+
+def animate(
+    system: Any,
+    t: np.ndarray,
+    speeds: np.ndarray,
+    path: PathLike,
+    *,
+    fps: int = 20,
+    max_frames: int = ANIMATION_MAX_FRAMES,
+    vmax: float | None = None,
+    dpi: int = 100,
+    title: str | None = None,
+) -> Path:
+    """An animated GIF of a run from its saved samples: the beads of ``system`` (a built
+    :class:`granplug.system.System`, or anything with ``geometry`` and ``strikers``) as discs
+    at their sites, coloured by |v| (``speeds`` (T, N) in m/s at the times ``t`` (T,) in s) on
+    one fixed colour scale from 0 to ``vmax`` (default: the largest speed of all samples), with
+    a colour bar and the time in ms as the title. At most ``max_frames`` frames: longer runs are
+    subsampled evenly, keeping the first and last sample. ``fps`` frames per second; ``dpi``
+    sets the pixel size. Written with matplotlib's PillowWriter; returns ``path``."""
+    from matplotlib.animation import PillowWriter
+
+    g = system.geometry
+    t = np.asarray(t, dtype=float).reshape(-1)
+    speeds = np.asarray(speeds, dtype=float).reshape(len(t), -1)
+    if not len(t):
+        raise ValueError("animate needs at least one sample")
+    frames = np.unique(np.rint(np.linspace(0, len(t) - 1, min(len(t), max_frames))).astype(int))
+    top = float(np.max(speeds)) if vmax is None else float(vmax)
+    if not top > 0:
+        top = 1.0
+    walls, strikers = list(g.walls), list(system.strikers)
+    size = snapshot_figsize(g.sites, g.radius, 1, 1, walls=walls, strikers=strikers)
+    fig = Figure(figsize=size, layout="constrained")
+    ax = fig.subplots()
+    discs = draw_crystal(ax, g.sites, g.radius, speeds[frames[0]], walls=walls,
+                         strikers=strikers, vmin=0.0, vmax=top)
+    cbar = fig.colorbar(discs, ax=ax, shrink=0.95, aspect=25, pad=0.02)
+    cbar.set_label("|v| (m/s)")
+    if title is not None:
+        fig.suptitle(title)
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    # Lay the figure out once, for the longest title, then freeze it: re-running the
+    # constrained layout for every frame would double the time per frame.
+    ax.set_title(time_label(float(t[frames[-1]])))
+    fig.draw_without_rendering()
+    fig.set_layout_engine("none")
+    writer = PillowWriter(fps=fps)
+    with writer.saving(fig, path, dpi):
+        for k in frames:
+            discs.set_array(speeds[k])
+            ax.set_title(time_label(t[k]))
+            writer.grab_frame()
+    return path
+
+
+def _line_colors(n: int) -> np.ndarray:
+    """``n`` distinguishable line colours, dark to light along viridis."""
+    return _colormap("viridis")(np.linspace(0.0, 0.85, max(n, 1)))

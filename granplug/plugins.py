@@ -46,6 +46,7 @@ DEFAULT_PLUGINS = (
     "granplug_plugins.observers.snapshots",
     "granplug_plugins.observers.rerun",
     "granplug_plugins.observers.store",
+    "granplug_plugins.observers.probes",
 )
 
 # hook name -> (registry kind, base class)

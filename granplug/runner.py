@@ -85,6 +85,8 @@ def run_scenario(scenario, out: str | Path | None = None, *, progress: bool | st
     out_dir = Path(out) if out is not None else None
     # observers write files: without an output folder a run writes nothing, so none is attached
     observers = scenario.observers(out_dir) if out_dir is not None else []
+    for n, observer in enumerate(observers):
+        scenario.check_observer(n, observer, system)
     times = sample_times(scenario, observers)
     keep = scenario.data["run"]["keep_samples"]
     if out_dir is not None:

@@ -149,6 +149,10 @@ class Scenario:
             result.append(cls(out=out, **{k: v for k, v in o.items() if k != "kind"}))
         return result
 
+    def check_observer(self, n: int, observer, system) -> None:
+        """``observer.validate(system)``, its errors keyed ``observers.<n>.<option>``."""
+        _at(f"observers.{n}", self.path, lambda: observer.validate(system))
+
     def run(self, out: str | Path | None = None, *, progress: bool | str = "auto"):
         """Build, integrate and (if ``out`` is given) write ``solution.npz``, ``metrics.json``
         and the observers' files into ``out``. Observers write files, so without ``out`` none
@@ -163,9 +167,9 @@ def _at(key: str, path: str | None, fn):
     try:
         return fn()
     except ScenarioError as err:
-        if err.key is not None and not err.key.startswith(key):
-            raise ScenarioError(str(err).split("] ", 1)[-1], key=f"{key}.{err.key}",
-                                path=path) from None
+        if err.key is None or not err.key.startswith(key):
+            full = key if err.key is None else f"{key}.{err.key}"
+            raise ScenarioError(err.message, key=full, path=err.path or path) from None
         raise
     except (ValueError, NotImplementedError) as err:
         raise ScenarioError(str(err), key=key, path=path) from err

@@ -107,3 +107,20 @@ def test_good_run_writes_the_contracted_outputs(tmp_path):
         assert key in m
     assert m["solver"]["nfev"] > 0 and m["solver"]["wall_time"] > 0
     assert m["scenario"]["basin"]["size"] == 4
+
+
+@pytest.mark.parametrize(
+    ("observer", "key", "words"),
+    [
+        ("kind = 'energy'\npath = 'no/such/folder/e.csv'", "observers.0.path", "does not exist"),
+        ("kind = 'microscope'", "observers.0.kind", "known observers"),
+        ("kind = 'probes'\nbeads = [0, 5000]", "observers.0.beads", "5000"),
+        ("kind = 'rerun'\nprobe_beads = [99]", "observers.0.probe_beads", "no bead 99"),
+    ],
+)
+def test_bad_observers_fail_before_the_run(tmp_path, capsys, observer, key, words):
+    rc, out = _run(tmp_path, GOOD + "[[observers]]\n" + observer + "\n")
+    err = capsys.readouterr().err
+    assert rc == 2, err
+    assert not out.exists()
+    assert f"[{key}]" in err and words in err

@@ -4,16 +4,21 @@ events on a ``sim_time`` timeline (s), saved to an ``.rrd`` file or streamed to 
 Entities (coordinates in m, as in the basin's geometry):
 
 - ``crystal/walls``: the walls, static line segments;
-- ``crystal/beads``: bead centres, radius and a colour for |v| on a fixed viridis scale;
+- ``crystal/beads``: bead centres, radius and a colour for |v| on a fixed viridis scale (its
+  static ``AnyValues`` also hold the bead sites at t = 0, ``site_x_m`` and ``site_y_m``, so
+  :func:`granplug.recording.load_recording` gives exact displacements' reference);
 - ``crystal/velocity``: one arrow per bead from its centre, its velocity times
   ``arrow_scale_s`` (s);
 - ``energy/kinetic`` and ``energy/total``: the energies, J;
+- ``probes/bead_<i>/speed``: |v| of each bead ``i`` of option ``probe_beads``, m/s, so one
+  bead can be plotted over time;
 - ``events``: the callbacks that fired;
 - ``info/strikers`` and ``info/scales``: the strikers' initial state and what the colours and
   arrow lengths mean (also static ``AnyValues`` on ``crystal/beads`` and ``crystal/velocity``).
 
 Samples are buffered and sent with one ``send_columns`` call per entity every ``batch``
 samples, so a run of many samples costs a few calls per batch, not one per bead or sample.
+:func:`granplug.recording.load_recording` reads a saved recording back into arrays.
 """
 
 from __future__ import annotations
@@ -23,7 +28,7 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
-from granplug import Observer, Option, hookimpl
+from granplug import Observer, Option, ScenarioError, hookimpl
 from granplug.options import positive
 
 if TYPE_CHECKING:
@@ -41,6 +46,10 @@ _WALL_COLOR = 0x808080FF  # packed 0xRRGGBBAA
 _ARROW_COLOR = 0xFFFFFFFF
 _KINETIC_COLOR = 0x1F77B4FF
 _TOTAL_COLOR = 0xD62728FF
+
+
+def _bead_list(value: list) -> bool:
+    return all(isinstance(i, int) and not isinstance(i, bool) and i >= 0 for i in value)
 
 
 def _sim_time(t: np.ndarray | list[float]) -> rr.TimeColumn:
@@ -83,13 +92,21 @@ class Rerun(Observer):
                         check=lambda v: v >= 0, expect="a speed ≥ 0 (m/s)"),
         "arrow": Option(float, 2.0, "length of the velocity arrow of a bead moving at v_max, "
                                     "in bead radii", check=positive, expect="a length > 0"),
+        "probe_beads": Option(list, [], "bead indices whose |v| (m/s) is also logged as its own "
+                                        "scalar series, probes/bead_<i>/speed",
+                              check=_bead_list, expect="a list of bead indices (integers ≥ 0)"),
     }
+
+    def validate(self, system: System) -> None:
+        super().validate(system)
+        _probe_beads(self.opts["probe_beads"], system.n_beads)
 
     def on_start(self, system: System, problem: ODEProblem) -> None:
         import rerun as rr  # imported here: loading it costs ~0.4 s, paid only by runs using it
 
         g = system.geometry
         self.n_beads = g.n_beads
+        self.probes = _probe_beads(self.opts["probe_beads"], g.n_beads)
         self.v_max = self.opts["v_max"] or _fastest_striker(system)
         self.arrow_scale = self.opts["arrow"] * g.radius / self.v_max
         self.lut = speed_colors()
@@ -99,7 +116,7 @@ class Rerun(Observer):
         # Not rr.init's global stream: several runs in one process each get their own.
         self.rec = rr.RecordingStream(application_id="granplug")
         mode = self.opts["mode"]
-        blueprint = _blueprint()
+        blueprint = _blueprint(probes=bool(self.probes))
         if mode == "save":
             self.out.mkdir(parents=True, exist_ok=True)
             self.rec.save(self.path("path"), default_blueprint=blueprint)
@@ -119,7 +136,8 @@ class Rerun(Observer):
         log("crystal/beads", rr.Points2D.from_fields(radii=g.radius), static=True)
         log("crystal/beads", rr.AnyValues(
             bead_radius_m=g.radius, colormap=COLORMAP, color_speed_min_m_s=0.0,
-            color_speed_max_m_s=self.v_max), static=True)
+            color_speed_max_m_s=self.v_max, site_x_m=np.ascontiguousarray(g.sites[:, 0]),
+            site_y_m=np.ascontiguousarray(g.sites[:, 1])), static=True)
         log("crystal/velocity", rr.AnyValues(arrow_scale_s=self.arrow_scale), static=True)
         # Arrows are drawn below points by default, hidden under the beads.
         log("crystal/velocity", rr.Arrows2D.from_fields(draw_order=40.0, colors=_ARROW_COLOR),
@@ -128,6 +146,9 @@ class Rerun(Observer):
             static=True)
         log("energy/total", rr.SeriesLines(names="total energy (J)", colors=_TOTAL_COLOR),
             static=True)
+        for i in self.probes:
+            log(f"probes/bead_{i}/speed", rr.SeriesLines(names=f"bead {i} |v| (m/s)"),
+                static=True)
         log("info/scales", rr.TextDocument(self._scales_text(g.radius),
                                            media_type=rr.MediaType.MARKDOWN), static=True)
         log("info/strikers", rr.TextDocument(_strikers_text(system),
@@ -145,6 +166,8 @@ class Rerun(Observer):
         self.velocity[i] = state.velocity
         self.kinetic[i] = state.kinetic_energy
         self.total[i] = state.total_energy
+        if self.probes:
+            self.probe_speed[i] = state.speed[self.probes]
         self.fill += 1
         if self.fill == self.opts["batch"]:
             self._flush()
@@ -178,6 +201,7 @@ class Rerun(Observer):
         self.velocity = np.empty((b, n, 2), dtype=np.float32)
         self.kinetic = np.empty(b)
         self.total = np.empty(b)
+        self.probe_speed = np.empty((b, len(self.probes)))
 
     def _flush(self) -> None:
         """Send the buffered samples: one send_columns call per entity."""
@@ -200,6 +224,9 @@ class Rerun(Observer):
             origins=positions, vectors=velocity * np.float32(self.arrow_scale)).partition(lengths))
         send("energy/kinetic", indexes=times, columns=rr.Scalars.columns(scalars=self.kinetic[:m]))
         send("energy/total", indexes=times, columns=rr.Scalars.columns(scalars=self.total[:m]))
+        for k, bead in enumerate(self.probes):
+            send(f"probes/bead_{bead}/speed", indexes=times,
+                 columns=rr.Scalars.columns(scalars=self.probe_speed[:m, k]))
         self._new_buffer()
 
     def _scales_text(self, radius: float) -> str:
@@ -212,6 +239,16 @@ class Rerun(Observer):
             f"({self.opts['arrow'] * radius:.6g} m) long.\n"
             f"- Bead radius: {radius:.6g} m. Coordinates in m; time `{TIMELINE}` in s.\n"
         )
+
+
+def _probe_beads(beads: list[int], n_beads: int) -> list[int]:
+    """``beads`` without repeats, in order; a ScenarioError at ``probe_beads`` for an index
+    that is not a bead of the built system."""
+    bad = [i for i in beads if not 0 <= i < n_beads]
+    if bad:
+        raise ScenarioError(f"rerun: no bead {bad[0]} in this basin: its {n_beads} beads are "
+                            f"numbered 0 to {n_beads - 1}", key="probe_beads")
+    return list(dict.fromkeys(int(i) for i in beads))
 
 
 def _fastest_striker(system: System) -> float:
@@ -236,14 +273,17 @@ def _strikers_text(system: System) -> str:
     ]) + "\n"
 
 
-def _blueprint() -> rrb.Blueprint:
+def _blueprint(*, probes: bool = False) -> rrb.Blueprint:
     import rerun.blueprint as rrb
 
+    series = [rrb.TimeSeriesView(origin="energy", name="energy (J)")]
+    if probes:
+        series.append(rrb.TimeSeriesView(origin="probes", name="probed beads |v| (m/s)"))
     return rrb.Blueprint(
         rrb.Horizontal(
             rrb.Spatial2DView(origin="crystal", name="crystal"),
             rrb.Vertical(
-                rrb.TimeSeriesView(origin="energy", name="energy (J)"),
+                *series,
                 rrb.TextLogView(origin="events", name="events"),
                 rrb.Tabs(rrb.TextDocumentView(origin="info/scales", name="scales"),
                          rrb.TextDocumentView(origin="info/strikers", name="strikers")),

@@ -1,0 +1,194 @@
+"""Reading a granplug recording (a ``.rrd`` file of the ``rerun`` observer) back into arrays.
+
+:func:`load_recording` uses Rerun's own reader (``rerun.chunk.RrdReader``), so a recording can
+be analysed without re-running the simulation and without the viewer. The arrays are those of
+``solution.npz`` (see ``SCENARIO.md``), in SI units:
+
+- ``t`` (T,): sample times, s (from the ``sim_time`` timeline, stored in whole ns);
+- ``position`` (N, 2): bead centres at t = 0, m;
+- ``displacement`` (T, N, 2): bead centres at each time minus ``position``, m;
+- ``velocity`` (T, N, 2): bead velocities, m/s;
+- ``kinetic_energy`` (T,) and ``total_energy`` (T,): J.
+
+Precision: bead centres and velocity arrows are stored as float32 (relative error ≤ 6e-8; the
+exponentially small velocities ahead of a wave, below ~1e-37 m/s, only to ~1e-45 m/s absolutely,
+as float32 subnormals), the energies as float64 (exact). Because the centres are float32 numbers
+of about the basin's size, a displacement carries an absolute error of about 1e-8 m for the
+paper's 0.2 m wide hexagon (displacements themselves are ~1e-5 m): use ``solution.npz`` where
+displacements must be exact.
+"""
+
+from __future__ import annotations
+
+import os
+import warnings
+from pathlib import Path
+
+import numpy as np
+
+from .errors import GranplugError
+
+APPLICATION_ID = "granplug"
+"""The application id the ``rerun`` observer gives its recordings."""
+
+BEADS = "/crystal/beads"
+VELOCITY = "/crystal/velocity"
+KINETIC = "/energy/kinetic"
+TOTAL = "/energy/total"
+TIMELINE = "sim_time"
+
+
+class RecordingError(GranplugError, ValueError):
+    """A file is not a readable granplug recording; the message says what is wrong with it."""
+
+
+def load_recording(path: str | os.PathLike) -> dict[str, np.ndarray]:
+    """The samples of the granplug recording at ``path`` as ``solution.npz``'s arrays.
+
+    Returns a dict with ``t`` (T,) in s, ``position`` (N, 2) bead centres at t = 0 in m,
+    ``displacement`` (T, N, 2) in m, ``velocity`` (T, N, 2) in m/s, ``kinetic_energy`` (T,)
+    and ``total_energy`` (T,) in J, plus ``t_position`` (a 0-d array, s): the time at which
+    ``position`` holds. That is 0 for every recording granplug writes (the bead sites at t = 0
+    are stored in it as static values); a recording made without them (an older granplug)
+    falls back to its first sample's centres, which are the t = 0 sites when that sample is
+    at t = 0, and otherwise displacements are relative to that first sample's time.
+
+    Only the times present for every entity are returned (a run cut short mid-batch may have
+    logged one entity's batch and not the next's). Velocities are the recorded arrows divided
+    by their static ``arrow_scale_s``.
+
+    Raises :class:`FileNotFoundError` for a missing file and :class:`RecordingError` for a file
+    that is not an ``.rrd`` file, or is one but not a granplug recording.
+    """
+    import pyarrow as pa
+    from rerun.chunk import RrdReader
+
+    p = Path(path)
+    if not p.exists():
+        raise FileNotFoundError(f"no recording at {p}")
+    if not p.is_file():
+        raise RecordingError(f"{p} is not a file")
+    try:
+        with warnings.catch_warnings():
+            # an .rrd without its footer (a run killed before the end) is still readable
+            warnings.filterwarnings("ignore", message="RRD file has no footer")
+            reader = RrdReader(p)
+            recordings = reader.recordings()
+    except (RuntimeError, ValueError) as err:
+        hint = (" (the file ends inside a frame: was the run killed while it was recording?)"
+                if "exceeds file size" in str(err) else "")
+        raise RecordingError(f"{p} is not a readable Rerun recording (.rrd): {err}{hint}"
+                             ) from None
+    ours = [r for r in recordings if r.application_id == APPLICATION_ID]
+    if not ours:
+        found = ", ".join(repr(r.application_id) for r in recordings) or "none"
+        raise RecordingError(f"{p} is not a granplug recording: its recordings' application "
+                             f"ids are {found}, not {APPLICATION_ID!r}")
+    store = ours[0]
+
+    def chunks(entity: str, static: bool) -> list:
+        try:
+            with warnings.catch_warnings():
+                warnings.filterwarnings("ignore", message="RRD file has no footer")
+                return (reader.stream(store=store).filter(content=entity, is_static=static)
+                        .to_chunks())
+        except (RuntimeError, ValueError) as err:
+            raise RecordingError(f"{p}: cannot read {entity}: {err}") from None
+
+    def temporal(entity: str) -> pa.Table:
+        batches = [c.to_record_batch() for c in chunks(entity, False)]
+        batches = [b for b in batches if TIMELINE in b.schema.names]
+        if not batches:
+            raise RecordingError(f"{p} is not a granplug recording of a run: it has no samples "
+                                 f"of {entity} on the {TIMELINE!r} timeline")
+        # one schema for all batches: a batch may lack a component another has
+        return pa.concat_tables([pa.Table.from_batches([b]) for b in batches],
+                                promote_options="permissive").combine_chunks()
+
+    def statics(entity: str) -> dict:
+        out: dict = {}
+        for c in chunks(entity, True):
+            for name, rows in c.to_record_batch().to_pydict().items():
+                if name != "rerun.controls.RowId" and rows:
+                    out[name] = rows[-1]
+        return out
+
+    beads = temporal(BEADS)
+    arrows = temporal(VELOCITY)
+    kinetic = temporal(KINETIC)
+    total = temporal(TOTAL)
+    tables = {BEADS: beads, VELOCITY: arrows, KINETIC: kinetic, TOTAL: total}
+    times = {name: _ns(table) for name, table in tables.items()}
+    common = times[BEADS]
+    for ns in times.values():
+        common = np.intersect1d(common, ns)
+
+    def rows(name: str) -> np.ndarray:
+        """Row of each common time in ``name``'s table (the last one logged for that time)."""
+        ns = times[name]
+        order = np.argsort(ns, kind="stable")
+        last = order[np.searchsorted(ns[order], common, side="right") - 1]
+        return last
+
+    positions = _points(beads, "Points2D:positions", rows(BEADS), BEADS, p)
+    vectors = _points(arrows, "Arrows2D:vectors", rows(VELOCITY), VELOCITY, p)
+    n = positions.shape[1]
+    if vectors.shape[1] != n:
+        raise RecordingError(f"{p}: {VELOCITY} has {vectors.shape[1]} arrows per sample for "
+                             f"{n} beads")
+    scale = statics(VELOCITY).get("arrow_scale_s")
+    if not scale:
+        raise RecordingError(f"{p}: {VELOCITY} has no static arrow_scale_s, so the arrows "
+                             "cannot be turned back into velocities")
+    velocity = vectors.astype(np.float64) / float(scale[0])
+
+    info = statics(BEADS)
+    if info.get("site_x_m") and info.get("site_y_m"):
+        position = np.column_stack([info["site_x_m"], info["site_y_m"]]).astype(np.float64)
+        if position.shape[0] != n:
+            raise RecordingError(f"{p}: {len(position)} bead sites for {n} beads per sample")
+        t_position = 0.0
+    elif len(common):
+        position = positions[0].astype(np.float64)
+        t_position = float(common[0]) * 1e-9
+    else:
+        position = np.zeros((n, 2))
+        t_position = 0.0
+    return {
+        "t": common.astype(np.float64) * 1e-9,
+        "position": position,
+        "displacement": positions.astype(np.float64) - position,
+        "velocity": velocity,
+        "kinetic_energy": _scalars(kinetic, rows(KINETIC)),
+        "total_energy": _scalars(total, rows(TOTAL)),
+        "t_position": np.asarray(t_position),
+    }
+
+
+def _ns(table) -> np.ndarray:
+    import pyarrow as pa
+
+    return table.column(TIMELINE).cast(pa.int64()).to_numpy()
+
+
+def _points(table, column: str, rows: np.ndarray, entity: str, path: Path) -> np.ndarray:
+    """(len(rows), N, 2) float32 array of the list-of-[x, y] column at ``rows``."""
+    import pyarrow as pa
+    import pyarrow.compute as pc
+
+    if column not in table.column_names:
+        raise RecordingError(f"{path}: {entity} has no {column} component")
+    col = table.column(column).take(pa.array(rows, type=pa.int64())).combine_chunks()
+    lengths = pc.list_value_length(col).to_numpy(zero_copy_only=False)
+    if len(lengths) and (np.any(lengths != lengths[0])):
+        raise RecordingError(f"{path}: the number of beads changes between samples of {entity}")
+    n = int(lengths[0]) if len(lengths) else 0
+    flat = col.flatten().flatten().to_numpy(zero_copy_only=False)
+    return np.asarray(flat, dtype=np.float32).reshape(len(rows), n, 2)
+
+
+def _scalars(table, rows: np.ndarray) -> np.ndarray:
+    import pyarrow as pa
+
+    col = table.column("Scalars:scalars").take(pa.array(rows, type=pa.int64())).combine_chunks()
+    return np.asarray(col.flatten().to_numpy(zero_copy_only=False), dtype=np.float64)

@@ -1,0 +1,161 @@
+"""``granplug.recording.load_recording``: a run's .rrd file read back with Rerun's own reader.
+
+Every recording here goes to a file (mode "save"): nothing opens a network connection, and
+rerun's analytics stay off through ``CI`` (see tests/test_rerun_observer.py).
+"""
+
+from __future__ import annotations
+
+import os
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+import rerun_cli
+
+from granplug.recording import RecordingError, load_recording
+from granplug.scenario import scenario_from_dict
+
+SAVE_EVERY = 1e-6
+T_END = 6e-5
+TINY = 1e-35  # m/s: float32 subnormals (the wave's exponentially small tail ahead of it)
+
+
+def _rerun_cli() -> Path:
+    script = Path(sys.executable).with_name("rerun")
+    return script if script.is_file() else Path(rerun_cli.__file__).with_name("rerun")
+
+
+@pytest.fixture(autouse=True, scope="module")
+def _no_analytics():
+    with pytest.MonkeyPatch.context() as mp:
+        mp.setenv("CI", "1")
+        mp.delenv("FORCE_RERUN_ANALYTICS", raising=False)
+        yield
+
+
+def scenario(t_end: float = T_END, **rerun_opts):
+    """The size-5 hexagon struck on its top edge at 0.4 m/s, recorded to run.rrd."""
+    return scenario_from_dict({
+        "basin": {"shape": "hexagon", "size": 5},
+        "strikers": [{"kind": "single", "edge": "top", "v0": 0.4}],
+        "run": {"t_end": t_end, "save_every": SAVE_EVERY},
+        "observers": [{"kind": "rerun", "path": "run.rrd", **rerun_opts}],
+    })
+
+
+@pytest.fixture(scope="module")
+def run(tmp_path_factory):
+    """One short run in batches of 16 samples (61 samples: several batches, a partial last)."""
+    out = tmp_path_factory.mktemp("recording")
+    res = scenario(batch=16).run(out=out, progress=False)
+    return res, out
+
+
+def test_round_trip_equals_the_samples(run):
+    res, out = run
+    sol, system = res.solution, res.system
+    rec = load_recording(out / "run.rrd")
+    npz = np.load(out / "solution.npz")
+    assert set(npz.files) - {"material", "row"} <= set(rec)
+    n, nt = system.n_beads, len(sol.t)
+    assert nt == round(T_END / SAVE_EVERY) + 1
+    assert rec["t"].shape == (nt,) and rec["position"].shape == (n, 2)
+    assert rec["displacement"].shape == rec["velocity"].shape == (nt, n, 2)
+    # times: whole nanoseconds on the sim_time timeline
+    np.testing.assert_allclose(rec["t"], sol.t, rtol=0, atol=0.51e-9)
+    # the sites at t = 0 are exact (stored as float64 statics)
+    np.testing.assert_array_equal(rec["position"], npz["position"])
+    assert float(rec["t_position"]) == 0.0
+    # current centres to float32 precision
+    centres = npz["position"] + npz["displacement"]
+    np.testing.assert_array_equal((rec["position"] + rec["displacement"]).astype(np.float32),
+                                  centres.astype(np.float32))
+    eps = np.finfo(np.float32).eps
+    size = np.abs(npz["position"]).max()
+    np.testing.assert_allclose(rec["displacement"], npz["displacement"], rtol=0,
+                               atol=eps * size)
+    assert np.abs(npz["displacement"]).max() > 1e3 * eps * size  # the strike moved beads
+    # velocities to float32 precision (the arrows are float32 vectors v × scale; below
+    # float32's smallest normal number, ~1e-38 × scale, only absolutely)
+    np.testing.assert_allclose(rec["velocity"], npz["velocity"], rtol=4 * eps, atol=TINY)
+    np.testing.assert_array_equal(rec["velocity"][npz["velocity"] == 0], 0.0)
+    assert np.abs(npz["velocity"]).max() > 0.1
+    # energies are float64 scalars: as exact as the one-sample sums are to the stacked ones
+    np.testing.assert_allclose(rec["kinetic_energy"], npz["kinetic_energy"], rtol=1e-14)
+    np.testing.assert_allclose(rec["total_energy"], npz["total_energy"], rtol=1e-14)
+
+
+def test_rerun_verifies_the_file(run):
+    _, out = run
+    cli = _rerun_cli()
+    assert cli.is_file(), "rerun-sdk ships the rerun CLI"
+    proc = subprocess.run([str(cli), "rrd", "verify", str(out / "run.rrd")],
+                          capture_output=True, text=True, timeout=120,
+                          env={**os.environ, "CI": "1"})
+    assert proc.returncode == 0, proc.stderr
+    assert "1 file verified without error" in proc.stderr + proc.stdout
+
+
+def test_every_nth_sample(tmp_path):
+    res = scenario(t_end=2e-5, every=3, batch=4).run(out=tmp_path, progress=False)
+    sol, system = res.solution, res.system
+    rec = load_recording(tmp_path / "run.rrd")
+    np.testing.assert_allclose(rec["t"], sol.t[::3], atol=0.51e-9, rtol=0)
+    np.testing.assert_allclose(rec["velocity"], system.velocity(sol.u[::3]), rtol=1e-6,
+                               atol=TINY)
+    np.testing.assert_allclose(rec["kinetic_energy"], system.kinetic_energy(sol.u[::3]),
+                               rtol=1e-14)
+
+
+def test_a_missing_file(tmp_path):
+    with pytest.raises(FileNotFoundError, match="no recording at"):
+        load_recording(tmp_path / "nothing.rrd")
+
+
+@pytest.mark.parametrize("content", [b"", b"not a recording at all\n", b"RRF2" + bytes(200)])
+def test_a_file_that_is_not_an_rrd(tmp_path, content):
+    path = tmp_path / "bad.rrd"
+    path.write_bytes(content)
+    with pytest.raises(RecordingError, match="not a readable Rerun recording"):
+        load_recording(path)
+
+
+def test_a_folder(tmp_path):
+    with pytest.raises(RecordingError, match="not a file"):
+        load_recording(tmp_path)
+
+
+def test_a_rerun_recording_of_something_else(tmp_path):
+    import rerun as rr
+
+    rec = rr.RecordingStream(application_id="not-granplug")
+    rec.save(tmp_path / "other.rrd")
+    rec.log("points", rr.Points2D([[0.0, 0.0]]))
+    rec.disconnect()
+    with pytest.raises(RecordingError, match="not a granplug recording.*'not-granplug'"):
+        load_recording(tmp_path / "other.rrd")
+
+
+def test_a_granplug_recording_without_samples(tmp_path):
+    import rerun as rr
+
+    rec = rr.RecordingStream(application_id="granplug")
+    rec.save(tmp_path / "empty.rrd")
+    rec.log("info", rr.TextDocument("nothing here"), static=True)
+    rec.disconnect()
+    with pytest.raises(RecordingError, match="no samples of /crystal/beads"):
+        load_recording(tmp_path / "empty.rrd")
+
+
+def test_a_recording_cut_inside_a_frame(run, tmp_path):
+    """A file that ends inside one of its frames (a copy cut short, a run killed while writing)
+    is refused with a message saying so, not read half-way."""
+    _, out = run
+    data = (out / "run.rrd").read_bytes()
+    cut = tmp_path / "cut.rrd"
+    cut.write_bytes(data[: len(data) // 2])
+    with pytest.raises(RecordingError, match="ends inside a frame"):
+        load_recording(cut)

@@ -76,8 +76,10 @@ def load_recording(path):
     return _load(path)
 
 
-def load_scenario(path, **overrides):
-    """Read a scenario TOML file (see ``docs/scenarios.md``) into a :class:`Scenario`."""
+def load_scenario(path, *, overrides=None, plugins=None):
+    """Read a scenario TOML file (see ``docs/scenarios.md``) into a
+    :class:`~granplug.scenario.Scenario`; ``overrides`` maps dotted key paths
+    (``"strikers.0.v0"``) to values applied before the checks."""
     from .scenario import load_scenario as _load
 
-    return _load(path, **overrides)
+    return _load(path, overrides=overrides, plugins=plugins)

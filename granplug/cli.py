@@ -59,8 +59,9 @@ def cmd_run(args: argparse.Namespace) -> int:
           f"t = {m['t_reached'] * 1e3:.4g} ms, {m['solver']['nfev']} RHS evaluations, "
           f"{m['solver']['wall_time']:.2f} s")
     print(f"  front speed {front}")
-    print(f"  max kinetic energy {m['max_kinetic_energy']:.4g} J, "
-          f"energy drift {m['energy_drift']:.2e}")
+    ke, drift = m["max_kinetic_energy"], m["energy_drift"]
+    print("  max kinetic energy " + (f"{ke:.4g} J" if ke is not None else "not measured")
+          + ", energy drift " + (f"{drift:.2e}" if drift is not None else "not measured"))
     print(f"  outputs in {args.out}/")
     return 0
 

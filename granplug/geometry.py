@@ -114,9 +114,11 @@ class Basin:
     }
 
     def __init__(self, size: int = 11, radius: float = 9.025e-3, **options: Any):
+        from .options import resolve_options
+
         self.size = size
         self.radius = radius
-        self.opts = options
+        self.opts = resolve_options(self.options, options, prefix=self.name)
 
     def geometry(self) -> Geometry:
         """The basin's bead sites, walls, edges and corners."""

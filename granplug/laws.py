@@ -22,6 +22,22 @@ from .options import Option
 _FUNCTIONS = ("force", "potential", "stiffness")
 
 
+def check_functions(law) -> None:
+    """Raise ValueError unless the law's force, potential and stiffness are numba-compiled
+    functions (checked on the class when it sets them, else on the instance at build time)."""
+    from numba.core.dispatcher import Dispatcher
+
+    for attr in _FUNCTIONS:
+        fn = getattr(law, attr, None)
+        if fn is None:
+            if isinstance(law, type):
+                continue  # built per instance, in __init__
+            raise ValueError(f"has no {attr} function")
+        if not isinstance(fn, Dispatcher):
+            raise ValueError(f"its {attr} is {fn!r}, not a numba-compiled function: decorate "
+                             "it with @numba.njit")
+
+
 class ContactLaw:
     """Base class of contact laws. Subclass :class:`PairLaw` or :class:`WallLaw`."""
 
@@ -41,10 +57,13 @@ class ContactLaw:
                 setattr(cls, attr, staticmethod(value))
 
     def __init__(self, **options: Any):
-        self.opts = options
+        from .options import resolve_options
+
+        self.opts = resolve_options(self.options, options, prefix=self.name)
 
     def functions(self) -> tuple[Any, Any, Any]:
         """The compiled ``(force, potential, stiffness)`` triple the kernel specialises on."""
+        check_functions(self)
         return (self.force, self.potential, self.stiffness)
 
 

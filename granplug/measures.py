@@ -20,7 +20,8 @@ def first_peak_time(t: np.ndarray, m: np.ndarray) -> float:
         return float("nan")
     half = 0.5 * np.max(m)
     rising = np.r_[True, m[1:] > m[:-1]]
-    falling = np.r_[m[:-1] >= m[1:], True]
+    # the last sample is no peak: the run may end while m is still rising
+    falling = np.r_[m[:-1] >= m[1:], False]
     idx = np.nonzero(rising & falling & (m >= half))[0]
     if not len(idx):
         return float("nan")

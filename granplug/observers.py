@@ -72,8 +72,10 @@ class Observer:
     options: ClassVar[dict[str, Option]] = {}
 
     def __init__(self, out: str | Path = ".", **options: Any):
+        from .options import resolve_options
+
         self.out = Path(out)
-        self.opts = options
+        self.opts = resolve_options(self.options, options, prefix=self.name)
 
     def path(self, key: str) -> Path:
         """The file named by option ``key``, inside the output folder."""

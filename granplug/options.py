@@ -36,7 +36,10 @@ class Option:
         return self.default is _REQUIRED
 
     def coerce(self, value: Any, key: str, path: str | None = None) -> Any:
-        """``value`` converted to this option's type, or a ScenarioError naming ``key``."""
+        """``value`` converted to this option's type, or a ScenarioError naming ``key``.
+        None is accepted for an option whose default is None (it means "not given")."""
+        if value is None and self.default is None:
+            return None
         kinds = self.kind if isinstance(self.kind, tuple) else (self.kind,)
         ok = False
         for kind in kinds:

@@ -49,7 +49,8 @@ DEFAULT_PLUGINS = (
     "granplug_plugins.observers.probes",
 )
 
-# hook name -> (registry kind, base class)
+# hook name -> (registry kind, base class); materials are registered as instances, the rest
+# as classes
 KINDS = {
     "register_basins": ("basin", Basin),
     "register_materials": ("material", Material),
@@ -58,6 +59,7 @@ KINDS = {
     "register_observers": ("observer", Observer),
     "register_solvers": ("solver", Algorithm),
 }
+INSTANCE_KINDS = {"material"}
 
 
 @dataclass(frozen=True)
@@ -77,9 +79,12 @@ class Plugins:
         self.pm.add_hookspecs(hookspecs)
         self.info: dict[str, PluginInfo] = {}
         self.registries: dict[str, Registry] = {
-            kind: Registry(kind, base) for kind, base in KINDS.values()
+            kind: Registry(kind, base, instances=kind in INSTANCE_KINDS,
+                           check=_check_law if kind == "contact law" else None)
+            for kind, base in KINDS.values()
         }
-        self.trace = bool(os.environ.get("GRANPLUG_TRACE_PLUGINS"))
+        self.trace = os.environ.get("GRANPLUG_TRACE_PLUGINS", "").lower() not in (
+            "", "0", "false", "no", "off")
         if builtins:
             version = _version("granplug")
             for modname in DEFAULT_PLUGINS:
@@ -101,31 +106,53 @@ class Plugins:
     def add(self, plugin: Any, *, name: str | None = None, distribution: str = "(local)",
             version: str = "") -> None:
         """Register ``plugin`` (a module or object with hook implementations) and run its
-        registration hooks now. A hook implementation with a wrong signature is refused."""
+        registration hooks now. A hook with a wrong name or signature, a registration that
+        raises, or a duplicate name is a :class:`PluginError` naming the plugin and its
+        distribution, and leaves nothing of the plugin registered."""
         name = name or getattr(plugin, "__name__", None) or repr(plugin)
+        who = f"plugin {name!r} (distribution {distribution!r})"
+        if self.pm.has_plugin(name):
+            old = self.info.get(name)
+            raise PluginError(f"{who}: a plugin of that name is already loaded"
+                              + (f" from distribution {old.distribution!r}" if old else ""))
         try:
             self.pm.register(plugin, name=name)
+            self.pm.check_pending()  # hook implementations whose name is no granplug hook
         except (pluggy.PluginValidationError, ValueError) as exc:
-            raise PluginError(
-                f"plugin {name!r} (distribution {distribution!r}) is invalid: {exc}"
-            ) from exc
-        self.info[name] = PluginInfo(name, distribution, version)
-        for hook_name, (kind, _) in KINDS.items():
-            registry = self.registries[kind]
-            for impl in getattr(self.pm.hook, hook_name).get_hookimpls():
-                if impl.plugin_name != name:
-                    continue
+            if self.pm.has_plugin(name):
+                self.pm.unregister(name=name)
+            raise PluginError(f"{who} is invalid: {exc}") from None
+        added: list[tuple[Registry, str]] = []
+        try:
+            for hook_name, (kind, _) in KINDS.items():
+                registry = self.registries[kind]
+                for impl in getattr(self.pm.hook, hook_name).get_hookimpls():
+                    if impl.plugin_name != name:
+                        continue
 
-                def register(obj: Any, _r=registry) -> None:
-                    _r.add(obj, plugin=name, distribution=distribution, version=version)
+                    def register(obj: Any, _r=registry) -> None:
+                        _r.add(obj, plugin=name, distribution=distribution, version=version)
+                        added.append((_r, obj.name))
+                        if self.trace:
+                            print(f"granplug trace:   registered {_r.kind} {obj.name!r}: "
+                                  f"{obj!r}", file=sys.stderr)
+
                     if self.trace:
-                        print(f"granplug trace:   registered {_r.kind} {obj.name!r}: {obj!r}",
-                              file=sys.stderr)
-
-                if self.trace:
-                    print(f"granplug trace: {hook_name}() of plugin {name!r} "
-                          f"({distribution} {version})", file=sys.stderr)
-                impl.function(register=register)
+                        print(f"granplug trace: {hook_name}() of plugin {name!r} "
+                              f"({distribution} {version})", file=sys.stderr)
+                    try:
+                        impl.function(register=register)
+                    except PluginError:
+                        raise
+                    except Exception as exc:
+                        raise PluginError(f"{who}: {hook_name}() failed: "
+                                          f"{type(exc).__name__}: {exc}") from exc
+        except PluginError:
+            for registry, obj_name in added:
+                registry.remove(obj_name)
+            self.pm.unregister(name=name)
+            raise
+        self.info[name] = PluginInfo(name, distribution, version)
 
     def get(self, kind: str, name: str) -> Any:
         """The object of ``kind`` (basin, material, contact law, striker, observer, solver)
@@ -140,6 +167,12 @@ class Plugins:
                 rows.append({"kind": kind, "name": e.name, "plugin": e.plugin,
                              "distribution": e.distribution, "version": e.version})
         return rows
+
+
+def _check_law(law: type) -> None:
+    from .laws import check_functions
+
+    check_functions(law)
 
 
 def _version(dist: str) -> str:

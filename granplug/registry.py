@@ -24,9 +24,12 @@ class Entry(Generic[T]):
 class Registry(Generic[T]):
     """A table of one kind of plugin object (``kind`` is e.g. ``"basin"``), keyed by name."""
 
-    def __init__(self, kind: str, base: type | None = None):
+    def __init__(self, kind: str, base: type | None = None, *, instances: bool = False,
+                 check=None):
         self.kind = kind
         self.base = base
+        self.instances = instances  # materials are instances; everything else is a class
+        self.check = check  # kind-specific check of the object; raises ValueError
         self._entries: dict[str, Entry[T]] = {}
 
     def add(self, obj: Any, *, plugin: str, distribution: str, version: str = "") -> None:
@@ -37,15 +40,21 @@ class Registry(Generic[T]):
                 f"plugin {plugin!r} (distribution {distribution!r}) registered a {self.kind} "
                 f"without a string `name`: {obj!r}"
             )
+        who = f"plugin {plugin!r} (distribution {distribution!r})"
         if self.base is not None:
-            ok = isinstance(obj, self.base) or (
-                isinstance(obj, type) and issubclass(obj, self.base)
-            )
+            if self.instances:
+                ok, want = isinstance(obj, self.base), f"a {self.base.__name__} instance"
+            else:
+                ok = isinstance(obj, type) and issubclass(obj, self.base)
+                want = f"a subclass of {self.base.__name__} (the class, not an instance)"
             if not ok:
-                raise PluginError(
-                    f"plugin {plugin!r} (distribution {distribution!r}) registered {self.kind} "
-                    f"{name!r} as {obj!r}, which is not a {self.base.__name__}"
-                )
+                raise PluginError(f"{who} registered {self.kind} {name!r} as {obj!r}; "
+                                  f"expected {want}")
+        if self.check is not None:
+            try:
+                self.check(obj)
+            except (ValueError, TypeError) as exc:
+                raise PluginError(f"{who}: {self.kind} {name!r}: {exc}") from None
         if name in self._entries:
             old = self._entries[name]
             raise PluginError(
@@ -54,6 +63,10 @@ class Registry(Generic[T]):
                 f"(distribution {distribution!r})"
             )
         self._entries[name] = Entry(name, obj, plugin, distribution, version)
+
+    def remove(self, name: str) -> None:
+        """Forget ``name`` (used to undo a plugin whose registration failed half-way)."""
+        self._entries.pop(name, None)
 
     def get(self, name: str) -> T:
         """The object registered as ``name``; an unknown name lists the known ones."""

@@ -176,7 +176,7 @@ def _at(key: str, path: str | None, fn):
 
 
 def load_scenario(path: str | Path, *, overrides: dict | None = None,
-                  plugins: Plugins | None = None, **kw: Any) -> Scenario:
+                  plugins: Plugins | None = None) -> Scenario:
     """Read and check the TOML file at ``path``. ``overrides`` maps dotted key paths
     (``"strikers.0.v0"``) to values applied before checking."""
     path = str(path)

@@ -27,9 +27,12 @@ class Striker:
     }
 
     def __init__(self, v0: float = 0.4, at: float = 0.0, **options: Any):
+        from .options import resolve_options
+
         self.v0 = v0
         self.at = at
-        self.opts = options
+        # the same checks and defaults as a scenario table, for strikers made in Python
+        self.opts = resolve_options(self.options, options, prefix=self.name)
 
     def apply(self, builder: SystemBuilder) -> None:
         """Add this striker's bodies and contacts to ``builder`` (the basin is

@@ -496,6 +496,9 @@ class System:
             v = np.sqrt(2.0 * e / mass) if e > 0 else 1e-3
         energy = 0.25 * mass * v * v  # ½ μ v², μ = M/2
         hi = self.geometry.radius
+        if self.pair_law.potential(hi, k) < energy:
+            # a law too soft to stop the strike within a radius: the radius is the scale
+            return max(hi, delta0), float(v)
         delta = brentq(lambda d: self.pair_law.potential(d, k) - energy, 0.0, hi,
                        xtol=1e-20, rtol=1e-12)
         return max(delta, delta0), float(v)
@@ -504,7 +507,8 @@ class System:
         """Absolute tolerance per component: ``scale`` × rtol × the characteristic displacement
         for the coordinates and ``scale`` × rtol × the characteristic velocity for their rates
         (see :meth:`scales`). The default scale 0.1 keeps the energy drift of the paper's strike
-        under 1e-4 over 2 ms at rtol 1e-6 (it is 1.5e-4 at scale 1, 4e-5 at 0.1)."""
+        under 1e-4 over 2 ms at rtol 1e-6 (about 4e-5; at scale 1 it is several times
+        1e-4, depending on the sample times)."""
         dq, dv = self.scales()
         nq = self.nq
         atol = np.empty(2 * nq)

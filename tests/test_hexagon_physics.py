@@ -94,3 +94,8 @@ def test_front_speed_grows_like_v0_to_the_one_fifth():
         speeds.append(sc.run(progress=False).metrics["front_speed"])
     ratios = np.array(speeds[1:]) / np.array(speeds[:-1])
     np.testing.assert_allclose(ratios, 2 ** 0.2, rtol=0.02)
+
+
+def test_front_speed_is_undefined_before_the_front_reaches_row_ten():
+    sc = scenario_from_dict(hexagon_dict(11, t_end=3e-4, save_every=1e-6))
+    assert sc.run(progress=False).metrics["front_speed"] is None

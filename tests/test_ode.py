@@ -192,3 +192,22 @@ def test_progress_bar_runs(capsys):
     sol = granplug.solve(prob, saveat=0.1, progress=True)
     assert sol.success
     assert "simulated" in capsys.readouterr().err
+
+
+@pytest.mark.parametrize("alg", ["cvode-adams", "scipy-dop853"])
+def test_an_affect_that_changes_nothing_fires_once_per_crossing(alg):
+    # the callback only records: after the restart at the zero, the same zero must not be
+    # found again (it was, a rounding error later, forever)
+    cb = ContinuousCallback(lambda t, u, p: u[0], lambda i: None, direction=-1, name="down")
+    prob = ODEProblem(oscillator, [1.0, 0.0], (0.0, 4 * math.pi), np.array([1.0]), callback=cb)
+    sol = solve(prob, alg, rtol=1e-10, atol=1e-12, progress=False)
+    np.testing.assert_allclose([e.t for e in sol.events], [math.pi / 2, 5 * math.pi / 2],
+                               rtol=1e-8)
+
+
+def test_a_failure_reports_where_the_integrator_stopped():
+    prob = ODEProblem(oscillator, [1.0, 0.0], (0.0, 10.0), np.array([1.0]))
+    sol = solve(prob, "cvode-adams", saveat=[0.0, 10.0], max_num_steps=5, max_step=1e-3,
+                progress=False)
+    assert sol.retcode == "Failure"
+    assert 0.0 < sol.t_reached < 10.0 and list(sol.t) == [0.0]

@@ -130,3 +130,76 @@ def test_trace_env_prints_hook_calls():
                          env={**__import__("os").environ, "GRANPLUG_TRACE_PLUGINS": "1"},
                          check=True)
     assert "register_basins" in res.stderr
+
+
+def test_a_misspelled_hook_is_refused_and_nothing_stays_registered(plugins):
+    class Typo:
+        @hookimpl
+        def register_basin(self, register):  # the hook is register_basins
+            register(Chain)
+
+    with pytest.raises(PluginError, match="'typo'.*test-typo.*register_basin"):
+        plugins.add(Typo(), name="typo", distribution="test-typo")
+    assert not plugins.pm.has_plugin("typo")
+
+
+def test_a_failing_registration_is_rolled_back(plugins):
+    class Square(Chain):
+        name = "square-for-tests"
+
+    class Half:
+        @hookimpl
+        def register_basins(self, register):
+            register(Square)
+            raise RuntimeError("disk on fire")
+
+    with pytest.raises(PluginError, match="'half'.*register_basins.*disk on fire"):
+        plugins.add(Half(), name="half", distribution="test-half")
+    assert "square-for-tests" not in plugins.registries["basin"]
+    assert not plugins.pm.has_plugin("half")
+
+
+def test_a_hook_without_register_is_refused(plugins):
+    class NoArg:
+        @hookimpl
+        def register_basins(self):
+            pass
+
+    with pytest.raises(PluginError, match="'noarg'.*register_basins"):
+        plugins.add(NoArg(), name="noarg", distribution="test-noarg")
+
+
+def test_an_instance_where_a_class_is_needed_is_refused(plugins):
+    class Inst:
+        @hookimpl
+        def register_basins(self, register):
+            register(Chain())
+
+    with pytest.raises(PluginError, match="expected a subclass of Basin"):
+        plugins.add(Inst(), name="inst", distribution="test-inst")
+
+
+def test_a_law_that_numba_cannot_compile_is_refused(plugins):
+    from granplug import PairLaw
+
+    class Plain(PairLaw):
+        name = "plain-python"
+
+        @staticmethod
+        def force(delta, k):
+            return k * delta
+
+        potential = stiffness = force
+
+    class LawPlugin:
+        @hookimpl
+        def register_contact_laws(self, register):
+            register(Plain)
+
+    with pytest.raises(PluginError, match="'laws'.*test-laws.*plain-python.*numba"):
+        plugins.add(LawPlugin(), name="laws", distribution="test-laws")
+
+
+def test_a_second_plugin_of_the_same_name_is_refused(plugins):
+    with pytest.raises(PluginError, match="already loaded from distribution 'test-chain'"):
+        plugins.add(ChainPlugin(), name="chain-plugin", distribution="other")

@@ -124,3 +124,10 @@ def test_bad_observers_fail_before_the_run(tmp_path, capsys, observer, key, word
     assert rc == 2, err
     assert not out.exists()
     assert f"[{key}]" in err and words in err
+
+
+def test_summary_copes_with_unmeasured_metrics(tmp_path, capsys):
+    rc, out = _run(tmp_path, GOOD.replace("save_every = 1e-6",
+                                          "save_every = 1e-6\nkeep_samples = false"))
+    assert rc == 0
+    assert "not measured" in capsys.readouterr().out

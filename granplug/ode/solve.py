@@ -111,6 +111,8 @@ def solve(
         _notify(observers, t0, prob.u0, record, sol)
         i = 1
     j = 0  # next preset
+    last_root: dict[int, float] = {}
+    root_tol = 1e-10 * (t1 - t0)
     retcode, message = "Success", ""
     try:
         while t < t1:
@@ -119,11 +121,18 @@ def solve(
             res = stepper.advance(tout, tstop)
             if res.status == "fail":
                 retcode, message = "Failure", res.message
+                t = max(t, float(res.t))  # where the integrator gave up
                 break
             t = res.t
             if res.status == "root":
+                # after a restart at an event, the same zero can be found again a rounding
+                # error later: that is not a new crossing
+                fresh = [k for k in res.roots if t - last_root.get(k, -np.inf) > root_tol]
+                if not fresh:
+                    continue
                 integ = Integrator(t=t, u=np.array(res.u), p=p)
-                for k in res.roots:
+                for k in fresh:
+                    last_root[k] = t
                     cb, comp = continuous[k]
                     integ.info = {}
                     before = integ.u.copy()

@@ -118,7 +118,7 @@ class _Stepper:
                     return self._g(t, self.dense(t))[k]
                 t_r = brentq(gk, self.t_prev, self.t_cur, xtol=1e-15, rtol=1e-14) \
                     if gk(self.t_cur) != 0 else self.t_cur
-                found.append((t_r, k))
+                found.append((float(t_r), k))
         self.g_prev = g_new
         if found:
             t_first = min(t for t, _ in found)

@@ -65,6 +65,8 @@ RUN = {
     "solver": Option(str, "cvode-adams", "integration algorithm (a registered solver)"),
     "solver_options": Option(dict, {}, "options of the solver (see its docs)"),
     "keep_samples": Option(bool, True, "keep every sample in memory and in solution.npz"),
+    "parallel": Option(bool, False, "run the force kernel on every numba thread (pays only "
+                       "for very large crystals on an otherwise idle machine)"),
 }
 
 
@@ -117,7 +119,7 @@ class Scenario:
         wall_law = pl.get("contact law", c["wall_law"])(**c["wall_law_options"])
         builder = SystemBuilder(
             geometry, beads, pl.get("material", mats["walls"]), pair_law, wall_law,
-            precompression=c["precompression"],
+            precompression=c["precompression"], parallel=d["run"]["parallel"],
         )
         for n, s in enumerate(d["strikers"]):
             cls = pl.get("striker", s["kind"])

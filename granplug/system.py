@@ -23,13 +23,8 @@ from .ode.callbacks import CallbackSet
 
 _INT = np.int64
 DEFAULT_ATOL_SCALE = 0.1
-PARALLEL_MIN_BEADS = 20_000  # below this a thread launch costs more than it saves
-
-
-def _chunks(n_beads: int, parallel: bool | None) -> int:
+def _chunks(parallel: bool) -> int:
     """Scratch rows for the force kernel: one per numba thread when parallel, else 0."""
-    if parallel is None:
-        parallel = n_beads >= PARALLEL_MIN_BEADS
     return nb.get_num_threads() if parallel and nb.get_num_threads() > 1 else 0
 
 
@@ -81,7 +76,8 @@ class SystemBuilder:
 
     ``bead_materials`` holds one :class:`Material` per site of ``geometry``; ``precompression``
     is δ0/R for touching bead pairs. ``parallel`` runs the force kernel on every numba thread
-    (None: from ``PARALLEL_MIN_BEADS`` beads up). Striker plugins call :meth:`add_striker`,
+    (off by default: the kernel is memory-bound, and on a 2-core machine the second thread
+    gained at most 10%, see docs/performance.md). Striker plugins call :meth:`add_striker`,
     :meth:`remove_bead` and :meth:`add_moving_wall`; bead indices are those of ``geometry``.
     """
 
@@ -93,7 +89,7 @@ class SystemBuilder:
         pair_law: PairLaw,
         wall_law: WallLaw,
         precompression: float = 0.0,
-        parallel: bool | None = None,
+        parallel: bool = False,
     ):
         if len(bead_materials) != geometry.n_beads:
             raise ValueError("need one material per bead site")
@@ -252,7 +248,7 @@ class SystemBuilder:
             mwall_k=np.array([self.wall_law.coefficient(mats[w.bead], g.radius, w.material)
                               for w in walls], dtype=float),
             calls=np.zeros(2, dtype=_INT),
-            scratch=np.zeros((_chunks(n, self.parallel), nq)),
+            scratch=np.zeros((_chunks(self.parallel), nq)),
         )
         u0 = np.zeros(2 * nq)
         for s in strikers:

@@ -46,12 +46,15 @@ def test_parallel_kernel_equals_serial():
     np.testing.assert_allclose(b, a, rtol=1e-12, atol=1e-12 * np.max(np.abs(a)))
 
 
-def test_large_crystals_choose_the_parallel_kernel():
+def test_the_parallel_kernel_is_chosen_by_the_run_table():
     import numba
 
-    system, _ = _system(size=90)  # 24,031 beads
-    expected = numba.get_num_threads() if numba.get_num_threads() > 1 else 0
-    assert system.arrays.scratch.shape == (expected, system.nq)
+    for parallel in (False, True):
+        sc = scenario_from_dict({"basin": {"shape": "hexagon", "size": 4},
+                                 "run": {"parallel": parallel}})
+        rows = sc.build_system().arrays.scratch.shape[0]
+        assert rows == (numba.get_num_threads() if parallel and numba.get_num_threads() > 1
+                        else 0)
 
 
 @pytest.mark.parametrize("interior", [False, True])

@@ -28,6 +28,21 @@ def touching_walls(x, lines):
     return walls
 
 
+def hexagon(n: int) -> tuple[np.ndarray, list, int]:
+    """Sites of a hexagon of ``n`` beads per edge (rows horizontal, centre bead at the
+    origin), its wall contacts, and the middle bead of the top row."""
+    x = np.array([((m - (2 * n - 2 - abs(k)) / 2) * 2 * R, k * math.sqrt(3) * R)
+                  for k in range(-(n - 1), n) for m in range(2 * n - 1 - abs(k))])
+    h = (n - 1) * math.sqrt(3) * R  # bead-centre apothem
+    lines = []
+    for k in range(6):
+        ang = math.pi / 2 + k * math.pi / 3
+        out = np.array([math.cos(ang), math.sin(ang)])
+        lines.append((-out, h * out))
+    top = int(np.argmax(x[:, 1] - 1e-6 * np.abs(x[:, 0])))
+    return x, touching_walls(x, lines), top
+
+
 def reference_velocities(x, mats, walls, target, eta, v0, times, wall_mat=STEEL):
     """Bead velocities (T, N, 2) of the crystal with sites ``x``, bead materials ``mats``,
     wall contacts ``walls``, struck at bead ``target`` along ``eta`` at ``v0`` by a sphere of

@@ -3,12 +3,10 @@ independently written integrator."""
 
 from __future__ import annotations
 
-import math
-
 import numpy as np
 import pytest
 from conftest import hexagon_dict
-from independent import STEEL, R, reference_velocities, touching_walls, worst_error
+from independent import STEEL, hexagon, reference_velocities, worst_error
 
 import granplug
 from granplug.scenario import scenario_from_dict
@@ -70,18 +68,9 @@ def test_small_hexagon_matches_dop853_on_independent_equations():
     prob = system.ode_problem((0.0, 4e-4), rtol=1e-7)  # atol scales with rtol
     sol = granplug.solve(prob, saveat=times, progress=False)
 
-    x = np.array([((m - (2 * n - 2 - abs(k)) / 2) * 2 * R, k * math.sqrt(3) * R)
-                  for k in range(-(n - 1), n) for m in range(2 * n - 1 - abs(k))])
-    h = (n - 1) * math.sqrt(3) * R  # bead-centre apothem
-    lines = []
-    for k in range(6):
-        ang = math.pi / 2 + k * math.pi / 3
-        out = np.array([math.cos(ang), math.sin(ang)])
-        lines.append((-out, h * out))
-    walls = touching_walls(x, lines)
+    x, walls, top = hexagon(n)
     assert len(x) == system.n_beads == 37
     assert len(walls) == system.n_wall_contacts
-    top = int(np.argmax(x[:, 1] - 1e-6 * np.abs(x[:, 0])))  # middle bead of the top row
     v_ref = reference_velocities(x, [STEEL] * len(x), walls, top, (0.0, -1.0), v0, times)
     assert worst_error(system, sol, x, v_ref) <= 1e-4
 

@@ -12,6 +12,7 @@ from independent import (
     STEEL,
     R,
     compliance,
+    hexagon,
     reference_velocities,
     touching_walls,
     worst_error,
@@ -55,14 +56,6 @@ def test_steel_polycarbonate_pair_and_wall_forces_by_hand():
     assert system.masses[2] == pytest.approx(PC[0] * 4 / 3 * math.pi * R**3)
 
 
-def _hexagon_sites(n):
-    rows = []
-    for k in range(-(n - 1), n):
-        count = 2 * n - 1 - abs(k)
-        rows += [((m - (count - 1) / 2) * 2 * R, k * math.sqrt(3) * R) for m in range(count)]
-    return np.array(rows)
-
-
 def _solve(sc, t_end, n_times=7):
     system = sc.build_system()
     times = np.linspace(0, t_end, n_times)
@@ -81,17 +74,9 @@ def test_two_material_hexagon_matches_dop853_on_independent_equations():
         "run": {"t_end": t_end},
     })
     system, sol, times = _solve(sc, t_end)
-    x = _hexagon_sites(n)
+    x, walls, top = hexagon(n)
     mats = [POLYCARBONATE if p[1] < -1e-12 else STEEL for p in x]
     assert sum(m is POLYCARBONATE for m in mats) == 15
-    h = (n - 1) * math.sqrt(3) * R  # bead-centre apothem
-    lines = []
-    for k in range(6):
-        ang = math.pi / 2 + k * math.pi / 3
-        out = np.array([math.cos(ang), math.sin(ang)])
-        lines.append((-out, h * out))
-    walls = touching_walls(x, lines)
-    top = int(np.argmax(x[:, 1] - 1e-6 * np.abs(x[:, 0])))
     v_ref = reference_velocities(x, mats, walls, top, (0.0, -1.0), v0, times)
     assert worst_error(system, sol, x, v_ref) <= 1e-4
 

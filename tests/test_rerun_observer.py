@@ -246,3 +246,87 @@ def test_bad_options_are_rejected():
         scenario(mode="stream")
     with pytest.raises(ScenarioError, match="every"):
         scenario(every=0)
+
+
+def test_striker_logged_at_its_centre(run):
+    """The exterior striker's centre (m) is sphere_sites + its displacement, and it moves at
+    v0 along its direction at t = 0."""
+    res, path = run
+    sol, system = res.solution, res.system
+    (s,) = system.strikers
+    strikers = temporal(path, "/crystal/strikers")
+    np.testing.assert_array_equal(strikers["sim_time"], sim_time_ns(sol.t))
+    got = strikers["Points2D:positions"]
+    assert got.shape == (len(sol.t), 1, 2)
+    q = slice(2 * s.sphere, 2 * s.sphere + 2)
+    expected = (system.sphere_sites[s.sphere] + sol.u[:, q]).astype(np.float32)
+    np.testing.assert_array_equal(got[:, 0].astype(np.float32), expected)
+    # It starts at v0 along its direction: over its first 3 µs (contact has barely slowed it,
+    # by < 0.1 %) it covers v0 × 3 µs = 1.2 µm; float32 centres near 0.065 m resolve 7.5 nm,
+    # so 1 % of v0.
+    velocity = (got[3, 0].astype(float) - got[0, 0]) / (3 * SAVE_EVERY)
+    np.testing.assert_allclose(velocity, 0.4 * np.asarray(s.direction), rtol=0, atol=4e-3)
+    np.testing.assert_allclose(sol.u[0, system.nq + 2 * s.sphere : system.nq + 2 * s.sphere + 2],
+                               0.4 * np.asarray(s.direction))
+    info = static(path, "/crystal/strikers")
+    assert info["Points2D:radii"] == [pytest.approx(s.radius)]
+    assert len(info["Points2D:colors"]) == 1
+    assert info["Points2D:colors"][0] not in speed_colors().tolist()
+    np.testing.assert_array_equal(info["Transform3D:scale"], [[1, -1, 1]])
+    # A single strike has no moving walls, so no such entity.
+    assert not RrdReader(path).stream().filter(content="/crystal/moving_walls").to_chunks()
+
+
+@pytest.fixture(scope="module")
+def interior(tmp_path_factory):
+    """The size-5 hexagon struck from inside: six walls that freeze at about 0.29 ms."""
+    out = tmp_path_factory.mktemp("rerun_interior")
+    res = scenario_from_dict({
+        "basin": {"shape": "hexagon", "size": 5},
+        "strikers": [{"kind": "interior", "site": [0.0, 0.0]}],
+        "run": {"t_end": 4e-4, "save_every": 2e-6},
+        "observers": [{"kind": "rerun", "path": "run.rrd", "batch": 64}],
+    }).run(out=out, progress=False)
+    return res, out / "run.rrd"
+
+
+def test_moving_walls_logged_as_segments(interior):
+    res, path = interior
+    sol, system = res.solution, res.system
+    walls = system.moving_walls
+    assert len(walls) == 6 and not system.strikers
+    segments = temporal(path, "/crystal/moving_walls")
+    np.testing.assert_array_equal(segments["sim_time"], sim_time_ns(sol.t))
+    strips = segments["LineStrips2D:strips"]
+    assert strips.shape == (len(sol.t), 6, 2, 2)
+    radius = system.geometry.radius
+    for k, w in enumerate(walls):
+        n = np.asarray(w.normal)
+        gap = system.arrays.mwall_gap[k]
+        foot = system.geometry.sites[w.bead] - (gap - sol.u[:, w.dof])[:, None] * n
+        middle = strips[:, k].astype(float).mean(axis=1)
+        np.testing.assert_allclose(middle, foot, rtol=0, atol=1e-6 * radius)
+        # A segment 2R long, perpendicular to the normal.
+        d = strips[:, k, 1].astype(float) - strips[:, k, 0]
+        np.testing.assert_allclose(np.hypot(d[:, 0], d[:, 1]), 2 * radius, rtol=1e-5)
+        np.testing.assert_allclose(d @ n, 0.0, atol=1e-5 * radius)
+    # The walls moved outwards (towards their beads) before freezing.
+    assert np.all(sol.u[:, [w.dof for w in walls]].max(axis=0) > 1e-7)
+
+    freezes = [e for e in sol.events if e.name == "freeze"]
+    assert sorted(e.info["wall"] for e in freezes) == list(range(6))
+    for e in freezes:
+        after = segments["sim_time"] > sim_time_ns(e.t)
+        assert after.sum() > 10
+        frozen = strips[after, e.info["wall"]]
+        np.testing.assert_array_equal(frozen, np.broadcast_to(frozen[0], frozen.shape))
+    # Frozen where they started: back at displacement 0.
+    for k, w in enumerate(walls):
+        start = strips[0, k]
+        np.testing.assert_allclose(strips[-1, k], start, atol=1e-6 * radius)
+        assert sol.u[-1, w.dof] == 0.0
+
+    info = static(path, "/crystal/moving_walls")
+    np.testing.assert_array_equal(info["Transform3D:scale"], [[1, -1, 1]])
+    assert info["LineStrips2D:colors"] != static(path, "/crystal/walls")["LineStrips2D:colors"]
+    assert not RrdReader(path).stream().filter(content="/crystal/strikers").to_chunks()

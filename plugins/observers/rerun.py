@@ -7,6 +7,11 @@ Entities (coordinates in m, as in the basin's geometry):
 - ``crystal/beads``: bead centres, radius and a colour for |v| on a fixed viridis scale (its
   static ``AnyValues`` also hold the bead sites at t = 0, ``site_x_m`` and ``site_y_m``, so
   :func:`granplug.recording.load_recording` gives exact displacements' reference);
+- ``crystal/strikers``: the exterior strikers' centres (their own radii, orange), logged only
+  if the system has strikers; a striker that starts later waits parked behind its target;
+- ``crystal/moving_walls``: one segment per moving wall (interior striker), two bead radii
+  long through the point of the wall's line nearest the bead it pushes, logged only if the
+  system has moving walls; a frozen wall stays put;
 - ``crystal/velocity``: one arrow per bead from its centre, its velocity times
   ``arrow_scale_s`` (s);
 - ``energy/kinetic`` and ``energy/total``: the energies, J;
@@ -18,6 +23,9 @@ Entities (coordinates in m, as in the basin's geometry):
 
 Samples are buffered and sent with one ``send_columns`` call per entity every ``batch``
 samples, so a run of many samples costs a few calls per batch, not one per bead or sample.
+A sample only copies the state vector and asks for the total energy (a compiled kernel);
+positions, colours, arrows, kinetic energies and probe speeds are computed per batch with
+vectorised numpy.
 :func:`granplug.recording.load_recording` reads a saved recording back into arrays.
 """
 
@@ -46,6 +54,10 @@ _WALL_COLOR = 0x808080FF  # packed 0xRRGGBBAA
 _ARROW_COLOR = 0xFFFFFFFF
 _KINETIC_COLOR = 0x1F77B4FF
 _TOTAL_COLOR = 0xD62728FF
+_STRIKER_COLOR = 0xFF7F0EFF
+_MOVING_WALL_COLOR = 0xE377C2FF
+_CRYSTAL = ("crystal/walls", "crystal/beads", "crystal/velocity", "crystal/strikers",
+            "crystal/moving_walls")
 
 
 def _bead_list(value: list) -> bool:
@@ -106,6 +118,10 @@ class Rerun(Observer):
 
         g = system.geometry
         self.n_beads = g.n_beads
+        self.nq = system.nq
+        self.sites = g.sites
+        self.bead_masses = system.masses[: 2 * g.n_beads]
+        self._strikers_and_walls(system)
         self.probes = _probe_beads(self.opts["probe_beads"], g.n_beads)
         self.v_max = self.opts["v_max"] or _fastest_striker(system)
         self.arrow_scale = self.opts["arrow"] * g.radius / self.v_max
@@ -126,9 +142,21 @@ class Rerun(Observer):
             self.rec.connect_grpc(self.opts["url"] or None, default_blueprint=blueprint)
 
         log = self.rec.log
-        for entity in ("crystal/walls", "crystal/beads", "crystal/velocity"):
+        for entity in _CRYSTAL:
             # Rerun's 2D view draws y downwards; the basin's y points up.
+            if entity == "crystal/strikers" and not len(self.striker_sphere):
+                continue
+            if entity == "crystal/moving_walls" and not len(self.mwall_dof):
+                continue
             log(entity, rr.Transform3D(scale=[1.0, -1.0, 1.0]), static=True)
+        if len(self.striker_sphere):
+            log("crystal/strikers", rr.Points2D.from_fields(
+                radii=system.sphere_radius[self.striker_sphere], colors=_STRIKER_COLOR,
+                labels=[f"{s.kind} striker → bead {s.target}" for s in system.strikers],
+                draw_order=35.0), static=True)
+        if len(self.mwall_dof):
+            log("crystal/moving_walls", rr.LineStrips2D.from_fields(
+                radii=0.1 * g.radius, colors=_MOVING_WALL_COLOR, draw_order=35.0), static=True)
         log("crystal/walls", rr.LineStrips2D(
             [[w.start, w.end] for w in g.walls], radii=0.05 * g.radius, colors=_WALL_COLOR,
             labels=[w.name for w in g.walls]), static=True)
@@ -161,13 +189,10 @@ class Rerun(Observer):
             return
         i = self.fill
         self.t[i] = t
-        # Assignment copies: the state's arrays are views valid only during this call.
-        self.position[i] = state.position
-        self.velocity[i] = state.velocity
-        self.kinetic[i] = state.kinetic_energy
+        # Assignment copies: state.u is valid only during this call. Everything else is
+        # derived from it per batch; only the total energy (a compiled kernel) is per sample.
+        self.u[i] = state.u
         self.total[i] = state.total_energy
-        if self.probes:
-            self.probe_speed[i] = state.speed[self.probes]
         self.fill += 1
         if self.fill == self.opts["batch"]:
             self._flush()
@@ -194,14 +219,11 @@ class Rerun(Observer):
     def _new_buffer(self) -> None:
         # Fresh arrays for every batch rather than reused ones: Arrow may share the previous
         # batch's memory with Rerun's send queue.
-        b, n = self.opts["batch"], self.n_beads
+        b = self.opts["batch"]
         self.fill = 0
         self.t = np.empty(b)
-        self.position = np.empty((b, n, 2), dtype=np.float32)
-        self.velocity = np.empty((b, n, 2), dtype=np.float32)
-        self.kinetic = np.empty(b)
+        self.u = np.empty((b, 2 * self.nq))
         self.total = np.empty(b)
-        self.probe_speed = np.empty((b, len(self.probes)))
 
     def _flush(self) -> None:
         """Send the buffered samples: one send_columns call per entity."""
@@ -210,24 +232,65 @@ class Rerun(Observer):
         m, n = self.fill, self.n_beads
         if m == 0:
             return
+        u, nq = self.u[:m], self.nq
         times = [_sim_time(self.t[:m])]
         lengths = np.full(m, n)
-        positions = self.position[:m].reshape(m * n, 2)
-        velocity = self.velocity[:m].reshape(m * n, 2)
-        # Colours and arrows for the whole batch at once: cheaper than per sample.
-        speed = np.hypot(velocity[:, 0], velocity[:, 1])
-        level = np.minimum(speed * ((_LUT_SIZE - 1) / self.v_max), _LUT_SIZE - 1)
+        # Positions, colours, arrows and energies of the whole batch at once (float64, then
+        # float32 for Rerun): no per-sample Python work.
+        v = u[:, nq : nq + 2 * n]  # (m, 2N) bead velocities, m/s
+        v2 = v * v
+        kinetic = 0.5 * v2 @ self.bead_masses  # (m,) J
+        speed = np.sqrt(v2[:, 0::2] + v2[:, 1::2])  # (m, N) m/s; np.hypot is 5x slower
+        positions = (self.sites + u[:, : 2 * n].reshape(m, n, 2)).astype(np.float32)
+        positions = positions.reshape(m * n, 2)
+        level = np.minimum(speed.ravel() * ((_LUT_SIZE - 1) / self.v_max), _LUT_SIZE - 1)
+        arrows = (v * self.arrow_scale).astype(np.float32).reshape(m * n, 2)
         send = self.rec.send_columns
         send("crystal/beads", indexes=times, columns=rr.Points2D.columns(
             positions=positions, colors=self.lut[level.astype(np.intp)]).partition(lengths))
         send("crystal/velocity", indexes=times, columns=rr.Arrows2D.columns(
-            origins=positions, vectors=velocity * np.float32(self.arrow_scale)).partition(lengths))
-        send("energy/kinetic", indexes=times, columns=rr.Scalars.columns(scalars=self.kinetic[:m]))
+            origins=positions, vectors=arrows).partition(lengths))
+        if len(self.striker_sphere):
+            centres = self.striker_site + u[:, self.striker_q].reshape(m, -1, 2)
+            send("crystal/strikers", indexes=times, columns=rr.Points2D.columns(
+                positions=centres.astype(np.float32).reshape(-1, 2)).partition(
+                    np.full(m, len(self.striker_sphere))))
+        if len(self.mwall_dof):
+            send("crystal/moving_walls", indexes=times, columns=rr.LineStrips2D.columns(
+                strips=self._wall_segments(u[:, self.mwall_dof])).partition(
+                    np.full(m, len(self.mwall_dof))))
+        send("energy/kinetic", indexes=times, columns=rr.Scalars.columns(scalars=kinetic))
         send("energy/total", indexes=times, columns=rr.Scalars.columns(scalars=self.total[:m]))
-        for k, bead in enumerate(self.probes):
+        for bead in self.probes:
             send(f"probes/bead_{bead}/speed", indexes=times,
-                 columns=rr.Scalars.columns(scalars=self.probe_speed[:m, k]))
+                 columns=rr.Scalars.columns(scalars=speed[:, bead]))
         self._new_buffer()
+
+    def _strikers_and_walls(self, system: System) -> None:
+        """Index arrays of the exterior strikers and the moving walls into the state vector,
+        and their reference geometry (m)."""
+        self.striker_sphere = np.array([s.sphere for s in system.strikers], dtype=np.intp)
+        # Striker s's centre: sphere_sites[s.sphere] + u[2 s.sphere : 2 s.sphere + 2].
+        self.striker_site = system.sphere_sites[self.striker_sphere].reshape(-1, 2)
+        self.striker_q = (2 * self.striker_sphere[:, None] + np.arange(2)).ravel()
+        walls = system.moving_walls
+        self.mwall_dof = np.array([w.dof for w in walls], dtype=np.intp)
+        normal = np.array([w.normal for w in walls], dtype=float).reshape(-1, 2)
+        # A wall's line, at displacement u[dof] along its normal, passes through
+        # sites[bead] - (gap - u[dof]) normal: gap is the bead-to-wall distance at u = 0.
+        self.mwall_normal = normal
+        self.mwall_gap = np.asarray(system.arrays.mwall_gap, dtype=float)
+        self.mwall_site = system.geometry.sites[[w.bead for w in walls]].reshape(-1, 2)
+        tangent = np.column_stack([-normal[:, 1], normal[:, 0]])
+        # The segment, two bead radii long, from -R to +R along the wall's line.
+        self.mwall_half = system.geometry.radius * tangent
+
+    def _wall_segments(self, q: np.ndarray) -> np.ndarray:
+        """(m·M, 2, 2) float32 end points (m) of the M moving walls' segments for their
+        displacements ``q`` (m, M) along their normals (m)."""
+        foot = self.mwall_site - (self.mwall_gap - q)[..., None] * self.mwall_normal
+        ends = np.stack([foot - self.mwall_half, foot + self.mwall_half], axis=-2)
+        return ends.astype(np.float32).reshape(-1, 2, 2)
 
     def _scales_text(self, radius: float) -> str:
         return (

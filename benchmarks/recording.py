@@ -1,0 +1,79 @@
+"""Cost of the ``rerun`` observer: the paper's hexagon run with recording on and off.
+
+    python benchmarks/recording.py [--repeats 3]
+
+The basin hexagon of size 11 (397 beads), struck on its top edge at 0.4 m/s, over
+``t_end`` = 10 ms with a sample every 2.5 µs (4001 saved times). "off" runs without observers;
+"on" adds one ``rerun`` observer (mode "save") writing its ``.rrd`` file into a temporary
+folder. Each variant gets one warm-up run (compilation, Rerun's import) and then ``--repeats``
+timed runs, alternating; the table shows medians of the wall time (s) around
+``Scenario.run``, the overhead of recording (%, goal: at most 25 %) and the ``.rrd`` size (MB).
+Nothing reaches the network: ``CI`` is set, which keeps Rerun's analytics off.
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import statistics
+import tempfile
+import time
+from pathlib import Path
+
+from granplug.scenario import scenario_from_dict
+
+T_END = 10e-3  # s
+SAVE_EVERY = 2.5e-6  # s: 4000 intervals, 4001 samples
+V0 = 0.4  # m/s
+
+
+def scenario(recording: bool):
+    """The hexagon of size 11 struck on its top edge, with or without the rerun observer."""
+    observers = [{"kind": "rerun", "mode": "save", "path": "run.rrd"}] if recording else []
+    return scenario_from_dict({
+        "basin": {"shape": "hexagon", "size": 11},
+        "strikers": [{"kind": "single", "edge": "top", "v0": V0}],
+        "run": {"t_end": T_END, "save_every": SAVE_EVERY},
+        "observers": observers,
+    })
+
+
+def timed_run(recording: bool, root: Path) -> tuple[float, float]:
+    """Wall time (s) of one run into a fresh folder under ``root``, and its .rrd size (MB;
+    0 without recording)."""
+    out = Path(tempfile.mkdtemp(dir=root))
+    sc = scenario(recording)
+    start = time.perf_counter()
+    sc.run(out=out, progress=False)
+    wall = time.perf_counter() - start
+    rrd = out / "run.rrd"
+    return wall, (rrd.stat().st_size / 1e6 if rrd.is_file() else 0.0)
+
+
+def main(argv=None) -> None:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--repeats", type=int, default=3, help="timed runs per variant")
+    args = ap.parse_args(argv)
+    os.environ["CI"] = "1"  # Rerun's analytics off
+    os.environ.pop("FORCE_RERUN_ANALYTICS", None)
+    with tempfile.TemporaryDirectory(prefix="granplug-recording-") as tmp:
+        root = Path(tmp)
+        timed_run(False, root)  # warm-up: compilation
+        timed_run(True, root)  # warm-up: Rerun's import and first recording
+        off, on, size = [], [], []
+        for _ in range(args.repeats):
+            off.append(timed_run(False, root)[0])
+            wall, mb = timed_run(True, root)
+            on.append(wall)
+            size.append(mb)
+    t_off, t_on = statistics.median(off), statistics.median(on)
+    print(f"hexagon 11, single strike at {V0} m/s, t_end = {T_END * 1e3:g} ms, "
+          f"{round(T_END / SAVE_EVERY)} samples, medians of {args.repeats} runs")
+    print("| wall time off (s) | wall time on (s) | overhead (%) | .rrd size (MB) |")
+    print("|---|---|---|---|")
+    print(f"| {t_off:.2f} | {t_on:.2f} | {100 * (t_on / t_off - 1):.1f} | "
+          f"{statistics.median(size):.1f} |")
+
+
+if __name__ == "__main__":
+    main()

@@ -54,7 +54,7 @@ def cmd_run(args: argparse.Namespace) -> int:
     result = scenario.run(args.out, progress=progress)
     m = result.metrics
     fs = m["front_speed"]
-    front = f"{fs:.4g} m/s" if fs is not None else "undefined (the front did not reach row 10)"
+    front = f"{fs:.4g} m/s" if fs is not None else "undefined for this run"
     print(f"{scenario.title or args.file}: {m['n_beads']} beads, "
           f"t = {m['t_reached'] * 1e3:.4g} ms, {m['solver']['nfev']} RHS evaluations, "
           f"{m['solver']['wall_time']:.2f} s")

@@ -116,9 +116,12 @@ class Basin:
     def __init__(self, size: int = 11, radius: float = 9.025e-3, **options: Any):
         from .options import resolve_options
 
-        self.size = size
-        self.radius = radius
-        self.opts = resolve_options(self.options, options, prefix=self.name)
+        # a basin may redeclare a common option (the circle's size must be odd)
+        declared = {k: self.options.get(k, o) for k, o in self.common_options.items()}
+        common = resolve_options(declared, {"size": size, "radius": radius}, prefix=self.name)
+        self.size, self.radius = common["size"], common["radius"]
+        own = {k: v for k, v in self.options.items() if k not in self.common_options}
+        self.opts = resolve_options(own, options, prefix=self.name)
 
     def geometry(self) -> Geometry:
         """The basin's bead sites, walls, edges and corners."""

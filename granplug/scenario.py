@@ -126,7 +126,8 @@ class Scenario:
             kwargs = {k: v for k, v in s.items() if k != "kind"}
             striker = cls(**kwargs)
             _at(f"strikers.{n}", self.path, lambda striker=striker: striker.apply(builder))
-        return builder.build()
+        # the laws' functions are checked (and the kernels compiled) here
+        return _at("contact", self.path, builder.build)
 
     def sample_times(self) -> np.ndarray | float:
         r = self.data["run"]

@@ -29,9 +29,9 @@ class Striker:
     def __init__(self, v0: float = 0.4, at: float = 0.0, **options: Any):
         from .options import resolve_options
 
-        self.v0 = v0
-        self.at = at
         # the same checks and defaults as a scenario table, for strikers made in Python
+        common = resolve_options(self.common_options, {"v0": v0, "at": at}, prefix=self.name)
+        self.v0, self.at = common["v0"], common["at"]
         self.opts = resolve_options(self.options, options, prefix=self.name)
 
     def apply(self, builder: SystemBuilder) -> None:

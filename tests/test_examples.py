@@ -20,7 +20,9 @@ import granplug
 
 EXAMPLES = Path(__file__).resolve().parents[1] / "examples"
 PAPER = EXAMPLES / "paper"
-FILES = sorted(EXAMPLES.rglob("*.toml"))
+# scenario files; examples/plugins/ holds packages (their pyproject.toml is no scenario)
+FILES = sorted(p for p in EXAMPLES.rglob("*.toml")
+               if "plugins" not in p.relative_to(EXAMPLES).parts)
 PAPER_FILES = sorted(PAPER.glob("*.toml"))
 
 T_END = 2e-5

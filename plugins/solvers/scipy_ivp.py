@@ -116,8 +116,14 @@ class _Stepper:
             if (d == 0 and (up or down)) or (d == 1 and up) or (d == -1 and down):
                 def gk(t, k=k):
                     return self._g(t, self.dense(t))[k]
-                t_r = brentq(gk, self.t_prev, self.t_cur, xtol=1e-15, rtol=1e-14) \
-                    if gk(self.t_cur) != 0 else self.t_cur
+
+                # the dense output may not bracket the zero exactly as the step values do
+                # (LSODA's interpolant): then the crossing is placed at the step's end
+                ga, gb = gk(self.t_prev), gk(self.t_cur)
+                if ga * gb < 0:
+                    t_r = brentq(gk, self.t_prev, self.t_cur, xtol=1e-15, rtol=1e-14)
+                else:
+                    t_r = self.t_cur
                 found.append((float(t_r), k))
         self.g_prev = g_new
         if found:

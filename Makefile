@@ -9,14 +9,14 @@ DEMO_OUT ?= demo-out
 
 export NUMBA_CACHE_DIR ?= $(CURDIR)/.venv/numba-cache
 
-.PHONY: demo test install lint clean
+.PHONY: demo test install lint figures clean
 
 $(BIN)/python:
 	$(PYTHON) -m venv $(VENV)
 	$(BIN)/python -m pip install --quiet --upgrade pip
 
-$(STAMP): $(BIN)/python pyproject.toml
-	$(BIN)/python -m pip install --quiet -e ".[test]"
+$(STAMP): $(BIN)/python pyproject.toml examples/plugins/granplug-square/pyproject.toml
+	$(BIN)/python -m pip install --quiet -e ".[test]" -e examples/plugins/granplug-square
 	-$(BIN)/rerun analytics disable >/dev/null 2>&1
 	touch $(STAMP)
 
@@ -28,7 +28,10 @@ demo: $(STAMP)
 	@echo "view the recording with: $(BIN)/rerun $(DEMO_OUT)/hexagon_edge_strike.rrd"
 
 test: $(STAMP)
-	$(BIN)/python -m pytest -q
+	$(BIN)/python -m pytest -q tests examples/plugins/granplug-square/tests
+
+figures: $(STAMP)
+	$(BIN)/python examples/paper/make_figures.py
 
 lint: $(STAMP)
 	$(BIN)/ruff check granplug plugins tests benchmarks examples

@@ -26,7 +26,10 @@ from .ode import (
     solve,
 )
 from .options import Option
+from .plugins import Plugins, get_plugins
+from .scenario import Scenario, scenario_from_dict
 from .strikers import Striker
+from .system import System, SystemBuilder
 
 __version__ = "0.1.0"
 
@@ -49,21 +52,27 @@ __all__ = [
     "ObserverError",
     "Option",
     "PairLaw",
+    "Plugins",
     "PluginError",
     "PresetTimeCallback",
+    "Scenario",
     "ScenarioError",
     "Solution",
     "SolverError",
     "State",
     "Striker",
+    "System",
+    "SystemBuilder",
     "VectorContinuousCallback",
     "Wall",
     "WallLaw",
+    "get_plugins",
     "hookimpl",
     "lattice_rows",
     "load_recording",
     "load_scenario",
     "remake",
+    "scenario_from_dict",
     "solve",
 ]
 

@@ -21,6 +21,7 @@ from .ode import ODEProblem
 from .options import Option, non_negative, positive, resolve_options
 from .plugins import Plugins, get_plugins
 from .system import DEFAULT_ATOL_SCALE
+from .validate import check_geometry, check_law
 
 TOP = {
     "title": Option(str, "", "a one-line description"),
@@ -96,6 +97,7 @@ class Scenario:
         basin_cls = pl.get("basin", b["shape"])
         opts = {k: v for k, v in b.items() if k != "shape"}
         geometry = _at("basin", self.path, lambda: basin_cls(**opts).geometry())
+        check_geometry(geometry, _who(pl, "basin", b["shape"]))
         mats = d["materials"]
         beads = [pl.get("material", mats["beads"])] * geometry.n_beads
         owner = np.full(geometry.n_beads, -1)
@@ -117,6 +119,11 @@ class Scenario:
         c = d["contact"]
         pair_law = pl.get("contact law", c["law"])(**c["law_options"])
         wall_law = pl.get("contact law", c["wall_law"])(**c["wall_law_options"])
+        r = geometry.radius
+        check_law(pair_law, pair_law.coefficient(beads[0], r, beads[0], r), r,
+                  _who(pl, "contact law", c["law"]))
+        check_law(wall_law, wall_law.coefficient(beads[0], r, pl.get("material", mats["walls"])),
+                  r, _who(pl, "contact law", c["wall_law"]))
         builder = SystemBuilder(
             geometry, beads, pl.get("material", mats["walls"]), pair_law, wall_law,
             precompression=c["precompression"], parallel=d["run"]["parallel"],
@@ -163,6 +170,11 @@ class Scenario:
         from .runner import run_scenario
 
         return run_scenario(self, out, progress=progress)
+
+
+def _who(pl: Plugins, kind: str, name: str) -> str:
+    entry = pl.registries[kind].entry(name)
+    return f"plugin {entry.plugin!r} (distribution {entry.distribution!r})"
 
 
 def _at(key: str, path: str | None, fn):

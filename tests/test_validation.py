@@ -1,0 +1,96 @@
+"""Broken plugins are named, with their distribution, before any run starts."""
+
+from __future__ import annotations
+
+import math
+
+import numba as nb
+import numpy as np
+import pytest
+
+from granplug import Basin, Geometry, PairLaw, PluginError, Wall, hookimpl
+from granplug.plugins import Plugins
+from granplug.scenario import scenario_from_dict
+
+R = 9.025e-3
+
+
+def _basin(sites, walls=()):
+    class Broken(Basin):
+        name = "broken"
+
+        def geometry(self):
+            return Geometry("broken", np.asarray(sites, dtype=float), self.radius, list(walls))
+
+    return Broken
+
+
+def _plugins(**hooks):
+    class P:
+        pass
+
+    for name, obj in hooks.items():
+        def impl(self, register, obj=obj):
+            register(obj)
+
+        impl.__name__ = name
+        setattr(P, name, hookimpl(impl))
+    pl = Plugins(entry_points=False)
+    pl.add(P(), name="broken-plugin", distribution="broken-dist")
+    return pl
+
+
+def _build(pl, **contact):
+    return scenario_from_dict({"basin": {"shape": "broken" if "basin" not in contact else
+                                         contact.pop("basin")},
+                               "contact": contact, "run": {"t_end": 1e-4}},
+                              plugins=pl).build_system()
+
+
+@pytest.mark.parametrize(("sites", "walls", "words"), [
+    ([[0.0, 0.0], [1.5 * R, 0.0]], (), "overlapping beads"),
+    ([[0.0, 0.0], [2 * R, 0.0], [10 * R, 0.0]], (), "touching no other bead"),
+    ([[0.0, 0.0], [2 * R, 0.0]], (Wall("w", (-R, -R), (3 * R, -R), (0.0, 2.0)),),
+     "not a unit vector"),
+])
+def test_broken_basins_are_named(sites, walls, words):
+    pl = _plugins(register_basins=_basin(sites, walls))
+    with pytest.raises(PluginError, match=f"'broken-plugin'.*'broken-dist'.*{words}"):
+        _build(pl)
+
+
+@nb.njit
+def _force(delta, k):
+    return k * delta**1.5
+
+
+@nb.njit
+def _wrong_potential(delta, k):
+    return k * delta**2.5  # should be 0.4 k δ^2.5
+
+
+@nb.njit
+def _stiffness(delta, k):
+    return 1.5 * k * math.sqrt(delta)
+
+
+class Inconsistent(PairLaw):
+    name = "inconsistent"
+    force = _force
+    potential = _wrong_potential
+    stiffness = _stiffness
+
+    def coefficient(self, mat_i, r_i, mat_j, r_j):
+        return 1e9
+
+
+def test_a_law_whose_force_is_not_the_derivative_of_its_potential_is_named():
+    pl = _plugins(register_contact_laws=Inconsistent)
+    with pytest.raises(PluginError, match="'broken-plugin'.*'broken-dist'.*inconsistent.*"
+                                          "not the derivative of its potential"):
+        _build(pl, basin="hexagon", law="inconsistent")
+
+
+def test_a_consistent_run_is_not_refused():
+    pl = _plugins(register_basins=_basin([[0.0, 0.0], [2 * R, 0.0]]))
+    assert _build(pl).n_contacts == 1

@@ -5,6 +5,14 @@ The public API: the plugin base classes and hooks, the ODE layer (``ODEProblem``
 ``Solution``, callbacks, ``remake``), system assembly, and scenarios (``load_scenario``).
 """
 
+from .ensemble import (
+    EnsembleDask,
+    EnsembleProblem,
+    EnsembleSerial,
+    EnsembleSolution,
+    EnsembleThreads,
+    ScenarioProblem,
+)
 from .errors import GranplugError, ObserverError, PluginError, ScenarioError, SolverError
 from .geometry import Basin, Corner, Edge, Geometry, Wall, lattice_rows
 from .hookspecs import hookimpl
@@ -41,6 +49,11 @@ __all__ = [
     "ContinuousCallback",
     "Corner",
     "Edge",
+    "EnsembleDask",
+    "EnsembleProblem",
+    "EnsembleSerial",
+    "EnsembleSolution",
+    "EnsembleThreads",
     "Event",
     "Geometry",
     "GranplugError",
@@ -57,6 +70,7 @@ __all__ = [
     "PresetTimeCallback",
     "Scenario",
     "ScenarioError",
+    "ScenarioProblem",
     "Solution",
     "SolverError",
     "State",

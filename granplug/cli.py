@@ -1,4 +1,5 @@
-"""The ``granplug`` command: ``run`` a scenario, ``show`` its set-up, list ``plugins``."""
+"""The ``granplug`` command: ``run`` a scenario, ``sweep`` one over parameter ranges, ``show``
+its set-up, list ``plugins``."""
 
 from __future__ import annotations
 
@@ -66,6 +67,41 @@ def cmd_run(args: argparse.Namespace) -> int:
     return 0
 
 
+def cmd_sweep(args: argparse.Namespace) -> int:
+    """Run a sweep file's combinations (see :mod:`granplug.sweep`) into ``args.out``."""
+    from .ensemble import EnsembleDask, EnsembleSerial
+    from .sweep import load_sweep, run_sweep
+
+    sweep = load_sweep(args.file)
+    if args.scheduler is not None and args.workers is not None:
+        raise ScenarioError("--scheduler and --workers exclude each other: an existing "
+                            "cluster has its own workers")
+    if args.workers is not None and args.workers < 0:
+        raise ScenarioError(f"--workers wants a number ≥ 0, got {args.workers}")
+    if args.workers == 0:
+        alg = EnsembleSerial()
+    else:
+        alg = EnsembleDask(address=args.scheduler, n_workers=args.workers)
+    try:
+        with alg:
+            result = run_sweep(sweep, args.out, ensemble_alg=alg, resume=args.resume,
+                               progress=not args.no_progress)
+    except KeyboardInterrupt:
+        print(f"granplug: sweep interrupted; the finished runs are in {args.out}/results.csv "
+              f"(run again with --resume for the others)", file=sys.stderr)
+        return 130
+    n_ok = len(result.rows) - len(result.failed)
+    print(f"{sweep.base.get('title') or args.file}: {len(result.rows)} runs, {n_ok} ok, "
+          f"{len(result.failed)} failed ({result.ran} run now, {result.skipped} already done)")
+    for row in result.failed:
+        values = ", ".join(f"{k} = {row[k]!r}" for k in sweep.keys)
+        print(f"  failed: {values}: {row['error']}")
+    print(f"  table {result.path}")
+    for pic in result.pictures:
+        print(f"  picture {pic}")
+    return 1 if result.failed else 0
+
+
 def cmd_show(args: argparse.Namespace) -> int:
     """Build the scenario's system (no integration), draw it to ``args.output`` and print a
     one-line summary."""
@@ -126,6 +162,23 @@ def parser() -> argparse.ArgumentParser:
     g.add_argument("--progress", action="store_true", help="always show the progress bar")
     g.add_argument("--no-progress", action="store_true", help="never show the progress bar")
     r.set_defaults(func=cmd_run)
+
+    sw = sub.add_parser("sweep", help="run a scenario over ranges of parameters", description=(
+        "Run every combination of a sweep file's [sweep] ranges on a Dask cluster (a local "
+        "one by default) and write one row per run to --out/results.csv as each finishes, "
+        "then the front-speed and kinetic-energy curves as PNG. The whole sweep is checked "
+        "before anything runs; a failing run is recorded with its error."))
+    sw.add_argument("file", help="sweep TOML file (a scenario plus a [sweep] table)")
+    sw.add_argument("--out", "-o", required=True, help="output folder for results.csv and "
+                    "the pictures")
+    sw.add_argument("--scheduler", metavar="ADDRESS", help="use the existing Dask scheduler "
+                    "at ADDRESS (e.g. tcp://10.0.0.5:8786) instead of a local cluster")
+    sw.add_argument("--workers", type=int, metavar="N", help="worker processes of the local "
+                    "cluster (default: the number of cores; 0 runs serially in this process)")
+    sw.add_argument("--resume", action="store_true", help="keep the runs already in "
+                    "results.csv that succeeded and run only the others")
+    sw.add_argument("--no-progress", action="store_true", help="no progress bar")
+    sw.set_defaults(func=cmd_sweep)
 
     sh = sub.add_parser("show", help="draw a scenario's set-up (no integration)", description=(
         "Build the scenario's crystal without integrating it and draw the beads coloured by "

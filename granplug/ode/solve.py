@@ -63,6 +63,13 @@ def solve(
     """
     from ..plugins import get_solver
 
+    if getattr(prob, "is_ensemble", False):  # an EnsembleProblem: see granplug.ensemble
+        from ..ensemble import solve_ensemble
+
+        return solve_ensemble(prob, alg, saveat=saveat, callback=callback, rtol=rtol, atol=atol,
+                              observers=observers, save_samples=save_samples, progress=progress,
+                              **alg_options)
+
     opts = {**prob.kwargs}
     if rtol is not None:
         opts["rtol"] = rtol

@@ -1,0 +1,526 @@
+"""Ensembles of runs in the style of DifferentialEquations.jl: ``EnsembleProblem``,
+``EnsembleSerial`` / ``EnsembleThreads`` / ``EnsembleDask`` and :func:`solve_ensemble`.
+
+``EnsembleProblem(prob, prob_func, output_func, reduction)`` describes many solves of one
+problem: trajectory ``i`` (0-based, unlike Julia's 1-based) solves ``prob_func(prob, i, repeat)``
+and keeps ``output_func(sol, i) -> (result, rerun)``. ``solve_ensemble(ensemble, alg,
+ensemble_alg=EnsembleDask(), trajectories=n)`` runs them and gathers the results, in trajectory
+order, into an :class:`EnsembleSolution`.
+
+Problems travel as data. A :class:`ScenarioProblem` is a scenario's TOML structure (a dict of a
+few kB) plus dotted-key overrides; the worker that runs it checks it, builds the crystal and
+integrates it there, so no compiled function or large array is ever pickled. numba compiles
+the force kernels once per worker process and reuses them for every later run in that process
+(set ``NUMBA_CACHE_DIR`` to also keep the contact laws' machine code on disk). A plain
+:class:`~granplug.ode.ODEProblem` may be used too; it is then pickled (by cloudpickle on Dask)
+with whatever its functions close over.
+
+On Dask a worker that dies mid-run costs nothing but time: the scheduler runs the trajectory
+again on another worker (a trajectory that kills every worker it lands on fails with
+``KilledWorker`` after a few tries).
+"""
+
+from __future__ import annotations
+
+import contextlib
+import os
+import time
+from collections.abc import Callable, Iterable, Iterator, Sequence
+from concurrent.futures import FIRST_COMPLETED, ThreadPoolExecutor, wait
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+__all__ = [
+    "EnsembleAlgorithm",
+    "EnsembleDask",
+    "EnsembleProblem",
+    "EnsembleSerial",
+    "EnsembleSolution",
+    "EnsembleThreads",
+    "ScenarioProblem",
+    "TrajectoryFailure",
+    "iter_ensemble",
+    "solve_ensemble",
+]
+
+# granplug.ode.solve's defaults: a dispatching ``solve`` passes them all, and only the ones a
+# caller changed are forwarded to each trajectory's solve.
+_SOLVE_DEFAULTS: dict[str, Any] = {
+    "saveat": None, "callback": None, "rtol": None, "atol": None, "observers": (),
+    "save_samples": True, "progress": "auto",
+}
+
+
+# --- problems --------------------------------------------------------------------------------
+@dataclass(frozen=True)
+class ScenarioProblem:
+    """A scenario as data: ``raw`` is the scenario's TOML structure (nested dicts and lists, as
+    read from the file, without a ``[sweep]`` table) and ``overrides`` maps dotted key paths
+    (``"strikers.0.v0"``) to values applied on top of it.
+
+    Solving it checks the scenario (:func:`~granplug.scenario.scenario_from_dict`), builds the
+    crystal and integrates it in the process that solves it; the result is the run's
+    :class:`~granplug.runner.RunResult`, whose ``metrics`` (front speed in m/s, maximum kinetic
+    energy in J, energy drift, solver statistics with wall time in s) are what an ensemble keeps
+    by default.
+    """
+
+    raw: dict
+    overrides: dict = field(default_factory=dict)
+    path: str | None = None
+
+    @classmethod
+    def from_file(cls, path: str | os.PathLike, overrides: dict | None = None) -> ScenarioProblem:
+        """The scenario TOML file at ``path`` (a ``[sweep]`` table in it is left out)."""
+        import tomllib
+
+        from .errors import ScenarioError
+
+        try:
+            raw = tomllib.loads(Path(path).read_text(encoding="utf-8"))
+        except OSError as err:
+            raise ScenarioError(f"cannot read the scenario: {err.strerror}",
+                                path=str(path)) from None
+        except tomllib.TOMLDecodeError as err:
+            raise ScenarioError(f"not valid TOML: {err}", path=str(path)) from None
+        raw.pop("sweep", None)
+        return cls(raw, dict(overrides or {}), str(path))
+
+    def remake(self, overrides: dict | None = None, **more: Any) -> ScenarioProblem:
+        """A copy with more overrides: ``remake({"strikers.0.v0": 0.8})``."""
+        return ScenarioProblem(self.raw, {**self.overrides, **(overrides or {}), **more},
+                               self.path)
+
+    def scenario(self):
+        """The checked :class:`~granplug.scenario.Scenario` (raises ScenarioError if bad)."""
+        from .scenario import scenario_from_dict
+
+        return scenario_from_dict(self.raw, path=self.path, overrides=self.overrides)
+
+    def run(self, alg: str | None = None):
+        """Check, build and integrate (no output folder, no progress bar); ``alg`` names a
+        registered solver to use instead of the scenario's ``run.solver``."""
+        prob = self if alg is None else self.remake({"run.solver": alg})
+        return prob.scenario().run(None, progress=False)
+
+
+def _warm(prob: ScenarioProblem) -> None:
+    """Compile what a run of ``prob`` needs: run it over a few samples (10 us after the last
+    strike starts), or, if the short run is not a valid scenario, build its system and
+    evaluate the right-hand side once."""
+    import numpy as np
+
+    from .errors import GranplugError
+
+    scenario = prob.scenario()
+    start = max([s.get("at", 0.0) for s in scenario.data["strikers"]] or [0.0])
+    t_short = start + 10 * min(scenario.data["run"]["save_every"], 1e-6)
+    try:
+        prob.remake({"run.t_end": t_short, "run.saveat": None}).run()
+        return
+    except GranplugError:
+        pass
+    system = scenario.build_system()
+    ode = scenario.problem(system)
+    du = np.empty_like(ode.u0)
+    ode.f(0.0, ode.u0, du, ode.p)
+
+
+def _default_output(sol: Any, i: int) -> tuple[Any, bool]:
+    """A scenario run keeps its metrics dict; an ODE solve keeps its Solution."""
+    from .runner import RunResult
+
+    if isinstance(sol, RunResult):
+        return sol.metrics, False
+    return sol, False
+
+
+@dataclass
+class EnsembleProblem:
+    """Many solves of ``prob`` (an :class:`~granplug.ode.ODEProblem` or a
+    :class:`ScenarioProblem`).
+
+    - ``prob_func(prob, i, repeat)`` returns the problem of trajectory ``i`` (0-based);
+      ``repeat`` counts from 1 and grows each time ``output_func`` asks for a rerun. Default:
+      ``prob`` itself.
+    - ``output_func(sol, i)`` returns ``(result, rerun)``: what to keep of the solution and
+      whether to solve trajectory ``i`` again. Default: a scenario run's ``metrics`` dict, or an
+      ODE solve's Solution, never rerun.
+    - ``reduction(u, batch, I)`` returns ``(u, converged)``: folds the results ``batch`` of
+      trajectories ``I`` (a range) into ``u``, which starts as ``u_init``; the ensemble stops at
+      the first converged batch. Default: append the batch to a list.
+
+    On Dask the functions are pickled with cloudpickle and run on the workers: keep them small
+    (module-level functions or small callable objects), and let ``prob`` be data.
+    """
+
+    prob: Any
+    prob_func: Callable[[Any, int, int], Any] | None = None
+    output_func: Callable[[Any, int], tuple[Any, bool]] | None = None
+    reduction: Callable[[Any, list, range], tuple[Any, bool]] | None = None
+    u_init: Any = None
+    safetycopy: bool = False  # prob_func gets a deep copy of prob (as Julia's safetycopy)
+
+    is_ensemble = True  # lets granplug.ode.solve recognise an ensemble without importing it
+
+
+@dataclass(frozen=True)
+class TrajectoryFailure:
+    """A trajectory that raised: its index ``i``, the exception's ``kind`` (class name) and
+    ``message``. Returned in place of a result when failures are caught."""
+
+    i: int
+    kind: str
+    message: str
+
+    def __str__(self) -> str:
+        return f"{self.kind}: {self.message}" if self.message else self.kind
+
+
+@dataclass(frozen=True)
+class _Task:
+    """What a worker needs to run trajectory ``i``: all data, no open resources."""
+
+    ensemble: EnsembleProblem
+    alg: Any
+    kwargs: dict
+    catch: bool
+
+
+def _solve_one(prob: Any, alg: Any, kwargs: dict) -> Any:
+    if isinstance(prob, ScenarioProblem):
+        if kwargs:
+            raise TypeError(f"a ScenarioProblem takes its run options from the scenario; "
+                            f"override them instead of passing {sorted(kwargs)}")
+        if alg is not None and not isinstance(alg, str):
+            raise TypeError("a ScenarioProblem's alg must be a registered solver's name")
+        return prob.run(alg)
+    from .ode import solve
+
+    return solve(prob, alg, **{"progress": False, **kwargs})
+
+
+def run_trajectory(task: _Task, i: int) -> tuple[Any, dict]:
+    """Solve trajectory ``i`` of ``task.ensemble`` here (in a worker or in this process), with
+    its reruns. Returns ``(result, info)``; ``info`` has ``reruns``, ``wall_time`` (s) and the
+    process id ``pid``. With ``task.catch`` an exception becomes a :class:`TrajectoryFailure`
+    result instead of propagating."""
+    import copy
+
+    ens = task.ensemble
+    t0 = time.perf_counter()
+    repeat = 1
+    try:
+        while True:
+            base = copy.deepcopy(ens.prob) if ens.safetycopy else ens.prob
+            prob = ens.prob_func(base, i, repeat) if ens.prob_func is not None else base
+            sol = _solve_one(prob, task.alg, task.kwargs)
+            out_func = ens.output_func or _default_output
+            result, rerun = out_func(sol, i)
+            if not rerun:
+                break
+            repeat += 1
+    except Exception as exc:  # noqa: BLE001 - handed back as data or re-raised by the caller
+        if not task.catch:
+            raise
+        result = TrajectoryFailure(i, type(exc).__name__, str(exc))
+    info = {"reruns": repeat - 1, "wall_time": time.perf_counter() - t0, "pid": os.getpid()}
+    return result, info
+
+
+# --- how ------------------------------------------------------------------------------------
+class EnsembleAlgorithm:
+    """How trajectories are spread: ``imap(task, indices)`` yields ``(i, result, info)`` as each
+    trajectory finishes (in any order). An algorithm used as a context manager keeps its
+    resources (threads, a Dask cluster) across several solves."""
+
+    name = "ensemble"
+
+    def __enter__(self) -> EnsembleAlgorithm:
+        return self
+
+    def __exit__(self, *exc: Any) -> None:
+        self.close()
+
+    def close(self) -> None:
+        """Release what the algorithm started (nothing by default)."""
+
+    @contextlib.contextmanager
+    def session(self) -> Iterator[EnsembleAlgorithm]:
+        """Hold the algorithm's resources for one solve: those it had already (a ``with``
+        block's) are kept, those it starts here are released at the end."""
+        yield self
+
+    def imap(self, task: _Task, indices: Sequence[int]) -> Iterator[tuple[int, Any, dict]]:
+        raise NotImplementedError
+
+    def warm_up(self, prob: Any) -> None:
+        """Build ``prob``'s system (a :class:`ScenarioProblem`'s crystal) wherever trajectories
+        will run, so that numba's compilation is not charged to the first trajectories."""
+        if isinstance(prob, ScenarioProblem):
+            _warm(prob)
+
+
+class EnsembleSerial(EnsembleAlgorithm):
+    """One trajectory after the other in this process."""
+
+    name = "serial"
+
+    def imap(self, task: _Task, indices: Sequence[int]) -> Iterator[tuple[int, Any, dict]]:
+        for i in indices:
+            result, info = run_trajectory(task, i)
+            yield i, result, info
+
+
+class EnsembleThreads(EnsembleAlgorithm):
+    """Trajectories on a pool of ``n_threads`` threads in this process (default: the number of
+    cores). The force kernels release the GIL, the rest of a solve does not: processes
+    (:class:`EnsembleDask`) scale better."""
+
+    name = "threads"
+
+    def __init__(self, n_threads: int | None = None):
+        self.n_threads = n_threads or os.cpu_count() or 1
+
+    def imap(self, task: _Task, indices: Sequence[int]) -> Iterator[tuple[int, Any, dict]]:
+        with ThreadPoolExecutor(self.n_threads, thread_name_prefix="granplug") as pool:
+            pending = {pool.submit(run_trajectory, task, i): i for i in indices}
+            try:
+                while pending:
+                    done, _ = wait(pending, return_when=FIRST_COMPLETED)
+                    for fut in done:
+                        i = pending.pop(fut)
+                        result, info = fut.result()
+                        yield i, result, info
+            finally:
+                for fut in pending:
+                    fut.cancel()
+
+
+class EnsembleDask(EnsembleAlgorithm):
+    """Trajectories as tasks on a Dask cluster (``dask.distributed``).
+
+    With no ``address`` a :class:`~distributed.LocalCluster` is started on 127.0.0.1 (no
+    dashboard) with ``n_workers`` worker processes (default: the number of cores) of one thread
+    each, and closed again when the solve ends, or, if the algorithm is used as a context
+    manager, when the ``with`` block ends. With ``address`` (``"tcp://host:8786"``) the
+    algorithm connects to an existing scheduler, whose workers must have granplug (and any
+    plugin the scenarios name) installed; the cluster is left running. ``client`` uses an
+    existing :class:`~distributed.Client` as is.
+    """
+
+    name = "dask"
+
+    def __init__(self, address: str | None = None, n_workers: int | None = None, *,
+                 client: Any = None, scatter_over: int = 1_000_000):
+        self.address = address
+        self.n_workers = n_workers
+        self.scatter_over = scatter_over  # bytes: bigger ensembles go to the workers once
+        self._client = client
+        self._own_client = client is None
+        self._cluster = None
+
+    @property
+    def client(self):
+        """The Dask client, started on first use."""
+        if self._client is None:
+            self._start()
+        return self._client
+
+    def _start(self) -> None:
+        from distributed import Client, LocalCluster
+
+        if self.address is not None:
+            self._client = Client(self.address, set_as_default=False)
+            return
+        self._cluster = LocalCluster(
+            n_workers=self.n_workers or os.cpu_count() or 1, threads_per_worker=1,
+            processes=True, host="127.0.0.1", dashboard_address=None,
+        )
+        self._client = Client(self._cluster, set_as_default=False)
+
+    def __enter__(self) -> EnsembleDask:
+        if self._client is None:
+            self._start()
+        return self
+
+    @contextlib.contextmanager
+    def session(self) -> Iterator[EnsembleDask]:
+        started = self._client is None
+        if started:
+            self._start()
+        try:
+            yield self
+        finally:
+            if started:
+                self.close()
+
+    def close(self) -> None:
+        """Close the client and the LocalCluster if this algorithm started them."""
+        if self._own_client and self._client is not None:
+            self._client.close()
+            self._client = None
+        if self._cluster is not None:
+            self._cluster.close()
+            self._cluster = None
+
+    def warm_up(self, prob: Any) -> None:
+        """Build ``prob``'s crystal once on every worker (compiling its kernels there)."""
+        if isinstance(prob, ScenarioProblem):
+            self.client.run(_warm, prob)
+
+    def imap(self, task: _Task, indices: Sequence[int]) -> Iterator[tuple[int, Any, dict]]:
+        import cloudpickle
+        from distributed import as_completed
+
+        client = self.client
+        payload: Any = task
+        if len(cloudpickle.dumps(task)) > self.scatter_over:
+            payload = client.scatter(task, broadcast=True, hash=False)
+        futures = {client.submit(run_trajectory, payload, i, pure=False,
+                                 key=f"granplug-trajectory-{i}-{os.urandom(6).hex()}"): i
+                   for i in indices}
+        try:
+            for fut in as_completed(list(futures), loop=client.loop):
+                i = futures[fut]
+                if fut.status == "error":
+                    exc = fut.exception()
+                    if not task.catch:
+                        raise exc
+                    kind = type(exc).__name__
+                    message = str(exc)
+                    if kind == "KilledWorker":
+                        message = f"the worker process died while running it ({message})"
+                    yield i, TrajectoryFailure(i, kind, message), {"reruns": 0}
+                else:
+                    result, info = fut.result()
+                    yield i, result, info
+                fut.release()
+        finally:
+            for fut in futures:
+                if not fut.done():
+                    fut.cancel()
+
+
+# --- results --------------------------------------------------------------------------------
+@dataclass
+class EnsembleSolution:
+    """The ensemble's results: ``u`` lists each trajectory's output in trajectory order (or is
+    the reduction's result), ``failures`` the trajectories that raised (only when they are
+    caught), ``info`` per trajectory its ``wall_time`` (s), ``reruns`` and worker ``pid``, and
+    ``stats`` the ensemble's ``trajectories``, ``wall_time`` (s, the whole ensemble),
+    ``run_time`` (s, summed over trajectories), ``reruns``, ``converged`` and ``ensemble_alg``.
+    """
+
+    u: Any
+    failures: list[TrajectoryFailure] = field(default_factory=list)
+    info: list[dict] = field(default_factory=list)
+    stats: dict = field(default_factory=dict)
+    converged: bool = False
+
+    def __len__(self) -> int:
+        return len(self.u)
+
+    def __getitem__(self, k: int) -> Any:
+        return self.u[k]
+
+    def __iter__(self):
+        return iter(self.u)
+
+    @property
+    def success(self) -> bool:
+        return not self.failures
+
+
+def _append(u: list, batch: list, indices: range) -> tuple[list, bool]:
+    return (u or []) + list(batch), False
+
+
+def iter_ensemble(
+    ensemble: EnsembleProblem,
+    alg: Any = None,
+    *,
+    indices: Iterable[int],
+    ensemble_alg: EnsembleAlgorithm | None = None,
+    catch: bool = False,
+    **solve_kwargs: Any,
+) -> Iterator[tuple[int, Any, dict]]:
+    """Run trajectories ``indices`` of ``ensemble`` and yield ``(i, result, info)`` as each one
+    finishes (in any order), so a caller can record it at once. ``catch`` turns a trajectory's
+    exception (or its worker's death) into a :class:`TrajectoryFailure` result; otherwise the
+    first one is raised and the trajectories not yet finished are cancelled."""
+    ensemble_alg = ensemble_alg or EnsembleSerial()
+    task = _Task(ensemble, alg, _changed(solve_kwargs), catch)
+    with ensemble_alg.session(), contextlib.closing(ensemble_alg.imap(task, list(indices))) as it:
+        yield from it
+
+
+def _changed(kwargs: dict) -> dict:
+    return {k: v for k, v in kwargs.items()
+            if not (k in _SOLVE_DEFAULTS and _same(v, _SOLVE_DEFAULTS[k]))}
+
+
+def _same(a: Any, b: Any) -> bool:
+    try:
+        return a is b or (type(a) is type(b) and bool(a == b))
+    except (TypeError, ValueError):  # numpy arrays compare elementwise
+        return False
+
+
+def solve_ensemble(
+    ensemble: EnsembleProblem,
+    alg: Any = None,
+    *,
+    ensemble_alg: EnsembleAlgorithm | None = None,
+    trajectories: int,
+    batch_size: int | None = None,
+    catch: bool = False,
+    **solve_kwargs: Any,
+) -> EnsembleSolution:
+    """Solve ``trajectories`` trajectories of ``ensemble`` with ``alg`` (an ODE problem's
+    algorithm or solver name; a ScenarioProblem's solver name, default its ``run.solver``) on
+    ``ensemble_alg`` (default :class:`EnsembleSerial`); ``solve_kwargs`` go to each
+    trajectory's :func:`~granplug.ode.solve` (not allowed for scenario problems).
+
+    Trajectories run in batches of ``batch_size`` (default: all at once); after each batch the
+    ensemble's ``reduction`` folds the batch's results in trajectory order and may stop the
+    ensemble. ``catch`` records failing trajectories in ``failures`` (their results are
+    :class:`TrajectoryFailure`) instead of raising the first trajectory's exception.
+    """
+    if trajectories < 1:
+        raise ValueError(f"trajectories must be ≥ 1, got {trajectories}")
+    batch_size = batch_size or trajectories
+    reduction = ensemble.reduction or _append
+    ensemble_alg = ensemble_alg or EnsembleSerial()
+    u = ensemble.u_init
+    infos: list[dict] = []
+    failures: list[TrajectoryFailure] = []
+    converged = False
+    t0 = time.perf_counter()
+    with ensemble_alg.session():
+        for start in range(0, trajectories, batch_size):
+            batch_ix = range(start, min(start + batch_size, trajectories))
+            got: dict[int, tuple[Any, dict]] = {}
+            runs = iter_ensemble(ensemble, alg, indices=batch_ix, ensemble_alg=ensemble_alg,
+                                 catch=catch, **solve_kwargs)
+            with contextlib.closing(runs):
+                for i, result, info in runs:
+                    got[i] = (result, {"i": i, **info})
+            batch = [got[i][0] for i in batch_ix]
+            infos.extend(got[i][1] for i in batch_ix)
+            failures.extend(r for r in batch if isinstance(r, TrajectoryFailure))
+            u, converged = reduction(u, batch, batch_ix)
+            if converged:
+                break
+    stats = {
+        "trajectories": len(infos),
+        "wall_time": time.perf_counter() - t0,
+        "run_time": sum(x.get("wall_time", 0.0) for x in infos),
+        "reruns": sum(x.get("reruns", 0) for x in infos),
+        "failures": len(failures),
+        "converged": converged,
+        "ensemble_alg": ensemble_alg.name,
+    }
+    return EnsembleSolution(u=u, failures=failures, info=infos, stats=stats,
+                            converged=converged)

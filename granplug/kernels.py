@@ -99,11 +99,13 @@ def pack(arrays: KernelArrays) -> KernelData:
 class Kernels(NamedTuple):
     """Compiled functions for one pair of laws, taking a :class:`KernelData` ``d``:
     ``rhs(t, y, dy, d)`` and ``jvp(t, y, dy, v, jv, d)`` fill their output in place;
-    ``potential(q, d)`` returns J; ``forces(q, out, d)`` fills generalised forces (N)."""
+    ``potential(q, d)`` returns J; ``potentials(states, nq, out, d)`` fills the energy of each
+    row of a (T, n) stack; ``forces(q, out, d)`` fills generalised forces (N)."""
 
     rhs: Any
     jvp: Any
     potential: Any
+    potentials: Any
     forces: Any
 
 
@@ -313,4 +315,10 @@ def _build(pair_fns: tuple, wall_fns: tuple) -> Kernels:
                 e += wu(delta, p.mwall_k[c])
         return e
 
-    return Kernels(rhs=rhs, jvp=jvp, potential=potential, forces=forces)
+    @nb.njit(cache=False, nogil=True)
+    def potentials(states, nq, out, p):
+        """Elastic energy (J) of each row of ``states`` (T, ≥ nq) into ``out`` (T,)."""
+        for r in range(states.shape[0]):
+            out[r] = potential(states[r, :nq], p)
+
+    return Kernels(rhs=rhs, jvp=jvp, potential=potential, forces=forces, potentials=potentials)

@@ -105,8 +105,10 @@ def run_scenario(scenario, out: str | Path | None = None, *, progress: bool | st
     return result
 
 
-def compute_metrics(scenario, system, sol: Solution, observers: list[Observer]) -> dict:
-    """``metrics.json``'s content: front speed, energies, drift, solver statistics, scenario."""
+def compute_metrics(scenario, system, sol: Solution, observers: list[Observer],
+                    energies: tuple[np.ndarray, np.ndarray] | None = None) -> dict:
+    """``metrics.json``'s content: front speed, energies, drift, solver statistics, scenario.
+    ``energies`` are the kinetic and total energy per sample, if already computed."""
     calls = system_calls(sol)
     m: dict[str, Any] = {
         "title": scenario.title,
@@ -123,8 +125,7 @@ def compute_metrics(scenario, system, sol: Solution, observers: list[Observer]) 
         "events": [{"t": e.t, "name": e.name, "index": e.index, **e.info} for e in sol.events],
     }
     if len(sol.t) > 1:
-        ke = system.kinetic_energy(sol.u)
-        te = system.total_energy(sol.u)
+        ke, te = energies if energies is not None else _energies(system, sol)
         m["max_kinetic_energy"] = float(np.max(ke))
         m["energy_drift"] = _finite(
             measures.energy_drift(te, sol.t, [e.t for e in sol.events]))
@@ -154,9 +155,17 @@ def system_calls(sol: Solution) -> dict:
     return {"rhs_calls": int(calls[0]), "jvp_calls": int(calls[1])}
 
 
+def _energies(system, sol: Solution) -> tuple[np.ndarray, np.ndarray]:
+    if not len(sol.t):
+        return np.zeros(0), np.zeros(0)
+    return (np.atleast_1d(system.kinetic_energy(sol.u)),
+            np.atleast_1d(system.total_energy(sol.u)))
+
+
 def write_outputs(out_dir, scenario, system, sol, observers) -> dict:
     """Write ``solution.npz`` and ``metrics.json`` into ``out_dir`` (if not None)."""
-    metrics = compute_metrics(scenario, system, sol, observers)
+    energies = _energies(system, sol)
+    metrics = compute_metrics(scenario, system, sol, observers, energies)
     if out_dir is None:
         return metrics
     rows = (
@@ -169,8 +178,8 @@ def write_outputs(out_dir, scenario, system, sol, observers) -> dict:
         position=system.geometry.sites,
         displacement=system.displacement(sol.u),
         velocity=system.velocity(sol.u),
-        kinetic_energy=np.atleast_1d(system.kinetic_energy(sol.u)),
-        total_energy=np.atleast_1d(system.total_energy(sol.u)) if len(sol.t) else np.zeros(0),
+        kinetic_energy=energies[0],
+        total_energy=energies[1],
         material=np.array([m.name for m in system.bead_materials]),
         row=rows,
     )

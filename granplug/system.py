@@ -471,8 +471,10 @@ class System:
         ke = 0.5 * (u[..., nq:] ** 2) @ self.masses
         if u.ndim == 1:
             return float(ke) + self.kernels.potential(u[:nq], self.data)
-        pe = np.array([self.kernels.potential(row[:nq], self.data) for row in u])
-        return ke + pe
+        stack = np.ascontiguousarray(u.reshape(-1, u.shape[-1]))
+        pe = np.empty(len(stack))
+        self.kernels.potentials(stack, nq, pe, self.data)  # one compiled loop over the rows
+        return ke + pe.reshape(u.shape[:-1])
 
     # --- the ODE problem ------------------------------------------------------------------
     def scales(self) -> tuple[float, float]:

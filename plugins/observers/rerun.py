@@ -117,6 +117,7 @@ class Rerun(Observer):
         import rerun as rr  # imported here: loading it costs ~0.4 s, paid only by runs using it
 
         g = system.geometry
+        self.system = system
         self.n_beads = g.n_beads
         self.nq = system.nq
         self.sites = g.sites
@@ -189,10 +190,9 @@ class Rerun(Observer):
             return
         i = self.fill
         self.t[i] = t
-        # Assignment copies: state.u is valid only during this call. Everything else is
-        # derived from it per batch; only the total energy (a compiled kernel) is per sample.
+        # Assignment copies: state.u is valid only during this call. Everything else,
+        # energies included, is derived from the copies per batch.
         self.u[i] = state.u
-        self.total[i] = state.total_energy
         self.fill += 1
         if self.fill == self.opts["batch"]:
             self._flush()
@@ -223,7 +223,6 @@ class Rerun(Observer):
         self.fill = 0
         self.t = np.empty(b)
         self.u = np.empty((b, 2 * self.nq))
-        self.total = np.empty(b)
 
     def _flush(self) -> None:
         """Send the buffered samples: one send_columns call per entity."""
@@ -260,7 +259,8 @@ class Rerun(Observer):
                 strips=self._wall_segments(u[:, self.mwall_dof])).partition(
                     np.full(m, len(self.mwall_dof))))
         send("energy/kinetic", indexes=times, columns=rr.Scalars.columns(scalars=kinetic))
-        send("energy/total", indexes=times, columns=rr.Scalars.columns(scalars=self.total[:m]))
+        total = self.system.total_energy(u)
+        send("energy/total", indexes=times, columns=rr.Scalars.columns(scalars=total))
         for bead in self.probes:
             send(f"probes/bead_{bead}/speed", indexes=times,
                  columns=rr.Scalars.columns(scalars=speed[:, bead]))

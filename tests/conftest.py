@@ -11,6 +11,9 @@ from pathlib import Path
 import pytest
 
 os.environ.setdefault("MPLBACKEND", "Agg")
+# rerun switches its analytics off where CI is set (unless FORCE_RERUN_ANALYTICS is)
+os.environ["CI"] = "1"
+os.environ.pop("FORCE_RERUN_ANALYTICS", None)
 
 ROOT = Path(__file__).resolve().parents[1]
 EXAMPLES = ROOT / "examples"
@@ -21,6 +24,14 @@ def pytest_configure(config):
     if rerun:
         subprocess.run([rerun, "analytics", "disable"], capture_output=True, check=False,
                        timeout=60)
+
+
+def rerun_cli() -> Path:
+    """The ``rerun`` console script next to the interpreter, else the binary it wraps."""
+    import rerun_cli as package
+
+    script = Path(sys.executable).with_name("rerun")
+    return script if script.is_file() else Path(package.__file__).with_name("rerun")
 
 
 @pytest.fixture(scope="session")

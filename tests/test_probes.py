@@ -21,14 +21,6 @@ FINE = 1e-7  # s between samples of the acceleration check
 T_PULSE = 1e-4  # s: the struck bead's first pulse is over by 85 us
 
 
-@pytest.fixture(autouse=True, scope="module")
-def _no_analytics():
-    with pytest.MonkeyPatch.context() as mp:
-        mp.setenv("CI", "1")
-        mp.delenv("FORCE_RERUN_ANALYTICS", raising=False)
-        yield
-
-
 @pytest.fixture(scope="module")
 def plugins() -> Plugins:
     """The built-ins with the probes observer (registered here until it is a default one)."""

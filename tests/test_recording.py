@@ -8,12 +8,10 @@ from __future__ import annotations
 
 import os
 import subprocess
-import sys
-from pathlib import Path
 
 import numpy as np
 import pytest
-import rerun_cli
+from conftest import rerun_cli
 
 from granplug.recording import RecordingError, load_recording
 from granplug.scenario import scenario_from_dict
@@ -21,19 +19,6 @@ from granplug.scenario import scenario_from_dict
 SAVE_EVERY = 1e-6
 T_END = 6e-5
 TINY = 1e-35  # m/s: float32 subnormals (the wave's exponentially small tail ahead of it)
-
-
-def _rerun_cli() -> Path:
-    script = Path(sys.executable).with_name("rerun")
-    return script if script.is_file() else Path(rerun_cli.__file__).with_name("rerun")
-
-
-@pytest.fixture(autouse=True, scope="module")
-def _no_analytics():
-    with pytest.MonkeyPatch.context() as mp:
-        mp.setenv("CI", "1")
-        mp.delenv("FORCE_RERUN_ANALYTICS", raising=False)
-        yield
 
 
 def scenario(t_end: float = T_END, **rerun_opts):
@@ -90,7 +75,7 @@ def test_round_trip_equals_the_samples(run):
 
 def test_rerun_verifies_the_file(run):
     _, out = run
-    cli = _rerun_cli()
+    cli = rerun_cli()
     assert cli.is_file(), "rerun-sdk ships the rerun CLI"
     proc = subprocess.run([str(cli), "rrd", "verify", str(out / "run.rrd")],
                           capture_output=True, text=True, timeout=120,

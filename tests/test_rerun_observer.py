@@ -9,13 +9,12 @@ from __future__ import annotations
 
 import os
 import subprocess
-import sys
 from pathlib import Path
 
 import numpy as np
 import pyarrow as pa
 import pytest
-import rerun_cli
+from conftest import rerun_cli
 from granplug_plugins.observers.rerun import speed_colors
 from rerun.chunk import RrdReader
 
@@ -23,24 +22,9 @@ from granplug import PresetTimeCallback, ScenarioError, solve
 from granplug.runner import observe
 from granplug.scenario import scenario_from_dict
 
-
-def _rerun_cli() -> Path:
-    """The ``rerun`` console script next to the interpreter, else the binary it wraps."""
-    script = Path(sys.executable).with_name("rerun")
-    return script if script.is_file() else Path(rerun_cli.__file__).with_name("rerun")
-
-
-RERUN_CLI = _rerun_cli()
+RERUN_CLI = rerun_cli()
 SAVE_EVERY = 1e-6
 T_END = 1e-4
-
-
-@pytest.fixture(autouse=True, scope="module")
-def _no_analytics():
-    with pytest.MonkeyPatch.context() as mp:
-        mp.setenv("CI", "1")
-        mp.delenv("FORCE_RERUN_ANALYTICS", raising=False)
-        yield
 
 
 def scenario(t_end: float = T_END, **rerun_opts):

@@ -17,13 +17,25 @@ from granplug.scenario import scenario_from_dict
 
 CASES = {
     "hexagon 11, single strike, 2 ms": (
-        {"shape": "hexagon", "size": 11}, [{"kind": "single", "edge": "top"}], 2e-3),
+        {"shape": "hexagon", "size": 11},
+        [{"kind": "single", "edge": "top"}],
+        2e-3,
+    ),
     "triangle 21, single strike (bottom), 2.1 ms": (
-        {"shape": "triangle", "size": 21}, [{"kind": "single", "edge": "bottom"}], 2.1e-3),
+        {"shape": "triangle", "size": 21},
+        [{"kind": "single", "edge": "bottom"}],
+        2.1e-3,
+    ),
     "circle 43, single strike (top), 3.25 ms": (
-        {"shape": "circle", "size": 43}, [{"kind": "single", "edge": "top"}], 3.25e-3),
+        {"shape": "circle", "size": 43},
+        [{"kind": "single", "edge": "top"}],
+        3.25e-3,
+    ),
     "hexagon 11, interior six-wall at the centre, 2 ms": (
-        {"shape": "hexagon", "size": 11}, [{"kind": "interior", "site": [0.0, 0.0]}], 2e-3),
+        {"shape": "hexagon", "size": 11},
+        [{"kind": "interior", "site": [0.0, 0.0]}],
+        2e-3,
+    ),
 }
 
 
@@ -46,8 +58,11 @@ def main(argv=None):
     for name, (basin, strikers, t_end) in CASES.items():
         system, runs = solver_time(basin, strikers, t_end, args.repeats)
         wall = statistics.median(r.stats["wall_time"] for r in runs)
-        print(f"| {name} | {system.n_beads} | {system.n_contacts} | {wall:.2f} | "
-              f"{runs[0].stats['nfev']} | {len(runs[0].events)} |", flush=True)
+        print(
+            f"| {name} | {system.n_beads} | {system.n_contacts} | {wall:.2f} | "
+            f"{runs[0].stats['nfev']} | {len(runs[0].events)} |",
+            flush=True,
+        )
 
 
 if __name__ == "__main__":

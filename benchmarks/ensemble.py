@@ -72,25 +72,37 @@ def main() -> None:
         warm = time.perf_counter() - t1
         dist = [timed(ens, dask_alg, args.runs) for _ in range(args.repeats)]
 
-    same = all(a["max_kinetic_energy"] == b["max_kinetic_energy"]
-               and a["solver"]["nfev"] == b["solver"]["nfev"]
-               for a, b in zip(serial[0][1], dist[0][1], strict=True))
+    same = all(
+        a["max_kinetic_energy"] == b["max_kinetic_energy"]
+        and a["solver"]["nfev"] == b["solver"]["nfev"]
+        for a, b in zip(serial[0][1], dist[0][1], strict=True)
+    )
     ts = statistics.median(t for t, _, _ in serial)
     td = statistics.median(t for t, _, _ in dist)
     # per run: worker time not spent in the run itself (scheduling, transfers, idle at the end)
     overhead = statistics.median((t * args.workers - run) / args.runs for t, _, run in dist)
     in_worker = statistics.median(run / args.runs for _, _, run in dist)
-    print(f"{args.runs} runs of the paper's hexagon (1 ms each), {os.cpu_count()} cores, "
-          f"median of {args.repeats}")
-    print(f"  serial, one process:         {ts:7.2f} s  ({ts / args.runs * 1e3:.0f} ms/run; "
-          f"all: {', '.join(f'{t:.2f}' for t, _, _ in serial)} s)")
-    print(f"  Dask LocalCluster, {args.workers} workers: {td:7.2f} s  "
-          f"({in_worker * 1e3:.0f} ms/run on a worker; all: "
-          f"{', '.join(f'{t:.2f}' for t, _, _ in dist)} s)")
-    print(f"  speed-up {ts / td:.2f}x; distributed overhead {overhead * 1e3:.0f} ms per run "
-          f"(worker time outside the runs)")
-    print(f"  cold costs, not in the above: compile here {compile_here:.1f} s; cluster start "
-          f"{start:.1f} s, warm-up (compile on every worker) {warm:.1f} s")
+    print(
+        f"{args.runs} runs of the paper's hexagon (1 ms each), {os.cpu_count()} cores, "
+        f"median of {args.repeats}"
+    )
+    print(
+        f"  serial, one process:         {ts:7.2f} s  ({ts / args.runs * 1e3:.0f} ms/run; "
+        f"all: {', '.join(f'{t:.2f}' for t, _, _ in serial)} s)"
+    )
+    print(
+        f"  Dask LocalCluster, {args.workers} workers: {td:7.2f} s  "
+        f"({in_worker * 1e3:.0f} ms/run on a worker; all: "
+        f"{', '.join(f'{t:.2f}' for t, _, _ in dist)} s)"
+    )
+    print(
+        f"  speed-up {ts / td:.2f}x; distributed overhead {overhead * 1e3:.0f} ms per run "
+        f"(worker time outside the runs)"
+    )
+    print(
+        f"  cold costs, not in the above: compile here {compile_here:.1f} s; cluster start "
+        f"{start:.1f} s, warm-up (compile on every worker) {warm:.1f} s"
+    )
     print(f"  serial and distributed metrics identical: {same}")
 
 

@@ -30,12 +30,14 @@ V0 = 0.4  # m/s
 def scenario(recording: bool):
     """The hexagon of size 11 struck on its top edge, with or without the rerun observer."""
     observers = [{"kind": "rerun", "mode": "save", "path": "run.rrd"}] if recording else []
-    return scenario_from_dict({
-        "basin": {"shape": "hexagon", "size": 11},
-        "strikers": [{"kind": "single", "edge": "top", "v0": V0}],
-        "run": {"t_end": T_END, "save_every": SAVE_EVERY},
-        "observers": observers,
-    })
+    return scenario_from_dict(
+        {
+            "basin": {"shape": "hexagon", "size": 11},
+            "strikers": [{"kind": "single", "edge": "top", "v0": V0}],
+            "run": {"t_end": T_END, "save_every": SAVE_EVERY},
+            "observers": observers,
+        }
+    )
 
 
 def timed_run(recording: bool, root: Path) -> tuple[float, float]:
@@ -67,12 +69,16 @@ def main(argv=None) -> None:
             on.append(wall)
             size.append(mb)
     t_off, t_on = statistics.median(off), statistics.median(on)
-    print(f"hexagon 11, single strike at {V0} m/s, t_end = {T_END * 1e3:g} ms, "
-          f"{round(T_END / SAVE_EVERY)} samples, medians of {args.repeats} runs")
+    print(
+        f"hexagon 11, single strike at {V0} m/s, t_end = {T_END * 1e3:g} ms, "
+        f"{round(T_END / SAVE_EVERY)} samples, medians of {args.repeats} runs"
+    )
     print("| wall time off (s) | wall time on (s) | overhead (%) | .rrd size (MB) |")
     print("|---|---|---|---|")
-    print(f"| {t_off:.2f} | {t_on:.2f} | {100 * (t_on / t_off - 1):.1f} | "
-          f"{statistics.median(size):.1f} |")
+    print(
+        f"| {t_off:.2f} | {t_on:.2f} | {100 * (t_on / t_off - 1):.1f} | "
+        f"{statistics.median(size):.1f} |"
+    )
 
 
 if __name__ == "__main__":

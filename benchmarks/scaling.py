@@ -28,9 +28,13 @@ def measure(size: int, t_end: float) -> dict:
     from granplug.kernels import pack
     from granplug.scenario import scenario_from_dict
 
-    sc = scenario_from_dict({"basin": {"shape": "hexagon", "size": size},
-                             "strikers": [{"kind": "single", "edge": "top", "v0": 0.4}],
-                             "run": {"t_end": t_end}})
+    sc = scenario_from_dict(
+        {
+            "basin": {"shape": "hexagon", "size": size},
+            "strikers": [{"kind": "single", "edge": "top", "v0": 0.4}],
+            "run": {"t_end": t_end},
+        }
+    )
     t0 = time.perf_counter()
     system = sc.build_system()
     build = time.perf_counter() - t0
@@ -49,9 +53,14 @@ def measure(size: int, t_end: float) -> dict:
             system.kernels.rhs(0.0, y, dy, data)
         kernel[name] = (time.perf_counter() - t0) / reps
     return {
-        "size": size, "beads": system.n_beads, "contacts": system.n_contacts,
-        "build_s": build, "rhs_serial_s": kernel["serial"], "rhs_parallel_s": kernel["parallel"],
-        "solve_s": sol.stats["wall_time"], "nfev": sol.stats["nfev"],
+        "size": size,
+        "beads": system.n_beads,
+        "contacts": system.n_contacts,
+        "build_s": build,
+        "rhs_serial_s": kernel["serial"],
+        "rhs_parallel_s": kernel["parallel"],
+        "solve_s": sol.stats["wall_time"],
+        "nfev": sol.stats["nfev"],
         "per_us_s": sol.stats["wall_time"] / (t_end * 1e6),
         "peak_mb": resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024,
         "parallel_default": bool(system.arrays.scratch.shape[0] > 1),
@@ -68,19 +77,28 @@ def main(argv=None):
         print(json.dumps(measure(args.one, args.t_end)))
         return
     rows = []
-    print("| beads | contacts | build (s) | RHS serial (ms) | RHS parallel (ms) | speed-up | "
-          "M contacts/s (serial) | solver s per simulated µs | RHS calls | peak memory (MB) |")
+    print(
+        "| beads | contacts | build (s) | RHS serial (ms) | RHS parallel (ms) | speed-up | "
+        "M contacts/s (serial) | solver s per simulated µs | RHS calls | peak memory (MB) |"
+    )
     print("|---|---|---|---|---|---|---|---|---|---|")
     for size in [s for s in SIZES if s <= args.max_size]:
-        out = subprocess.run([sys.executable, __file__, "--one", str(size), "--t-end",
-                              str(args.t_end)], capture_output=True, text=True, check=True)
+        out = subprocess.run(
+            [sys.executable, __file__, "--one", str(size), "--t-end", str(args.t_end)],
+            capture_output=True,
+            text=True,
+            check=True,
+        )
         r = json.loads(out.stdout.strip().splitlines()[-1])
         rows.append(r)
-        print(f"| {r['beads']} | {r['contacts']} | {r['build_s']:.2f} | "
-              f"{r['rhs_serial_s'] * 1e3:.3f} | {r['rhs_parallel_s'] * 1e3:.3f} | "
-              f"{r['rhs_serial_s'] / r['rhs_parallel_s']:.2f} | "
-              f"{r['contacts'] / r['rhs_serial_s'] / 1e6:.0f} | {r['per_us_s']:.3f} | "
-              f"{r['nfev']} | {r['peak_mb']:.0f} |", flush=True)
+        print(
+            f"| {r['beads']} | {r['contacts']} | {r['build_s']:.2f} | "
+            f"{r['rhs_serial_s'] * 1e3:.3f} | {r['rhs_parallel_s'] * 1e3:.3f} | "
+            f"{r['rhs_serial_s'] / r['rhs_parallel_s']:.2f} | "
+            f"{r['contacts'] / r['rhs_serial_s'] / 1e6:.0f} | {r['per_us_s']:.3f} | "
+            f"{r['nfev']} | {r['peak_mb']:.0f} |",
+            flush=True,
+        )
     n = np.array([r["beads"] for r in rows], dtype=float)
     cost = np.array([min(r["rhs_serial_s"], r["rhs_parallel_s"]) for r in rows])
     big = n >= 3000  # below that, fixed costs per call dominate

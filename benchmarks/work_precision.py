@@ -26,11 +26,13 @@ TIMES = np.array([0.0, 0.275e-3, 0.525e-3, 1.0e-3, 2.0e-3])
 
 
 def paper_system():
-    sc = scenario_from_dict({
-        "basin": {"shape": "hexagon", "size": 11},
-        "strikers": [{"kind": "single", "edge": "top", "v0": 0.4}],
-        "run": {"t_end": 2e-3},
-    })
+    sc = scenario_from_dict(
+        {
+            "basin": {"shape": "hexagon", "size": 11},
+            "strikers": [{"kind": "single", "edge": "top", "v0": 0.4}],
+            "run": {"t_end": 2e-3},
+        }
+    )
     return sc.build_system()
 
 
@@ -82,16 +84,18 @@ def velocity_error(system, u, ref):
 
 def run_granplug(system, rtol, **alg):
     prob = system.ode_problem((0.0, TIMES[-1]), rtol=rtol)
-    sol = granplug.solve(prob, granplug.plugins.get_solver("cvode-adams")(**alg), saveat=TIMES,
-                         progress=False)
+    sol = granplug.solve(
+        prob, granplug.plugins.get_solver("cvode-adams")(**alg), saveat=TIMES, progress=False
+    )
     return sol.u, sol.stats["wall_time"], int(sol.p.calls[0]), int(sol.p.calls[1])
 
 
 def run_scipy(system, fun, method, rtol):
     atol = system.default_atol(rtol)
     t0 = time.perf_counter()
-    res = solve_ivp(fun, (0.0, TIMES[-1]), system.u0, method=method, rtol=rtol, atol=atol,
-                    t_eval=TIMES)
+    res = solve_ivp(
+        fun, (0.0, TIMES[-1]), system.u0, method=method, rtol=rtol, atol=atol, t_eval=TIMES
+    )
     wall = time.perf_counter() - t0
     return res.y.T, wall, res.nfev, 0
 
@@ -146,9 +150,18 @@ def breakdown(system, reps=20000):
     t_dispatch = (time.perf_counter() - t0) / reps
     # CVODE with a no-op RHS, forced to take small steps: its own per-call work + the wrapper
     # (three output times: with two, scikit-sundae keeps every step by concatenation)
-    solver = CVODE(_noop, method="Adams", userdata=p, linsolver="gmres", rtol=1e-6, atol=1e-12,
-                   max_step=1e-9, max_num_steps=10**7, max_order=5,
-                   jactimes=CVODEJacTimes(None, _zero_jv))
+    solver = CVODE(
+        _noop,
+        method="Adams",
+        userdata=p,
+        linsolver="gmres",
+        rtol=1e-6,
+        atol=1e-12,
+        max_step=1e-9,
+        max_num_steps=10**7,
+        max_order=5,
+        jactimes=CVODEJacTimes(None, _zero_jv),
+    )
     t0 = time.perf_counter()
     res = solver.solve(np.array([0.0, 1e-5, 2e-5]), np.zeros(y.size))
     t_cvode_call = (time.perf_counter() - t0) / res.nfev
@@ -190,18 +203,28 @@ def main(argv=None):
 
     print("reference: DOP853, rtol 1e-12 ...", flush=True)
     t0 = time.perf_counter()
-    ref = solve_ivp(compiled, (0, TIMES[-1]), system.u0, method="DOP853", rtol=1e-12,
-                    atol=system.default_atol(1e-12), t_eval=TIMES).y.T
+    ref = solve_ivp(
+        compiled,
+        (0, TIMES[-1]),
+        system.u0,
+        method="DOP853",
+        rtol=1e-12,
+        atol=system.default_atol(1e-12),
+        t_eval=TIMES,
+    ).y.T
     print(f"  {time.perf_counter() - t0:.1f} s")
 
-    rtols = [1e-4, 1e-5, 1e-6, 1e-7] if args.quick else [
-        1e-4, 3e-5, 1e-5, 3e-6, 1e-6, 3e-7, 1e-7, 3e-8, 1e-8]
+    rtols = (
+        [1e-4, 1e-5, 1e-6, 1e-7]
+        if args.quick
+        else [1e-4, 3e-5, 1e-5, 3e-6, 1e-6, 3e-7, 1e-7, 3e-8, 1e-8]
+    )
     entries = {
         "granplug cvode-adams (default)": lambda r: run_granplug(system, r),
-        "granplug cvode-adams, analytic Jv": lambda r: run_granplug(system, r,
-                                                                     jacobian="analytic"),
-        "granplug cvode-adams, difference Jv": lambda r: run_granplug(system, r,
-                                                                       jacobian="difference"),
+        "granplug cvode-adams, analytic Jv": lambda r: run_granplug(system, r, jacobian="analytic"),
+        "granplug cvode-adams, difference Jv": lambda r: run_granplug(
+            system, r, jacobian="difference"
+        ),
         "scipy RK45, numpy RHS": lambda r: run_scipy(system, numpy_f, "RK45", r),
         "scipy DOP853, numpy RHS": lambda r: run_scipy(system, numpy_f, "DOP853", r),
         "scipy RK45, compiled RHS": lambda r: run_scipy(system, compiled, "RK45", r),
@@ -212,21 +235,34 @@ def main(argv=None):
         rows = []
         for rtol in rtols:
             u, wall, nf, nj = timed(lambda fn=fn, rtol=rtol: fn(rtol), args.repeats)
-            rows.append({"rtol": rtol, "error": velocity_error(system, u, ref), "time": wall,
-                         "nfev": nf, "njv": nj})
+            rows.append(
+                {
+                    "rtol": rtol,
+                    "error": velocity_error(system, u, ref),
+                    "time": wall,
+                    "nfev": nf,
+                    "njv": nj,
+                }
+            )
         table[name] = rows
 
-    lines = ["| method | rtol | error | wall time (s) | RHS evals | Jv evals |",
-             "|---|---|---|---|---|---|"]
+    lines = [
+        "| method | rtol | error | wall time (s) | RHS evals | Jv evals |",
+        "|---|---|---|---|---|---|",
+    ]
     for name, rows in table.items():
         for r in rows:
-            lines.append(f"| {name} | {r['rtol']:.0e} | {r['error']:.2e} | {r['time']:.4f} | "
-                         f"{r['nfev']} | {r['njv']} |")
+            lines.append(
+                f"| {name} | {r['rtol']:.0e} | {r['error']:.2e} | {r['time']:.4f} | "
+                f"{r['nfev']} | {r['njv']} |"
+            )
     target = 2e-3
     t_at = {name: time_at_error(rows, target) for name, rows in table.items()}
     ours = t_at["granplug cvode-adams (default)"]
-    lines2 = [f"| method | wall time at error {target:g} (s, fitted) | ratio to granplug default |",
-              "|---|---|---|"]
+    lines2 = [
+        f"| method | wall time at error {target:g} (s, fitted) | ratio to granplug default |",
+        "|---|---|---|",
+    ]
     for name, t in t_at.items():
         lines2.append(f"| {name} | {t:.4f} | {t / ours:.2f} |")
     b = breakdown(system)
@@ -235,7 +271,8 @@ def main(argv=None):
     kernel_s = (mid["nfev"] * b["kernel_us"] + mid["njv"] * b["jvp_us"]) * 1e-6
     cvode_s = mid["nfev"] * b["cvode_noop_per_call_us"] * 1e-6
     lines3 = [
-        "| per call | µs |", "|---|---|",
+        "| per call | µs |",
+        "|---|---|",
         f"| RHS kernel ({b['contacts']} contacts; {b['contacts_per_s'] / 1e6:.0f} M contacts/s) "
         f"| {b['kernel_us']:.2f} |",
         f"| Jacobian–vector product kernel | {b['jvp_us']:.2f} |",
@@ -250,9 +287,21 @@ def main(argv=None):
         f"({100 * cvode_s / mid['time']:.0f}%), the rest "
         f"({(mid['time'] - kernel_s - cvode_s) * 1e3:.1f} ms) the driver's Python.",
     ]
-    out = "\n".join(["## Work–precision: paper hexagon, 2 ms", "", *lines, "",
-                     f"## Time to reach an error of {target:g}", "", *lines2, "",
-                     "## Where the time goes", "", *lines3])
+    out = "\n".join(
+        [
+            "## Work–precision: paper hexagon, 2 ms",
+            "",
+            *lines,
+            "",
+            f"## Time to reach an error of {target:g}",
+            "",
+            *lines2,
+            "",
+            "## Where the time goes",
+            "",
+            *lines3,
+        ]
+    )
     print(out)
     if args.markdown:
         with open(args.markdown, "w") as fh:

@@ -23,8 +23,9 @@ def _overrides(args: argparse.Namespace) -> dict:
         try:
             out["run.saveat"] = [float(x) for x in args.saveat.split(",") if x.strip()]
         except ValueError:
-            raise ScenarioError(f"--saveat wants numbers separated by commas, got "
-                                f"{args.saveat!r}", key="run.saveat") from None
+            raise ScenarioError(
+                f"--saveat wants numbers separated by commas, got {args.saveat!r}", key="run.saveat"
+            ) from None
     if args.rtol is not None:
         out["run.rtol"] = args.rtol
     for item in args.set or []:
@@ -47,8 +48,9 @@ def cmd_run(args: argparse.Namespace) -> int:
         except (OSError, tomllib.TOMLDecodeError):
             n = 0  # load_scenario reports the file's problem
         if n == 0 and Path(args.file).exists():
-            raise ScenarioError("--v0 given but the scenario has no [[strikers]]", key="strikers",
-                                path=args.file)
+            raise ScenarioError(
+                "--v0 given but the scenario has no [[strikers]]", key="strikers", path=args.file
+            )
         overrides.update({f"strikers.{k}.v0": args.v0 for k in range(n)})
     scenario = load_scenario(args.file, overrides=overrides)
     progress = False if args.no_progress else ("auto" if not args.progress else True)
@@ -56,13 +58,19 @@ def cmd_run(args: argparse.Namespace) -> int:
     m = result.metrics
     fs = m["front_speed"]
     front = f"{fs:.4g} m/s" if fs is not None else "undefined for this run"
-    print(f"{scenario.title or args.file}: {m['n_beads']} beads, "
-          f"t = {m['t_reached'] * 1e3:.4g} ms, {m['solver']['nfev']} RHS evaluations, "
-          f"{m['solver']['wall_time']:.2f} s")
+    print(
+        f"{scenario.title or args.file}: {m['n_beads']} beads, "
+        f"t = {m['t_reached'] * 1e3:.4g} ms, {m['solver']['nfev']} RHS evaluations, "
+        f"{m['solver']['wall_time']:.2f} s"
+    )
     print(f"  front speed {front}")
     ke, drift = m["max_kinetic_energy"], m["energy_drift"]
-    print("  max kinetic energy " + (f"{ke:.4g} J" if ke is not None else "not measured")
-          + ", energy drift " + (f"{drift:.2e}" if drift is not None else "not measured"))
+    print(
+        "  max kinetic energy "
+        + (f"{ke:.4g} J" if ke is not None else "not measured")
+        + ", energy drift "
+        + (f"{drift:.2e}" if drift is not None else "not measured")
+    )
     print(f"  outputs in {args.out}/")
     return 0
 
@@ -74,8 +82,9 @@ def cmd_sweep(args: argparse.Namespace) -> int:
 
     sweep = load_sweep(args.file)
     if args.scheduler is not None and args.workers is not None:
-        raise ScenarioError("--scheduler and --workers exclude each other: an existing "
-                            "cluster has its own workers")
+        raise ScenarioError(
+            "--scheduler and --workers exclude each other: an existing cluster has its own workers"
+        )
     if args.workers is not None and args.workers < 0:
         raise ScenarioError(f"--workers wants a number ≥ 0, got {args.workers}")
     if args.workers == 0:
@@ -84,15 +93,21 @@ def cmd_sweep(args: argparse.Namespace) -> int:
         alg = EnsembleDask(address=args.scheduler, n_workers=args.workers)
     try:
         with alg:
-            result = run_sweep(sweep, args.out, ensemble_alg=alg, resume=args.resume,
-                               progress=not args.no_progress)
+            result = run_sweep(
+                sweep, args.out, ensemble_alg=alg, resume=args.resume, progress=not args.no_progress
+            )
     except KeyboardInterrupt:
-        print(f"granplug: sweep interrupted; the finished runs are in {args.out}/results.csv "
-              f"(run again with --resume for the others)", file=sys.stderr)
+        print(
+            f"granplug: sweep interrupted; the finished runs are in {args.out}/results.csv "
+            f"(run again with --resume for the others)",
+            file=sys.stderr,
+        )
         return 130
     n_ok = len(result.rows) - len(result.failed)
-    print(f"{sweep.base.get('title') or args.file}: {len(result.rows)} runs, {n_ok} ok, "
-          f"{len(result.failed)} failed ({result.ran} run now, {result.skipped} already done)")
+    print(
+        f"{sweep.base.get('title') or args.file}: {len(result.rows)} runs, {n_ok} ok, "
+        f"{len(result.failed)} failed ({result.ran} run now, {result.skipped} already done)"
+    )
     for row in result.failed:
         values = ", ".join(f"{k} = {row[k]!r}" for k in sweep.keys)
         print(f"  failed: {values}: {row['error']}")
@@ -113,8 +128,12 @@ def cmd_show(args: argparse.Namespace) -> int:
     title = args.title if args.title is not None else (scenario.title or Path(args.file).name)
     path = draw_setup(system, args.output, title=title)
     n = len(system.strikers)
-    parts = [f"{system.n_beads} beads", f"{system.n_contacts} contacts",
-             f"{system.n_wall_contacts} wall contacts", f"{n} striker{'' if n == 1 else 's'}"]
+    parts = [
+        f"{system.n_beads} beads",
+        f"{system.n_contacts} contacts",
+        f"{system.n_wall_contacts} wall contacts",
+        f"{n} striker{'' if n == 1 else 's'}",
+    ]
     n_moving = len(getattr(system, "moving_walls", ()))
     if n_moving:
         parts.append(f"{n_moving} moving walls")
@@ -145,9 +164,14 @@ def parser() -> argparse.ArgumentParser:
     )
     sub = p.add_subparsers(dest="command", required=True)
 
-    r = sub.add_parser("run", help="run a scenario file", description=(
-        "Run a scenario and write solution.npz, metrics.json and the observers' files "
-        "into --out. Nothing is written if the scenario is invalid."))
+    r = sub.add_parser(
+        "run",
+        help="run a scenario file",
+        description=(
+            "Run a scenario and write solution.npz, metrics.json and the observers' files "
+            "into --out. Nothing is written if the scenario is invalid."
+        ),
+    )
     r.add_argument("file", help="scenario TOML file")
     r.add_argument("--out", "-o", default="out", help="output folder (default: out)")
     r.add_argument("--t-end", type=float, help="override run.t_end (s)")
@@ -155,40 +179,70 @@ def parser() -> argparse.ArgumentParser:
     r.add_argument("--save-every", type=float, help="override run.save_every (s)")
     r.add_argument("--v0", type=float, help="override every striker's v0 (m/s)")
     r.add_argument("--rtol", type=float, help="override run.rtol")
-    r.add_argument("--set", action="append", metavar="KEY.PATH=VALUE",
-                   help="override any key, e.g. --set strikers.0.edge='\"bottom\"' "
-                        "(values read as TOML; repeatable)")
+    r.add_argument(
+        "--set",
+        action="append",
+        metavar="KEY.PATH=VALUE",
+        help="override any key, e.g. --set strikers.0.edge='\"bottom\"' "
+        "(values read as TOML; repeatable)",
+    )
     g = r.add_mutually_exclusive_group()
     g.add_argument("--progress", action="store_true", help="always show the progress bar")
     g.add_argument("--no-progress", action="store_true", help="never show the progress bar")
     r.set_defaults(func=cmd_run)
 
-    sw = sub.add_parser("sweep", help="run a scenario over ranges of parameters", description=(
-        "Run every combination of a sweep file's [sweep] ranges on a Dask cluster (a local "
-        "one by default) and write one row per run to --out/results.csv as each finishes, "
-        "then the front-speed and kinetic-energy curves as PNG. The whole sweep is checked "
-        "before anything runs; a failing run is recorded with its error."))
+    sw = sub.add_parser(
+        "sweep",
+        help="run a scenario over ranges of parameters",
+        description=(
+            "Run every combination of a sweep file's [sweep] ranges on a Dask cluster (a local "
+            "one by default) and write one row per run to --out/results.csv as each finishes, "
+            "then the front-speed and kinetic-energy curves as PNG. The whole sweep is checked "
+            "before anything runs; a failing run is recorded with its error."
+        ),
+    )
     sw.add_argument("file", help="sweep TOML file (a scenario plus a [sweep] table)")
-    sw.add_argument("--out", "-o", required=True, help="output folder for results.csv and "
-                    "the pictures")
-    sw.add_argument("--scheduler", metavar="ADDRESS", help="use the existing Dask scheduler "
-                    "at ADDRESS (e.g. tcp://10.0.0.5:8786) instead of a local cluster")
-    sw.add_argument("--workers", type=int, metavar="N", help="worker processes of the local "
-                    "cluster (default: the number of cores; 0 runs serially in this process)")
-    sw.add_argument("--resume", action="store_true", help="keep the runs already in "
-                    "results.csv that succeeded and run only the others")
+    sw.add_argument(
+        "--out", "-o", required=True, help="output folder for results.csv and the pictures"
+    )
+    sw.add_argument(
+        "--scheduler",
+        metavar="ADDRESS",
+        help="use the existing Dask scheduler "
+        "at ADDRESS (e.g. tcp://10.0.0.5:8786) instead of a local cluster",
+    )
+    sw.add_argument(
+        "--workers",
+        type=int,
+        metavar="N",
+        help="worker processes of the local "
+        "cluster (default: the number of cores; 0 runs serially in this process)",
+    )
+    sw.add_argument(
+        "--resume",
+        action="store_true",
+        help="keep the runs already in results.csv that succeeded and run only the others",
+    )
     sw.add_argument("--no-progress", action="store_true", help="no progress bar")
     sw.set_defaults(func=cmd_sweep)
 
-    sh = sub.add_parser("show", help="draw a scenario's set-up (no integration)", description=(
-        "Build the scenario's crystal without integrating it and draw the beads coloured by "
-        "material, the walls and the strikers to a PNG."))
+    sh = sub.add_parser(
+        "show",
+        help="draw a scenario's set-up (no integration)",
+        description=(
+            "Build the scenario's crystal without integrating it and draw the beads coloured by "
+            "material, the walls and the strikers to a PNG."
+        ),
+    )
     sh.add_argument("file", help="scenario TOML file")
-    sh.add_argument("--output", "-o", default="setup.png", help="PNG to write "
-                    "(default: setup.png)")
+    sh.add_argument("--output", "-o", default="setup.png", help="PNG to write (default: setup.png)")
     sh.add_argument("--title", help="figure title (default: the scenario's title)")
-    sh.add_argument("--set", action="append", metavar="KEY.PATH=VALUE",
-                    help="override any key, as for run (repeatable)")
+    sh.add_argument(
+        "--set",
+        action="append",
+        metavar="KEY.PATH=VALUE",
+        help="override any key, as for run (repeatable)",
+    )
     sh.set_defaults(func=cmd_show, t_end=None, save_every=None, saveat=None, rtol=None)
 
     pl = sub.add_parser("plugins", help="list loaded plugins and where they come from")

@@ -47,8 +47,13 @@ __all__ = [
 # granplug.ode.solve's defaults: a dispatching ``solve`` passes them all, and only the ones a
 # caller changed are forwarded to each trajectory's solve.
 _SOLVE_DEFAULTS: dict[str, Any] = {
-    "saveat": None, "callback": None, "rtol": None, "atol": None, "observers": (),
-    "save_samples": True, "progress": "auto",
+    "saveat": None,
+    "callback": None,
+    "rtol": None,
+    "atol": None,
+    "observers": (),
+    "save_samples": True,
+    "progress": "auto",
 }
 
 
@@ -80,8 +85,9 @@ class ScenarioProblem:
         try:
             raw = tomllib.loads(Path(path).read_text(encoding="utf-8"))
         except OSError as err:
-            raise ScenarioError(f"cannot read the scenario: {err.strerror}",
-                                path=str(path)) from None
+            raise ScenarioError(
+                f"cannot read the scenario: {err.strerror}", path=str(path)
+            ) from None
         except tomllib.TOMLDecodeError as err:
             raise ScenarioError(f"not valid TOML: {err}", path=str(path)) from None
         raw.pop("sweep", None)
@@ -89,8 +95,7 @@ class ScenarioProblem:
 
     def remake(self, overrides: dict | None = None, **more: Any) -> ScenarioProblem:
         """A copy with more overrides: ``remake({"strikers.0.v0": 0.8})``."""
-        return ScenarioProblem(self.raw, {**self.overrides, **(overrides or {}), **more},
-                               self.path)
+        return ScenarioProblem(self.raw, {**self.overrides, **(overrides or {}), **more}, self.path)
 
     def scenario(self):
         """The checked :class:`~granplug.scenario.Scenario` (raises ScenarioError if bad)."""
@@ -191,8 +196,10 @@ class _Task:
 def _solve_one(prob: Any, alg: Any, kwargs: dict) -> Any:
     if isinstance(prob, ScenarioProblem):
         if kwargs:
-            raise TypeError(f"a ScenarioProblem takes its run options from the scenario; "
-                            f"override them instead of passing {sorted(kwargs)}")
+            raise TypeError(
+                f"a ScenarioProblem takes its run options from the scenario; "
+                f"override them instead of passing {sorted(kwargs)}"
+            )
         if alg is not None and not isinstance(alg, str):
             raise TypeError("a ScenarioProblem's alg must be a registered solver's name")
         return prob.run(alg)
@@ -312,8 +319,14 @@ class EnsembleDask(EnsembleAlgorithm):
 
     name = "dask"
 
-    def __init__(self, address: str | None = None, n_workers: int | None = None, *,
-                 client: Any = None, scatter_over: int = 1_000_000):
+    def __init__(
+        self,
+        address: str | None = None,
+        n_workers: int | None = None,
+        *,
+        client: Any = None,
+        scatter_over: int = 1_000_000,
+    ):
         self.address = address
         self.n_workers = n_workers
         self.scatter_over = scatter_over  # bytes: bigger ensembles go to the workers once
@@ -335,8 +348,11 @@ class EnsembleDask(EnsembleAlgorithm):
             self._client = Client(self.address, set_as_default=False)
             return
         self._cluster = LocalCluster(
-            n_workers=self.n_workers or os.cpu_count() or 1, threads_per_worker=1,
-            processes=True, host="127.0.0.1", dashboard_address=None,
+            n_workers=self.n_workers or os.cpu_count() or 1,
+            threads_per_worker=1,
+            processes=True,
+            host="127.0.0.1",
+            dashboard_address=None,
         )
         self._client = Client(self._cluster, set_as_default=False)
 
@@ -378,9 +394,16 @@ class EnsembleDask(EnsembleAlgorithm):
         payload: Any = task
         if len(cloudpickle.dumps(task)) > self.scatter_over:
             payload = client.scatter(task, broadcast=True, hash=False)
-        futures = {client.submit(run_trajectory, payload, i, pure=False,
-                                 key=f"granplug-trajectory-{i}-{os.urandom(6).hex()}"): i
-                   for i in indices}
+        futures = {
+            client.submit(
+                run_trajectory,
+                payload,
+                i,
+                pure=False,
+                key=f"granplug-trajectory-{i}-{os.urandom(6).hex()}",
+            ): i
+            for i in indices
+        }
         try:
             for fut in as_completed(list(futures), loop=client.loop):
                 i = futures[fut]
@@ -457,8 +480,11 @@ def iter_ensemble(
 
 
 def _changed(kwargs: dict) -> dict:
-    return {k: v for k, v in kwargs.items()
-            if not (k in _SOLVE_DEFAULTS and _same(v, _SOLVE_DEFAULTS[k]))}
+    return {
+        k: v
+        for k, v in kwargs.items()
+        if not (k in _SOLVE_DEFAULTS and _same(v, _SOLVE_DEFAULTS[k]))
+    }
 
 
 def _same(a: Any, b: Any) -> bool:
@@ -502,8 +528,14 @@ def solve_ensemble(
         for start in range(0, trajectories, batch_size):
             batch_ix = range(start, min(start + batch_size, trajectories))
             got: dict[int, tuple[Any, dict]] = {}
-            runs = iter_ensemble(ensemble, alg, indices=batch_ix, ensemble_alg=ensemble_alg,
-                                 catch=catch, **solve_kwargs)
+            runs = iter_ensemble(
+                ensemble,
+                alg,
+                indices=batch_ix,
+                ensemble_alg=ensemble_alg,
+                catch=catch,
+                **solve_kwargs,
+            )
             with contextlib.closing(runs):
                 for i, result, info in runs:
                     got[i] = (result, {"i": i, **info})
@@ -522,5 +554,4 @@ def solve_ensemble(
         "converged": converged,
         "ensemble_alg": ensemble_alg.name,
     }
-    return EnsembleSolution(u=u, failures=failures, info=infos, stats=stats,
-                            converged=converged)
+    return EnsembleSolution(u=u, failures=failures, info=infos, stats=stats, converged=converged)

@@ -107,10 +107,16 @@ class Basin:
     options: ClassVar[dict[str, Option]] = {}
 
     common_options: ClassVar[dict[str, Option]] = {
-        "size": Option(int, 11, "size of the basin in beads (see the basin)",
-                       check=lambda n: n >= 2, expect="an integer ≥ 2"),
-        "radius": Option(float, 9.025e-3, "bead radius, m", check=positive,
-                         expect="a radius > 0 (m)"),
+        "size": Option(
+            int,
+            11,
+            "size of the basin in beads (see the basin)",
+            check=lambda n: n >= 2,
+            expect="an integer ≥ 2",
+        ),
+        "radius": Option(
+            float, 9.025e-3, "bead radius, m", check=positive, expect="a radius > 0 (m)"
+        ),
     }
 
     def __init__(self, size: int = 11, radius: float = 9.025e-3, **options: Any):

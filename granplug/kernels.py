@@ -48,10 +48,25 @@ class KernelArrays(NamedTuple):
 
 _F1, _F2, _I1 = types.float64[::1], types.float64[:, ::1], types.int64[::1]
 _FIELD_TYPES = {
-    "inv_mass": _F1, "pair_i": _I1, "pair_j": _I1, "pair_rest": _F2, "pair_reach": _F1,
-    "pair_k": _F1, "wall_bead": _I1, "wall_normal": _F2, "wall_gap": _F1, "wall_radius": _F1,
-    "wall_k": _F1, "mwall_dof": _I1, "mwall_bead": _I1, "mwall_normal": _F2, "mwall_gap": _F1,
-    "mwall_radius": _F1, "mwall_k": _F1, "calls": _I1, "scratch": _F2,
+    "inv_mass": _F1,
+    "pair_i": _I1,
+    "pair_j": _I1,
+    "pair_rest": _F2,
+    "pair_reach": _F1,
+    "pair_k": _F1,
+    "wall_bead": _I1,
+    "wall_normal": _F2,
+    "wall_gap": _F1,
+    "wall_radius": _F1,
+    "wall_k": _F1,
+    "mwall_dof": _I1,
+    "mwall_bead": _I1,
+    "mwall_normal": _F2,
+    "mwall_gap": _F1,
+    "mwall_radius": _F1,
+    "mwall_k": _F1,
+    "calls": _I1,
+    "scratch": _F2,
 }
 assert tuple(_FIELD_TYPES) == KernelArrays._fields
 
@@ -62,9 +77,28 @@ class KernelData:
     instead of eighteen arrays (about 0.7 µs per call instead of 2–5 µs). It shares memory
     with the :class:`KernelArrays` it was made from."""
 
-    def __init__(self, inv_mass, pair_i, pair_j, pair_rest, pair_reach, pair_k, wall_bead,
-                 wall_normal, wall_gap, wall_radius, wall_k, mwall_dof, mwall_bead,
-                 mwall_normal, mwall_gap, mwall_radius, mwall_k, calls, scratch):
+    def __init__(
+        self,
+        inv_mass,
+        pair_i,
+        pair_j,
+        pair_rest,
+        pair_reach,
+        pair_k,
+        wall_bead,
+        wall_normal,
+        wall_gap,
+        wall_radius,
+        wall_k,
+        mwall_dof,
+        mwall_bead,
+        mwall_normal,
+        mwall_gap,
+        mwall_radius,
+        mwall_k,
+        calls,
+        scratch,
+    ):
         self.inv_mass = inv_mass
         self.pair_i = pair_i
         self.pair_j = pair_j

@@ -34,8 +34,9 @@ def check_functions(law) -> None:
                 continue  # built per instance, in __init__
             raise ValueError(f"has no {attr} function")
         if not isinstance(fn, Dispatcher):
-            raise ValueError(f"its {attr} is {fn!r}, not a numba-compiled function: decorate "
-                             "it with @numba.njit")
+            raise ValueError(
+                f"its {attr} is {fn!r}, not a numba-compiled function: decorate it with @numba.njit"
+            )
 
 
 class ContactLaw:

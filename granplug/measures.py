@@ -60,8 +60,9 @@ def row_maxima(speed: np.ndarray, rows: np.ndarray, n_rows: int = FRONT_LAST_ROW
     return out
 
 
-def energy_drift(total_energy: np.ndarray, t: np.ndarray | None = None,
-                 event_times: list[float] = ()) -> float:
+def energy_drift(
+    total_energy: np.ndarray, t: np.ndarray | None = None, event_times: list[float] = ()
+) -> float:
     """max |E(t) − E(t_s)| / max |E|, where t_s starts each stretch between events that change
     the energy on purpose (a strike starting, a wall freezing); with no events, t_s = 0 and the
     reference is E(0) for a strike. NaN for a run with no energy."""

@@ -93,8 +93,9 @@ class Observer:
                 continue
             parent = self.path(key).parent
             if parent != self.out and not parent.is_dir():
-                raise ScenarioError(f"{self.opts[key]!r}: the folder {parent} does not exist",
-                                    key=key)
+                raise ScenarioError(
+                    f"{self.opts[key]!r}: the folder {parent} does not exist", key=key
+                )
 
     def wanted_times(self, t_end: float) -> list[float]:
         """Times (s) this observer needs samples at, added to the run's saved times."""

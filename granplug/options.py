@@ -15,8 +15,14 @@ from .errors import ScenarioError
 
 _REQUIRED = object()
 
-_TYPE_NAMES = {int: "an integer", float: "a number", str: "a string", bool: "true or false",
-               list: "a list", dict: "a table"}
+_TYPE_NAMES = {
+    int: "an integer",
+    float: "a number",
+    str: "a string",
+    bool: "true or false",
+    list: "a list",
+    dict: "a table",
+}
 
 
 @dataclass(frozen=True)
@@ -60,7 +66,8 @@ class Option:
         if self.check is not None and not self.check(value):
             raise ScenarioError(
                 f"{value!r} is not allowed: expected {self.expect or 'a valid value'}",
-                key=key, path=path,
+                key=key,
+                path=path,
             )
         return value
 

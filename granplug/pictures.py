@@ -76,8 +76,16 @@ def draw_crystal(
     # discs are too small for outlines to be anything but noise.
     edge_width = 0.3 if n <= 5000 else 0.0
     discs = EllipseCollection(
-        diam, diam, np.zeros(n), units="xy", offsets=xy, offset_transform=ax.transData,
-        cmap=cmap, edgecolors="white", linewidths=edge_width, zorder=2,
+        diam,
+        diam,
+        np.zeros(n),
+        units="xy",
+        offsets=xy,
+        offset_transform=ax.transData,
+        cmap=cmap,
+        edgecolors="white",
+        linewidths=edge_width,
+        zorder=2,
     )
     if values is not None:
         vals = np.asarray(values, dtype=float).reshape(-1)
@@ -97,16 +105,25 @@ def draw_crystal(
     if segments:
         # Beneath the discs: the line is centred on the wall, so the discs hide its inner half.
         ax.add_collection(
-            LineCollection(segments, colors=WALL_COLOR, linewidths=3.0, capstyle="round",
-                           zorder=1),
+            LineCollection(segments, colors=WALL_COLOR, linewidths=3.0, capstyle="round", zorder=1),
             autolim=False,
         )
     for s in strikers:
         head, tail = _arrow(xy, r, s)
         ax.annotate(
-            "", xy=tuple(head), xytext=tuple(tail), xycoords="data", textcoords="data",
-            arrowprops={"arrowstyle": "-|>", "color": STRIKER_COLOR, "lw": 1.8,
-                        "mutation_scale": 12, "shrinkA": 0, "shrinkB": 0},
+            "",
+            xy=tuple(head),
+            xytext=tuple(tail),
+            xycoords="data",
+            textcoords="data",
+            arrowprops={
+                "arrowstyle": "-|>",
+                "color": STRIKER_COLOR,
+                "lw": 1.8,
+                "mutation_scale": 12,
+                "shrinkA": 0,
+                "shrinkB": 0,
+            },
             zorder=3,
         )
     lo, hi = _extent(xy, r, segments, strikers)
@@ -157,8 +174,9 @@ def draw_setup(system: Any, path: PathLike, *, title: str | None = None) -> Path
     walls = list(g.walls)
     strikers = list(system.strikers)
     removed = getattr(system, "removed_sites", None)
-    removed = (np.zeros((0, 2)) if removed is None
-               else np.asarray(removed, dtype=float).reshape(-1, 2))
+    removed = (
+        np.zeros((0, 2)) if removed is None else np.asarray(removed, dtype=float).reshape(-1, 2)
+    )
 
     names = [m.name for m in system.bead_materials]
     palette: dict[str, str] = {}
@@ -168,10 +186,11 @@ def draw_setup(system: Any, path: PathLike, *, title: str | None = None) -> Path
             palette[name] = MATERIAL_COLORS.get(name) or next(others)
 
     xy = sites * _MM
-    segments = [(np.asarray(w.start, dtype=float) * _MM, np.asarray(w.end, dtype=float) * _MM)
-                for w in walls]
-    lo, hi = _extent(np.vstack([xy, removed * _MM]) if len(removed) else xy, r, segments,
-                     strikers)
+    segments = [
+        (np.asarray(w.start, dtype=float) * _MM, np.asarray(w.end, dtype=float) * _MM)
+        for w in walls
+    ]
+    lo, hi = _extent(np.vstack([xy, removed * _MM]) if len(removed) else xy, r, segments, strikers)
     width, height = hi - lo
     aspect = float(height / width) if width > 0 else 1.0
     # A fixed layout in inches: the equal-aspect drawing fills its axes exactly, with room for
@@ -196,26 +215,55 @@ def draw_setup(system: Any, path: PathLike, *, title: str | None = None) -> Path
     for s in strikers:
         rs = float(getattr(s, "radius", radius)) * _MM
         centre = xy[int(s.target)] - (rs + r) * np.asarray(s.direction, dtype=float)
-        ax.add_patch(Circle(tuple(centre), rs, facecolor=STRIKER_COLOR, alpha=0.18,
-                            edgecolor=STRIKER_COLOR, linewidth=0.6, zorder=2.5))
+        ax.add_patch(
+            Circle(
+                tuple(centre),
+                rs,
+                facecolor=STRIKER_COLOR,
+                alpha=0.18,
+                edgecolor=STRIKER_COLOR,
+                linewidth=0.6,
+                zorder=2.5,
+            )
+        )
     for c in removed * _MM:
-        ax.add_patch(Circle(tuple(c), r, fill=False, edgecolor="black", linestyle="--",
-                            linewidth=1.0, zorder=3))
+        ax.add_patch(
+            Circle(
+                tuple(c), r, fill=False, edgecolor="black", linestyle="--", linewidth=1.0, zorder=3
+            )
+        )
     moving = list(getattr(system, "moving_walls", ()))
     if moving:
-        ax.add_collection(LineCollection(_moving_wall_segments(xy, r, moving),
-                                         colors=STRIKER_COLOR, linewidths=1.8, zorder=3.5),
-                          autolim=False)
+        ax.add_collection(
+            LineCollection(
+                _moving_wall_segments(xy, r, moving),
+                colors=STRIKER_COLOR,
+                linewidths=1.8,
+                zorder=3.5,
+            ),
+            autolim=False,
+        )
         for wall in moving:
             nrm = np.asarray(wall.normal, dtype=float)
             foot = xy[int(wall.bead)] - 2.0 * r * nrm  # the removed site's centre
-            ax.annotate("", xy=tuple(foot + 0.8 * r * nrm), xytext=tuple(foot + 0.15 * r * nrm),
-                        arrowprops={"arrowstyle": "-|>", "color": STRIKER_COLOR, "lw": 1.0,
-                                    "mutation_scale": 6, "shrinkA": 0, "shrinkB": 0},
-                        zorder=3.5)
+            ax.annotate(
+                "",
+                xy=tuple(foot + 0.8 * r * nrm),
+                xytext=tuple(foot + 0.15 * r * nrm),
+                arrowprops={
+                    "arrowstyle": "-|>",
+                    "color": STRIKER_COLOR,
+                    "lw": 1.0,
+                    "mutation_scale": 6,
+                    "shrinkA": 0,
+                    "shrinkB": 0,
+                },
+                zorder=3.5,
+            )
 
-    handles: list = [Patch(facecolor=palette[n], edgecolor="0.35", label=f"{n} beads")
-                     for n in palette]
+    handles: list = [
+        Patch(facecolor=palette[n], edgecolor="0.35", label=f"{n} beads") for n in palette
+    ]
     if walls:
         wall_material = getattr(system, "wall_material", None)
         label = f"walls ({wall_material.name})" if wall_material is not None else "walls"
@@ -228,21 +276,42 @@ def draw_setup(system: Any, path: PathLike, *, title: str | None = None) -> Path
         speed = ", ".join(f"{v:g}" for v in speeds)
         count = f"{len(group)} × " if len(group) > 1 else ""
         label = f"{count}{kind} striker" + (f", v0 = {speed} m/s" if speed else "")
-        handles.append(Line2D([], [], color=STRIKER_COLOR, lw=1.8, marker=">", ms=6,
-                              label=label))
+        handles.append(Line2D([], [], color=STRIKER_COLOR, lw=1.8, marker=">", ms=6, label=label))
     walls_by_kind: dict[str, list] = {}
     for wall in moving:
         walls_by_kind.setdefault(str(wall.kind), []).append(wall)
     for kind, group in walls_by_kind.items():
         speed = ", ".join(f"{v:g}" for v in sorted({float(w.v0) for w in group}))
-        handles.append(Line2D([], [], color=STRIKER_COLOR, lw=1.8,
-                              label=f"{kind} striker: {len(group)} moving walls, "
-                                    f"v0 = {speed} m/s"))
+        handles.append(
+            Line2D(
+                [],
+                [],
+                color=STRIKER_COLOR,
+                lw=1.8,
+                label=f"{kind} striker: {len(group)} moving walls, v0 = {speed} m/s",
+            )
+        )
     if len(removed):
-        handles.append(Line2D([], [], ls="", marker="o", ms=9, markerfacecolor="none",
-                              markeredgecolor="black", label="removed site"))
-    fig.legend(handles=handles, loc="upper left", frameon=False, fontsize="small",
-               bbox_to_anchor=((left + w + gap) / fig_w, (bottom + h) / fig_h), borderaxespad=0.0)
+        handles.append(
+            Line2D(
+                [],
+                [],
+                ls="",
+                marker="o",
+                ms=9,
+                markerfacecolor="none",
+                markeredgecolor="black",
+                label="removed site",
+            )
+        )
+    fig.legend(
+        handles=handles,
+        loc="upper left",
+        frameon=False,
+        fontsize="small",
+        bbox_to_anchor=((left + w + gap) / fig_w, (bottom + h) / fig_h),
+        borderaxespad=0.0,
+    )
     _clean(ax)
     if title is not None:
         ax.set_title(title)
@@ -281,8 +350,10 @@ def snapshot_figsize(
     with its ``walls`` and ``strikers`` (``sites`` and ``radius`` in m) asks for, plus room for
     the panel titles, tick labels, the colour bar and the figure ``title`` if there is one."""
     xy = np.asarray(sites, dtype=float).reshape(-1, 2) * _MM
-    segments = [(np.asarray(w.start, dtype=float) * _MM, np.asarray(w.end, dtype=float) * _MM)
-                for w in walls]
+    segments = [
+        (np.asarray(w.start, dtype=float) * _MM, np.asarray(w.end, dtype=float) * _MM)
+        for w in walls
+    ]
     lo, hi = _extent(xy, float(radius) * _MM, segments, list(strikers))
     width, height = hi - lo
     aspect = float(height / width) if width > 0 else 1.0
@@ -326,8 +397,9 @@ def snapshot_panels(
     cols = max(1, min(ncols, len(times)))
     rows = math.ceil(len(times) / cols)
     fig = Figure(
-        figsize=snapshot_figsize(sites, radius, len(times), cols, walls=walls,
-                                 strikers=strikers, title=title is not None),
+        figsize=snapshot_figsize(
+            sites, radius, len(times), cols, walls=walls, strikers=strikers, title=title is not None
+        ),
         layout="constrained",
     )
     axes = fig.subplots(rows, cols, squeeze=False)
@@ -337,8 +409,9 @@ def snapshot_panels(
         if k >= len(times):
             ax.set_axis_off()
             continue
-        discs = draw_crystal(ax, sites, radius, speeds[k], walls=walls, strikers=strikers,
-                             vmin=0.0, vmax=vmax)
+        discs = draw_crystal(
+            ax, sites, radius, speeds[k], walls=walls, strikers=strikers, vmin=0.0, vmax=vmax
+        )
         ax.set_title(time_label(times[k]))
         # Only the outer panels carry axis labels: the crystal is the same in all of them.
         if k % cols:
@@ -413,16 +486,34 @@ def front_plot(
         ax.plot(t * _MS, m[:, k], color=colors[k], lw=1.2, label=f"row {k + 1}")
         tk = peak_times[k] if k < len(peak_times) else None
         if tk is not None and np.isfinite(tk) and len(t):
-            ax.plot(tk * _MS, np.interp(tk, t, m[:, k]), "o", ms=5, color=colors[k],
-                    markeredgecolor="black", markeredgewidth=0.6, zorder=3)
+            ax.plot(
+                tk * _MS,
+                np.interp(tk, t, m[:, k]),
+                "o",
+                ms=5,
+                color=colors[k],
+                markeredgecolor="black",
+                markeredgewidth=0.6,
+                zorder=3,
+            )
     ax.set_xlabel("t (ms)")
     ax.set_ylabel("max |v| in row (m/s)")
     ax.set_ylim(bottom=0.0)
     if len(t):
         ax.set_xlim(t[0] * _MS, t[-1] * _MS)
     handles, labels = ax.get_legend_handles_labels()
-    handles.append(Line2D([], [], ls="", marker="o", ms=5, color="0.6",
-                          markeredgecolor="black", markeredgewidth=0.6))
+    handles.append(
+        Line2D(
+            [],
+            [],
+            ls="",
+            marker="o",
+            ms=5,
+            color="0.6",
+            markeredgecolor="black",
+            markeredgewidth=0.6,
+        )
+    )
     labels.append("first peak")
     ax.legend(handles, labels, frameon=False, ncols=2 if n_rows > 5 else 1, fontsize="small")
     _clean(ax)
@@ -453,8 +544,9 @@ def _moving_wall_segments(xy: np.ndarray, r: float, walls: list) -> list[np.ndar
     return out
 
 
-def _extent(xy: np.ndarray, r: float, segments: list, strikers: list) -> tuple[np.ndarray,
-                                                                                 np.ndarray]:
+def _extent(
+    xy: np.ndarray, r: float, segments: list, strikers: list
+) -> tuple[np.ndarray, np.ndarray]:
     """Lower-left and upper-right corners (mm) of a drawn crystal: the discs, the wall
     segments and the arrow tails, with a margin of about half a radius."""
     pts = [xy - r, xy + r]
@@ -631,8 +723,7 @@ def max_energy_vs_v0(
     c, p = power_law_fit(x, y)
     if np.isfinite(p):
         xs = np.geomspace(x[x > 0].min(), x[x > 0].max(), 100)
-        ax.loglog(xs, c * xs**p, "-", color="tab:red", lw=1.2,
-                  label=f"fit: E_max ∝ v0^{p:.2f}")
+        ax.loglog(xs, c * xs**p, "-", color="tab:red", lw=1.2, label=f"fit: E_max ∝ v0^{p:.2f}")
     ax.set_xlabel("v0 (m/s)")
     ax.set_ylabel("max kinetic energy (J)")
     ax.legend(frameon=False)
@@ -675,8 +766,14 @@ def front_speed_vs(
         c = float(np.sum(ys * xs**q) / np.sum(xs ** (2 * q)))
         grid = np.linspace(xs.min(), xs.max(), 100)
         _, p = power_law_fit(xs, ys)
-        ax.plot(grid, c * grid**q, "-", color="tab:red", lw=1.2,
-                label=f"{c:.4g}·v0^(1/5) (free fit: v0^{p:.3f})")
+        ax.plot(
+            grid,
+            c * grid**q,
+            "-",
+            color="tab:red",
+            lw=1.2,
+            label=f"{c:.4g}·v0^(1/5) (free fit: v0^{p:.3f})",
+        )
     ax.set_xlabel(xlabel)
     ax.set_ylabel("front speed (m/s)")
     ax.legend(frameon=False)
@@ -720,8 +817,9 @@ def animate(
     size = snapshot_figsize(g.sites, g.radius, 1, 1, walls=walls, strikers=strikers)
     fig = Figure(figsize=size, layout="constrained")
     ax = fig.subplots()
-    discs = draw_crystal(ax, g.sites, g.radius, speeds[frames[0]], walls=walls,
-                         strikers=strikers, vmin=0.0, vmax=top)
+    discs = draw_crystal(
+        ax, g.sites, g.radius, speeds[frames[0]], walls=walls, strikers=strikers, vmin=0.0, vmax=top
+    )
     cbar = fig.colorbar(discs, ax=ax, shrink=0.95, aspect=25, pad=0.02)
     cbar.set_label("|v| (m/s)")
     if title is not None:

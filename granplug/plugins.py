@@ -79,17 +79,30 @@ class Plugins:
         self.pm.add_hookspecs(hookspecs)
         self.info: dict[str, PluginInfo] = {}
         self.registries: dict[str, Registry] = {
-            kind: Registry(kind, base, instances=kind in INSTANCE_KINDS,
-                           check=_check_law if kind == "contact law" else None)
+            kind: Registry(
+                kind,
+                base,
+                instances=kind in INSTANCE_KINDS,
+                check=_check_law if kind == "contact law" else None,
+            )
             for kind, base in KINDS.values()
         }
         self.trace = os.environ.get("GRANPLUG_TRACE_PLUGINS", "").lower() not in (
-            "", "0", "false", "no", "off")
+            "",
+            "0",
+            "false",
+            "no",
+            "off",
+        )
         if builtins:
             version = _version("granplug")
             for modname in DEFAULT_PLUGINS:
-                self.add(importlib.import_module(modname), name=modname,
-                         distribution="granplug", version=version)
+                self.add(
+                    importlib.import_module(modname),
+                    name=modname,
+                    distribution="granplug",
+                    version=version,
+                )
         if entry_points:
             for ep in metadata.entry_points(group="granplug"):
                 dist = ep.dist.name if ep.dist else "?"
@@ -100,11 +113,21 @@ class Plugins:
                         f"plugin {ep.name!r} (distribution {dist!r}) failed to import "
                         f"{ep.value!r}: {type(exc).__name__}: {exc}"
                     ) from exc
-                self.add(module, name=ep.name, distribution=dist,
-                         version=ep.dist.version if ep.dist else "")
+                self.add(
+                    module,
+                    name=ep.name,
+                    distribution=dist,
+                    version=ep.dist.version if ep.dist else "",
+                )
 
-    def add(self, plugin: Any, *, name: str | None = None, distribution: str = "(local)",
-            version: str = "") -> None:
+    def add(
+        self,
+        plugin: Any,
+        *,
+        name: str | None = None,
+        distribution: str = "(local)",
+        version: str = "",
+    ) -> None:
         """Register ``plugin`` (a module or object with hook implementations) and run its
         registration hooks now. A hook with a wrong name or signature, a registration that
         raises, or a duplicate name is a :class:`PluginError` naming the plugin and its
@@ -113,8 +136,10 @@ class Plugins:
         who = f"plugin {name!r} (distribution {distribution!r})"
         if self.pm.has_plugin(name):
             old = self.info.get(name)
-            raise PluginError(f"{who}: a plugin of that name is already loaded"
-                              + (f" from distribution {old.distribution!r}" if old else ""))
+            raise PluginError(
+                f"{who}: a plugin of that name is already loaded"
+                + (f" from distribution {old.distribution!r}" if old else "")
+            )
         try:
             self.pm.register(plugin, name=name)
             self.pm.check_pending()  # hook implementations whose name is no granplug hook
@@ -134,19 +159,25 @@ class Plugins:
                         _r.add(obj, plugin=name, distribution=distribution, version=version)
                         added.append((_r, obj.name))
                         if self.trace:
-                            print(f"granplug trace:   registered {_r.kind} {obj.name!r}: "
-                                  f"{obj!r}", file=sys.stderr)
+                            print(
+                                f"granplug trace:   registered {_r.kind} {obj.name!r}: {obj!r}",
+                                file=sys.stderr,
+                            )
 
                     if self.trace:
-                        print(f"granplug trace: {hook_name}() of plugin {name!r} "
-                              f"({distribution} {version})", file=sys.stderr)
+                        print(
+                            f"granplug trace: {hook_name}() of plugin {name!r} "
+                            f"({distribution} {version})",
+                            file=sys.stderr,
+                        )
                     try:
                         impl.function(register=register)
                     except PluginError:
                         raise
                     except Exception as exc:
-                        raise PluginError(f"{who}: {hook_name}() failed: "
-                                          f"{type(exc).__name__}: {exc}") from exc
+                        raise PluginError(
+                            f"{who}: {hook_name}() failed: {type(exc).__name__}: {exc}"
+                        ) from exc
         except PluginError:
             for registry, obj_name in added:
                 registry.remove(obj_name)
@@ -164,8 +195,15 @@ class Plugins:
         rows = []
         for kind, registry in self.registries.items():
             for e in registry.entries():
-                rows.append({"kind": kind, "name": e.name, "plugin": e.plugin,
-                             "distribution": e.distribution, "version": e.version})
+                rows.append(
+                    {
+                        "kind": kind,
+                        "name": e.name,
+                        "plugin": e.plugin,
+                        "distribution": e.distribution,
+                        "version": e.version,
+                    }
+                )
         return rows
 
 

@@ -75,23 +75,28 @@ def load_recording(path: str | os.PathLike) -> dict[str, np.ndarray]:
             reader = RrdReader(p)
             recordings = reader.recordings()
     except (RuntimeError, ValueError) as err:
-        hint = (" (the file ends inside a frame: was the run killed while it was recording?)"
-                if "exceeds file size" in str(err) else "")
-        raise RecordingError(f"{p} is not a readable Rerun recording (.rrd): {err}{hint}"
-                             ) from None
+        hint = (
+            " (the file ends inside a frame: was the run killed while it was recording?)"
+            if "exceeds file size" in str(err)
+            else ""
+        )
+        raise RecordingError(f"{p} is not a readable Rerun recording (.rrd): {err}{hint}") from None
     ours = [r for r in recordings if r.application_id == APPLICATION_ID]
     if not ours:
         found = ", ".join(repr(r.application_id) for r in recordings) or "none"
-        raise RecordingError(f"{p} is not a granplug recording: its recordings' application "
-                             f"ids are {found}, not {APPLICATION_ID!r}")
+        raise RecordingError(
+            f"{p} is not a granplug recording: its recordings' application "
+            f"ids are {found}, not {APPLICATION_ID!r}"
+        )
     store = ours[0]
 
     def chunks(entity: str, static: bool) -> list:
         try:
             with warnings.catch_warnings():
                 warnings.filterwarnings("ignore", message="RRD file has no footer")
-                return (reader.stream(store=store).filter(content=entity, is_static=static)
-                        .to_chunks())
+                return (
+                    reader.stream(store=store).filter(content=entity, is_static=static).to_chunks()
+                )
         except (RuntimeError, ValueError) as err:
             raise RecordingError(f"{p}: cannot read {entity}: {err}") from None
 
@@ -99,11 +104,14 @@ def load_recording(path: str | os.PathLike) -> dict[str, np.ndarray]:
         batches = [c.to_record_batch() for c in chunks(entity, False)]
         batches = [b for b in batches if TIMELINE in b.schema.names]
         if not batches:
-            raise RecordingError(f"{p} is not a granplug recording of a run: it has no samples "
-                                 f"of {entity} on the {TIMELINE!r} timeline")
+            raise RecordingError(
+                f"{p} is not a granplug recording of a run: it has no samples "
+                f"of {entity} on the {TIMELINE!r} timeline"
+            )
         # one schema for all batches: a batch may lack a component another has
-        return pa.concat_tables([pa.Table.from_batches([b]) for b in batches],
-                                promote_options="permissive").combine_chunks()
+        return pa.concat_tables(
+            [pa.Table.from_batches([b]) for b in batches], promote_options="permissive"
+        ).combine_chunks()
 
     def statics(entity: str) -> dict:
         out: dict = {}
@@ -134,12 +142,15 @@ def load_recording(path: str | os.PathLike) -> dict[str, np.ndarray]:
     vectors = _points(arrows, "Arrows2D:vectors", rows(VELOCITY), VELOCITY, p)
     n = positions.shape[1]
     if vectors.shape[1] != n:
-        raise RecordingError(f"{p}: {VELOCITY} has {vectors.shape[1]} arrows per sample for "
-                             f"{n} beads")
+        raise RecordingError(
+            f"{p}: {VELOCITY} has {vectors.shape[1]} arrows per sample for {n} beads"
+        )
     scale = statics(VELOCITY).get("arrow_scale_s")
     if not scale:
-        raise RecordingError(f"{p}: {VELOCITY} has no static arrow_scale_s, so the arrows "
-                             "cannot be turned back into velocities")
+        raise RecordingError(
+            f"{p}: {VELOCITY} has no static arrow_scale_s, so the arrows "
+            "cannot be turned back into velocities"
+        )
     velocity = vectors.astype(np.float64) / float(scale[0])
 
     info = statics(BEADS)

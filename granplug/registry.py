@@ -24,8 +24,7 @@ class Entry(Generic[T]):
 class Registry(Generic[T]):
     """A table of one kind of plugin object (``kind`` is e.g. ``"basin"``), keyed by name."""
 
-    def __init__(self, kind: str, base: type | None = None, *, instances: bool = False,
-                 check=None):
+    def __init__(self, kind: str, base: type | None = None, *, instances: bool = False, check=None):
         self.kind = kind
         self.base = base
         self.instances = instances  # materials are instances; everything else is a class
@@ -48,8 +47,9 @@ class Registry(Generic[T]):
                 ok = isinstance(obj, type) and issubclass(obj, self.base)
                 want = f"a subclass of {self.base.__name__} (the class, not an instance)"
             if not ok:
-                raise PluginError(f"{who} registered {self.kind} {name!r} as {obj!r}; "
-                                  f"expected {want}")
+                raise PluginError(
+                    f"{who} registered {self.kind} {name!r} as {obj!r}; expected {want}"
+                )
         if self.check is not None:
             try:
                 self.check(obj)

@@ -92,8 +92,14 @@ def run_scenario(scenario, out: str | Path | None = None, *, progress: bool | st
     if out_dir is not None:
         out_dir.mkdir(parents=True, exist_ok=True)
     try:
-        sol = solve(problem, alg, saveat=times, observers=observe(system, observers),
-                    save_samples=keep, progress=progress)
+        sol = solve(
+            problem,
+            alg,
+            saveat=times,
+            observers=observe(system, observers),
+            save_samples=keep,
+            progress=progress,
+        )
     except ObserverError as err:
         if out_dir is not None and err.solution is not None:
             write_outputs(out_dir, scenario, system, err.solution, observers)
@@ -105,8 +111,13 @@ def run_scenario(scenario, out: str | Path | None = None, *, progress: bool | st
     return result
 
 
-def compute_metrics(scenario, system, sol: Solution, observers: list[Observer],
-                    energies: tuple[np.ndarray, np.ndarray] | None = None) -> dict:
+def compute_metrics(
+    scenario,
+    system,
+    sol: Solution,
+    observers: list[Observer],
+    energies: tuple[np.ndarray, np.ndarray] | None = None,
+) -> dict:
     """``metrics.json``'s content: front speed, energies, drift, solver statistics, scenario.
     ``energies`` are the kinetic and total energy per sample, if already computed."""
     calls = system_calls(sol)
@@ -127,8 +138,7 @@ def compute_metrics(scenario, system, sol: Solution, observers: list[Observer],
     if len(sol.t) > 1:
         ke, te = energies if energies is not None else _energies(system, sol)
         m["max_kinetic_energy"] = float(np.max(ke))
-        m["energy_drift"] = _finite(
-            measures.energy_drift(te, sol.t, [e.t for e in sol.events]))
+        m["energy_drift"] = _finite(measures.energy_drift(te, sol.t, [e.t for e in sol.events]))
         if _one_direction(system):
             s = system.strikers[0]
             rows = system.rows_from(s.target, s.direction)
@@ -158,8 +168,7 @@ def system_calls(sol: Solution) -> dict:
 def _energies(system, sol: Solution) -> tuple[np.ndarray, np.ndarray]:
     if not len(sol.t):
         return np.zeros(0), np.zeros(0)
-    return (np.atleast_1d(system.kinetic_energy(sol.u)),
-            np.atleast_1d(system.total_energy(sol.u)))
+    return (np.atleast_1d(system.kinetic_energy(sol.u)), np.atleast_1d(system.total_energy(sol.u)))
 
 
 def write_outputs(out_dir, scenario, system, sol, observers) -> dict:
@@ -170,7 +179,8 @@ def write_outputs(out_dir, scenario, system, sol, observers) -> dict:
         return metrics
     rows = (
         system.rows_from(system.strikers[0].target, system.strikers[0].direction)
-        if system.strikers else np.full(system.n_beads, -1)
+        if system.strikers
+        else np.full(system.n_beads, -1)
     )
     np.savez(
         out_dir / "solution.npz",

@@ -39,35 +39,57 @@ MATERIALS = {
 }
 REGION = {
     "material": Option(str, None, "the region's bead material"),
-    "normal": Option(list, None, "unit normal [nx, ny] of the interface",
-                     check=lambda v: len(v) == 2 and all(isinstance(x, int | float) for x in v)
-                     and math.hypot(*v) > 0, expect="a non-zero vector [nx, ny]"),
+    "normal": Option(
+        list,
+        None,
+        "unit normal [nx, ny] of the interface",
+        check=lambda v: (
+            len(v) == 2 and all(isinstance(x, int | float) for x in v) and math.hypot(*v) > 0
+        ),
+        expect="a non-zero vector [nx, ny]",
+    ),
     "offset": Option(float, 0.0, "beads with dot(centre, normal) > offset are in the region, m"),
 }
 CONTACT = {
     "law": Option(str, "hertz", "bead-bead contact law (a registered law)"),
     "wall_law": Option(str, "wall-hertz", "bead-wall contact law"),
-    "precompression": Option(float, 0.0, "δ0/R for touching bead pairs", check=non_negative,
-                             expect="a number ≥ 0"),
+    "precompression": Option(
+        float, 0.0, "δ0/R for touching bead pairs", check=non_negative, expect="a number ≥ 0"
+    ),
 }
 RUN = {
-    "t_end": Option(float, 2.0e-3, "end of the simulated time, s", check=positive,
-                    expect="a time > 0 (s)"),
-    "save_every": Option(float, 2.5e-7, "spacing of saved samples, s", check=positive,
-                         expect="a spacing > 0 (s)"),
-    "saveat": Option(list, None, "explicit sample times, s (instead of save_every)",
-                     check=lambda v: all(isinstance(x, int | float) and x >= 0 for x in v),
-                     expect="a list of times ≥ 0 (s)"),
-    "rtol": Option(float, 1e-6, "relative tolerance", check=lambda x: 0 < x < 1,
-                   expect="a number in (0, 1)"),
-    "atol_scale": Option(float, DEFAULT_ATOL_SCALE, "absolute tolerances as a multiple of "
-                         "rtol × the characteristic displacement and velocity", check=positive,
-                         expect="a number > 0"),
+    "t_end": Option(
+        float, 2.0e-3, "end of the simulated time, s", check=positive, expect="a time > 0 (s)"
+    ),
+    "save_every": Option(
+        float, 2.5e-7, "spacing of saved samples, s", check=positive, expect="a spacing > 0 (s)"
+    ),
+    "saveat": Option(
+        list,
+        None,
+        "explicit sample times, s (instead of save_every)",
+        check=lambda v: all(isinstance(x, int | float) and x >= 0 for x in v),
+        expect="a list of times ≥ 0 (s)",
+    ),
+    "rtol": Option(
+        float, 1e-6, "relative tolerance", check=lambda x: 0 < x < 1, expect="a number in (0, 1)"
+    ),
+    "atol_scale": Option(
+        float,
+        DEFAULT_ATOL_SCALE,
+        "absolute tolerances as a multiple of rtol × the characteristic displacement and velocity",
+        check=positive,
+        expect="a number > 0",
+    ),
     "solver": Option(str, "cvode-adams", "integration algorithm (a registered solver)"),
     "solver_options": Option(dict, {}, "options of the solver (see its docs)"),
     "keep_samples": Option(bool, True, "keep every sample in memory and in solution.npz"),
-    "parallel": Option(bool, False, "run the force kernel on every numba thread (pays only "
-                       "for very large crystals on an otherwise idle machine)"),
+    "parallel": Option(
+        bool,
+        False,
+        "run the force kernel on every numba thread (pays only "
+        "for very large crystals on an otherwise idle machine)",
+    ),
 }
 
 
@@ -111,7 +133,9 @@ class Scenario:
                 raise ScenarioError(
                     f"regions {other} and {n} overlap: {int(clash.sum())} beads would have two "
                     f"materials (e.g. the bead at {geometry.sites[np.argmax(clash)]} m)",
-                    key=f"materials.regions.{n}", path=self.path)
+                    key=f"materials.regions.{n}",
+                    path=self.path,
+                )
             owner[inside] = n
             mat = pl.get("material", region["material"])
             for i in np.nonzero(inside)[0]:
@@ -120,13 +144,26 @@ class Scenario:
         pair_law = pl.get("contact law", c["law"])(**c["law_options"])
         wall_law = pl.get("contact law", c["wall_law"])(**c["wall_law_options"])
         r = geometry.radius
-        check_law(pair_law, pair_law.coefficient(beads[0], r, beads[0], r), r,
-                  _who(pl, "contact law", c["law"]))
-        check_law(wall_law, wall_law.coefficient(beads[0], r, pl.get("material", mats["walls"])),
-                  r, _who(pl, "contact law", c["wall_law"]))
+        check_law(
+            pair_law,
+            pair_law.coefficient(beads[0], r, beads[0], r),
+            r,
+            _who(pl, "contact law", c["law"]),
+        )
+        check_law(
+            wall_law,
+            wall_law.coefficient(beads[0], r, pl.get("material", mats["walls"])),
+            r,
+            _who(pl, "contact law", c["wall_law"]),
+        )
         builder = SystemBuilder(
-            geometry, beads, pl.get("material", mats["walls"]), pair_law, wall_law,
-            precompression=c["precompression"], parallel=d["run"]["parallel"],
+            geometry,
+            beads,
+            pl.get("material", mats["walls"]),
+            pair_law,
+            wall_law,
+            precompression=c["precompression"],
+            parallel=d["run"]["parallel"],
         )
         for n, s in enumerate(d["strikers"]):
             cls = pl.get("striker", s["kind"])
@@ -190,8 +227,9 @@ def _at(key: str, path: str | None, fn):
         raise ScenarioError(str(err), key=key, path=path) from err
 
 
-def load_scenario(path: str | Path, *, overrides: dict | None = None,
-                  plugins: Plugins | None = None) -> Scenario:
+def load_scenario(
+    path: str | Path, *, overrides: dict | None = None, plugins: Plugins | None = None
+) -> Scenario:
     """Read and check the TOML file at ``path``. ``overrides`` maps dotted key paths
     (``"strikers.0.v0"``) to values applied before checking."""
     path = str(path)
@@ -206,8 +244,13 @@ def load_scenario(path: str | Path, *, overrides: dict | None = None,
     return scenario_from_dict(raw, path=path, overrides=overrides, plugins=plugins)
 
 
-def scenario_from_dict(raw: dict, *, path: str | None = None, overrides: dict | None = None,
-                       plugins: Plugins | None = None) -> Scenario:
+def scenario_from_dict(
+    raw: dict,
+    *,
+    path: str | None = None,
+    overrides: dict | None = None,
+    plugins: Plugins | None = None,
+) -> Scenario:
     """Check a scenario given as nested dicts (the TOML file's structure)."""
     raw = copy.deepcopy(raw)
     for key, value in (overrides or {}).items():
@@ -224,8 +267,9 @@ def scenario_from_dict(raw: dict, *, path: str | None = None, overrides: dict | 
     for n, region in enumerate(_tables(m["regions"], "materials.regions", path)):
         reg = resolve_options(REGION, region, prefix=f"materials.regions.{n}", path=path)
         if reg["material"] is None or reg["normal"] is None:
-            raise ScenarioError("a region needs `material` and `normal`",
-                                key=f"materials.regions.{n}", path=path)
+            raise ScenarioError(
+                "a region needs `material` and `normal`", key=f"materials.regions.{n}", path=path
+            )
         _known(pl, "material", reg["material"], f"materials.regions.{n}.material", path)
         regions.append(reg)
     m["regions"] = regions
@@ -237,18 +281,23 @@ def scenario_from_dict(raw: dict, *, path: str | None = None, overrides: dict | 
     ]
     run = resolve_options(RUN, d["run"], prefix="run", path=path)
     solver_cls = _known(pl, "solver", run["solver"], "run.solver", path)
-    resolve_options(solver_cls.options, run["solver_options"], prefix="run.solver_options",
-                    path=path)
+    resolve_options(
+        solver_cls.options, run["solver_options"], prefix="run.solver_options", path=path
+    )
     if run["saveat"] is not None:
         if any(t > run["t_end"] for t in run["saveat"]):
-            raise ScenarioError(f"sample times must not pass t_end = {run['t_end']} s",
-                                key="run.saveat", path=path)
+            raise ScenarioError(
+                f"sample times must not pass t_end = {run['t_end']} s", key="run.saveat", path=path
+            )
     d["run"] = run
     for n, striker in enumerate(d["strikers"]):
         if striker.get("at", 0.0) >= run["t_end"]:
-            raise ScenarioError(f"the strike would start at {striker['at']} s, not before "
-                                f"run.t_end = {run['t_end']} s", key=f"strikers.{n}.at",
-                                path=path)
+            raise ScenarioError(
+                f"the strike would start at {striker['at']} s, not before "
+                f"run.t_end = {run['t_end']} s",
+                key=f"strikers.{n}.at",
+                path=path,
+            )
     d["observers"] = [
         _plugin_table(pl, "observer", "kind", o, f"observers.{n}", path, required=True)
         for n, o in enumerate(_tables(d["observers"], "observers", path))
@@ -273,13 +322,13 @@ def _known(pl: Plugins, kind: str, name: str, key: str, path: str | None):
 def _plugin_table(pl, kind, name_key, table, prefix, path, *, required=False, default=None):
     if name_key not in table:
         if required or default is None:
-            raise ScenarioError(f"`{name_key}` is required", key=f"{prefix}.{name_key}",
-                                path=path)
+            raise ScenarioError(f"`{name_key}` is required", key=f"{prefix}.{name_key}", path=path)
         table = {**table, name_key: default}
     name = table[name_key]
     if not isinstance(name, str):
-        raise ScenarioError(f"expected a string, got {name!r}", key=f"{prefix}.{name_key}",
-                            path=path)
+        raise ScenarioError(
+            f"expected a string, got {name!r}", key=f"{prefix}.{name_key}", path=path
+        )
     cls = _known(pl, kind, name, f"{prefix}.{name_key}", path)
     declared = {**getattr(cls, "common_options", {}), **cls.options}
     out = resolve_options(declared, table, prefix=prefix, path=path, ignore=(name_key,))
@@ -290,16 +339,17 @@ def _plugin_table(pl, kind, name_key, table, prefix, path, *, required=False, de
 def _contact(pl, table, path):
     from .laws import PairLaw, WallLaw
 
-    base = resolve_options(CONTACT, {k: v for k, v in table.items() if k in CONTACT},
-                           prefix="contact", path=path)
+    base = resolve_options(
+        CONTACT, {k: v for k, v in table.items() if k in CONTACT}, prefix="contact", path=path
+    )
     law_cls = _known(pl, "contact law", base["law"], "contact.law", path)
     wall_cls = _known(pl, "contact law", base["wall_law"], "contact.wall_law", path)
     if not issubclass(law_cls, PairLaw):
-        raise ScenarioError(f"{base['law']!r} is not a bead-bead law", key="contact.law",
-                            path=path)
+        raise ScenarioError(f"{base['law']!r} is not a bead-bead law", key="contact.law", path=path)
     if not issubclass(wall_cls, WallLaw):
-        raise ScenarioError(f"{base['wall_law']!r} is not a bead-wall law",
-                            key="contact.wall_law", path=path)
+        raise ScenarioError(
+            f"{base['wall_law']!r} is not a bead-wall law", key="contact.wall_law", path=path
+        )
     declared = {**CONTACT, **law_cls.options, **wall_cls.options}
     out = resolve_options(declared, table, prefix="contact", path=path)
     out["law_options"] = {k: out[k] for k in law_cls.options}

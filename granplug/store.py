@@ -22,8 +22,13 @@ class SampleWriter:
     there is replaced). ``meta`` (small, JSON) and ``arrays`` (saved as ``NAME.npy``) are
     written first and read back with the samples."""
 
-    def __init__(self, path: str | Path, n: int, meta: dict | None = None,
-                 arrays: dict[str, np.ndarray] | None = None):
+    def __init__(
+        self,
+        path: str | Path,
+        n: int,
+        meta: dict | None = None,
+        arrays: dict[str, np.ndarray] | None = None,
+    ):
         self.path = Path(path)
         self.path.mkdir(parents=True, exist_ok=True)
         self.n = n
@@ -85,8 +90,7 @@ def load_samples(path: str | Path) -> Samples:
     except FileNotFoundError:
         raise FileNotFoundError(f"{path} is not a granplug sample store (no {_META})") from None
     n = int(meta["n"])
-    arrays = {name: np.load(path / f"{name}.npy", mmap_mode="r")
-              for name in meta.get("arrays", [])}
+    arrays = {name: np.load(path / f"{name}.npy", mmap_mode="r") for name in meta.get("arrays", [])}
     rows_u = (path / "u.f64").stat().st_size // (8 * n)
     rows_t = (path / "t.f64").stat().st_size // 8
     rows = min(rows_u, rows_t)

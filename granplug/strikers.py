@@ -22,8 +22,9 @@ class Striker:
     options: ClassVar[dict[str, Option]] = {}
     common_options: ClassVar[dict[str, Option]] = {
         "v0": Option(float, 0.4, "striker speed, m/s", check=positive, expect="a speed > 0 (m/s)"),
-        "at": Option(float, 0.0, "when the strike starts, s", check=non_negative,
-                     expect="a time ≥ 0 (s)"),
+        "at": Option(
+            float, 0.0, "when the strike starts, s", check=non_negative, expect="a time ≥ 0 (s)"
+        ),
     }
 
     def __init__(self, v0: float = 0.4, at: float = 0.0, **options: Any):

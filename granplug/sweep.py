@@ -52,8 +52,17 @@ from .errors import ScenarioError
 
 RESULTS = "results.csv"
 METRIC_COLUMNS = [
-    "status", "front_speed", "max_kinetic_energy", "energy_drift", "t_reached", "retcode",
-    "nfev", "rhs_calls", "solver_wall_time", "wall_time", "error",
+    "status",
+    "front_speed",
+    "max_kinetic_energy",
+    "energy_drift",
+    "t_reached",
+    "retcode",
+    "nfev",
+    "rhs_calls",
+    "solver_wall_time",
+    "wall_time",
+    "error",
 ]
 """The table's columns after ``run_id`` and the swept keys. ``front_speed`` in m/s,
 ``max_kinetic_energy`` in J, ``energy_drift`` relative, ``t_reached`` in s, ``nfev`` the
@@ -93,8 +102,10 @@ class Sweep:
     def runs(self) -> list[SweepRun]:
         """Every combination, the first key varying slowest."""
         keys = self.keys
-        return [SweepRun(n, dict(zip(keys, combo, strict=True)), run_id(keys, combo))
-                for n, combo in enumerate(itertools.product(*self.axes.values()))]
+        return [
+            SweepRun(n, dict(zip(keys, combo, strict=True)), run_id(keys, combo))
+            for n, combo in enumerate(itertools.product(*self.axes.values()))
+        ]
 
     def problem(self) -> ScenarioProblem:
         return ScenarioProblem(self.base, {}, self.path)
@@ -150,8 +161,9 @@ def sweep_from_dict(raw: dict, *, path: str | None = None) -> Sweep:
     raw = dict(raw)
     table = raw.pop("sweep", None)
     if not isinstance(table, dict) or not table:
-        raise ScenarioError("a sweep file needs a [sweep] table of key = values",
-                            key="sweep", path=path)
+        raise ScenarioError(
+            "a sweep file needs a [sweep] table of key = values", key="sweep", path=path
+        )
     axes: dict[str, list] = {}
     for key, spec in _flatten(table):
         axes[key] = expand(spec, key=key, path=path)
@@ -181,33 +193,37 @@ def expand(spec: Any, *, key: str, path: str | None = None) -> list:
             raise ScenarioError("expected at least one value", key=where, path=path)
         return list(spec)
     if not isinstance(spec, dict):
-        raise ScenarioError(f"expected a list of values or {{start, stop, num}}, got {spec!r}",
-                            key=where, path=path)
+        raise ScenarioError(
+            f"expected a list of values or {{start, stop, num}}, got {spec!r}", key=where, path=path
+        )
     allowed = {"start", "stop", "num", "step", "log"}
     unknown = set(spec) - allowed
     if unknown:
-        raise ScenarioError(f"unknown key(s) {sorted(unknown)} in a range; known: "
-                            f"{', '.join(sorted(allowed))}", key=where, path=path)
+        raise ScenarioError(
+            f"unknown key(s) {sorted(unknown)} in a range; known: {', '.join(sorted(allowed))}",
+            key=where,
+            path=path,
+        )
     try:
         start, stop = float(spec["start"]), float(spec["stop"])
     except (KeyError, TypeError, ValueError):
-        raise ScenarioError("a range needs numbers `start` and `stop`", key=where,
-                            path=path) from None
+        raise ScenarioError(
+            "a range needs numbers `start` and `stop`", key=where, path=path
+        ) from None
     if ("num" in spec) == ("step" in spec):
-        raise ScenarioError("a range needs exactly one of `num` and `step`", key=where,
-                            path=path)
+        raise ScenarioError("a range needs exactly one of `num` and `step`", key=where, path=path)
     log = spec.get("log", False)
     if not isinstance(log, bool):
         raise ScenarioError(f"`log` must be true or false, got {log!r}", key=where, path=path)
     if "num" in spec:
         num = spec["num"]
         if isinstance(num, bool) or not isinstance(num, int) or num < 1:
-            raise ScenarioError(f"`num` must be an integer ≥ 1, got {num!r}", key=where,
-                                path=path)
+            raise ScenarioError(f"`num` must be an integer ≥ 1, got {num!r}", key=where, path=path)
         if log:
             if start <= 0 or stop <= 0:
-                raise ScenarioError("a log range needs start > 0 and stop > 0", key=where,
-                                    path=path)
+                raise ScenarioError(
+                    "a log range needs start > 0 and stop > 0", key=where, path=path
+                )
             values = np.geomspace(start, stop, num)
             values[0], values[-1] = start, stop
         else:
@@ -216,10 +232,17 @@ def expand(spec: Any, *, key: str, path: str | None = None) -> list:
         if log:
             raise ScenarioError("`log` goes with `num`, not `step`", key=where, path=path)
         step = spec["step"]
-        if isinstance(step, bool) or not isinstance(step, int | float) or step == 0 or \
-                (stop - start) * step < 0:
-            raise ScenarioError(f"`step` must be a non-zero number going from start to stop, "
-                                f"got {step!r}", key=where, path=path)
+        if (
+            isinstance(step, bool)
+            or not isinstance(step, int | float)
+            or step == 0
+            or (stop - start) * step < 0
+        ):
+            raise ScenarioError(
+                f"`step` must be a non-zero number going from start to stop, got {step!r}",
+                key=where,
+                path=path,
+            )
         n = int(math.floor((stop - start) / step * (1 + 1e-12))) + 1
         values = start + step * np.arange(n)
     # 12 significant digits: 0.8, not geomspace's 0.7999999999999999
@@ -241,9 +264,11 @@ def validate_sweep(sweep: Sweep) -> dict[int, str]:
             swept = _swept_key(err.key, sweep.keys)
             if swept is None or err.message.startswith(_STRUCTURAL):
                 if swept is not None:
-                    raise ScenarioError(f"the swept key names nothing in the scenario: "
-                                        f"{err.message}", key=f"sweep.{swept}",
-                                        path=sweep.path) from None
+                    raise ScenarioError(
+                        f"the swept key names nothing in the scenario: {err.message}",
+                        key=f"sweep.{swept}",
+                        path=sweep.path,
+                    ) from None
                 raise
             bad[run.index] = str(err)
     return bad
@@ -271,8 +296,9 @@ class SweepProbFunc:
     def __call__(self, prob: ScenarioProblem, i: int, repeat: int) -> ScenarioProblem:
         shape = tuple(len(v) for v in self.values)
         ix = np.unravel_index(i, shape)
-        return prob.remake({k: vals[int(j)]
-                            for k, vals, j in zip(self.keys, self.values, ix, strict=True)})
+        return prob.remake(
+            {k: vals[int(j)] for k, vals, j in zip(self.keys, self.values, ix, strict=True)}
+        )
 
 
 def sweep_output(result: Any, i: int) -> tuple[dict, bool]:
@@ -322,8 +348,11 @@ def read_table(path: Path, columns: list[str] | None = None) -> list[dict]:
         if header is None:
             return []
         if columns is not None and header != columns:
-            raise ScenarioError(f"{path} holds another sweep's results (columns "
-                                f"{', '.join(header)}); choose another --out", path=str(path))
+            raise ScenarioError(
+                f"{path} holds another sweep's results (columns "
+                f"{', '.join(header)}); choose another --out",
+                path=str(path),
+            )
         rows = []
         for line in reader:
             if len(line) != len(header):
@@ -369,8 +398,11 @@ def run_sweep(
     done: dict[str, dict] = {}
     if table_path.exists():
         if not resume:
-            raise ScenarioError(f"{table_path} exists: pass --resume to run only the missing "
-                                f"runs, or choose another --out", path=str(table_path))
+            raise ScenarioError(
+                f"{table_path} exists: pass --resume to run only the missing "
+                f"runs, or choose another --out",
+                path=str(table_path),
+            )
         kept = [r for r in read_table(table_path, columns) if r["status"] == "ok"]
         done = {r["run_id"]: r for r in kept}
         _rewrite(table_path, columns, list(done.values()))
@@ -386,12 +418,14 @@ def run_sweep(
                 rows[r.id] = _row(r, {"status": "failed", "error": invalid[r.index]})
                 table.write(rows[r.id])
                 bar.update(1)
-        ens = EnsembleProblem(sweep.problem(), prob_func=SweepProbFunc(sweep.axes),
-                              output_func=sweep_output)
+        ens = EnsembleProblem(
+            sweep.problem(), prob_func=SweepProbFunc(sweep.axes), output_func=sweep_output
+        )
         indices = [r.index for r in todo if r.index not in invalid]
         if indices:
-            for i, result, info in iter_ensemble(ens, indices=indices, catch=True,
-                                                 ensemble_alg=ensemble_alg or EnsembleSerial()):
+            for i, result, info in iter_ensemble(
+                ens, indices=indices, catch=True, ensemble_alg=ensemble_alg or EnsembleSerial()
+            ):
                 run = by_index[i]
                 if isinstance(result, TrajectoryFailure):
                     # a ScenarioError's message names the key already
@@ -408,9 +442,12 @@ def run_sweep(
         table.close()
         bar.close()
     final = {r["run_id"]: r for r in read_table(table_path, columns)}
-    result = SweepResult(table_path, [_typed(final[r.id], sweep.keys) for r in runs
-                                      if r.id in final],
-                         ran=len(todo), skipped=len(runs) - len(todo))
+    result = SweepResult(
+        table_path,
+        [_typed(final[r.id], sweep.keys) for r in runs if r.id in final],
+        ran=len(todo),
+        skipped=len(runs) - len(todo),
+    )
     if pictures:
         result.pictures = draw_sweep(sweep, result.rows, out)
     return result
@@ -448,8 +485,9 @@ def _parse(text: str) -> Any:
 def _bar(progress: bool, total: int, initial: int):
     from tqdm.auto import tqdm
 
-    return tqdm(total=total, initial=initial, unit="run", desc="sweep", disable=not progress,
-                leave=True)
+    return tqdm(
+        total=total, initial=initial, unit="run", desc="sweep", disable=not progress, leave=True
+    )
 
 
 # --- pictures --------------------------------------------------------------------------------
@@ -481,8 +519,9 @@ def draw_sweep(sweep: Sweep, rows: list[dict], out: Path) -> list[Path]:
         name = key.replace(".", "_")
         for combo, group in groups.items():
             group.sort(key=lambda r: r[key])
-            suffix = "".join(f"__{k.replace('.', '_')}={v}" for k, v in zip(others, combo,
-                                                                              strict=True))
+            suffix = "".join(
+                f"__{k.replace('.', '_')}={v}" for k, v in zip(others, combo, strict=True)
+            )
             x = [r[key] for r in group]
             label = axis_label(key)
             where = ", ".join(f"{k} = {v}" for k, v in zip(others, combo, strict=True))
@@ -491,11 +530,23 @@ def draw_sweep(sweep: Sweep, rows: list[dict], out: Path) -> list[Path]:
                 title = f"{title}; {where}" if title else where
             speeds = [r["front_speed"] for r in group]
             if any(s is not None for s in speeds):
-                made.append(front_speed_vs(x, speeds, out / f"front_speed_vs_{name}{suffix}.png",
-                                           xlabel=label, title=title))
+                made.append(
+                    front_speed_vs(
+                        x,
+                        speeds,
+                        out / f"front_speed_vs_{name}{suffix}.png",
+                        xlabel=label,
+                        title=title,
+                    )
+                )
             if key.rsplit(".", 1)[-1] == "v0":
-                emax = [np.nan if r["max_kinetic_energy"] is None else r["max_kinetic_energy"]
-                        for r in group]
-                made.append(max_energy_vs_v0(x, emax, out / f"max_kinetic_energy_vs_v0{suffix}"
-                                             f".png", title=title))
+                emax = [
+                    np.nan if r["max_kinetic_energy"] is None else r["max_kinetic_energy"]
+                    for r in group
+                ]
+                made.append(
+                    max_energy_vs_v0(
+                        x, emax, out / f"max_kinetic_energy_vs_v0{suffix}.png", title=title
+                    )
+                )
     return made

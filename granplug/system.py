@@ -23,6 +23,8 @@ from .ode.callbacks import CallbackSet
 
 _INT = np.int64
 DEFAULT_ATOL_SCALE = 0.1
+
+
 def _chunks(parallel: bool) -> int:
     """Scratch rows for the force kernel: one per numba thread when parallel, else 0."""
     return nb.get_num_threads() if parallel and nb.get_num_threads() > 1 else 0
@@ -162,9 +164,17 @@ class SystemBuilder:
         bead's centre to the wall at t = 0 (default: one radius, touching); ``mass`` in kg;
         ``material`` is the wall's, for the wall law's coefficient."""
         self._check_bead(bead, "moving wall's bead")
-        self._walls.append(_PendingWall(
-            int(bead), _unit_vector(normal, "moving wall normal"), float(v0), float(mass),
-            material, float(gap if gap is not None else self.geometry.radius), kind))
+        self._walls.append(
+            _PendingWall(
+                int(bead),
+                _unit_vector(normal, "moving wall normal"),
+                float(v0),
+                float(mass),
+                material,
+                float(gap if gap is not None else self.geometry.radius),
+                kind,
+            )
+        )
 
     def build(self, kernels: Kernels | None = None) -> System:
         """Find the contacts, compute every coefficient and pack the kernel arrays."""
@@ -201,17 +211,26 @@ class SystemBuilder:
         strikers = []
         for s in self._strikers:
             target = int(new_index[s.target])
-            strikers.append(replace(s, sphere=n + len(strikers), target=target,
-                                    contact=len(pairs) + len(strikers)))
+            strikers.append(
+                replace(
+                    s, sphere=n + len(strikers), target=target, contact=len(pairs) + len(strikers)
+                )
+            )
         # A striker that starts later waits one radius further back (out of contact whatever
         # the crystal does meanwhile); at its start it is moved against its target.
         park = [g.radius if s.at > 0 else 0.0 for s in strikers]
-        s_sites = [g.sites[s.target] - (s.radius + g.radius + d) * np.asarray(s.direction)
-                   for s, d in zip(strikers, park, strict=True)]
+        s_sites = [
+            g.sites[s.target] - (s.radius + g.radius + d) * np.asarray(s.direction)
+            for s, d in zip(strikers, park, strict=True)
+        ]
         sphere_sites = np.vstack([g.sites, *s_sites]) if s_sites else g.sites.copy()
         sphere_radius = np.concatenate([radius, [s.radius for s in strikers]])
-        s_k = np.array([self.pair_law.coefficient(s.material, s.radius, mats[s.target], g.radius)
-                        for s in strikers])
+        s_k = np.array(
+            [
+                self.pair_law.coefficient(s.material, s.radius, mats[s.target], g.radius)
+                for s in strikers
+            ]
+        )
         if strikers:
             pairs = np.vstack([pairs, [[s.sphere, s.target] for s in strikers]]).astype(_INT)
             s_reach = np.array([s.radius + g.radius for s in strikers])
@@ -222,10 +241,21 @@ class SystemBuilder:
 
         n_spheres = len(sphere_sites)
         mass_of = {m.name: m.sphere_mass(g.radius) for m in set(mats)}
-        masses = np.array([mass_of[m.name] for m in mats]
-                          + [s.material.sphere_mass(s.radius) for s in strikers])
-        walls = [MovingWall(2 * n_spheres + k, int(new_index[w.bead]), w.normal, w.v0, w.mass,
-                            w.material, w.kind) for k, w in enumerate(self._walls)]
+        masses = np.array(
+            [mass_of[m.name] for m in mats] + [s.material.sphere_mass(s.radius) for s in strikers]
+        )
+        walls = [
+            MovingWall(
+                2 * n_spheres + k,
+                int(new_index[w.bead]),
+                w.normal,
+                w.v0,
+                w.mass,
+                w.material,
+                w.kind,
+            )
+            for k, w in enumerate(self._walls)
+        ]
         dof_mass = np.concatenate([np.repeat(masses, 2), [w.mass for w in walls]])
         nq = len(dof_mass)
         arrays = KernelArrays(
@@ -245,8 +275,10 @@ class SystemBuilder:
             mwall_normal=np.array([w.normal for w in walls], dtype=float).reshape(-1, 2),
             mwall_gap=np.array([w.gap for w in self._walls], dtype=float),
             mwall_radius=np.full(len(walls), g.radius),
-            mwall_k=np.array([self.wall_law.coefficient(mats[w.bead], g.radius, w.material)
-                              for w in walls], dtype=float),
+            mwall_k=np.array(
+                [self.wall_law.coefficient(mats[w.bead], g.radius, w.material) for w in walls],
+                dtype=float,
+            ),
             calls=np.zeros(2, dtype=_INT),
             scratch=np.zeros((_chunks(self.parallel), nq)),
         )
@@ -256,8 +288,9 @@ class SystemBuilder:
                 u0[nq + 2 * s.sphere : nq + 2 * s.sphere + 2] = s.v0 * np.asarray(s.direction)
         for w in walls:
             u0[nq + w.dof] = w.v0
-        callbacks = [_start_striker(s, nq, d) for s, d in zip(strikers, park, strict=True)
-                     if s.at > 0]
+        callbacks = [
+            _start_striker(s, nq, d) for s, d in zip(strikers, park, strict=True) if s.at > 0
+        ]
         if walls:
             callbacks.append(_freeze_walls(walls, nq))
         if kernels is None:
@@ -282,17 +315,25 @@ class SystemBuilder:
             callbacks=tuple(callbacks),
         )
 
-    def _pair_coefficients(self, pairs: np.ndarray, radius: np.ndarray,
-                           mats: list[Material]) -> np.ndarray:
+    def _pair_coefficients(
+        self, pairs: np.ndarray, radius: np.ndarray, mats: list[Material]
+    ) -> np.ndarray:
         # one coefficient per distinct (material, material) couple: the basin's beads share
         # one radius, so a small table indexed by material replaces a loop over the contacts
         names = sorted({m.name for m in mats})
         by_name = {m.name: m for m in mats}
-        code = np.array([names.index(m.name) for m in mats]) if len(names) > 1 else \
-            np.zeros(len(mats), dtype=_INT)
+        code = (
+            np.array([names.index(m.name) for m in mats])
+            if len(names) > 1
+            else np.zeros(len(mats), dtype=_INT)
+        )
         r = float(radius[0]) if len(radius) else self.geometry.radius
-        table = np.array([[self.pair_law.coefficient(by_name[a], r, by_name[b], r)
-                           for b in names] for a in names])
+        table = np.array(
+            [
+                [self.pair_law.coefficient(by_name[a], r, by_name[b], r) for b in names]
+                for a in names
+            ]
+        )
         return table[code[pairs[:, 0]], code[pairs[:, 1]]]
 
     def _balancing_wall_overlap(self, k_pair: np.ndarray, k_wall: np.ndarray) -> float:
@@ -330,8 +371,11 @@ def _without(g: Geometry, keep: np.ndarray, new_index: np.ndarray) -> Geometry:
         name: Edge(tuple(int(new_index[b]) for b in e.beads if keep[b]), e.normal)
         for name, e in g.edges.items()
     }
-    corners = {name: Corner(int(new_index[c.bead]), c.direction)
-               for name, c in g.corners.items() if keep[c.bead]}
+    corners = {
+        name: Corner(int(new_index[c.bead]), c.direction)
+        for name, c in g.corners.items()
+        if keep[c.bead]
+    }
     return Geometry(g.basin, g.sites[keep], g.radius, list(g.walls), edges, corners)
 
 
@@ -381,8 +425,9 @@ def _wall_contacts(g: Geometry, tree: cKDTree | None = None) -> tuple[np.ndarray
         t_axis = p1 - p0
         length = float(np.hypot(*t_axis))
         t_axis = t_axis / length
-        near = np.asarray(tree.query_ball_point(0.5 * (p0 + p1), 0.5 * length + 2 * g.radius),
-                          dtype=_INT)
+        near = np.asarray(
+            tree.query_ball_point(0.5 * (p0 + p1), 0.5 * length + 2 * g.radius), dtype=_INT
+        )
         rel = g.sites[near] - p0
         dist = rel @ nrm
         along = rel @ t_axis
@@ -497,8 +542,9 @@ class System:
         if self.pair_law.potential(hi, k) < energy:
             # a law too soft to stop the strike within a radius: the radius is the scale
             return max(hi, delta0), float(v)
-        delta = brentq(lambda d: self.pair_law.potential(d, k) - energy, 0.0, hi,
-                       xtol=1e-20, rtol=1e-12)
+        delta = brentq(
+            lambda d: self.pair_law.potential(d, k) - energy, 0.0, hi, xtol=1e-20, rtol=1e-12
+        )
         return max(delta, delta0), float(v)
 
     def default_atol(self, rtol: float, scale: float = DEFAULT_ATOL_SCALE) -> np.ndarray:
@@ -533,9 +579,15 @@ class System:
         count = len(set().union(*near)) if len(near) else 0
         return min(1.0, max(count, 1) / self.n_beads)
 
-    def ode_problem(self, tspan: tuple[float, float], *, rtol: float = 1e-6,
-                    atol_scale: float = DEFAULT_ATOL_SCALE, callback=None,
-                    local_error: bool = True) -> ODEProblem:
+    def ode_problem(
+        self,
+        tspan: tuple[float, float],
+        *,
+        rtol: float = 1e-6,
+        atol_scale: float = DEFAULT_ATOL_SCALE,
+        callback=None,
+        local_error: bool = True,
+    ) -> ODEProblem:
         """The equations of motion as an :class:`~granplug.ode.ODEProblem` with the compiled
         RHS and Jacobian–vector product, a private copy of the kernel arrays as ``p``, the
         system's own callbacks (delayed strikes, freezing walls) plus ``callback``, and
@@ -557,8 +609,7 @@ class System:
             tspan,
             p,
             callback=CallbackSet(*callbacks) if callbacks else None,
-            kwargs={"rtol": rtol * factor,
-                    "atol": self.default_atol(rtol, atol_scale) * factor},
+            kwargs={"rtol": rtol * factor, "atol": self.default_atol(rtol, atol_scale) * factor},
         )
 
     def rows_from(self, target: int, direction: tuple[float, float]) -> np.ndarray:

@@ -25,21 +25,27 @@ def check_geometry(g: Geometry, who: str) -> None:
     if len(close):
         i, j = close[0]
         d = float(np.hypot(*(g.sites[i] - g.sites[j])))
-        raise PluginError(f"{who}: basin {g.basin!r} has overlapping beads: {len(close)} pairs "
-                          f"closer than 2R, e.g. beads {i} and {j} at {d:.6g} m "
-                          f"(2R = {2 * g.radius:.6g} m)")
+        raise PluginError(
+            f"{who}: basin {g.basin!r} has overlapping beads: {len(close)} pairs "
+            f"closer than 2R, e.g. beads {i} and {j} at {d:.6g} m "
+            f"(2R = {2 * g.radius:.6g} m)"
+        )
     if g.n_beads > 1:
         touching = tree.query_pairs(r=2.0 * g.radius * (1.0 + 1e-6), output_type="ndarray")
         count = np.bincount(touching.ravel(), minlength=g.n_beads)
         alone = np.nonzero(count == 0)[0]
         if len(alone):
-            raise PluginError(f"{who}: basin {g.basin!r} has {len(alone)} beads touching no "
-                              f"other bead, e.g. bead {alone[0]} at {g.sites[alone[0]]} m")
+            raise PluginError(
+                f"{who}: basin {g.basin!r} has {len(alone)} beads touching no "
+                f"other bead, e.g. bead {alone[0]} at {g.sites[alone[0]]} m"
+            )
     for wall in g.walls:
         n = float(np.hypot(*wall.normal))
         if abs(n - 1.0) > 1e-9:
-            raise PluginError(f"{who}: wall {wall.name!r} of basin {g.basin!r} has a normal "
-                              f"{wall.normal} of length {n:.6g}, not a unit vector")
+            raise PluginError(
+                f"{who}: wall {wall.name!r} of basin {g.basin!r} has a normal "
+                f"{wall.normal} of length {n:.6g}, not a unit vector"
+            )
 
 
 def check_law(law, k: float, radius: float, who: str) -> None:
@@ -54,9 +60,13 @@ def check_law(law, k: float, radius: float, who: str) -> None:
         df = (float(force(d + h, k)) - float(force(d - h, k))) / (2 * h)
         s = float(stiffness(d, k))
         if not np.isfinite(f) or abs(f - du) > 1e-5 * max(abs(f), abs(du), 1e-300):
-            raise PluginError(f"{who}: contact law {law.name!r}: its force {f:.6g} N at overlap "
-                              f"{d:.3g} m is not the derivative of its potential ({du:.6g} N)")
+            raise PluginError(
+                f"{who}: contact law {law.name!r}: its force {f:.6g} N at overlap "
+                f"{d:.3g} m is not the derivative of its potential ({du:.6g} N)"
+            )
         if not np.isfinite(s) or abs(s - df) > 1e-5 * max(abs(s), abs(df), 1e-300):
-            raise PluginError(f"{who}: contact law {law.name!r}: its stiffness {s:.6g} N/m at "
-                              f"overlap {d:.3g} m is not the derivative of its force "
-                              f"({df:.6g} N/m)")
+            raise PluginError(
+                f"{who}: contact law {law.name!r}: its stiffness {s:.6g} N/m at "
+                f"overlap {d:.3g} m is not the derivative of its force "
+                f"({df:.6g} N/m)"
+            )

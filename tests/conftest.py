@@ -22,8 +22,9 @@ EXAMPLES = ROOT / "examples"
 def pytest_configure(config):
     rerun = shutil.which("rerun", path=str(Path(sys.executable).parent)) or shutil.which("rerun")
     if rerun:
-        subprocess.run([rerun, "analytics", "disable"], capture_output=True, check=False,
-                       timeout=60)
+        subprocess.run(
+            [rerun, "analytics", "disable"], capture_output=True, check=False, timeout=60
+        )
 
 
 def rerun_cli() -> Path:

@@ -31,8 +31,13 @@ def touching_walls(x, lines):
 def hexagon(n: int) -> tuple[np.ndarray, list, int]:
     """Sites of a hexagon of ``n`` beads per edge (rows horizontal, centre bead at the
     origin), its wall contacts, and the middle bead of the top row."""
-    x = np.array([((m - (2 * n - 2 - abs(k)) / 2) * 2 * R, k * math.sqrt(3) * R)
-                  for k in range(-(n - 1), n) for m in range(2 * n - 1 - abs(k))])
+    x = np.array(
+        [
+            ((m - (2 * n - 2 - abs(k)) / 2) * 2 * R, k * math.sqrt(3) * R)
+            for k in range(-(n - 1), n)
+            for m in range(2 * n - 1 - abs(k))
+        ]
+    )
     h = (n - 1) * math.sqrt(3) * R  # bead-centre apothem
     lines = []
     for k in range(6):
@@ -50,12 +55,15 @@ def reference_velocities(x, mats, walls, target, eta, v0, times, wall_mat=STEEL)
     nb = len(x)
     d = np.linalg.norm(x[:, None] - x[None], axis=2)
     i, j = np.nonzero(np.triu(np.isclose(d, 2 * R, rtol=1e-9), 1))
-    a = np.array([4 / 3 / (compliance(mats[p]) + compliance(mats[q])) * math.sqrt(R / 2)
-                  for p, q in zip(i, j, strict=True)])
+    a = np.array(
+        [
+            4 / 3 / (compliance(mats[p]) + compliance(mats[q])) * math.sqrt(R / 2)
+            for p, q in zip(i, j, strict=True)
+        ]
+    )
     wb = np.array([w[0] for w in walls])
     wn = np.array([w[1] for w in walls])
-    bw = np.array([4 / 3 / (compliance(mats[q]) + compliance(wall_mat)) * math.sqrt(R)
-                   for q in wb])
+    bw = np.array([4 / 3 / (compliance(mats[q]) + compliance(wall_mat)) * math.sqrt(R) for q in wb])
     vol = 4 / 3 * math.pi * R**3
     mass = np.array([m[0] * vol for m in mats] + [mats[target][0] * vol])
     a_s = 4 / 3 / (2 * compliance(mats[target])) * math.sqrt(R / 2)
@@ -79,8 +87,7 @@ def reference_velocities(x, mats, walls, target, eta, v0, times, wall_mat=STEEL)
 
     y0 = np.zeros(4 * (nb + 1))
     y0[-2:] = v0 * eta
-    ref = solve_ivp(rhs, (0, times[-1]), y0, method="DOP853", rtol=1e-11, atol=1e-16,
-                    t_eval=times)
+    ref = solve_ivp(rhs, (0, times[-1]), y0, method="DOP853", rtol=1e-11, atol=1e-16, t_eval=times)
     assert ref.success
     return ref.y[2 * (nb + 1) : 2 * (nb + 1) + 2 * nb].T.reshape(len(times), nb, 2)
 
@@ -91,5 +98,6 @@ def worst_error(system, sol, x, v_ref):
     order = [int(np.argmin(np.sum((system.geometry.sites - p) ** 2, axis=1))) for p in x]
     np.testing.assert_allclose(system.geometry.sites[order], x, atol=1e-12)
     v = system.velocity(sol.u)[:, order]
-    return max(np.linalg.norm(v[k] - v_ref[k]) / np.linalg.norm(v_ref[k])
-               for k in range(1, len(v_ref)))
+    return max(
+        np.linalg.norm(v[k] - v_ref[k]) / np.linalg.norm(v_ref[k]) for k in range(1, len(v_ref))
+    )

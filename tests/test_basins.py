@@ -20,8 +20,33 @@ SIX = np.array([(2.0, 0.0), (1.0, S3), (-1.0, S3), (-2.0, 0.0), (-1.0, -S3), (1.
 
 # The paper's circle (43 beads in the middle row): bead counts of rows k = 0 (middle) .. 24 (top),
 # from m² + 3k² ≤ 42² with m ≡ k (mod 2); the bottom half mirrors it.
-CIRCLE_43_UPPER = [43, 42, 41, 42, 41, 42, 41, 40, 39, 40, 39, 38, 37, 36, 35, 34, 31, 30, 29, 26,
-                   23, 22, 17, 14, 7]
+CIRCLE_43_UPPER = [
+    43,
+    42,
+    41,
+    42,
+    41,
+    42,
+    41,
+    40,
+    39,
+    40,
+    39,
+    38,
+    37,
+    36,
+    35,
+    34,
+    31,
+    30,
+    29,
+    26,
+    23,
+    22,
+    17,
+    14,
+    7,
+]
 
 
 def geometry(shape: str, size: int):
@@ -52,12 +77,15 @@ def occupied(sites: np.ndarray) -> set[tuple[int, int]]:
 # --- counts ------------------------------------------------------------------------------------
 
 
-@pytest.mark.parametrize(("shape", "size", "beads", "wall_contacts"), [
-    ("hexagon", 11, 331, 66),
-    ("triangle", 21, 231, 63),
-    ("circle", 43, 1615, 136),
-    ("circle", 15, 187, 48),
-])
+@pytest.mark.parametrize(
+    ("shape", "size", "beads", "wall_contacts"),
+    [
+        ("hexagon", 11, 331, 66),
+        ("triangle", 21, 231, 63),
+        ("circle", 43, 1615, 136),
+        ("circle", 15, 187, 48),
+    ],
+)
 def test_paper_counts(shape, size, beads, wall_contacts):
     system = build(shape, size)
     assert system.n_beads == beads
@@ -75,10 +103,14 @@ def test_triangle_rows_and_corners():
     for name, corner in g.corners.items():
         assert len(touches[corner.bead]) == 2, name
         bisector = sum(touches[corner.bead])
-        np.testing.assert_allclose(corner.direction, bisector / np.linalg.norm(bisector),
-                                   atol=1e-12)
-        np.testing.assert_allclose(corner.direction, -g.sites[corner.bead]
-                                   / np.linalg.norm(g.sites[corner.bead]), atol=1e-12)
+        np.testing.assert_allclose(
+            corner.direction, bisector / np.linalg.norm(bisector), atol=1e-12
+        )
+        np.testing.assert_allclose(
+            corner.direction,
+            -g.sites[corner.bead] / np.linalg.norm(g.sites[corner.bead]),
+            atol=1e-12,
+        )
     assert g.sites[g.corners["top"].bead][1] == pytest.approx(np.max(g.sites[:, 1]))
     assert sum(len(t) for t in touches) == 63
 
@@ -89,8 +121,7 @@ def test_triangle_rows_and_corners():
 def circle_rows(g) -> dict[int, np.ndarray]:
     """Row k -> bead indices of that row, left to right."""
     ks = np.round(g.sites[:, 1] / (S3 * R)).astype(int)
-    return {int(k): np.nonzero(ks == k)[0][np.argsort(g.sites[ks == k, 0])]
-            for k in np.unique(ks)}
+    return {int(k): np.nonzero(ks == k)[0][np.argsort(g.sites[ks == k, 0])] for k in np.unique(ks)}
 
 
 def test_circle_sites_follow_the_site_rule():
@@ -149,8 +180,10 @@ def expected_circle_walls(g) -> list[set[tuple[float, float]]]:
 def test_circle_walls_follow_the_three_rules(size):
     g = geometry("circle", size)
     system = build("circle", size)
-    got = [{(round(float(n[0]), 9) + 0.0, round(float(n[1]), 9) + 0.0) for n in t}
-           for t in wall_touches(system)]
+    got = [
+        {(round(float(n[0]), 9) + 0.0, round(float(n[1]), 9) + 0.0) for n in t}
+        for t in wall_touches(system)
+    ]
     want = expected_circle_walls(g)
     assert got == want
     # one wall per rule that applies: no bead touches two walls of the same orientation
@@ -180,8 +213,11 @@ def test_circle_43_each_rule_explicitly():
     for k in (0, 9, 15, 24, -9, -24):
         assert (1.0, 0.0) in normals(rows[k][0]) and (-1.0, 0.0) in normals(rows[k][-1])
     # rows 3 and 5 (42) share one vertical wall across row 4 (41), whose end it does not touch
-    (wall,) = [w for w in g.walls if w.normal == (-1.0, 0.0)
-               and w.start[1] < g.sites[rows[3][0], 1] < w.end[1]]
+    (wall,) = [
+        w
+        for w in g.walls
+        if w.normal == (-1.0, 0.0) and w.start[1] < g.sites[rows[3][0], 1] < w.end[1]
+    ]
     assert wall.start[1] < g.sites[rows[5][0], 1] < wall.end[1]
     assert wall.start[0] == pytest.approx(42 * R)
     # no end walls: rows 2, 4 (41) and 8 (39) are shorter than both neighbours (42, 42; 40, 40);
@@ -222,8 +258,16 @@ def test_circle_scales_to_a_million_beads():
 
 # --- invariants of every basin -------------------------------------------------------------------
 
-BASINS = [("hexagon", 11), ("hexagon", 4), ("triangle", 21), ("triangle", 6), ("circle", 43),
-          ("circle", 15), ("circle", 13), ("circle", 27)]
+BASINS = [
+    ("hexagon", 11),
+    ("hexagon", 4),
+    ("triangle", 21),
+    ("triangle", 6),
+    ("circle", 43),
+    ("circle", 15),
+    ("circle", 13),
+    ("circle", 27),
+]
 
 
 @pytest.fixture(scope="module", params=BASINS, ids=[f"{s}-{n}" for s, n in BASINS])
@@ -361,8 +405,12 @@ def test_edge_and_corner_names():
 
 
 def test_striking_a_missing_edge_is_a_scenario_error():
-    sc = scenario_from_dict({"basin": {"shape": "triangle", "size": 6},
-                             "strikers": [{"kind": "single", "edge": "top", "v0": 0.4}]})
+    sc = scenario_from_dict(
+        {
+            "basin": {"shape": "triangle", "size": 6},
+            "strikers": [{"kind": "single", "edge": "top", "v0": 0.4}],
+        }
+    )
     with pytest.raises(ScenarioError, match="strikers.0.edge.*bottom, left, right"):
         sc.build_system()
 
@@ -370,17 +418,22 @@ def test_striking_a_missing_edge_is_a_scenario_error():
 # --- short strikes ------------------------------------------------------------------------------
 
 
-@pytest.mark.parametrize(("shape", "size", "edge", "beads", "wall_contacts"), [
-    ("triangle", 6, "bottom", 21, 18),
-    ("circle", 15, "bottom", 187, 48),
-    ("circle", 15, "upper-right", 187, 48),
-])
+@pytest.mark.parametrize(
+    ("shape", "size", "edge", "beads", "wall_contacts"),
+    [
+        ("triangle", 6, "bottom", 21, 18),
+        ("circle", 15, "bottom", 187, 48),
+        ("circle", 15, "upper-right", 187, 48),
+    ],
+)
 def test_short_strike_conserves_energy(shape, size, edge, beads, wall_contacts):
-    sc = scenario_from_dict({
-        "basin": {"shape": shape, "size": size},
-        "strikers": [{"kind": "single", "edge": edge, "v0": 0.4}],
-        "run": {"t_end": 3e-4, "save_every": 1e-6},
-    })
+    sc = scenario_from_dict(
+        {
+            "basin": {"shape": shape, "size": size},
+            "strikers": [{"kind": "single", "edge": edge, "v0": 0.4}],
+            "run": {"t_end": 3e-4, "save_every": 1e-6},
+        }
+    )
     res = sc.run(progress=False)
     assert res.system.n_beads == beads
     assert res.system.n_wall_contacts == wall_contacts
@@ -394,11 +447,13 @@ def test_short_strike_conserves_energy(shape, size, edge, beads, wall_contacts):
 
 
 def test_triangle_strike_is_mirror_symmetric():
-    sc = scenario_from_dict({
-        "basin": {"shape": "triangle", "size": 7},
-        "strikers": [{"kind": "single", "edge": "bottom", "v0": 0.4}],
-        "run": {"t_end": 5e-4, "save_every": 1e-6},
-    })
+    sc = scenario_from_dict(
+        {
+            "basin": {"shape": "triangle", "size": 7},
+            "strikers": [{"kind": "single", "edge": "bottom", "v0": 0.4}],
+            "run": {"t_end": 5e-4, "save_every": 1e-6},
+        }
+    )
     res = sc.run(progress=False)
     system = res.system
     sites = system.geometry.sites

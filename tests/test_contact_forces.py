@@ -22,9 +22,13 @@ def _system(sites, walls=()):
     pl = get_plugins()
     steel = pl.get("material", "steel")
     geom = Geometry("test", np.asarray(sites, dtype=float), R, list(walls))
-    builder = SystemBuilder(geom, [steel] * len(sites), steel,
-                            pl.get("contact law", "hertz")(),
-                            pl.get("contact law", "wall-hertz")())
+    builder = SystemBuilder(
+        geom,
+        [steel] * len(sites),
+        steel,
+        pl.get("contact law", "hertz")(),
+        pl.get("contact law", "wall-hertz")(),
+    )
     return builder.build()
 
 
@@ -32,9 +36,11 @@ def test_hertz_coefficients_match_hand_values():
     pl = get_plugins()
     steel = pl.get("material", "steel")
     assert pl.get("contact law", "hertz")().coefficient(steel, R, steel, R) == pytest.approx(
-        A_HAND, rel=1e-14)
+        A_HAND, rel=1e-14
+    )
     assert pl.get("contact law", "wall-hertz")().coefficient(steel, R, steel) == pytest.approx(
-        B_HAND, rel=1e-14)
+        B_HAND, rel=1e-14
+    )
     # A for two steel beads of the paper: about 9.5e9 N/m^1.5
     assert 9.4e9 < A_HAND < 9.6e9
 
@@ -48,14 +54,15 @@ def test_pair_force_on_an_oblique_overlap():
     y[2:4] = -push * e  # bead 1's displacement
     dy = np.zeros_like(y)
     system.kernels.rhs(0.0, y, dy, system.data)
-    acc = dy[system.nq:]
+    acc = dy[system.nq :]
     force_on_1 = acc[2:4] * MASS
     expected = A_HAND * push**1.5 * e  # repulsive, along e, on bead 1
     # the overlap 2R - |l| loses ~log10(2R/δ) ≈ 4 digits to cancellation: 1e-9 is the honest bar
     np.testing.assert_allclose(force_on_1, expected, rtol=1e-9)
     np.testing.assert_allclose(acc[0:2] * MASS, -expected, rtol=1e-9)
     assert system.kernels.potential(y[: system.nq], system.data) == pytest.approx(
-        0.4 * A_HAND * push**2.5, rel=1e-9)
+        0.4 * A_HAND * push**2.5, rel=1e-9
+    )
 
 
 def test_pair_force_is_zero_when_separated():
@@ -64,7 +71,7 @@ def test_pair_force_is_zero_when_separated():
     y[2] = 1e-7  # bead 1 moves away
     dy = np.ones_like(y)
     system.kernels.rhs(0.0, y, dy, system.data)
-    assert np.all(dy[system.nq:] == 0.0)
+    assert np.all(dy[system.nq :] == 0.0)
 
 
 def test_wall_force_on_a_pressed_bead():

@@ -60,8 +60,9 @@ def test_output_func_rerun_and_reduction():
         u = u + sum(batch)
         return u, ix.stop >= 2  # converged after the first batch of two
 
-    ens = EnsembleProblem(ScenarioProblem(SMALL), prob_func=v0_of, output_func=output,
-                          reduction=total, u_init=0.0)
+    ens = EnsembleProblem(
+        ScenarioProblem(SMALL), prob_func=v0_of, output_func=output, reduction=total, u_init=0.0
+    )
     sol = solve_ensemble(ens, trajectories=4, batch_size=2)
     assert sol.converged and sol.stats["trajectories"] == 2
     assert sol.stats["reruns"] == 1 and seen == [0, 1, 1]

@@ -35,8 +35,9 @@ SIZE = 6
 V0 = 0.4  # m/s
 
 
-def square_dict(law: str = "power", wall_law: str = "wall-power", *, observers=(),
-                **contact) -> dict:
+def square_dict(
+    law: str = "power", wall_law: str = "wall-power", *, observers=(), **contact
+) -> dict:
     """A 6 × 6 square struck at the middle of its top edge, 0.2 ms of it."""
     return {
         "basin": {"shape": "square", "size": SIZE},
@@ -58,8 +59,12 @@ def test_the_package_is_loaded_through_its_entry_point():
     eps = [ep for ep in DIST.entry_points if ep.group == "granplug"]
     assert [(ep.name, ep.value) for ep in eps] == [("square", "granplug_square.plugin")]
     rows = {(r["kind"], r["name"]): r for r in get_plugins().describe()}
-    for key in [("basin", "square"), ("contact law", "power"), ("contact law", "wall-power"),
-                ("observer", "arrival")]:
+    for key in [
+        ("basin", "square"),
+        ("contact law", "power"),
+        ("contact law", "wall-power"),
+        ("observer", "arrival"),
+    ]:
         assert key in rows, key
         assert rows[key]["distribution"] == "granplug-square"
         assert rows[key]["plugin"] == "square"
@@ -67,8 +72,12 @@ def test_the_package_is_loaded_through_its_entry_point():
 
 
 def test_it_shows_up_in_granplug_plugins():
-    out = subprocess.run([sys.executable, "-m", "granplug.cli", "plugins"], capture_output=True,
-                         text=True, check=True).stdout
+    out = subprocess.run(
+        [sys.executable, "-m", "granplug.cli", "plugins"],
+        capture_output=True,
+        text=True,
+        check=True,
+    ).stdout
     lines = {tuple(line.split()[:2]): line.split() for line in out.splitlines() if line.strip()}
     for kind, name in [("basin", "square"), ("observer", "arrival")]:
         assert (kind, name) in lines, out
@@ -91,8 +100,11 @@ def test_a_struck_square_runs_end_to_end(power_run):
     struck = top.middle
     assert speed[:, struck].max() > 0.1 * V0
     # the wave runs down the struck column: its bottom bead moved
-    column = [b for b in range(n) if np.isclose(system.geometry.sites[b, 0],
-                                                  system.geometry.sites[struck, 0])]
+    column = [
+        b
+        for b in range(n)
+        if np.isclose(system.geometry.sites[b, 0], system.geometry.sites[struck, 0])
+    ]
     assert len(column) == SIZE
     assert speed[:, column[0]].max() > 1e-3
 
@@ -104,10 +116,12 @@ def test_alpha_one_and_a_half_is_exactly_hertz(power_run):
     va, vb = power_run.system.velocity(a.u), hertz.system.velocity(b.u)
     scale = np.max(np.abs(vb))
     assert np.max(np.abs(va - vb)) <= 1e-12 * scale
-    np.testing.assert_allclose(power_run.system.arrays.pair_k, hertz.system.arrays.pair_k,
-                               rtol=1e-15)
-    np.testing.assert_allclose(power_run.system.arrays.wall_k, hertz.system.arrays.wall_k,
-                               rtol=1e-15)
+    np.testing.assert_allclose(
+        power_run.system.arrays.pair_k, hertz.system.arrays.pair_k, rtol=1e-15
+    )
+    np.testing.assert_allclose(
+        power_run.system.arrays.wall_k, hertz.system.arrays.wall_k, rtol=1e-15
+    )
 
 
 def test_a_linear_spring_contact_lasts_half_a_period():
@@ -134,8 +148,9 @@ def test_a_linear_spring_contact_lasts_half_a_period():
         c = sites + u[:4].reshape(2, 2)
         return 2.0 * r - math.hypot(c[1, 0] - c[0, 0], c[1, 1] - c[0, 1])
 
-    release = ContinuousCallback(overlap, lambda integ: integ.terminate(), direction=-1,
-                                 name="release")
+    release = ContinuousCallback(
+        overlap, lambda integ: integ.terminate(), direction=-1, name="release"
+    )
     prob = system.ode_problem((0.0, 3.0 * duration))
     sol = solve(prob, callback=release, rtol=1e-10, atol=1e-16)
     assert sol.retcode == "Terminated"
@@ -153,8 +168,9 @@ def test_the_arrival_csv_has_one_row_per_bead_and_the_struck_bead_first(power_ru
     system = power_run.system
     assert len(rows) == system.n_beads
     assert [int(r["bead"]) for r in rows] == list(range(system.n_beads))
-    np.testing.assert_allclose([[float(r["x"]), float(r["y"])] for r in rows],
-                               system.geometry.sites)
+    np.testing.assert_allclose(
+        [[float(r["x"]), float(r["y"])] for r in rows], system.geometry.sites
+    )
     t = np.array([float(r["arrival_time"]) for r in rows])
     struck = system.geometry.edge("top").middle
     assert np.isfinite(t[struck])

@@ -21,8 +21,11 @@ import granplug
 EXAMPLES = Path(__file__).resolve().parents[1] / "examples"
 PAPER = EXAMPLES / "paper"
 # scenario files: examples/plugins/ holds packages, examples/paper/sweeps/ sweep files
-FILES = sorted(p for p in EXAMPLES.rglob("*.toml")
-               if not {"plugins", "sweeps"} & set(p.relative_to(EXAMPLES).parts))
+FILES = sorted(
+    p
+    for p in EXAMPLES.rglob("*.toml")
+    if not {"plugins", "sweeps"} & set(p.relative_to(EXAMPLES).parts)
+)
 PAPER_FILES = sorted(PAPER.glob("*.toml"))
 
 T_END = 2e-5

@@ -47,9 +47,7 @@ def test_total_energy_is_conserved(strike_2ms):
 def test_velocity_field_is_mirror_symmetric(strike_2ms):
     system, sol = strike_2ms
     sites = system.geometry.sites
-    mirror = np.array([
-        int(np.argmin(np.sum((sites - [-x, y]) ** 2, axis=1))) for x, y in sites
-    ])
+    mirror = np.array([int(np.argmin(np.sum((sites - [-x, y]) ** 2, axis=1))) for x, y in sites])
     np.testing.assert_allclose(sites[mirror], sites * [-1, 1], atol=1e-12)
     v = system.velocity(sol.u)
     mirrored = v[:, mirror, :] * np.array([-1.0, 1.0])
@@ -82,7 +80,7 @@ def test_front_speed_grows_like_v0_to_the_one_fifth():
         sc = scenario_from_dict(hexagon_dict(11, v0=v0, t_end=0.9e-3, save_every=2.5e-7))
         speeds.append(sc.run(progress=False).metrics["front_speed"])
     ratios = np.array(speeds[1:]) / np.array(speeds[:-1])
-    np.testing.assert_allclose(ratios, 2 ** 0.2, rtol=0.02)
+    np.testing.assert_allclose(ratios, 2**0.2, rtol=0.02)
 
 
 def test_front_speed_is_undefined_before_the_front_reaches_row_ten():

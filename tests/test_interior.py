@@ -13,11 +13,13 @@ from granplug.scenario import scenario_from_dict
 
 @pytest.fixture(scope="module")
 def burst():
-    sc = scenario_from_dict({
-        "basin": {"shape": "hexagon", "size": 11},
-        "strikers": [{"kind": "interior", "site": [0.0, 0.0], "v0": 0.4}],
-        "run": {"t_end": 2e-3, "save_every": 2e-6},
-    })
+    sc = scenario_from_dict(
+        {
+            "basin": {"shape": "hexagon", "size": 11},
+            "strikers": [{"kind": "interior", "site": [0.0, 0.0], "v0": 0.4}],
+            "run": {"t_end": 2e-3, "save_every": 2e-6},
+        }
+    )
     res = sc.run(progress=False)
     assert res.solution.retcode == "Success"
     return res.system, res.solution
@@ -84,11 +86,13 @@ def test_bad_interior_sites_are_named():
     from granplug.errors import ScenarioError
 
     def build(site):
-        return scenario_from_dict({
-            "basin": {"shape": "hexagon", "size": 5},
-            "strikers": [{"kind": "interior", "site": site}],
-            "run": {"t_end": 1e-4},
-        }).build_system()
+        return scenario_from_dict(
+            {
+                "basin": {"shape": "hexagon", "size": 5},
+                "strikers": [{"kind": "interior", "site": site}],
+                "run": {"t_end": 1e-4},
+            }
+        ).build_system()
 
     top_middle = [0.0, 4 * math.sqrt(3) * 9.025e-3]
     with pytest.raises(ScenarioError, match=r"\[strikers.0.site\].*neighbours, not 6"):

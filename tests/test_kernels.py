@@ -15,9 +15,14 @@ def _system(size=11, parallel=None, interior=False):
     strikers = [{"kind": "single", "edge": "top", "v0": 0.4}]
     if interior:
         strikers.append({"kind": "interior", "site": [0.0, 0.0], "v0": 0.4})
-    sc = scenario_from_dict({"basin": {"shape": "hexagon", "size": size},
-                             "contact": {"precompression": 1e-4}, "strikers": strikers,
-                             "run": {"t_end": 1e-3}})
+    sc = scenario_from_dict(
+        {
+            "basin": {"shape": "hexagon", "size": size},
+            "contact": {"precompression": 1e-4},
+            "strikers": strikers,
+            "run": {"t_end": 1e-3},
+        }
+    )
     system = sc.build_system()
     if parallel is not None:
         arrays = system.arrays._replace(scratch=np.zeros((4 if parallel else 0, system.nq)))
@@ -50,11 +55,11 @@ def test_the_parallel_kernel_is_chosen_by_the_run_table():
     import numba
 
     for parallel in (False, True):
-        sc = scenario_from_dict({"basin": {"shape": "hexagon", "size": 4},
-                                 "run": {"parallel": parallel}})
+        sc = scenario_from_dict(
+            {"basin": {"shape": "hexagon", "size": 4}, "run": {"parallel": parallel}}
+        )
         rows = sc.build_system().arrays.scratch.shape[0]
-        assert rows == (numba.get_num_threads() if parallel and numba.get_num_threads() > 1
-                        else 0)
+        assert rows == (numba.get_num_threads() if parallel and numba.get_num_threads() > 1 else 0)
 
 
 @pytest.mark.parametrize("interior", [False, True])
@@ -79,7 +84,12 @@ def test_analytic_jvp_matches_finite_differences(interior):
 
 def test_builder_rejects_a_non_unit_direction():
     system, _ = _system(size=3)
-    builder = SystemBuilder(system.geometry, system.bead_materials, system.wall_material,
-                            system.pair_law, system.wall_law)
+    builder = SystemBuilder(
+        system.geometry,
+        system.bead_materials,
+        system.wall_material,
+        system.pair_law,
+        system.wall_law,
+    )
     with pytest.raises(ValueError, match="not a unit vector"):
         builder.add_striker(0, (1.0, 1.0), 0.4)

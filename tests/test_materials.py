@@ -34,8 +34,13 @@ def test_steel_polycarbonate_pair_and_wall_forces_by_hand():
     # a steel bead (0) touching a polycarbonate bead (1); bead 1 on a steel floor
     floor = Wall("floor", (R - R, -R), (R + R, -R), (0.0, 1.0))
     geom = Geometry("t", np.array([[-R, 0.0], [R, 0.0]]), R, [floor])
-    system = SystemBuilder(geom, [steel, pc], steel, pl.get("contact law", "hertz")(),
-                           pl.get("contact law", "wall-hertz")()).build()
+    system = SystemBuilder(
+        geom,
+        [steel, pc],
+        steel,
+        pl.get("contact law", "hertz")(),
+        pl.get("contact law", "wall-hertz")(),
+    ).build()
     assert system.n_wall_contacts == 1 and system.arrays.wall_bead[0] == 1
     a = 4 / 3 / (_compliance(STEEL) + _compliance(PC)) * math.sqrt(R * R / (2 * R))
     b = 4 / 3 / (_compliance(PC) + _compliance(STEEL)) * math.sqrt(R)
@@ -49,8 +54,7 @@ def test_steel_polycarbonate_pair_and_wall_forces_by_hand():
     f_pair = a * (2 * R - dist) ** 1.5
     expected_1 = np.array([f_pair * lx / dist, f_pair * ly / dist + b * (2e-6) ** 1.5])
     np.testing.assert_allclose(forces[2:4], expected_1, rtol=1e-8)
-    np.testing.assert_allclose(forces[0:2], [-f_pair * lx / dist, -f_pair * ly / dist],
-                               rtol=1e-8)
+    np.testing.assert_allclose(forces[0:2], [-f_pair * lx / dist, -f_pair * ly / dist], rtol=1e-8)
     # masses follow each bead's material
     assert system.masses[0] == pytest.approx(STEEL[0] * 4 / 3 * math.pi * R**3)
     assert system.masses[2] == pytest.approx(PC[0] * 4 / 3 * math.pi * R**3)
@@ -59,20 +63,22 @@ def test_steel_polycarbonate_pair_and_wall_forces_by_hand():
 def _solve(sc, t_end, n_times=7):
     system = sc.build_system()
     times = np.linspace(0, t_end, n_times)
-    sol = granplug.solve(system.ode_problem((0, t_end), rtol=1e-8), saveat=times,
-                         progress=False)
+    sol = granplug.solve(system.ode_problem((0, t_end), rtol=1e-8), saveat=times, progress=False)
     return system, sol, times
 
 
 def test_two_material_hexagon_matches_dop853_on_independent_equations():
     n, v0, t_end = 4, 0.4, 3e-4
-    sc = scenario_from_dict({
-        "basin": {"shape": "hexagon", "size": n},
-        "materials": {"regions": [{"material": "polycarbonate", "normal": [0.0, -1.0],
-                                   "offset": 0.0}]},
-        "strikers": [{"kind": "single", "edge": "top", "v0": v0}],
-        "run": {"t_end": t_end},
-    })
+    sc = scenario_from_dict(
+        {
+            "basin": {"shape": "hexagon", "size": n},
+            "materials": {
+                "regions": [{"material": "polycarbonate", "normal": [0.0, -1.0], "offset": 0.0}]
+            },
+            "strikers": [{"kind": "single", "edge": "top", "v0": v0}],
+            "run": {"t_end": t_end},
+        }
+    )
     system, sol, times = _solve(sc, t_end)
     x, walls, top = hexagon(n)
     mats = [POLYCARBONATE if p[1] < -1e-12 else STEEL for p in x]
@@ -83,20 +89,27 @@ def test_two_material_hexagon_matches_dop853_on_independent_equations():
 
 def test_triangle_matches_dop853_on_independent_equations():
     n, v0, t_end = 6, 0.4, 3e-4
-    sc = scenario_from_dict({
-        "basin": {"shape": "triangle", "size": n},
-        "strikers": [{"kind": "single", "edge": "bottom", "v0": v0}],
-        "run": {"t_end": t_end},
-    })
+    sc = scenario_from_dict(
+        {
+            "basin": {"shape": "triangle", "size": n},
+            "strikers": [{"kind": "single", "edge": "bottom", "v0": v0}],
+            "run": {"t_end": t_end},
+        }
+    )
     system, sol, times = _solve(sc, t_end)
-    rows = [((m - (n - k - 1) / 2) * 2 * R, k * math.sqrt(3) * R)
-            for k in range(n) for m in range(n - k)]
+    rows = [
+        ((m - (n - k - 1) / 2) * 2 * R, k * math.sqrt(3) * R)
+        for k in range(n)
+        for m in range(n - k)
+    ]
     x = np.array(rows)
     x -= x.mean(axis=0)  # origin at the centroid of the bead centres (MODEL.md)
     bottom_left, apex = x[0], x[-1]
-    lines = [((0.0, 1.0), bottom_left),
-             ((math.sqrt(3) / 2, -0.5), apex),
-             ((-math.sqrt(3) / 2, -0.5), apex)]
+    lines = [
+        ((0.0, 1.0), bottom_left),
+        ((math.sqrt(3) / 2, -0.5), apex),
+        ((-math.sqrt(3) / 2, -0.5), apex),
+    ]
     walls = touching_walls(x, lines)
     assert len(walls) == system.n_wall_contacts == 3 * (n - 1) + 3
     # the middle bead of the bottom row (six beads: the one just left of the middle)
@@ -106,12 +119,17 @@ def test_triangle_matches_dop853_on_independent_equations():
 
 
 def test_overlapping_regions_are_refused():
-    sc = scenario_from_dict({
-        "basin": {"shape": "hexagon", "size": 4},
-        "materials": {"regions": [
-            {"material": "polycarbonate", "normal": [0.0, -1.0], "offset": 0.0},
-            {"material": "polycarbonate", "normal": [1.0, 0.0], "offset": 0.0}]},
-        "run": {"t_end": 1e-4},
-    })
+    sc = scenario_from_dict(
+        {
+            "basin": {"shape": "hexagon", "size": 4},
+            "materials": {
+                "regions": [
+                    {"material": "polycarbonate", "normal": [0.0, -1.0], "offset": 0.0},
+                    {"material": "polycarbonate", "normal": [1.0, 0.0], "offset": 0.0},
+                ]
+            },
+            "run": {"t_end": 1e-4},
+        }
+    )
     with pytest.raises(granplug.ScenarioError, match=r"\[materials.regions.1\].*overlap"):
         sc.build_system()

@@ -94,10 +94,12 @@ def test_preset_time_callback_kicks_exactly_at_its_time(alg):
     def kick(integ):
         integ.u[1] += 1.0
 
-    prob = ODEProblem(lambda t, u, du, p: du.__setitem__(slice(None), [u[1], 0.0]),
-                      [0.0, 0.0], (0.0, 3.0))
-    cbs = CallbackSet(PresetTimeCallback([1.0], kick, name="kick"),
-                      PresetTimeCallback(2.0, kick, name="kick"))
+    prob = ODEProblem(
+        lambda t, u, du, p: du.__setitem__(slice(None), [u[1], 0.0]), [0.0, 0.0], (0.0, 3.0)
+    )
+    cbs = CallbackSet(
+        PresetTimeCallback([1.0], kick, name="kick"), PresetTimeCallback(2.0, kick, name="kick")
+    )
     sol = solve(prob, alg, saveat=0.5, callback=cbs, rtol=1e-10, atol=1e-12, progress=False)
     assert [e.t for e in sol.events] == [1.0, 2.0]
     # x = 0 until 1, then speed 1 until 2, then 2: x(3) = 1 + 2 = 3
@@ -144,8 +146,13 @@ def test_observers_see_samples_while_the_solver_runs():
 def test_save_samples_false_keeps_only_the_last():
     prob = ODEProblem(oscillator, [1.0, 0.0], (0.0, 1.0), np.array([1.0]))
     seen = []
-    sol = solve(prob, saveat=0.01, save_samples=False, progress=False,
-                observers=[type("O", (), {"on_sample": lambda self, t, u: seen.append(t)})()])
+    sol = solve(
+        prob,
+        saveat=0.01,
+        save_samples=False,
+        progress=False,
+        observers=[type("O", (), {"on_sample": lambda self, t, u: seen.append(t)})()],
+    )
     assert len(seen) == 101 and sol.u.shape == (1, 2) and sol.t[0] == 1.0
 
 
@@ -201,13 +208,13 @@ def test_an_affect_that_changes_nothing_fires_once_per_crossing(alg):
     cb = ContinuousCallback(lambda t, u, p: u[0], lambda i: None, direction=-1, name="down")
     prob = ODEProblem(oscillator, [1.0, 0.0], (0.0, 4 * math.pi), np.array([1.0]), callback=cb)
     sol = solve(prob, alg, rtol=1e-10, atol=1e-12, progress=False)
-    np.testing.assert_allclose([e.t for e in sol.events], [math.pi / 2, 5 * math.pi / 2],
-                               rtol=1e-8)
+    np.testing.assert_allclose([e.t for e in sol.events], [math.pi / 2, 5 * math.pi / 2], rtol=1e-8)
 
 
 def test_a_failure_reports_where_the_integrator_stopped():
     prob = ODEProblem(oscillator, [1.0, 0.0], (0.0, 10.0), np.array([1.0]))
-    sol = solve(prob, "cvode-adams", saveat=[0.0, 10.0], max_num_steps=5, max_step=1e-3,
-                progress=False)
+    sol = solve(
+        prob, "cvode-adams", saveat=[0.0, 10.0], max_num_steps=5, max_step=1e-3, progress=False
+    )
     assert sol.retcode == "Failure"
     assert 0.0 < sol.t_reached < 10.0 and list(sol.t) == [0.0]

@@ -25,12 +25,14 @@ REACHED = [0.05e-3, 0.1e-3, 0.123e-3]
 
 
 def _scenario(times, t_end=T_END, **snap):
-    return scenario_from_dict({
-        "basin": {"shape": "hexagon", "size": 4},
-        "strikers": [{"kind": "single", "edge": "top", "v0": 0.4}],
-        "run": {"t_end": t_end, "save_every": SAVE_EVERY},
-        "observers": [{"kind": "snapshots", "times": times, **snap}, {"kind": "energy"}],
-    })
+    return scenario_from_dict(
+        {
+            "basin": {"shape": "hexagon", "size": 4},
+            "strikers": [{"kind": "single", "edge": "top", "v0": 0.4}],
+            "run": {"t_end": t_end, "save_every": SAVE_EVERY},
+            "observers": [{"kind": "snapshots", "times": times, **snap}, {"kind": "energy"}],
+        }
+    )
 
 
 def _run(sc, out):
@@ -94,11 +96,13 @@ def test_stored_speeds_are_the_saved_speeds_at_those_times(run):
 def test_panel_figure_has_one_panel_per_reached_time(run):
     g = run.res.system.geometry
     image = _png(run.out / "snapshots.png")
-    size = pictures.snapshot_figsize(g.sites, g.radius, len(REACHED), 2, walls=g.walls,
-                                     strikers=run.res.system.strikers)
+    size = pictures.snapshot_figsize(
+        g.sites, g.radius, len(REACHED), 2, walls=g.walls, strikers=run.res.system.strikers
+    )
     assert image.shape[:2] == _pixels(size)
-    assert image.shape[1] == round((2 * pictures.PANEL_WIDTH + pictures.COLORBAR_WIDTH)
-                                   * pictures.DPI)
+    assert image.shape[1] == round(
+        (2 * pictures.PANEL_WIDTH + pictures.COLORBAR_WIDTH) * pictures.DPI
+    )
 
 
 def test_each_writes_one_png_per_reached_time(run):
@@ -128,8 +132,9 @@ def test_bad_panel_times_are_rejected(times):
 
 
 def test_default_times_are_the_papers():
-    sc = scenario_from_dict({"basin": {"shape": "hexagon", "size": 4},
-                             "observers": [{"kind": "snapshots"}]})
+    sc = scenario_from_dict(
+        {"basin": {"shape": "hexagon", "size": 4}, "observers": [{"kind": "snapshots"}]}
+    )
     (snap,) = sc.observers()
     assert snap.times == [0.275e-3, 0.525e-3, 0.775e-3, 1.20e-3, 1.50e-3, 10.0e-3]
     assert snap.wanted_times(1.6e-3) == [0.275e-3, 0.525e-3, 0.775e-3, 1.20e-3, 1.50e-3]
@@ -190,8 +195,9 @@ def test_snapshot_panels_size_and_return(tmp_path):
     g = _hexagon()
     speeds = np.random.default_rng(1).random((6, g.n_beads))
     times = [0.275e-3, 0.525e-3, 0.775e-3, 1.20e-3, 1.50e-3, 10.0e-3]
-    path = pictures.snapshot_panels(g.sites, g.radius, times, speeds, tmp_path / "s.png",
-                                    walls=g.walls, title="six panels")
+    path = pictures.snapshot_panels(
+        g.sites, g.radius, times, speeds, tmp_path / "s.png", walls=g.walls, title="six panels"
+    )
     assert path == tmp_path / "s.png"
     size = pictures.snapshot_figsize(g.sites, g.radius, 6, 3, walls=g.walls, title=True)
     assert _png(path).shape[:2] == _pixels(size)
@@ -209,8 +215,12 @@ def test_time_labels_follow_the_paper():
 
 def test_energy_plot(tmp_path):
     t = np.linspace(0.0, 1e-3, 50)
-    path = pictures.energy_plot(t, {"kinetic": 1e-3 * np.sin(t * 1e3) ** 2,
-                                    "total": np.full(50, 2e-3)}, tmp_path / "e.png", title="E")
+    path = pictures.energy_plot(
+        t,
+        {"kinetic": 1e-3 * np.sin(t * 1e3) ** 2, "total": np.full(50, 2e-3)},
+        tmp_path / "e.png",
+        title="E",
+    )
     assert _png(path).shape[:2] == _pixels(pictures.LINE_FIGSIZE)
 
 

@@ -109,8 +109,9 @@ def test_front_speed_against_v0_with_the_fifth_root_fit(tmp_path, figures):
 
 def test_front_speed_against_angle_has_no_fit(tmp_path, figures):
     angles = np.arange(0, 70, 10)
-    pictures.front_speed_vs(angles, np.linspace(140, 150, 7), tmp_path / "a.png",
-                            xlabel="strike angle θ (°)")
+    pictures.front_speed_vs(
+        angles, np.linspace(140, 150, 7), tmp_path / "a.png", xlabel="strike angle θ (°)"
+    )
     (fig,) = figures
     (ax,) = fig.axes
     assert len(ax.lines) == 1 and ax.get_xlabel() == "strike angle θ (°)"
@@ -121,8 +122,9 @@ def test_traces_and_probe_panels(tmp_path, figures):
     series = {f"bead {i}": np.sin(t * 1e4 + i) for i in range(4)}
     path = pictures.traces(t, series, tmp_path / "tr.png", ylabel="ü·η (m/s²)")
     assert _png(path).shape[:2] == _pixels(pictures.LINE_FIGSIZE)
-    path = pictures.probe_panels(t, {k: np.abs(v) for k, v in series.items()}, series,
-                                 tmp_path / "pp.png")
+    path = pictures.probe_panels(
+        t, {k: np.abs(v) for k, v in series.items()}, series, tmp_path / "pp.png"
+    )
     image = _png(path)
     assert image.shape[1] == round(pictures.LINE_FIGSIZE[0] * pictures.DPI)
     tr, pp = figures
@@ -138,8 +140,12 @@ def test_traces_and_probe_panels(tmp_path, figures):
 @pytest.fixture(scope="module")
 def hexagon4():
     """A built size-4 hexagon struck on top (no integration)."""
-    sc = scenario_from_dict({"basin": {"shape": "hexagon", "size": 4},
-                             "strikers": [{"kind": "single", "edge": "top", "v0": 0.4}]})
+    sc = scenario_from_dict(
+        {
+            "basin": {"shape": "hexagon", "size": 4},
+            "strikers": [{"kind": "single", "edge": "top", "v0": 0.4}],
+        }
+    )
     return sc.build_system()
 
 
@@ -153,8 +159,9 @@ def test_animate_writes_a_gif_of_at_most_200_frames(tmp_path, hexagon4, samples,
         assert gif.format == "GIF"
         assert gif.n_frames == frames
         g = hexagon4.geometry
-        w, h = pictures.snapshot_figsize(g.sites, g.radius, 1, 1, walls=g.walls,
-                                         strikers=hexagon4.strikers)
+        w, h = pictures.snapshot_figsize(
+            g.sites, g.radius, 1, 1, walls=g.walls, strikers=hexagon4.strikers
+        )
         assert gif.size == (round(w * 60), round(h * 60))
         assert gif.info["duration"] == 100  # ms per frame at 10 fps
         gif.seek(0)
@@ -169,8 +176,9 @@ def test_animate_subsamples_evenly_keeping_the_ends(tmp_path, hexagon4, monkeypa
     real = pictures.time_label
     monkeypatch.setattr(pictures, "time_label", lambda t: shown.append(t) or real(t))
     t = np.linspace(0.0, 2e-3, 1001)
-    pictures.animate(hexagon4, t, np.ones((1001, hexagon4.n_beads)), tmp_path / "b.gif",
-                     max_frames=11, dpi=40)
+    pictures.animate(
+        hexagon4, t, np.ones((1001, hexagon4.n_beads)), tmp_path / "b.gif", max_frames=11, dpi=40
+    )
     np.testing.assert_allclose(shown[-11:], np.linspace(0.0, 2e-3, 11))  # after the layout
 
 
@@ -179,12 +187,14 @@ def test_animate_subsamples_evenly_keeping_the_ends(tmp_path, hexagon4, monkeypa
 def snapshot_run(tmp_path_factory):
     """The paper's hexagon struck at 0.4 m/s, one snapshot panel at 0.275 ms."""
     out = tmp_path_factory.mktemp("snapshot")
-    sc = scenario_from_dict({
-        "basin": {"shape": "hexagon", "size": 11},
-        "strikers": [{"kind": "single", "edge": "top", "v0": 0.4}],
-        "run": {"t_end": 0.3e-3, "save_every": 2.5e-5},
-        "observers": [{"kind": "snapshots", "times": [PANEL_T], "path": "snap.png"}],
-    })
+    sc = scenario_from_dict(
+        {
+            "basin": {"shape": "hexagon", "size": 11},
+            "strikers": [{"kind": "single", "edge": "top", "v0": 0.4}],
+            "run": {"t_end": 0.3e-3, "save_every": 2.5e-5},
+            "observers": [{"kind": "snapshots", "times": [PANEL_T], "path": "snap.png"}],
+        }
+    )
     with pytest.MonkeyPatch.context() as mp:
         saved = _capture(mp)
         res = sc.run(out=out, progress=False)
@@ -194,13 +204,18 @@ def snapshot_run(tmp_path_factory):
 
 def test_snapshot_panel_has_one_disc_per_bead(snapshot_run):
     system = snapshot_run.res.system
-    discs = [c for ax in snapshot_run.fig.axes for c in ax.collections
-             if isinstance(c, EllipseCollection)]
+    discs = [
+        c
+        for ax in snapshot_run.fig.axes
+        for c in ax.collections
+        if isinstance(c, EllipseCollection)
+    ]
     assert len(discs) == 1
     assert len(discs[0].get_offsets()) == system.n_beads == 331
     g = system.geometry
-    size = pictures.snapshot_figsize(g.sites, g.radius, 1, 3, walls=g.walls,
-                                     strikers=system.strikers)
+    size = pictures.snapshot_figsize(
+        g.sites, g.radius, 1, 3, walls=g.walls, strikers=system.strikers
+    )
     assert _png(snapshot_run.png).shape[:2] == _pixels(size)
 
 
@@ -225,6 +240,4 @@ def test_struck_bead_has_the_colour_of_its_speed(snapshot_run):
     np.testing.assert_allclose(image[row, col, :3], to_rgba(expected)[:3], atol=1.5 / 255)
     # and the fastest bead the top colour
     fastest = int(np.argmax(speed))
-    np.testing.assert_allclose(discs.get_facecolor()[fastest], discs.get_cmap()(1.0),
-                               atol=1e-12)
-
+    np.testing.assert_allclose(discs.get_facecolor()[fastest], discs.get_cmap()(1.0), atol=1e-12)

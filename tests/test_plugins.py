@@ -48,9 +48,11 @@ def plugins():
 
 def test_basin_plugin_runs_end_to_end(plugins):
     sc = scenario_from_dict(
-        {"basin": {"shape": "chain", "size": 20},
-         "strikers": [{"kind": "single", "edge": "top", "v0": 0.4}],
-         "run": {"t_end": 1.5e-3, "save_every": 1e-6}},
+        {
+            "basin": {"shape": "chain", "size": 20},
+            "strikers": [{"kind": "single", "edge": "top", "v0": 0.4}],
+            "run": {"t_end": 1.5e-3, "save_every": 1e-6},
+        },
         plugins=plugins,
     )
     res = sc.run(progress=False)
@@ -109,26 +111,43 @@ def test_registering_a_non_basin_is_refused(plugins):
 def test_builtins_are_registered_through_the_hooks():
     pl = Plugins(entry_points=False)
     rows = {(r["kind"], r["name"]): r for r in pl.describe()}
-    for kind, name in [("basin", "hexagon"), ("material", "steel"), ("material", "polycarbonate"),
-                       ("contact law", "hertz"), ("contact law", "wall-hertz"),
-                       ("striker", "single"), ("solver", "cvode-adams"),
-                       ("solver", "scipy-dop853"), ("observer", "energy"), ("observer", "front"),
-                       ("observer", "snapshots"), ("observer", "rerun")]:
+    for kind, name in [
+        ("basin", "hexagon"),
+        ("material", "steel"),
+        ("material", "polycarbonate"),
+        ("contact law", "hertz"),
+        ("contact law", "wall-hertz"),
+        ("striker", "single"),
+        ("solver", "cvode-adams"),
+        ("solver", "scipy-dop853"),
+        ("observer", "energy"),
+        ("observer", "front"),
+        ("observer", "snapshots"),
+        ("observer", "rerun"),
+    ]:
         assert (kind, name) in rows, (kind, name)
         assert rows[kind, name]["distribution"] == "granplug"
 
 
 def test_plugins_command_lists_sources():
-    out = subprocess.run([sys.executable, "-m", "granplug.cli", "plugins"], capture_output=True,
-                         text=True, check=True).stdout
+    out = subprocess.run(
+        [sys.executable, "-m", "granplug.cli", "plugins"],
+        capture_output=True,
+        text=True,
+        check=True,
+    ).stdout
     assert "hexagon" in out and "granplug_plugins.basins.hexagon" in out
 
 
 def test_trace_env_prints_hook_calls():
     code = "from granplug.plugins import Plugins; Plugins(entry_points=False)"
-    res = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
-                         env={**__import__("os").environ, "GRANPLUG_TRACE_PLUGINS": "1"},
-                         check=True)
+    res = subprocess.run(
+        [sys.executable, "-c", code],
+        capture_output=True,
+        text=True,
+        env={**__import__("os").environ, "GRANPLUG_TRACE_PLUGINS": "1"},
+        check=True,
+    )
     assert "register_basins" in res.stderr
 
 

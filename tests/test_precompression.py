@@ -15,12 +15,14 @@ R = 9.025e-3
 
 
 def _hexagon(size=11, precompression=1e-4, strikers=(), t_end=1e-3, **run):
-    return scenario_from_dict({
-        "basin": {"shape": "hexagon", "size": size},
-        "contact": {"precompression": precompression},
-        "strikers": list(strikers),
-        "run": {"t_end": t_end, **run},
-    })
+    return scenario_from_dict(
+        {
+            "basin": {"shape": "hexagon", "size": size},
+            "contact": {"precompression": precompression},
+            "strikers": list(strikers),
+            "run": {"t_end": t_end, **run},
+        }
+    )
 
 
 def test_only_corner_beads_are_out_of_balance():
@@ -57,10 +59,16 @@ def test_precompressed_crystal_starts_waves_from_the_corners():
 def test_delayed_strike_is_the_same_wave_shifted_in_time():
     at = 1e-4
     strike = {"kind": "single", "edge": "top", "v0": 0.4}
-    now = _hexagon(size=5, precompression=0.0, strikers=[strike], t_end=3e-4,
-                   saveat=[0.0, 1e-4, 2e-4, 3e-4])
-    later = _hexagon(size=5, precompression=0.0, strikers=[{**strike, "at": at}],
-                     t_end=4e-4, saveat=[0.0, 1e-4, 2e-4, 3e-4, 4e-4])
+    now = _hexagon(
+        size=5, precompression=0.0, strikers=[strike], t_end=3e-4, saveat=[0.0, 1e-4, 2e-4, 3e-4]
+    )
+    later = _hexagon(
+        size=5,
+        precompression=0.0,
+        strikers=[{**strike, "at": at}],
+        t_end=4e-4,
+        saveat=[0.0, 1e-4, 2e-4, 3e-4, 4e-4],
+    )
     a = now.run(progress=False)
     b = later.run(progress=False)
     assert [e.name for e in b.solution.events] == ["strike"]

@@ -31,16 +31,30 @@ def plugins() -> Plugins:
     return pl
 
 
-def scenario(plugins, probe: dict | None = None, *, size: int = 11, t_end: float = T_PULSE,
-             save_every: float = FINE, strikers=None, observers=None, **run):
-    return scenario_from_dict({
-        "basin": {"shape": "hexagon", "size": size},
-        "strikers": [{"kind": "single", "edge": "top", "v0": 0.4}] if strikers is None
-        else strikers,
-        "run": {"t_end": t_end, "save_every": save_every, **run},
-        "observers": observers if observers is not None
-        else [{"kind": "probes", **(probe or {})}],
-    }, plugins=plugins)
+def scenario(
+    plugins,
+    probe: dict | None = None,
+    *,
+    size: int = 11,
+    t_end: float = T_PULSE,
+    save_every: float = FINE,
+    strikers=None,
+    observers=None,
+    **run,
+):
+    return scenario_from_dict(
+        {
+            "basin": {"shape": "hexagon", "size": size},
+            "strikers": [{"kind": "single", "edge": "top", "v0": 0.4}]
+            if strikers is None
+            else strikers,
+            "run": {"t_end": t_end, "save_every": save_every, **run},
+            "observers": observers
+            if observers is not None
+            else [{"kind": "probes", **(probe or {})}],
+        },
+        plugins=plugins,
+    )
 
 
 def run_with_observers(sc, out):
@@ -112,8 +126,9 @@ def test_speeds_and_velocities_are_the_saved_ones(pulse):
     table = np.genfromtxt(out / "probes.csv", delimiter=",", names=True)
     names = table.dtype.names
     assert names[0] == "t_s" and len(names) == 1 + 4 * 3
-    assert names[1:5] == tuple(f"bead{beads[0]}_{q}" for q in
-                               ("speed_m_s", "vx_m_s", "vy_m_s", "accel_m_s2"))
+    assert names[1:5] == tuple(
+        f"bead{beads[0]}_{q}" for q in ("speed_m_s", "vx_m_s", "vy_m_s", "accel_m_s2")
+    )
     np.testing.assert_array_equal(table["t_s"], sol.t)
     for k, i in enumerate(beads):
         np.testing.assert_array_equal(table[f"bead{i}_speed_m_s"], s["speed"][:, k])
@@ -173,13 +188,16 @@ def paper_system(plugins):
     return scenario(plugins).build_system()
 
 
-@pytest.mark.parametrize(("opts", "key", "words"), [
-    ({"beads": [0, 331]}, "beads", "no bead 331"),
-    ({"sites": [[0.0, 0.0], [1.0, 0.0]]}, "sites", "no bead within one radius"),
-    ({"sites": [[0.0, 0.6 * 9.025e-3 * 2]]}, "sites", "no bead within one radius"),
-    ({"row": 22}, "row", "no bead in row 22"),
-    ({"line": 12}, "line", "only 11 beads"),
-])
+@pytest.mark.parametrize(
+    ("opts", "key", "words"),
+    [
+        ({"beads": [0, 331]}, "beads", "no bead 331"),
+        ({"sites": [[0.0, 0.0], [1.0, 0.0]]}, "sites", "no bead within one radius"),
+        ({"sites": [[0.0, 0.6 * 9.025e-3 * 2]]}, "sites", "no bead within one radius"),
+        ({"row": 22}, "row", "no bead in row 22"),
+        ({"line": 12}, "line", "only 11 beads"),
+    ],
+)
 def test_bad_choices_name_the_key(plugins, paper_system, opts, key, words):
     obs = scenario(plugins, opts).observers()[0]
     with pytest.raises(ScenarioError, match=words) as info:
@@ -214,17 +232,20 @@ def test_no_striker_needs_a_direction(plugins, tmp_path):
     np.testing.assert_allclose(ok_obs.eta, [0.0, -1.0])
 
 
-@pytest.mark.parametrize(("opts", "key"), [
-    ({"beads": [-1]}, "beads"),
-    ({"beads": ["a"]}, "beads"),
-    ({"beads": [True]}, "beads"),
-    ({"sites": [[0.0]]}, "sites"),
-    ({"sites": [0.0, 0.0]}, "sites"),
-    ({"row": -1}, "row"),
-    ({"line": -2}, "line"),
-    ({"direction": [0, 0]}, "direction"),
-    ({"colour": 1}, "colour"),
-])
+@pytest.mark.parametrize(
+    ("opts", "key"),
+    [
+        ({"beads": [-1]}, "beads"),
+        ({"beads": ["a"]}, "beads"),
+        ({"beads": [True]}, "beads"),
+        ({"sites": [[0.0]]}, "sites"),
+        ({"sites": [0.0, 0.0]}, "sites"),
+        ({"row": -1}, "row"),
+        ({"line": -2}, "line"),
+        ({"direction": [0, 0]}, "direction"),
+        ({"colour": 1}, "colour"),
+    ],
+)
 def test_bad_options_are_rejected_when_the_scenario_loads(plugins, opts, key):
     with pytest.raises(ScenarioError) as info:
         scenario(plugins, opts)
@@ -238,8 +259,15 @@ def test_rerun_logs_each_probed_bead_as_its_own_series(plugins, tmp_path):
 
     target = scenario(plugins, size=4).build_system().strikers[0].target
     probed = [target, 2]
-    sc = scenario(plugins, size=4, t_end=3e-5, save_every=1e-6, observers=[
-        {"kind": "rerun", "path": "run.rrd", "batch": 8, "probe_beads": [*probed, target]}])
+    sc = scenario(
+        plugins,
+        size=4,
+        t_end=3e-5,
+        save_every=1e-6,
+        observers=[
+            {"kind": "rerun", "path": "run.rrd", "batch": 8, "probe_beads": [*probed, target]}
+        ],
+    )
     res = sc.run(out=tmp_path, progress=False)
     sol, system = res.solution, res.system
     assert system.speed(sol.u)[:, target].max() > 0.1  # the struck bead moved
@@ -257,16 +285,23 @@ def test_rerun_logs_each_probed_bead_as_its_own_series(plugins, tmp_path):
         np.testing.assert_array_equal(speed, system.speed(sol.u)[:, bead])
         names = RrdReader(path).stream().filter(content=entity, is_static=True).to_chunks()
         assert names[0].to_record_batch().to_pydict()["SeriesLines:names"] == [
-            [f"bead {bead} |v| (m/s)"]]
+            [f"bead {bead} |v| (m/s)"]
+        ]
     # a bead listed twice is logged once
     entities = {c.entity_path for c in RrdReader(path).stream().to_chunks()}
     assert {e for e in entities if e.startswith("/probes")} == {
-        f"/probes/bead_{b}/speed" for b in probed}
+        f"/probes/bead_{b}/speed" for b in probed
+    }
 
 
 def test_rerun_probe_beads_must_exist(plugins, tmp_path):
-    sc = scenario(plugins, size=4, t_end=1e-5, save_every=1e-6, observers=[
-        {"kind": "rerun", "path": "run.rrd", "probe_beads": [37]}])
+    sc = scenario(
+        plugins,
+        size=4,
+        t_end=1e-5,
+        save_every=1e-6,
+        observers=[{"kind": "rerun", "path": "run.rrd", "probe_beads": [37]}],
+    )
     with pytest.raises(ScenarioError, match=r"\[observers.0.probe_beads\] rerun: no bead 37"):
         sc.run(out=tmp_path / "out", progress=False)
     assert not (tmp_path / "out").exists()

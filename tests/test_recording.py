@@ -23,12 +23,14 @@ TINY = 1e-35  # m/s: float32 subnormals (the wave's exponentially small tail ahe
 
 def scenario(t_end: float = T_END, **rerun_opts):
     """The size-5 hexagon struck on its top edge at 0.4 m/s, recorded to run.rrd."""
-    return scenario_from_dict({
-        "basin": {"shape": "hexagon", "size": 5},
-        "strikers": [{"kind": "single", "edge": "top", "v0": 0.4}],
-        "run": {"t_end": t_end, "save_every": SAVE_EVERY},
-        "observers": [{"kind": "rerun", "path": "run.rrd", **rerun_opts}],
-    })
+    return scenario_from_dict(
+        {
+            "basin": {"shape": "hexagon", "size": 5},
+            "strikers": [{"kind": "single", "edge": "top", "v0": 0.4}],
+            "run": {"t_end": t_end, "save_every": SAVE_EVERY},
+            "observers": [{"kind": "rerun", "path": "run.rrd", **rerun_opts}],
+        }
+    )
 
 
 @pytest.fixture(scope="module")
@@ -56,12 +58,12 @@ def test_round_trip_equals_the_samples(run):
     assert float(rec["t_position"]) == 0.0
     # current centres to float32 precision
     centres = npz["position"] + npz["displacement"]
-    np.testing.assert_array_equal((rec["position"] + rec["displacement"]).astype(np.float32),
-                                  centres.astype(np.float32))
+    np.testing.assert_array_equal(
+        (rec["position"] + rec["displacement"]).astype(np.float32), centres.astype(np.float32)
+    )
     eps = np.finfo(np.float32).eps
     size = np.abs(npz["position"]).max()
-    np.testing.assert_allclose(rec["displacement"], npz["displacement"], rtol=0,
-                               atol=eps * size)
+    np.testing.assert_allclose(rec["displacement"], npz["displacement"], rtol=0, atol=eps * size)
     assert np.abs(npz["displacement"]).max() > 1e3 * eps * size  # the strike moved beads
     # velocities to float32 precision (the arrows are float32 vectors v × scale; below
     # float32's smallest normal number, ~1e-38 × scale, only absolutely)
@@ -77,9 +79,13 @@ def test_rerun_verifies_the_file(run):
     _, out = run
     cli = rerun_cli()
     assert cli.is_file(), "rerun-sdk ships the rerun CLI"
-    proc = subprocess.run([str(cli), "rrd", "verify", str(out / "run.rrd")],
-                          capture_output=True, text=True, timeout=120,
-                          env={**os.environ, "CI": "1"})
+    proc = subprocess.run(
+        [str(cli), "rrd", "verify", str(out / "run.rrd")],
+        capture_output=True,
+        text=True,
+        timeout=120,
+        env={**os.environ, "CI": "1"},
+    )
     assert proc.returncode == 0, proc.stderr
     assert "1 file verified without error" in proc.stderr + proc.stdout
 
@@ -89,10 +95,8 @@ def test_every_nth_sample(tmp_path):
     sol, system = res.solution, res.system
     rec = load_recording(tmp_path / "run.rrd")
     np.testing.assert_allclose(rec["t"], sol.t[::3], atol=0.51e-9, rtol=0)
-    np.testing.assert_allclose(rec["velocity"], system.velocity(sol.u[::3]), rtol=1e-6,
-                               atol=TINY)
-    np.testing.assert_allclose(rec["kinetic_energy"], system.kinetic_energy(sol.u[::3]),
-                               rtol=1e-14)
+    np.testing.assert_allclose(rec["velocity"], system.velocity(sol.u[::3]), rtol=1e-6, atol=TINY)
+    np.testing.assert_allclose(rec["kinetic_energy"], system.kinetic_energy(sol.u[::3]), rtol=1e-14)
 
 
 def test_a_missing_file(tmp_path):

@@ -29,12 +29,14 @@ T_END = 1e-4
 
 def scenario(t_end: float = T_END, **rerun_opts):
     """The size-4 hexagon struck on its top edge at 0.4 m/s, recorded to run.rrd."""
-    return scenario_from_dict({
-        "basin": {"shape": "hexagon", "size": 4},
-        "strikers": [{"kind": "single", "edge": "top", "v0": 0.4}],
-        "run": {"t_end": t_end, "save_every": SAVE_EVERY},
-        "observers": [{"kind": "rerun", "path": "run.rrd", **rerun_opts}],
-    })
+    return scenario_from_dict(
+        {
+            "basin": {"shape": "hexagon", "size": 4},
+            "strikers": [{"kind": "single", "edge": "top", "v0": 0.4}],
+            "run": {"t_end": t_end, "save_every": SAVE_EVERY},
+            "observers": [{"kind": "rerun", "path": "run.rrd", **rerun_opts}],
+        }
+    )
 
 
 def temporal(path: Path, entity: str) -> dict[str, np.ndarray]:
@@ -83,8 +85,13 @@ def test_file_written_and_verified(run):
     assert path.is_file()
     assert path.stat().st_size > 10_000  # 101 samples × 37 beads of positions alone: ~30 kB
     assert RERUN_CLI.is_file(), "rerun-sdk ships the rerun CLI"
-    proc = subprocess.run([str(RERUN_CLI), "rrd", "verify", str(path)], capture_output=True,
-                          text=True, timeout=120, env={**os.environ, "CI": "1"})
+    proc = subprocess.run(
+        [str(RERUN_CLI), "rrd", "verify", str(path)],
+        capture_output=True,
+        text=True,
+        timeout=120,
+        env={**os.environ, "CI": "1"},
+    )
     assert proc.returncode == 0, proc.stderr
     # verify also exits 0 on a file it does not recognise ("0 files verified").
     assert "1 file verified without error" in proc.stderr + proc.stdout
@@ -119,10 +126,10 @@ def test_velocity_arrows_and_colours(run):
     radius = system.geometry.radius
     assert scale == pytest.approx(2.0 * radius / 0.4)  # default: 2 radii at v_max = v0
     v = system.velocity(sol.u)
-    np.testing.assert_allclose(arrows["Arrows2D:vectors"], v * scale, rtol=1e-6,
-                               atol=1e-7 * radius)
-    np.testing.assert_array_equal(arrows["Arrows2D:origins"],
-                                  temporal(path, "/crystal/beads")["Points2D:positions"])
+    np.testing.assert_allclose(arrows["Arrows2D:vectors"], v * scale, rtol=1e-6, atol=1e-7 * radius)
+    np.testing.assert_array_equal(
+        arrows["Arrows2D:origins"], temporal(path, "/crystal/beads")["Points2D:positions"]
+    )
 
     colours = temporal(path, "/crystal/beads")["Points2D:colors"].astype(np.uint32)
     info = static(path, "/crystal/beads")
@@ -159,10 +166,10 @@ def test_energies_match(run):
     te = temporal(path, "/energy/total")
     np.testing.assert_array_equal(ke["sim_time"], sim_time_ns(sol.t))
     np.testing.assert_array_equal(te["sim_time"], sim_time_ns(sol.t))
-    np.testing.assert_allclose(ke["Scalars:scalars"][:, 0], system.kinetic_energy(sol.u),
-                               rtol=1e-12)
-    np.testing.assert_allclose(te["Scalars:scalars"][:, 0], system.total_energy(sol.u),
-                               rtol=1e-12)
+    np.testing.assert_allclose(
+        ke["Scalars:scalars"][:, 0], system.kinetic_energy(sol.u), rtol=1e-12
+    )
+    np.testing.assert_allclose(te["Scalars:scalars"][:, 0], system.total_energy(sol.u), rtol=1e-12)
     assert te["Scalars:scalars"][0, 0] == pytest.approx(0.5 * system.masses[-1] * 0.4**2)
 
 
@@ -204,8 +211,13 @@ def test_events_logged_at_their_sim_time(tmp_path):
         integrator.info["note"] = "marked"
 
     mark = PresetTimeCallback((1.2e-5,), affect, name="mark")
-    sol = solve(problem, saveat=SAVE_EVERY, callback=mark, observers=observe(system, [observer]),
-                progress=False)
+    sol = solve(
+        problem,
+        saveat=SAVE_EVERY,
+        callback=mark,
+        observers=observe(system, [observer]),
+        progress=False,
+    )
     assert [e.name for e in sol.events] == ["mark"]
     events = temporal(tmp_path / "run.rrd", "/events")
     np.testing.assert_array_equal(events["sim_time"], [12_000])
@@ -250,8 +262,10 @@ def test_striker_logged_at_its_centre(run):
     # so 1 % of v0.
     velocity = (got[3, 0].astype(float) - got[0, 0]) / (3 * SAVE_EVERY)
     np.testing.assert_allclose(velocity, 0.4 * np.asarray(s.direction), rtol=0, atol=4e-3)
-    np.testing.assert_allclose(sol.u[0, system.nq + 2 * s.sphere : system.nq + 2 * s.sphere + 2],
-                               0.4 * np.asarray(s.direction))
+    np.testing.assert_allclose(
+        sol.u[0, system.nq + 2 * s.sphere : system.nq + 2 * s.sphere + 2],
+        0.4 * np.asarray(s.direction),
+    )
     info = static(path, "/crystal/strikers")
     assert info["Points2D:radii"] == [pytest.approx(s.radius)]
     assert len(info["Points2D:colors"]) == 1
@@ -265,12 +279,14 @@ def test_striker_logged_at_its_centre(run):
 def interior(tmp_path_factory):
     """The size-5 hexagon struck from inside: six walls that freeze at about 0.29 ms."""
     out = tmp_path_factory.mktemp("rerun_interior")
-    res = scenario_from_dict({
-        "basin": {"shape": "hexagon", "size": 5},
-        "strikers": [{"kind": "interior", "site": [0.0, 0.0]}],
-        "run": {"t_end": 4e-4, "save_every": 2e-6},
-        "observers": [{"kind": "rerun", "path": "run.rrd", "batch": 64}],
-    }).run(out=out, progress=False)
+    res = scenario_from_dict(
+        {
+            "basin": {"shape": "hexagon", "size": 5},
+            "strikers": [{"kind": "interior", "site": [0.0, 0.0]}],
+            "run": {"t_end": 4e-4, "save_every": 2e-6},
+            "observers": [{"kind": "rerun", "path": "run.rrd", "batch": 64}],
+        }
+    ).run(out=out, progress=False)
     return res, out / "run.rrd"
 
 

@@ -44,8 +44,11 @@ def _run(tmp_path, text, *extra):
         (GOOD.replace("size = 4", "size = 4\nradius = 0.0"), "basin.radius", "> 0"),
         (GOOD.replace("v0 = 0.4", "v0 = -0.4"), "strikers.0.v0", "> 0"),
         (GOOD.replace("t_end = 1e-5", "t_end = 0.0"), "run.t_end", "> 0"),
-        (GOOD.replace('edge = "top"', 'edge = "left"'), "strikers.0.edge",
-         "upper-left, upper-right"),
+        (
+            GOOD.replace('edge = "top"', 'edge = "left"'),
+            "strikers.0.edge",
+            "upper-left, upper-right",
+        ),
         (GOOD.replace("v0 = 0.4", "v0 = true"), "strikers.0.v0", "expected a number"),
         (GOOD + "[contact]\nlaw = 'wall-hertz'\n", "contact.law", "not a bead-bead law"),
         (GOOD.replace("save_every = 1e-6", "solver = 'rk4'"), "run.solver", "cvode-adams"),
@@ -78,7 +81,8 @@ def test_solver_failure_reports_time_and_keeps_samples(tmp_path, capsys):
     # a step cap of 10 ns and 500 steps per interval: the first two 1 µs intervals pass, the
     # third (to 100 µs) cannot
     text = GOOD.replace("save_every = 1e-6", "saveat = [0.0, 1e-6, 2e-6, 1e-5]").replace(
-        "t_end = 1e-5", "t_end = 1e-5\nsolver_options = {max_step = 1e-8, max_num_steps = 500}")
+        "t_end = 1e-5", "t_end = 1e-5\nsolver_options = {max_step = 1e-8, max_num_steps = 500}"
+    )
     rc, out = _run(tmp_path, text)
     err = capsys.readouterr().err
     assert rc == 1
@@ -96,9 +100,15 @@ def test_good_run_writes_the_contracted_outputs(tmp_path):
     assert rc == 0
     data = np.load(out / "solution.npz")
     assert data["t"].shape == (11,)
-    for name, shape in [("position", (37, 2)), ("displacement", (11, 37, 2)),
-                        ("velocity", (11, 37, 2)), ("kinetic_energy", (11,)),
-                        ("total_energy", (11,)), ("material", (37,)), ("row", (37,))]:
+    for name, shape in [
+        ("position", (37, 2)),
+        ("displacement", (11, 37, 2)),
+        ("velocity", (11, 37, 2)),
+        ("kinetic_energy", (11,)),
+        ("total_energy", (11,)),
+        ("material", (37,)),
+        ("row", (37,)),
+    ]:
         assert data[name].shape == shape, name
     assert set(data["material"]) == {"steel"}
     assert data["row"].min() == 1  # the struck row
@@ -127,7 +137,8 @@ def test_bad_observers_fail_before_the_run(tmp_path, capsys, observer, key, word
 
 
 def test_summary_copes_with_unmeasured_metrics(tmp_path, capsys):
-    rc, out = _run(tmp_path, GOOD.replace("save_every = 1e-6",
-                                          "save_every = 1e-6\nkeep_samples = false"))
+    rc, out = _run(
+        tmp_path, GOOD.replace("save_every = 1e-6", "save_every = 1e-6\nkeep_samples = false")
+    )
     assert rc == 0
     assert "not measured" in capsys.readouterr().out

@@ -13,12 +13,14 @@ from granplug.store import SampleWriter, load_samples
 
 
 def _scenario(**observer):
-    return scenario_from_dict({
-        "basin": {"shape": "hexagon", "size": 4},
-        "strikers": [{"kind": "single", "edge": "top", "v0": 0.4}],
-        "run": {"t_end": 1e-4, "save_every": 2e-6},
-        "observers": [{"kind": "store", **observer}],
-    })
+    return scenario_from_dict(
+        {
+            "basin": {"shape": "hexagon", "size": 4},
+            "strikers": [{"kind": "single", "edge": "top", "v0": 0.4}],
+            "run": {"t_end": 1e-4, "save_every": 2e-6},
+            "observers": [{"kind": "store", **observer}],
+        }
+    )
 
 
 def test_store_reads_back_the_samples(tmp_path):
@@ -57,12 +59,15 @@ class CrashPlugin:
 def test_an_interrupted_run_keeps_what_was_written(tmp_path):
     pl = Plugins(entry_points=False)
     pl.add(CrashPlugin(), name="crash", distribution="tests")
-    sc = scenario_from_dict({
-        "basin": {"shape": "hexagon", "size": 4},
-        "strikers": [{"kind": "single", "edge": "top", "v0": 0.4}],
-        "run": {"t_end": 1e-4, "save_every": 2e-6},
-        "observers": [{"kind": "store"}, {"kind": "crash-for-tests"}],
-    }, plugins=pl)
+    sc = scenario_from_dict(
+        {
+            "basin": {"shape": "hexagon", "size": 4},
+            "strikers": [{"kind": "single", "edge": "top", "v0": 0.4}],
+            "run": {"t_end": 1e-4, "save_every": 2e-6},
+            "observers": [{"kind": "store"}, {"kind": "crash-for-tests"}],
+        },
+        plugins=pl,
+    )
     with pytest.raises(ObserverError, match="power cut"):
         sc.run(tmp_path, progress=False)
     s = load_samples(tmp_path / "samples")

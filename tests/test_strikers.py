@@ -27,12 +27,14 @@ PAPER_LATTICE_CONTACTS = 930  # bead-bead contacts of the 331-bead hexagon, stri
 
 
 def _scenario(*strikers: dict, size: int = 11, **extra):
-    return scenario_from_dict({
-        "basin": {"shape": "hexagon", "size": size},
-        "strikers": list(strikers),
-        "run": SHORT_RUN,
-        **extra,
-    })
+    return scenario_from_dict(
+        {
+            "basin": {"shape": "hexagon", "size": size},
+            "strikers": list(strikers),
+            "run": SHORT_RUN,
+            **extra,
+        }
+    )
 
 
 def _mirror_pairs(sites: np.ndarray, m: np.ndarray) -> np.ndarray:
@@ -79,11 +81,17 @@ def test_angled_top_edge_direction_is_normal_turned_clockwise(angle):
     g = system.geometry
     assert s.target == g.edges["top"].middle
     # the striker starts touching its target, moving at v0 along the turned direction
-    np.testing.assert_allclose(system.sphere_sites[s.sphere],
-                               g.sites[s.target] - 2 * R * np.asarray(s.direction), atol=1e-15)
+    np.testing.assert_allclose(
+        system.sphere_sites[s.sphere],
+        g.sites[s.target] - 2 * R * np.asarray(s.direction),
+        atol=1e-15,
+    )
     nq = system.nq
-    np.testing.assert_allclose(system.u0[nq + 2 * s.sphere: nq + 2 * s.sphere + 2],
-                               V0 * np.asarray(s.direction), rtol=1e-15)
+    np.testing.assert_allclose(
+        system.u0[nq + 2 * s.sphere : nq + 2 * s.sphere + 2],
+        V0 * np.asarray(s.direction),
+        rtol=1e-15,
+    )
 
 
 @pytest.mark.parametrize("edge", ["bottom", "upper-left", "lower-right"])
@@ -94,8 +102,7 @@ def test_angled_on_any_edge_turns_clockwise(edge):
     n = np.asarray(system.geometry.edges[edge].normal)
     eta = np.asarray(s.direction)
     assert n @ eta == pytest.approx(math.cos(math.radians(angle)), abs=1e-15)
-    assert n[0] * eta[1] - n[1] * eta[0] == pytest.approx(-math.sin(math.radians(angle)),
-                                                          abs=1e-15)
+    assert n[0] * eta[1] - n[1] * eta[0] == pytest.approx(-math.sin(math.radians(angle)), abs=1e-15)
 
 
 def test_angled_zero_is_the_single_striker():
@@ -107,13 +114,13 @@ def test_angled_zero_is_the_single_striker():
 
 
 def test_angled_site_picks_an_edge_bead():
-    system = _scenario({"kind": "angled", "edge": "top", "site": [0.0, 1.0], "angle": 30.0},
-                       size=5).build_system()
+    system = _scenario(
+        {"kind": "angled", "edge": "top", "site": [0.0, 1.0], "angle": 30.0}, size=5
+    ).build_system()
     top = system.geometry.edges["top"]
     assert system.strikers[0].target == top.middle
     with pytest.raises(ScenarioError, match=r"\[strikers\.0\.site\].*not on edge 'top'"):
-        _scenario({"kind": "angled", "edge": "top", "site": [0.0, -1.0]},
-                  size=5).build_system()
+        _scenario({"kind": "angled", "edge": "top", "site": [0.0, -1.0]}, size=5).build_system()
 
 
 @pytest.mark.parametrize("angle", [90.0, -90.0, 120.0, float("inf"), float("nan")])
@@ -149,8 +156,9 @@ def test_array_has_one_striker_per_edge_bead(array_run):
     top = system.geometry.edges["top"]
     assert len(system.strikers) == 11
     assert [s.target for s in system.strikers] == list(top.beads)
-    assert all(s.direction == (0.0, -1.0) and s.v0 == V0 and s.kind == "array"
-               for s in system.strikers)
+    assert all(
+        s.direction == (0.0, -1.0) and s.v0 == V0 and s.kind == "array" for s in system.strikers
+    )
     assert system.n_contacts == PAPER_LATTICE_CONTACTS + 11
 
 
@@ -189,8 +197,7 @@ save_every = 1e-6
         ('kind = "angled"\nedge = "side"\nangle = 30.0', "strikers.1.edge", HEXAGON_EDGES),
     ],
 )
-def test_unknown_edge_or_corner_names_key_and_lists_the_basins(tmp_path, capsys, bad, key,
-                                                               listing):
+def test_unknown_edge_or_corner_names_key_and_lists_the_basins(tmp_path, capsys, bad, key, listing):
     text = BAD.format(bad=bad)
     f = tmp_path / "s.toml"
     f.write_text(text)
@@ -243,12 +250,16 @@ def test_show_writes_a_png_and_prints_the_summary(tmp_path, capsys):
     png = tmp_path / "pics" / "basin.png"
     assert main(["show", str(f), "-o", str(png)]) == 0
     out = capsys.readouterr().out
-    assert (f"331 beads, {PAPER_LATTICE_CONTACTS + 12} contacts, 66 wall contacts, "
-            "12 strikers") in out
+    assert (
+        f"331 beads, {PAPER_LATTICE_CONTACTS + 12} contacts, 66 wall contacts, 12 strikers"
+    ) in out
     img = imread(png)
     assert img.ndim == 3 and img.shape[0] > 300 and img.shape[1] > 300
-    for colour in (pictures.MATERIAL_COLORS["steel"], pictures.MATERIAL_COLORS["polycarbonate"],
-                   pictures.STRIKER_COLOR):
+    for colour in (
+        pictures.MATERIAL_COLORS["steel"],
+        pictures.MATERIAL_COLORS["polycarbonate"],
+        pictures.STRIKER_COLOR,
+    ):
         assert _has_colour(img, colour), colour
     assert not list(tmp_path.glob("out*"))  # nothing integrated, nothing else written
 
@@ -277,7 +288,7 @@ def test_setup_draws_removed_sites_when_the_system_has_them(tmp_path):
     # bead (a seventh of this basin's width) across
     assert rows.max() - rows.min() < 0.2 * plain.shape[0]
     assert cols.max() - cols.min() < 0.2 * drawing
-    assert np.any(changed[:, int(drawing):])  # and the legend names it
+    assert np.any(changed[:, int(drawing) :])  # and the legend names it
 
 
 def test_show_of_an_interior_strike_counts_and_draws_its_moving_walls(tmp_path, capsys):
@@ -286,8 +297,9 @@ def test_show_of_an_interior_strike_counts_and_draws_its_moving_walls(tmp_path, 
     if "interior" not in get_plugins().registries["striker"]:
         pytest.skip("no interior striker registered")
     f = tmp_path / "s.toml"
-    f.write_text('[basin]\nshape = "hexagon"\nsize = 5\n'
-                 '[[strikers]]\nkind = "interior"\nsite = [0.0, 0.0]\n')
+    f.write_text(
+        '[basin]\nshape = "hexagon"\nsize = 5\n[[strikers]]\nkind = "interior"\nsite = [0.0, 0.0]\n'
+    )
     png = tmp_path / "interior.png"
     assert main(["show", str(f), "-o", str(png)]) == 0
     out = capsys.readouterr().out

@@ -40,11 +40,11 @@ save_every = {save_every}
 """
 
 
-def write(tmp_path: Path, sweep: str, *, size: int = 5, t_end: float = 2e-4,
-          save_every: float = 1e-6) -> Path:
+def write(
+    tmp_path: Path, sweep: str, *, size: int = 5, t_end: float = 2e-4, save_every: float = 1e-6
+) -> Path:
     path = tmp_path / "sweep.toml"
-    base = SMALL.format(t_end=t_end, save_every=save_every).replace("size = 5",
-                                                                    f"size = {size}")
+    base = SMALL.format(t_end=t_end, save_every=save_every).replace("size = 5", f"size = {size}")
     path.write_text(base + "[sweep]\n" + sweep)
     return path
 
@@ -56,16 +56,29 @@ def rows_of(out: Path) -> list[dict]:
 
 def test_ranges_and_products():
     assert expand({"start": 0, "stop": 60, "num": 13}, key="k")[:3] == [0.0, 5.0, 10.0]
-    assert expand({"start": 0.1, "stop": 1.6, "num": 5, "log": True}, key="k") == \
-        [0.1, 0.2, 0.4, 0.8, 1.6]
+    assert expand({"start": 0.1, "stop": 1.6, "num": 5, "log": True}, key="k") == [
+        0.1,
+        0.2,
+        0.4,
+        0.8,
+        1.6,
+    ]
     assert expand({"start": 0, "stop": 1, "step": 0.25}, key="k") == [0, 0.25, 0.5, 0.75, 1]
-    for bad in ({"start": 0, "stop": 1}, {"start": 0, "stop": 1, "num": 0}, 3, [],
-                {"start": 0, "stop": 1, "num": 2, "nmu": 1}):
+    for bad in (
+        {"start": 0, "stop": 1},
+        {"start": 0, "stop": 1, "num": 0},
+        3,
+        [],
+        {"start": 0, "stop": 1, "num": 2, "nmu": 1},
+    ):
         with pytest.raises(ScenarioError, match=r"\[sweep\.k\]"):
             expand(bad, key="k")
-    raw = {"basin": {"shape": "hexagon", "size": 5}, "strikers": [{"v0": 0.4}],
-           # the unquoted TOML key strikers.0.v0 arrives as nested tables
-           "sweep": {"strikers": {"0": {"v0": [0.1, 0.2]}}, "run.t_end": [1e-4, 2e-4, 3e-4]}}
+    raw = {
+        "basin": {"shape": "hexagon", "size": 5},
+        "strikers": [{"v0": 0.4}],
+        # the unquoted TOML key strikers.0.v0 arrives as nested tables
+        "sweep": {"strikers": {"0": {"v0": [0.1, 0.2]}}, "run.t_end": [1e-4, 2e-4, 3e-4]},
+    }
     sweep = sweep_from_dict(raw)
     assert "sweep" not in sweep.base and sweep.keys == ["strikers.0.v0", "run.t_end"]
     runs = sweep.runs()
@@ -87,8 +100,9 @@ def test_bad_key_fails_before_anything_runs(tmp_path):
 
 
 def test_impossible_values_are_recorded_and_the_others_finish(tmp_path, capsys):
-    path = write(tmp_path, '"strikers.0.v0" = [0.2, -1.0, 0.4]\n'
-                           '"strikers.0.edge" = ["top", "nowhere"]\n')
+    path = write(
+        tmp_path, '"strikers.0.v0" = [0.2, -1.0, 0.4]\n"strikers.0.edge" = ["top", "nowhere"]\n'
+    )
     out = tmp_path / "out"
     code = main(["sweep", str(path), "--out", str(out), "--workers", "0", "--no-progress"])
     assert code == 1  # some runs failed
@@ -126,8 +140,10 @@ def test_torn_last_line_is_dropped_on_resume(tmp_path):
 def test_v0_sweep_reproduces_the_papers_laws(tmp_path):
     """The paper's hexagon, v0 = 0.1..1.6 m/s, 1 ms: front speed ∝ v0^(1/5), E_max ∝ v0²."""
     text = (SWEEPS / "wavespeed.toml").read_text()
-    text = text.replace('"strikers.0.v0" = [0.1, 0.15, 0.2, 0.3, 0.4, 0.6, 0.8, 1.2, 1.6]',
-                        '"strikers.0.v0" = {start = 0.1, stop = 1.6, num = 5, log = true}')
+    text = text.replace(
+        '"strikers.0.v0" = [0.1, 0.15, 0.2, 0.3, 0.4, 0.6, 0.8, 1.2, 1.6]',
+        '"strikers.0.v0" = {start = 0.1, stop = 1.6, num = 5, log = true}',
+    )
     path = tmp_path / "wavespeed.toml"
     path.write_text(text)
     sweep = load_sweep(path)
@@ -156,8 +172,13 @@ def test_killed_worker_then_killed_client_then_resume(tmp_path):
     """A sweep on a 2-worker LocalCluster: one worker process is killed while it runs, then
     the client (a ``granplug sweep`` process) is killed part way; ``--resume`` then runs only
     the missing runs and the table ends with every run exactly once."""
-    path = write(tmp_path, '"strikers.0.v0" = {start = 0.1, stop = 1.6, num = 16}\n', size=11,
-                 t_end=1e-3, save_every=2.5e-7)
+    path = write(
+        tmp_path,
+        '"strikers.0.v0" = {start = 0.1, stop = 1.6, num = 16}\n',
+        size=11,
+        t_end=1e-3,
+        save_every=2.5e-7,
+    )
     out = tmp_path / "out"
     sweep = load_sweep(path)
     alg = EnsembleDask(n_workers=2)
@@ -168,9 +189,22 @@ def test_killed_worker_then_killed_client_then_resume(tmp_path):
             alg.warm_up(ScenarioProblem(sweep.base))
             pids = client.run(os.getpid)
             proc = subprocess.Popen(
-                [sys.executable, "-m", "granplug.cli", "sweep", str(path), "--out", str(out),
-                 "--scheduler", client.scheduler.address, "--no-progress"],
-                stdout=subprocess.PIPE, stderr=subprocess.PIPE, cwd=tmp_path)
+                [
+                    sys.executable,
+                    "-m",
+                    "granplug.cli",
+                    "sweep",
+                    str(path),
+                    "--out",
+                    str(out),
+                    "--scheduler",
+                    client.scheduler.address,
+                    "--no-progress",
+                ],
+                stdout=subprocess.PIPE,
+                stderr=subprocess.PIPE,
+                cwd=tmp_path,
+            )
             # kill a worker in the middle of a run
             deadline = time.monotonic() + 120
             busy = {}
@@ -189,8 +223,9 @@ def test_killed_worker_then_killed_client_then_resume(tmp_path):
             proc.wait(timeout=30)
             partial = read_table(out / "results.csv")
             assert 2 <= len(partial) < 16
-            res = run_sweep(load_sweep(path), out, ensemble_alg=alg, resume=True,
-                            progress=False, pictures=False)
+            res = run_sweep(
+                load_sweep(path), out, ensemble_alg=alg, resume=True, progress=False, pictures=False
+            )
             client.wait_for_workers(2, timeout=60)  # the nanny restarted the killed worker
     finally:
         if proc is not None and proc.poll() is None:
@@ -204,7 +239,12 @@ def test_killed_worker_then_killed_client_then_resume(tmp_path):
     # the rows from before the kill are kept as they were
     before = {r["run_id"]: r for r in partial}
     assert all(before[r["run_id"]] == r for r in rows if r["run_id"] in before)
-    serial = run_sweep(load_sweep(path), tmp_path / "serial", ensemble_alg=EnsembleSerial(),
-                       progress=False, pictures=False)
+    serial = run_sweep(
+        load_sweep(path),
+        tmp_path / "serial",
+        ensemble_alg=EnsembleSerial(),
+        progress=False,
+        pictures=False,
+    )
     same = {r["run_id"]: r["max_kinetic_energy"] for r in serial.rows}
     assert {r["run_id"]: float(r["max_kinetic_energy"]) for r in rows} == same

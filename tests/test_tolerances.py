@@ -13,9 +13,13 @@ from granplug.scenario import scenario_from_dict
 
 
 def _hexagon(size):
-    return scenario_from_dict({"basin": {"shape": "hexagon", "size": size},
-                               "strikers": [{"kind": "single", "edge": "top", "v0": 0.4}],
-                               "run": {"t_end": 4e-4}}).build_system()
+    return scenario_from_dict(
+        {
+            "basin": {"shape": "hexagon", "size": size},
+            "strikers": [{"kind": "single", "edge": "top", "v0": 0.4}],
+            "run": {"t_end": 4e-4},
+        }
+    ).build_system()
 
 
 def test_scales_are_the_hertz_collision_overlap_and_the_striker_speed():

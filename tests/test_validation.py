@@ -30,6 +30,7 @@ def _plugins(**hooks):
         pass
 
     for name, obj in hooks.items():
+
         def impl(self, register, obj=obj):
             register(obj)
 
@@ -41,18 +42,28 @@ def _plugins(**hooks):
 
 
 def _build(pl, **contact):
-    return scenario_from_dict({"basin": {"shape": "broken" if "basin" not in contact else
-                                         contact.pop("basin")},
-                               "contact": contact, "run": {"t_end": 1e-4}},
-                              plugins=pl).build_system()
+    return scenario_from_dict(
+        {
+            "basin": {"shape": "broken" if "basin" not in contact else contact.pop("basin")},
+            "contact": contact,
+            "run": {"t_end": 1e-4},
+        },
+        plugins=pl,
+    ).build_system()
 
 
-@pytest.mark.parametrize(("sites", "walls", "words"), [
-    ([[0.0, 0.0], [1.5 * R, 0.0]], (), "overlapping beads"),
-    ([[0.0, 0.0], [2 * R, 0.0], [10 * R, 0.0]], (), "touching no other bead"),
-    ([[0.0, 0.0], [2 * R, 0.0]], (Wall("w", (-R, -R), (3 * R, -R), (0.0, 2.0)),),
-     "not a unit vector"),
-])
+@pytest.mark.parametrize(
+    ("sites", "walls", "words"),
+    [
+        ([[0.0, 0.0], [1.5 * R, 0.0]], (), "overlapping beads"),
+        ([[0.0, 0.0], [2 * R, 0.0], [10 * R, 0.0]], (), "touching no other bead"),
+        (
+            [[0.0, 0.0], [2 * R, 0.0]],
+            (Wall("w", (-R, -R), (3 * R, -R), (0.0, 2.0)),),
+            "not a unit vector",
+        ),
+    ],
+)
 def test_broken_basins_are_named(sites, walls, words):
     pl = _plugins(register_basins=_basin(sites, walls))
     with pytest.raises(PluginError, match=f"'broken-plugin'.*'broken-dist'.*{words}"):
@@ -86,8 +97,10 @@ class Inconsistent(PairLaw):
 
 def test_a_law_whose_force_is_not_the_derivative_of_its_potential_is_named():
     pl = _plugins(register_contact_laws=Inconsistent)
-    with pytest.raises(PluginError, match="'broken-plugin'.*'broken-dist'.*inconsistent.*"
-                                          "not the derivative of its potential"):
+    with pytest.raises(
+        PluginError,
+        match="'broken-plugin'.*'broken-dist'.*inconsistent.*not the derivative of its potential",
+    ):
         _build(pl, basin="hexagon", law="inconsistent")
 
 

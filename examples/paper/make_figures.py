@@ -97,8 +97,9 @@ class Context:
     quick: bool
     runs: list[tuple[str, float]] = field(default_factory=list)  # (run name, wall time s)
 
-    def run(self, name: str, scenario_path: Path, overrides: dict | None = None,
-            out: Path | None = None) -> Any:
+    def run(
+        self, name: str, scenario_path: Path, overrides: dict | None = None, out: Path | None = None
+    ) -> Any:
         """Run the scenario file with ``overrides`` into ``out`` (default: out/<name>)."""
         t0 = time.perf_counter()
         sc = granplug.load_scenario(scenario_path, overrides=overrides or {})
@@ -152,9 +153,10 @@ def quick_overrides(path: Path) -> dict:
             o["times"] = [t - shift for t in o["times"] if t - shift >= 0]
             first_panel = min(o["times"], default=math.inf)
         observers.append(o)
-    t_end = min(run.get("t_end", 2e-3) - shift,
-                max(start - shift + QUICK["t_end"],
-                    first_panel if math.isfinite(first_panel) else 0.0))
+    t_end = min(
+        run.get("t_end", 2e-3) - shift,
+        max(start - shift + QUICK["t_end"], first_panel if math.isfinite(first_panel) else 0.0),
+    )
     over: dict[str, Any] = {
         "run.t_end": t_end,
         "run.save_every": max(run.get("save_every", 2.5e-7), QUICK["save_every"]),
@@ -181,6 +183,7 @@ def snapshot_job(paths: list[Path], *, animation: bool = False) -> Callable[[Con
             shutil.copyfile(src, ctx.figures / f"{path.stem}.png")
             if animation:
                 make_animation(ctx, res, path.stem)
+
     return job
 
 
@@ -194,25 +197,40 @@ def make_animation(ctx: Context, res: Any, stem: str) -> None:
     # the scale of the travelling wave: the struck bead's first, faster pulse saturates it
     late = t[keep] >= ANIMATION_SCALE_FROM
     vmax = float(speed[late].max()) if late.any() else None
-    pictures.animate(res.system, t[keep], speed, ctx.figures / f"{stem}.gif", fps=10,
-                     max_frames=frames, dpi=90, vmax=vmax)
+    pictures.animate(
+        res.system,
+        t[keep],
+        speed,
+        ctx.figures / f"{stem}.gif",
+        fps=10,
+        max_frames=frames,
+        dpi=90,
+        vmax=vmax,
+    )
 
 
 def intgeom_job(ctx: Context) -> None:
     for panel, stem in INTERFACES.items():
         sc = granplug.load_scenario(HERE / f"{stem}.toml")
         t0 = time.perf_counter()
-        pictures.draw_setup(sc.build_system(), ctx.figures / f"IntGeom_{panel}.png",
-                            title=f"({panel}) {stem}")
+        pictures.draw_setup(
+            sc.build_system(), ctx.figures / f"IntGeom_{panel}.png", title=f"({panel}) {stem}"
+        )
         ctx.runs.append((f"IntGeom_{panel} (set-up only)", time.perf_counter() - t0))
 
 
 def probes_job(ctx: Context) -> None:
     t_end = QUICK["probe_t_end"] if ctx.quick else PROBE_T_END
-    res = ctx.run("probes", BASE, {
-        "run.t_end": t_end, "run.save_every": PROBE_SAVE_EVERY, "run.keep_samples": False,
-        "observers": [{"kind": "probes", "line": PROBE_LINE}],
-    })
+    res = ctx.run(
+        "probes",
+        BASE,
+        {
+            "run.t_end": t_end,
+            "run.save_every": PROBE_SAVE_EVERY,
+            "run.keep_samples": False,
+            "observers": [{"kind": "probes", "line": PROBE_LINE}],
+        },
+    )
     table = np.genfromtxt(res.out / "probes.csv", delimiter=",", names=True)
     names = table.dtype.names
     beads = [n.removesuffix("_speed_m_s") for n in names if n.endswith("_speed_m_s")]
@@ -221,10 +239,20 @@ def probes_job(ctx: Context) -> None:
     label = {b: f"row {rows[int(b.removeprefix('bead'))]}" for b in beads}
     t = table["t_s"]
     title = "hexagon 11 struck at 0.4 m/s: beads on the strike line"
-    pictures.traces(t, {label[b]: table[f"{b}_speed_m_s"] for b in beads},
-                    ctx.figures / "velocity.png", ylabel="|v| (m/s)", title=title)
-    pictures.traces(t, {label[b]: table[f"{b}_accel_m_s2"] for b in beads},
-                    ctx.figures / "accel.png", ylabel="ü·η (m/s²)", title=title)
+    pictures.traces(
+        t,
+        {label[b]: table[f"{b}_speed_m_s"] for b in beads},
+        ctx.figures / "velocity.png",
+        ylabel="|v| (m/s)",
+        title=title,
+    )
+    pictures.traces(
+        t,
+        {label[b]: table[f"{b}_accel_m_s2"] for b in beads},
+        ctx.figures / "accel.png",
+        ylabel="ü·η (m/s²)",
+        title=title,
+    )
 
 
 def sweep_overrides(ctx: Context) -> dict:
@@ -264,17 +292,24 @@ def v0_sweep_job(ctx: Context) -> None:
     hexagon = "hexagon 11, perpendicular strike"
     pictures.energy_curves(curves, ctx.figures / "energy_a.png", title=hexagon)
     pictures.max_energy_vs_v0(v0s, emax, ctx.figures / "energy_b.png", title=hexagon)
-    pictures.front_speed_vs(v0s, speeds, ctx.figures / "wavespeed_a.png", xlabel="v0 (m/s)",
-                            title=hexagon)
+    pictures.front_speed_vs(
+        v0s, speeds, ctx.figures / "wavespeed_a.png", xlabel="v0 (m/s)", title=hexagon
+    )
     # (b): the crystal when the front's peak reaches row 10 (v0 = 0.4 m/s)
     t10 = (front04 or {}).get("row_peak_times", [None] * 10)[9]
     if t10 is None:
         raise RuntimeError("the front of the v0 = 0.4 m/s run did not reach row 10")
     t10 = round(t10, 6)  # to the us: a round time in the panel's title
-    res = ctx.run("wavespeed_b", BASE, {
-        "run.t_end": t10, "run.save_every": 1e-5, "run.keep_samples": False,
-        "observers": [{"kind": "snapshots", "times": [t10], "path": "wavespeed_b.png"}],
-    })
+    res = ctx.run(
+        "wavespeed_b",
+        BASE,
+        {
+            "run.t_end": t10,
+            "run.save_every": 1e-5,
+            "run.keep_samples": False,
+            "observers": [{"kind": "snapshots", "times": [t10], "path": "wavespeed_b.png"}],
+        },
+    )
     shutil.copyfile(res.out / "wavespeed_b.png", ctx.figures / "wavespeed_b.png")
 
 
@@ -282,12 +317,17 @@ def angle_job(ctx: Context) -> None:
     angles = QUICK["angles"] if ctx.quick else ANGLES
     speeds = []
     for angle in angles:
-        res = ctx.run(f"angle_{angle:g}", ANGLED, {**sweep_overrides(ctx),
-                                                   "strikers.0.angle": angle})
+        res = ctx.run(
+            f"angle_{angle:g}", ANGLED, {**sweep_overrides(ctx), "strikers.0.angle": angle}
+        )
         speeds.append(read_front(res.out)["front_speed"])
-    pictures.front_speed_vs(angles, speeds, ctx.figures / "VaryingAngle.png",
-                            xlabel="strike angle θ from the normal (°)",
-                            title="hexagon 11, top edge struck at 0.4 m/s")
+    pictures.front_speed_vs(
+        angles,
+        speeds,
+        ctx.figures / "VaryingAngle.png",
+        xlabel="strike angle θ from the normal (°)",
+        title="hexagon 11, top edge struck at 0.4 m/s",
+    )
 
 
 def figures() -> list[Figure]:
@@ -300,42 +340,83 @@ def figures() -> list[Figure]:
         animation = label == "WaveHexUpOnestriker"
         if animation:
             files.append("WaveHexUpOnestriker.gif")
-        runs = "; ".join(f"`granplug run examples/paper/{p.name} --out out/{p.stem}`"
-                         for p in paths)
-        out.append(Figure(label, files, snapshot_job(paths, animation=animation),
-                          f"`{script} {label}` (or {runs})",
-                          "The GIF: the first 2 ms of the same run, from its samples "
-                          "(colour scale: the fastest bead after 0.275 ms; the struck bead's "
-                          "first pulse is faster and shows at the top colour)."
-                          if animation else ""))
-    out.append(Figure("IntGeom", [f"IntGeom_{p}.png" for p in INTERFACES], intgeom_job,
-                      f"`{script} IntGeom` (or `granplug show examples/paper/<file>.toml`)",
-                      "Set-ups of " + ", ".join(f"({p}) {s}.toml"
-                                                for p, s in INTERFACES.items())
-                      + "; no integration."))
-    probe_note = (f"{BASE.name} run for {PROBE_T_END * 1e3:g} ms with samples every "
-                  f"{PROBE_SAVE_EVERY * 1e6:g} us and the probes observer on the first "
-                  f"{PROBE_LINE} beads of the strike line (every second row, straight below "
-                  "the struck bead); ü·η from the contact forces, η the strike direction.")
-    out.append(Figure("velocity", ["velocity.png"], probes_job, f"`{script} velocity`",
-                      probe_note))
+        runs = "; ".join(
+            f"`granplug run examples/paper/{p.name} --out out/{p.stem}`" for p in paths
+        )
+        out.append(
+            Figure(
+                label,
+                files,
+                snapshot_job(paths, animation=animation),
+                f"`{script} {label}` (or {runs})",
+                "The GIF: the first 2 ms of the same run, from its samples "
+                "(colour scale: the fastest bead after 0.275 ms; the struck bead's "
+                "first pulse is faster and shows at the top colour)."
+                if animation
+                else "",
+            )
+        )
+    out.append(
+        Figure(
+            "IntGeom",
+            [f"IntGeom_{p}.png" for p in INTERFACES],
+            intgeom_job,
+            f"`{script} IntGeom` (or `granplug show examples/paper/<file>.toml`)",
+            "Set-ups of "
+            + ", ".join(f"({p}) {s}.toml" for p, s in INTERFACES.items())
+            + "; no integration.",
+        )
+    )
+    probe_note = (
+        f"{BASE.name} run for {PROBE_T_END * 1e3:g} ms with samples every "
+        f"{PROBE_SAVE_EVERY * 1e6:g} us and the probes observer on the first "
+        f"{PROBE_LINE} beads of the strike line (every second row, straight below "
+        "the struck bead); ü·η from the contact forces, η the strike direction."
+    )
+    out.append(Figure("velocity", ["velocity.png"], probes_job, f"`{script} velocity`", probe_note))
     out.append(Figure("accel", ["accel.png"], probes_job, f"`{script} accel`", probe_note))
-    sweep = (f"{BASE.name} with v0 = " + ", ".join(f"{v:g}" for v in V0S)
-             + f" m/s, {SWEEP_T_END * 1e3:g} ms each, samples every "
-             f"{SWEEP_SAVE_EVERY * 1e6:g} us, energy and front observers.")
-    out.append(Figure("energy", ["energy_a.png", "energy_b.png"], v0_sweep_job,
-                      f"`{script} energy`", sweep + " (a) shows v0 = "
-                      + ", ".join(f"{v:g}" for v in ENERGY_V0S) + " m/s; (b) all of them."))
-    out.append(Figure("wavespeed", ["wavespeed_a.png", "wavespeed_b.png"], v0_sweep_job,
-                      f"`{script} wavespeed`", sweep + " Front speed 9h/(t10 − t1) as in "
-                      "MODEL.md; (b) the v0 = 0.4 m/s crystal at t10, when the front's peak "
-                      "reaches row 10."))
-    out.append(Figure("VaryingAngle", ["VaryingAngle.png"], angle_job,
-                      f"`{script} VaryingAngle`",
-                      f"{ANGLED.name} with angle = " + ", ".join(f"{a:g}" for a in ANGLES)
-                      + f"°, v0 = 0.4 m/s, {SWEEP_T_END * 1e3:g} ms each. The paper's "
-                      "caption speaks of striker velocity; its text and figure compare "
-                      "angles, which is what is plotted: front speed against angle."))
+    sweep = (
+        f"{BASE.name} with v0 = "
+        + ", ".join(f"{v:g}" for v in V0S)
+        + f" m/s, {SWEEP_T_END * 1e3:g} ms each, samples every "
+        f"{SWEEP_SAVE_EVERY * 1e6:g} us, energy and front observers."
+    )
+    out.append(
+        Figure(
+            "energy",
+            ["energy_a.png", "energy_b.png"],
+            v0_sweep_job,
+            f"`{script} energy`",
+            sweep
+            + " (a) shows v0 = "
+            + ", ".join(f"{v:g}" for v in ENERGY_V0S)
+            + " m/s; (b) all of them.",
+        )
+    )
+    out.append(
+        Figure(
+            "wavespeed",
+            ["wavespeed_a.png", "wavespeed_b.png"],
+            v0_sweep_job,
+            f"`{script} wavespeed`",
+            sweep + " Front speed 9h/(t10 − t1) as in "
+            "MODEL.md; (b) the v0 = 0.4 m/s crystal at t10, when the front's peak "
+            "reaches row 10.",
+        )
+    )
+    out.append(
+        Figure(
+            "VaryingAngle",
+            ["VaryingAngle.png"],
+            angle_job,
+            f"`{script} VaryingAngle`",
+            f"{ANGLED.name} with angle = "
+            + ", ".join(f"{a:g}" for a in ANGLES)
+            + f"°, v0 = 0.4 m/s, {SWEEP_T_END * 1e3:g} ms each. The paper's "
+            "caption speaks of striker velocity; its text and figure compare "
+            "angles, which is what is plotted: front speed against angle.",
+        )
+    )
     return out
 
 
@@ -390,8 +471,15 @@ def load_captions(paper: Path, cache: Path) -> dict[str, str]:
 
 
 # --- the gallery ---------------------------------------------------------------------------
-def write_gallery(path: Path, figs_dir: Path, figs: list[Figure], captions: dict[str, str],
-                  timings: dict[str, dict], *, quick: bool = False) -> None:
+def write_gallery(
+    path: Path,
+    figs_dir: Path,
+    figs: list[Figure],
+    captions: dict[str, str],
+    timings: dict[str, dict],
+    *,
+    quick: bool = False,
+) -> None:
     """``path``: each figure (its files in ``figs_dir``, if made) next to the paper's caption
     and the command that made it, in the paper's order; ``timings`` (label -> seconds, runs,
     date, quick) gives the wall times. A ``quick`` gallery says so at the top."""
@@ -416,8 +504,11 @@ def write_gallery(path: Path, figs_dir: Path, figs: list[Figure], captions: dict
         "",
     ]
     if quick:
-        lines[2:2] = ["**Quick mode** (`--quick`): short runs and few points, a check of "
-                      "the script, not the paper's figures.", ""]
+        lines[2:2] = [
+            "**Quick mode** (`--quick`): short runs and few points, a check of "
+            "the script, not the paper's figures.",
+            "",
+        ]
     for f in figs:
         lines += [f"## Fig. {f.label}", ""]
         made = [name for name in f.files if (figs_dir / name).is_file()]
@@ -433,8 +524,9 @@ def write_gallery(path: Path, figs_dir: Path, figs: list[Figure], captions: dict
         t = timings.get(f.label)
         if t:
             quick = ", **quick mode**" if t.get("quick") else ""
-            lines += [f"- Wall time: {t['seconds']:.1f} s for {t['runs']} run(s) "
-                      f"({t['date']}{quick})"]
+            lines += [
+                f"- Wall time: {t['seconds']:.1f} s for {t['runs']} run(s) ({t['date']}{quick})"
+            ]
         lines += [""]
     path.parent.mkdir(parents=True, exist_ok=True)
     path.write_text("\n".join(lines))
@@ -456,35 +548,60 @@ def select(figs: list[Figure], only: list[str] | None) -> list[Figure]:
     names = {f.label: f for f in figs}
     for name in only:
         key = name.removesuffix(".toml").removesuffix(".png")
-        hit = [f for f in figs if key in (f.label, f.label.replace(":", "_"))
-               or f"{key}.png" in f.files]
+        hit = [
+            f
+            for f in figs
+            if key in (f.label, f.label.replace(":", "_")) or f"{key}.png" in f.files
+        ]
         if not hit:
-            raise SystemExit(f"make_figures: no figure {name!r}; known: "
-                             + ", ".join(sorted(names)))
+            raise SystemExit(
+                f"make_figures: no figure {name!r}; known: " + ", ".join(sorted(names))
+            )
         wanted += [f for f in hit if f not in wanted]
     return wanted
 
 
 def main(argv: list[str] | None = None) -> int:
     p = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
-    p.add_argument("--only", action="append", metavar="LABEL",
-                   help="make only this figure (a paper label such as WaveHexUpOnestriker, "
-                        "energy, velocity; repeatable, or comma-separated)")
-    p.add_argument("--quick", action="store_true",
-                   help="short runs and few points, into out/paper-quick/ (a check)")
-    p.add_argument("--figures", type=Path, help="folder of the figures (default: docs/figures, "
-                                                "or out/paper-quick/figures with --quick)")
-    p.add_argument("--gallery", type=Path, help="the gallery page (default: docs/gallery.md, "
-                                                "or out/paper-quick/gallery.md with --quick)")
-    p.add_argument("--out", type=Path, help="folder of the runs' outputs (default: out/paper, "
-                                            "or out/paper-quick/runs with --quick)")
-    p.add_argument("--paper", type=Path, default=DEFAULT_PAPER,
-                   help="the paper's LaTeX text, for the captions")
+    p.add_argument(
+        "--only",
+        action="append",
+        metavar="LABEL",
+        help="make only this figure (a paper label such as WaveHexUpOnestriker, "
+        "energy, velocity; repeatable, or comma-separated)",
+    )
+    p.add_argument(
+        "--quick",
+        action="store_true",
+        help="short runs and few points, into out/paper-quick/ (a check)",
+    )
+    p.add_argument(
+        "--figures",
+        type=Path,
+        help="folder of the figures (default: docs/figures, "
+        "or out/paper-quick/figures with --quick)",
+    )
+    p.add_argument(
+        "--gallery",
+        type=Path,
+        help="the gallery page (default: docs/gallery.md, "
+        "or out/paper-quick/gallery.md with --quick)",
+    )
+    p.add_argument(
+        "--out",
+        type=Path,
+        help="folder of the runs' outputs (default: out/paper, "
+        "or out/paper-quick/runs with --quick)",
+    )
+    p.add_argument(
+        "--paper", type=Path, default=DEFAULT_PAPER, help="the paper's LaTeX text, for the captions"
+    )
     args = p.parse_args(argv)
     quick_root = ROOT / "out" / "paper-quick"
     figs_dir = args.figures or (quick_root / "figures" if args.quick else ROOT / "docs/figures")
-    gallery = args.gallery or (quick_root / "gallery.md" if args.quick
-                               else ROOT / "docs" / "gallery.md")
+    gallery = args.gallery or (
+        quick_root / "gallery.md" if args.quick else ROOT / "docs" / "gallery.md"
+    )
     out = args.out or (quick_root / "runs" if args.quick else ROOT / "out" / "paper")
     figs_dir.mkdir(parents=True, exist_ok=True)
     _register_probes()
@@ -513,10 +630,12 @@ def main(argv: list[str] | None = None) -> int:
             if status == "ok":
                 for g in every:
                     if g.job is f.job:
-                        timings[g.label] = {"seconds": round(done[f.job][0], 2),
-                                            "runs": done[f.job][1],
-                                            "date": date.today().isoformat(),
-                                            "quick": args.quick}
+                        timings[g.label] = {
+                            "seconds": round(done[f.job][0], 2),
+                            "runs": done[f.job][1],
+                            "date": date.today().isoformat(),
+                            "quick": args.quick,
+                        }
         seconds, runs, status = done[f.job]
         table.append((f.label, runs, seconds, status))
     timings_path.write_text(json.dumps(timings, indent=1) + "\n")

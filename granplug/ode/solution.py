@@ -60,9 +60,7 @@ class Solution:
         if len(self.t) < 2:
             raise ValueError("interpolation needs at least two saved samples")
         if ts.min() < self.t[0] or ts.max() > self.t[-1]:
-            raise ValueError(
-                f"t outside the saved range [{self.t[0]:.6g}, {self.t[-1]:.6g}] s"
-            )
+            raise ValueError(f"t outside the saved range [{self.t[0]:.6g}, {self.t[-1]:.6g}] s")
         out = np.empty((len(ts), self.u.shape[1]))
         for m, tm in enumerate(ts):
             k = int(np.clip(np.searchsorted(self.t, tm, side="right") - 1, 0, len(self.t) - 2))

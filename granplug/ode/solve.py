@@ -66,9 +66,18 @@ def solve(
     if getattr(prob, "is_ensemble", False):  # an EnsembleProblem: see granplug.ensemble
         from ..ensemble import solve_ensemble
 
-        return solve_ensemble(prob, alg, saveat=saveat, callback=callback, rtol=rtol, atol=atol,
-                              observers=observers, save_samples=save_samples, progress=progress,
-                              **alg_options)
+        return solve_ensemble(
+            prob,
+            alg,
+            saveat=saveat,
+            callback=callback,
+            rtol=rtol,
+            atol=atol,
+            observers=observers,
+            save_samples=save_samples,
+            progress=progress,
+            **alg_options,
+        )
 
     opts = {**prob.kwargs}
     if rtol is not None:
@@ -86,8 +95,13 @@ def solve(
     times = _sample_times(saveat, t0, t1)
     callbacks = flatten(prob.callback) + flatten(callback)
     presets = sorted(
-        {(t, i) for i, cb in enumerate(callbacks) if isinstance(cb, PresetTimeCallback)
-         for t in cb.times if t0 < t <= t1}
+        {
+            (t, i)
+            for i, cb in enumerate(callbacks)
+            if isinstance(cb, PresetTimeCallback)
+            for t in cb.times
+            if t0 < t <= t1
+        }
     )
     continuous, events = _event_function(callbacks)
 
@@ -147,8 +161,12 @@ def solve(
                         cb.affect(integ, comp)
                     else:
                         cb.affect(integ)
-                    _event(sol, observers, Event(t, cb.name, comp, integ.info, before,
-                                                 integ.u.copy()), record)
+                    _event(
+                        sol,
+                        observers,
+                        Event(t, cb.name, comp, integ.info, before, integ.u.copy()),
+                        record,
+                    )
                 if integ.terminated:
                     record.save(t, integ.u)
                     retcode = "Terminated"
@@ -169,8 +187,12 @@ def solve(
                     integ.info = {}
                     before = integ.u.copy()
                     cb.affect(integ)
-                    _event(sol, observers, Event(t, cb.name, 0, integ.info, before,
-                                                 integ.u.copy()), record)
+                    _event(
+                        sol,
+                        observers,
+                        Event(t, cb.name, 0, integ.info, before, integ.u.copy()),
+                        record,
+                    )
                     j += 1
                 stepper.reset(t, integ.u)
                 sol.segments.append((t, copy.deepcopy(p)))
@@ -218,8 +240,12 @@ class _Recorder:
 def _finish(sol, record, stepper, wall0, retcode, message, t) -> None:
     sol.t, sol.u = record.arrays()
     sol.retcode, sol.message, sol.t_reached = retcode, message, float(t)
-    sol.stats = {**stepper.stats(), "samples": record.count, "events": len(sol.events),
-                 "wall_time": time.perf_counter() - wall0}
+    sol.stats = {
+        **stepper.stats(),
+        "samples": record.count,
+        "events": len(sol.events),
+        "wall_time": time.perf_counter() - wall0,
+    }
 
 
 def _notify(observers, t, u, record, sol) -> None:

@@ -82,8 +82,13 @@ class Circle(Basin):
     name = "circle"
     size_doc = "beads in the longest (middle) row, odd"
     options = {
-        "size": Option(int, 43, "beads in the longest (middle) row of the circle (odd)",
-                       check=_odd_at_least_3, expect="an odd integer ≥ 3"),
+        "size": Option(
+            int,
+            43,
+            "beads in the longest (middle) row of the circle (odd)",
+            check=_odd_at_least_3,
+            expect="an odd integer ≥ 3",
+        ),
     }
 
     def __init__(self, size: int = 43, radius: float = 9.025e-3, **options):
@@ -121,8 +126,14 @@ class Circle(Basin):
         for j0, j1 in _vertical_chains(np.nonzero(vertical)[0], c, bare):
             for side, sx in (("right", 1.0), ("left", -1.0)):
                 x = sx * c[j0] * r
-                walls.append(_wall(f"vertical {side} rows {ks[j0]}..{ks[j1]}",
-                                   (x, y[j0] - margin), (x, y[j1] + margin), (-sx, 0.0)))
+                walls.append(
+                    _wall(
+                        f"vertical {side} rows {ks[j0]}..{ks[j1]}",
+                        (x, y[j0] - margin),
+                        (x, y[j1] + margin),
+                        (-sx, 0.0),
+                    )
+                )
 
         for j in range(len(c)):
             for where, outer, sy in (("above", above[j], 1.0), ("below", below[j], -1.0)):
@@ -132,16 +143,28 @@ class Circle(Basin):
                 yw = y[j] + sy * r
                 nrm = (0.0, -sy)
                 if outer == 0:
-                    walls.append(_wall(f"horizontal {where} row {ks[j]}",
-                                       (-m_top * r - margin, yw), (m_top * r + margin, yw), nrm))
+                    walls.append(
+                        _wall(
+                            f"horizontal {where} row {ks[j]}",
+                            (-m_top * r - margin, yw),
+                            (m_top * r + margin, yw),
+                            nrm,
+                        )
+                    )
                     continue
                 m_lo = outer + 1 if (outer + 1 - m_top) % 2 == 0 else outer + 2
                 if m_lo > m_top:
                     continue
                 for side, sx in (("right", 1.0), ("left", -1.0)):
                     xa, xb = sx * (m_lo * r - margin), sx * (m_top * r + margin)
-                    walls.append(_wall(f"horizontal {where} row {ks[j]} {side}",
-                                       (min(xa, xb), yw), (max(xa, xb), yw), nrm))
+                    walls.append(
+                        _wall(
+                            f"horizontal {where} row {ks[j]} {side}",
+                            (min(xa, xb), yw),
+                            (max(xa, xb), yw),
+                            nrm,
+                        )
+                    )
 
         mid = -first
         edges = {
@@ -158,8 +181,9 @@ class Circle(Basin):
             order = range(j0, j1 + 1) if half == "upper" else range(j1, j0 - 1, -1)
             s = float(np.sign(c[j0] - above[j0]))
             for side, sx, end in (("right", 1.0, -1), ("left", -1.0, 0)):
-                edges[f"{half}-{side}"] = Edge(tuple(int(rows[j][end]) for j in order),
-                                               (-sx * _S3, -s * 0.5))
+                edges[f"{half}-{side}"] = Edge(
+                    tuple(int(rows[j][end]) for j in order), (-sx * _S3, -s * 0.5)
+                )
         corners: dict[str, Corner] = {}
         return Geometry("circle", sites, r, walls, edges, corners)
 
@@ -187,8 +211,12 @@ def _vertical_chains(idx: np.ndarray, c: np.ndarray, bare: np.ndarray) -> list[t
 
 
 def _wall(name: str, p0, p1, normal) -> Wall:
-    return Wall(name, (float(p0[0]), float(p0[1])), (float(p1[0]), float(p1[1])),
-                (float(normal[0]), float(normal[1])))
+    return Wall(
+        name,
+        (float(p0[0]), float(p0[1])),
+        (float(p1[0]), float(p1[1])),
+        (float(normal[0]), float(normal[1])),
+    )
 
 
 @hookimpl

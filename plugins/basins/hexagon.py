@@ -32,8 +32,8 @@ class Hexagon(Basin):
             "bottom": Edge(tuple(bottom.tolist()), (0.0, 1.0)),
             "upper-left": Edge(tuple(left[n - 1 :]), unit((math.sqrt(3) / 2, -0.5))),
             "upper-right": Edge(tuple(right[n - 1 :]), unit((-math.sqrt(3) / 2, -0.5))),
-            "lower-left": Edge(tuple(left[: n][::-1]), unit((math.sqrt(3) / 2, 0.5))),
-            "lower-right": Edge(tuple(right[: n][::-1]), unit((-math.sqrt(3) / 2, 0.5))),
+            "lower-left": Edge(tuple(left[:n][::-1]), unit((math.sqrt(3) / 2, 0.5))),
+            "lower-right": Edge(tuple(right[:n][::-1]), unit((-math.sqrt(3) / 2, 0.5))),
         }
         corner_beads = {
             "left": middle[0],
@@ -43,9 +43,7 @@ class Hexagon(Basin):
             "lower-left": bottom[0],
             "lower-right": bottom[-1],
         }
-        corners = {
-            name: Corner(int(b), unit(-sites[b])) for name, b in corner_beads.items()
-        }
+        corners = {name: Corner(int(b), unit(-sites[b])) for name, b in corner_beads.items()}
         walls = []
         for name, edge in edges.items():
             p0 = sites[edge.beads[0]]
@@ -53,6 +51,7 @@ class Hexagon(Basin):
             shift = -r * np.asarray(edge.normal)
             walls.append(Wall(name, tuple(p0 + shift), tuple(p1 + shift), edge.normal))
         return Geometry("hexagon", sites, r, walls, edges, corners)
+
 
 @hookimpl
 def register_basins(register):

@@ -49,8 +49,9 @@ class Triangle(Basin):
             shift = -r * np.asarray(edge.normal)
             p0 = sites[edge.beads[0]] + shift
             p1 = sites[edge.beads[-1]] + shift
-            walls.append(Wall(name, (float(p0[0]), float(p0[1])), (float(p1[0]), float(p1[1])),
-                              edge.normal))
+            walls.append(
+                Wall(name, (float(p0[0]), float(p0[1])), (float(p1[0]), float(p1[1])), edge.normal)
+            )
         return Geometry("triangle", sites, r, walls, edges, corners)
 
 

@@ -36,21 +36,29 @@ class Energy(Observer):
     def on_finish(self, solution):
         data = np.column_stack([self.t, self.ke, self.te])
         self.out.mkdir(parents=True, exist_ok=True)
-        np.savetxt(self.path("path"), data, delimiter=",",
-                   header="t_s,kinetic_energy_J,total_energy_J", comments="")
+        np.savetxt(
+            self.path("path"),
+            data,
+            delimiter=",",
+            header="t_s,kinetic_energy_J,total_energy_J",
+            comments="",
+        )
         if self.opts["plot"]:
             from granplug.pictures import energy_plot
 
-            energy_plot(np.asarray(self.t), {"kinetic": np.asarray(self.ke),
-                                             "total": np.asarray(self.te)},
-                        self.path("plot"))
+            energy_plot(
+                np.asarray(self.t),
+                {"kinetic": np.asarray(self.ke), "total": np.asarray(self.te)},
+                self.path("plot"),
+            )
 
     def result(self):
         if not self.t:
             return {}
-        return {"max_kinetic_energy": float(np.max(self.ke)),
-                "energy_drift": energy_drift(np.asarray(self.te), np.asarray(self.t),
-                                             self.event_times)}
+        return {
+            "max_kinetic_energy": float(np.max(self.ke)),
+            "energy_drift": energy_drift(np.asarray(self.te), np.asarray(self.t), self.event_times),
+        }
 
 
 @hookimpl

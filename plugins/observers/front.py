@@ -46,10 +46,15 @@ class Front(Observer):
         times = [first_peak_time(t, m[:, k]) for k in range(m.shape[1])] if len(t) else []
         speed = self.speed()
         self.out.mkdir(parents=True, exist_ok=True)
-        self.path("path").write_text(json.dumps({
-            "front_speed": speed if np.isfinite(speed) else None,
-            "row_peak_times": [x if np.isfinite(x) else None for x in times],
-        }, indent=2))
+        self.path("path").write_text(
+            json.dumps(
+                {
+                    "front_speed": speed if np.isfinite(speed) else None,
+                    "row_peak_times": [x if np.isfinite(x) else None for x in times],
+                },
+                indent=2,
+            )
+        )
 
     def result(self):
         s = self.speed()

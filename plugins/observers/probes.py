@@ -28,9 +28,11 @@ def _indices(value: list) -> bool:
 
 def _points(value: list) -> bool:
     return all(
-        isinstance(p, list) and len(p) == 2
-        and all(isinstance(x, int | float) and not isinstance(x, bool) and math.isfinite(x)
-                for x in p)
+        isinstance(p, list)
+        and len(p) == 2
+        and all(
+            isinstance(x, int | float) and not isinstance(x, bool) and math.isfinite(x) for x in p
+        )
         for p in value
     )
 
@@ -60,19 +62,42 @@ class Probes(Observer):
 
     name = "probes"
     options = {
-        "beads": Option(list, [], "indices of the beads to probe", check=_indices,
-                        expect="a list of bead indices (integers ≥ 0)"),
-        "sites": Option(list, [], "points [x, y] (m): the bead nearest each, within one radius",
-                        check=_points, expect="a list of points [x, y] (m)"),
-        "row": Option(int, 0, "probe every bead of row k along the strike direction (row 1 = "
-                              "the struck bead's row; 0 for none)",
-                      check=lambda k: k >= 0, expect="a row number ≥ 1, or 0 for none"),
-        "line": Option(int, 0, "probe the first n beads on the strike line from the struck bead "
-                               "(0 for none)", check=lambda n: n >= 0,
-                       expect="a number of beads ≥ 0"),
-        "direction": Option(list, [], "unit vector η of the acceleration's direction ([] for "
-                                      "the first striker's)", check=_direction,
-                            expect="a non-zero vector [x, y], or [] for the striker's"),
+        "beads": Option(
+            list,
+            [],
+            "indices of the beads to probe",
+            check=_indices,
+            expect="a list of bead indices (integers ≥ 0)",
+        ),
+        "sites": Option(
+            list,
+            [],
+            "points [x, y] (m): the bead nearest each, within one radius",
+            check=_points,
+            expect="a list of points [x, y] (m)",
+        ),
+        "row": Option(
+            int,
+            0,
+            "probe every bead of row k along the strike direction (row 1 = "
+            "the struck bead's row; 0 for none)",
+            check=lambda k: k >= 0,
+            expect="a row number ≥ 1, or 0 for none",
+        ),
+        "line": Option(
+            int,
+            0,
+            "probe the first n beads on the strike line from the struck bead (0 for none)",
+            check=lambda n: n >= 0,
+            expect="a number of beads ≥ 0",
+        ),
+        "direction": Option(
+            list,
+            [],
+            "unit vector η of the acceleration's direction ([] for the first striker's)",
+            check=_direction,
+            expect="a non-zero vector [x, y], or [] for the striker's",
+        ),
         "path": Option(str, "probes.csv", "CSV file of the time series"),
         "plot": Option(str, "probes.png", "PNG plot of |v| and the acceleration ('' for none)"),
     }
@@ -92,13 +117,18 @@ class Probes(Observer):
         elif striker is not None:
             self.eta = np.asarray(striker.direction, dtype=float)
         else:
-            raise ScenarioError("probes: the run has no striker, so the acceleration needs an "
-                                "explicit direction [x, y]", key="direction")
+            raise ScenarioError(
+                "probes: the run has no striker, so the acceleration needs an "
+                "explicit direction [x, y]",
+                key="direction",
+            )
         chosen: list[int] = []
         for i in self.opts["beads"]:
             if not 0 <= i < n:
-                raise ScenarioError(f"probes: no bead {i} in this basin: its {n} beads are "
-                                    f"numbered 0 to {n - 1}", key="beads")
+                raise ScenarioError(
+                    f"probes: no bead {i} in this basin: its {n} beads are numbered 0 to {n - 1}",
+                    key="beads",
+                )
             chosen.append(int(i))
         for x, y in self.opts["sites"]:
             dist = np.hypot(g.sites[:, 0] - x, g.sites[:, 1] - y)
@@ -107,32 +137,42 @@ class Probes(Observer):
                 raise ScenarioError(
                     f"probes: no bead within one radius ({radius:.6g} m) of the site [{x:g}, "
                     f"{y:g}] m; the nearest, bead {i} at [{g.sites[i, 0]:.6g}, "
-                    f"{g.sites[i, 1]:.6g}] m, is {dist[i]:.6g} m away", key="sites")
+                    f"{g.sites[i, 1]:.6g}] m, is {dist[i]:.6g} m away",
+                    key="sites",
+                )
             chosen.append(i)
         k, count = self.opts["row"], self.opts["line"]
         if (k or count) and striker is None:
-            raise ScenarioError("probes: the run has no striker to count rows or a strike line "
-                                "from", key="row" if k else "line")
+            raise ScenarioError(
+                "probes: the run has no striker to count rows or a strike line from",
+                key="row" if k else "line",
+            )
         if k:
             members = np.nonzero(system.rows_from(striker.target, striker.direction) == k)[0]
             if not len(members):
                 rows = system.rows_from(striker.target, striker.direction)
-                raise ScenarioError(f"probes: no bead in row {k}: the rows along the strike "
-                                    f"direction are 1 to {int(rows.max())}", key="row")
+                raise ScenarioError(
+                    f"probes: no bead in row {k}: the rows along the strike "
+                    f"direction are 1 to {int(rows.max())}",
+                    key="row",
+                )
             eta = np.asarray(striker.direction, dtype=float)
             across = (g.sites[members] - g.sites[striker.target]) @ np.array([-eta[1], eta[0]])
             chosen.extend(int(i) for i in members[np.argsort(across, kind="stable")])
         line = strike_line(system) if striker is not None else np.zeros(0, dtype=int)
         if count:
             if count > len(line):
-                raise ScenarioError(f"probes: the strike line has only {len(line)} beads, not "
-                                    f"{count}", key="line")
+                raise ScenarioError(
+                    f"probes: the strike line has only {len(line)} beads, not {count}", key="line"
+                )
             chosen.extend(int(i) for i in line[:count])
         if not chosen:
             if not len(line):
-                raise ScenarioError("probes: choose beads (beads, sites, row or line): the run "
-                                    "has no striker whose strike line could be the default",
-                                    key="beads")
+                raise ScenarioError(
+                    "probes: choose beads (beads, sites, row or line): the run "
+                    "has no striker whose strike line could be the default",
+                    key="beads",
+                )
             chosen = [int(i) for i in line]
         return np.asarray(list(dict.fromkeys(chosen)), dtype=np.intp)
 
@@ -144,8 +184,11 @@ class Probes(Observer):
     def on_start(self, system: System, problem: ODEProblem) -> None:
         self.system = system
         self.beads = self.select(system)
-        self.rows = (system.rows_from(system.strikers[0].target, system.strikers[0].direction)
-                     [self.beads] if system.strikers else None)
+        self.rows = (
+            system.rows_from(system.strikers[0].target, system.strikers[0].direction)[self.beads]
+            if system.strikers
+            else None
+        )
         self.nq = system.nq
         self.force = np.zeros(self.nq)
         # a = F / M: M of bead i is the mass of its x coordinate, masses[2i]
@@ -171,8 +214,14 @@ class Probes(Observer):
         ``speed`` and ``vx``, ``vy`` in m/s and ``accel`` (ü·η) in m/s²."""
         k = len(self.beads)
         data = np.asarray(self.rows_data).reshape(len(self.t), k, 4)
-        return {"t": np.asarray(self.t), "beads": self.beads.copy(), "speed": data[:, :, 0],
-                "vx": data[:, :, 1], "vy": data[:, :, 2], "accel": data[:, :, 3]}
+        return {
+            "t": np.asarray(self.t),
+            "beads": self.beads.copy(),
+            "speed": data[:, :, 0],
+            "vx": data[:, :, 1],
+            "vy": data[:, :, 2],
+            "accel": data[:, :, 3],
+        }
 
     def labels(self) -> list[str]:
         """One legend label per probed bead: "bead 5 (row 3)"."""
@@ -188,17 +237,30 @@ class Probes(Observer):
         block = np.stack([s["speed"], s["vx"], s["vy"], s["accel"]], axis=2).reshape(-1, 4 * k)
         columns.append(block)
         for i in self.beads:
-            header += [f"bead{i}_speed_m_s", f"bead{i}_vx_m_s", f"bead{i}_vy_m_s",
-                       f"bead{i}_accel_m_s2"]
+            header += [
+                f"bead{i}_speed_m_s",
+                f"bead{i}_vx_m_s",
+                f"bead{i}_vy_m_s",
+                f"bead{i}_accel_m_s2",
+            ]
         self.out.mkdir(parents=True, exist_ok=True)
-        np.savetxt(self.path("path"), np.hstack(columns), delimiter=",", header=",".join(header),
-                   comments="")
+        np.savetxt(
+            self.path("path"),
+            np.hstack(columns),
+            delimiter=",",
+            header=",".join(header),
+            comments="",
+        )
         if self.opts["plot"] and len(s["t"]):
             from granplug.pictures import probe_panels
 
             labels = self.labels()
-            probe_panels(s["t"], dict(zip(labels, s["speed"].T, strict=True)),
-                         dict(zip(labels, s["accel"].T, strict=True)), self.path("plot"))
+            probe_panels(
+                s["t"],
+                dict(zip(labels, s["speed"].T, strict=True)),
+                dict(zip(labels, s["accel"].T, strict=True)),
+                self.path("plot"),
+            )
 
 
 def strike_line(system: System) -> np.ndarray:

@@ -56,8 +56,13 @@ _KINETIC_COLOR = 0x1F77B4FF
 _TOTAL_COLOR = 0xD62728FF
 _STRIKER_COLOR = 0xFF7F0EFF
 _MOVING_WALL_COLOR = 0xE377C2FF
-_CRYSTAL = ("crystal/walls", "crystal/beads", "crystal/velocity", "crystal/strikers",
-            "crystal/moving_walls")
+_CRYSTAL = (
+    "crystal/walls",
+    "crystal/beads",
+    "crystal/velocity",
+    "crystal/strikers",
+    "crystal/moving_walls",
+)
 
 
 def _bead_list(value: list) -> bool:
@@ -91,22 +96,49 @@ class Rerun(Observer):
     name = "rerun"
     options = {
         "path": Option(str, "run.rrd", "the .rrd file of mode 'save', in the output folder"),
-        "mode": Option(str, "save", "'save' to the file, 'spawn' a viewer or 'connect' to one",
-                       check=lambda m: m in MODES, expect="one of " + ", ".join(MODES)),
-        "url": Option(str, "", "viewer URL for mode 'connect' ('' for Rerun's default, "
-                               "rerun+http://127.0.0.1:9876/proxy)"),
-        "every": Option(int, 1, "log every n-th sample", check=positive,
-                        expect="an integer ≥ 1"),
-        "batch": Option(int, 256, "samples per send_columns batch (bounds the memory held)",
-                        check=positive, expect="an integer ≥ 1"),
-        "v_max": Option(float, 0.0, "speed at the top of the colour scale, m/s (0 for the "
-                                    "fastest striker's v0)",
-                        check=lambda v: v >= 0, expect="a speed ≥ 0 (m/s)"),
-        "arrow": Option(float, 2.0, "length of the velocity arrow of a bead moving at v_max, "
-                                    "in bead radii", check=positive, expect="a length > 0"),
-        "probe_beads": Option(list, [], "bead indices whose |v| (m/s) is also logged as its own "
-                                        "scalar series, probes/bead_<i>/speed",
-                              check=_bead_list, expect="a list of bead indices (integers ≥ 0)"),
+        "mode": Option(
+            str,
+            "save",
+            "'save' to the file, 'spawn' a viewer or 'connect' to one",
+            check=lambda m: m in MODES,
+            expect="one of " + ", ".join(MODES),
+        ),
+        "url": Option(
+            str,
+            "",
+            "viewer URL for mode 'connect' ('' for Rerun's default, "
+            "rerun+http://127.0.0.1:9876/proxy)",
+        ),
+        "every": Option(int, 1, "log every n-th sample", check=positive, expect="an integer ≥ 1"),
+        "batch": Option(
+            int,
+            256,
+            "samples per send_columns batch (bounds the memory held)",
+            check=positive,
+            expect="an integer ≥ 1",
+        ),
+        "v_max": Option(
+            float,
+            0.0,
+            "speed at the top of the colour scale, m/s (0 for the fastest striker's v0)",
+            check=lambda v: v >= 0,
+            expect="a speed ≥ 0 (m/s)",
+        ),
+        "arrow": Option(
+            float,
+            2.0,
+            "length of the velocity arrow of a bead moving at v_max, in bead radii",
+            check=positive,
+            expect="a length > 0",
+        ),
+        "probe_beads": Option(
+            list,
+            [],
+            "bead indices whose |v| (m/s) is also logged as its own "
+            "scalar series, probes/bead_<i>/speed",
+            check=_bead_list,
+            expect="a list of bead indices (integers ≥ 0)",
+        ),
     }
 
     def validate(self, system: System) -> None:
@@ -151,37 +183,77 @@ class Rerun(Observer):
                 continue
             log(entity, rr.Transform3D(scale=[1.0, -1.0, 1.0]), static=True)
         if len(self.striker_sphere):
-            log("crystal/strikers", rr.Points2D.from_fields(
-                radii=system.sphere_radius[self.striker_sphere], colors=_STRIKER_COLOR,
-                labels=[f"{s.kind} striker → bead {s.target}" for s in system.strikers],
-                draw_order=35.0), static=True)
+            log(
+                "crystal/strikers",
+                rr.Points2D.from_fields(
+                    radii=system.sphere_radius[self.striker_sphere],
+                    colors=_STRIKER_COLOR,
+                    labels=[f"{s.kind} striker → bead {s.target}" for s in system.strikers],
+                    draw_order=35.0,
+                ),
+                static=True,
+            )
         if len(self.mwall_dof):
-            log("crystal/moving_walls", rr.LineStrips2D.from_fields(
-                radii=0.1 * g.radius, colors=_MOVING_WALL_COLOR, draw_order=35.0), static=True)
-        log("crystal/walls", rr.LineStrips2D(
-            [[w.start, w.end] for w in g.walls], radii=0.05 * g.radius, colors=_WALL_COLOR,
-            labels=[w.name for w in g.walls]), static=True)
+            log(
+                "crystal/moving_walls",
+                rr.LineStrips2D.from_fields(
+                    radii=0.1 * g.radius, colors=_MOVING_WALL_COLOR, draw_order=35.0
+                ),
+                static=True,
+            )
+        log(
+            "crystal/walls",
+            rr.LineStrips2D(
+                [[w.start, w.end] for w in g.walls],
+                radii=0.05 * g.radius,
+                colors=_WALL_COLOR,
+                labels=[w.name for w in g.walls],
+            ),
+            static=True,
+        )
         # Static radii hold for every time; positions and colours are per sample.
         log("crystal/beads", rr.Points2D.from_fields(radii=g.radius), static=True)
-        log("crystal/beads", rr.AnyValues(
-            bead_radius_m=g.radius, colormap=COLORMAP, color_speed_min_m_s=0.0,
-            color_speed_max_m_s=self.v_max, site_x_m=np.ascontiguousarray(g.sites[:, 0]),
-            site_y_m=np.ascontiguousarray(g.sites[:, 1])), static=True)
+        log(
+            "crystal/beads",
+            rr.AnyValues(
+                bead_radius_m=g.radius,
+                colormap=COLORMAP,
+                color_speed_min_m_s=0.0,
+                color_speed_max_m_s=self.v_max,
+                site_x_m=np.ascontiguousarray(g.sites[:, 0]),
+                site_y_m=np.ascontiguousarray(g.sites[:, 1]),
+            ),
+            static=True,
+        )
         log("crystal/velocity", rr.AnyValues(arrow_scale_s=self.arrow_scale), static=True)
         # Arrows are drawn below points by default, hidden under the beads.
-        log("crystal/velocity", rr.Arrows2D.from_fields(draw_order=40.0, colors=_ARROW_COLOR),
-            static=True)
-        log("energy/kinetic", rr.SeriesLines(names="kinetic energy (J)", colors=_KINETIC_COLOR),
-            static=True)
-        log("energy/total", rr.SeriesLines(names="total energy (J)", colors=_TOTAL_COLOR),
-            static=True)
+        log(
+            "crystal/velocity",
+            rr.Arrows2D.from_fields(draw_order=40.0, colors=_ARROW_COLOR),
+            static=True,
+        )
+        log(
+            "energy/kinetic",
+            rr.SeriesLines(names="kinetic energy (J)", colors=_KINETIC_COLOR),
+            static=True,
+        )
+        log(
+            "energy/total",
+            rr.SeriesLines(names="total energy (J)", colors=_TOTAL_COLOR),
+            static=True,
+        )
         for i in self.probes:
-            log(f"probes/bead_{i}/speed", rr.SeriesLines(names=f"bead {i} |v| (m/s)"),
-                static=True)
-        log("info/scales", rr.TextDocument(self._scales_text(g.radius),
-                                           media_type=rr.MediaType.MARKDOWN), static=True)
-        log("info/strikers", rr.TextDocument(_strikers_text(system),
-                                             media_type=rr.MediaType.MARKDOWN), static=True)
+            log(f"probes/bead_{i}/speed", rr.SeriesLines(names=f"bead {i} |v| (m/s)"), static=True)
+        log(
+            "info/scales",
+            rr.TextDocument(self._scales_text(g.radius), media_type=rr.MediaType.MARKDOWN),
+            static=True,
+        )
+        log(
+            "info/strikers",
+            rr.TextDocument(_strikers_text(system), media_type=rr.MediaType.MARKDOWN),
+            static=True,
+        )
 
     def on_sample(self, t: float, state: State) -> None:
         k = self.samples
@@ -202,8 +274,11 @@ class Rerun(Observer):
 
         info = ", ".join(f"{k} = {v}" for k, v in event.info.items())
         text = f"{event.name}[{event.index}] at t = {event.t:.9g} s" + (f": {info}" if info else "")
-        self.rec.send_columns("events", indexes=[_sim_time([event.t])],
-                              columns=rr.TextLog.columns(text=[text], level=["INFO"]))
+        self.rec.send_columns(
+            "events",
+            indexes=[_sim_time([event.t])],
+            columns=rr.TextLog.columns(text=[text], level=["INFO"]),
+        )
 
     def on_finish(self, solution: Solution) -> None:
         try:
@@ -245,25 +320,44 @@ class Rerun(Observer):
         level = np.minimum(speed.ravel() * ((_LUT_SIZE - 1) / self.v_max), _LUT_SIZE - 1)
         arrows = (v * self.arrow_scale).astype(np.float32).reshape(m * n, 2)
         send = self.rec.send_columns
-        send("crystal/beads", indexes=times, columns=rr.Points2D.columns(
-            positions=positions, colors=self.lut[level.astype(np.intp)]).partition(lengths))
-        send("crystal/velocity", indexes=times, columns=rr.Arrows2D.columns(
-            origins=positions, vectors=arrows).partition(lengths))
+        send(
+            "crystal/beads",
+            indexes=times,
+            columns=rr.Points2D.columns(
+                positions=positions, colors=self.lut[level.astype(np.intp)]
+            ).partition(lengths),
+        )
+        send(
+            "crystal/velocity",
+            indexes=times,
+            columns=rr.Arrows2D.columns(origins=positions, vectors=arrows).partition(lengths),
+        )
         if len(self.striker_sphere):
             centres = self.striker_site + u[:, self.striker_q].reshape(m, -1, 2)
-            send("crystal/strikers", indexes=times, columns=rr.Points2D.columns(
-                positions=centres.astype(np.float32).reshape(-1, 2)).partition(
-                    np.full(m, len(self.striker_sphere))))
+            send(
+                "crystal/strikers",
+                indexes=times,
+                columns=rr.Points2D.columns(
+                    positions=centres.astype(np.float32).reshape(-1, 2)
+                ).partition(np.full(m, len(self.striker_sphere))),
+            )
         if len(self.mwall_dof):
-            send("crystal/moving_walls", indexes=times, columns=rr.LineStrips2D.columns(
-                strips=self._wall_segments(u[:, self.mwall_dof])).partition(
-                    np.full(m, len(self.mwall_dof))))
+            send(
+                "crystal/moving_walls",
+                indexes=times,
+                columns=rr.LineStrips2D.columns(
+                    strips=self._wall_segments(u[:, self.mwall_dof])
+                ).partition(np.full(m, len(self.mwall_dof))),
+            )
         send("energy/kinetic", indexes=times, columns=rr.Scalars.columns(scalars=kinetic))
         total = self.system.total_energy(u)
         send("energy/total", indexes=times, columns=rr.Scalars.columns(scalars=total))
         for bead in self.probes:
-            send(f"probes/bead_{bead}/speed", indexes=times,
-                 columns=rr.Scalars.columns(scalars=speed[:, bead]))
+            send(
+                f"probes/bead_{bead}/speed",
+                indexes=times,
+                columns=rr.Scalars.columns(scalars=speed[:, bead]),
+            )
         self._new_buffer()
 
     def _strikers_and_walls(self, system: System) -> None:
@@ -309,8 +403,11 @@ def _probe_beads(beads: list[int], n_beads: int) -> list[int]:
     that is not a bead of the built system."""
     bad = [i for i in beads if not 0 <= i < n_beads]
     if bad:
-        raise ScenarioError(f"rerun: no bead {bad[0]} in this basin: its {n_beads} beads are "
-                            f"numbered 0 to {n_beads - 1}", key="probe_beads")
+        raise ScenarioError(
+            f"rerun: no bead {bad[0]} in this basin: its {n_beads} beads are "
+            f"numbered 0 to {n_beads - 1}",
+            key="probe_beads",
+        )
     return list(dict.fromkeys(int(i) for i in beads))
 
 
@@ -328,12 +425,18 @@ def _strikers_text(system: System) -> str:
         f"| {s.at:.6g} | {s.radius:.6g} | {s.material.name} |"
         for s in system.strikers
     ]
-    return "\n".join([
-        "## Strikers at t = 0\n",
-        "| kind | target bead | direction | v0 (m/s) | starts at (s) | radius (m) | material |",
-        "|---|---|---|---|---|---|---|",
-        *rows,
-    ]) + "\n"
+    return (
+        "\n".join(
+            [
+                "## Strikers at t = 0\n",
+                "| kind | target bead | direction | v0 (m/s) | starts at (s) | radius (m) "
+                "| material |",
+                "|---|---|---|---|---|---|---|",
+                *rows,
+            ]
+        )
+        + "\n"
+    )
 
 
 def _blueprint(*, probes: bool = False) -> rrb.Blueprint:
@@ -348,8 +451,10 @@ def _blueprint(*, probes: bool = False) -> rrb.Blueprint:
             rrb.Vertical(
                 *series,
                 rrb.TextLogView(origin="events", name="events"),
-                rrb.Tabs(rrb.TextDocumentView(origin="info/scales", name="scales"),
-                         rrb.TextDocumentView(origin="info/strikers", name="strikers")),
+                rrb.Tabs(
+                    rrb.TextDocumentView(origin="info/scales", name="scales"),
+                    rrb.TextDocumentView(origin="info/strikers", name="strikers"),
+                ),
             ),
             column_shares=[3, 2],
         ),

@@ -35,12 +35,16 @@ class Snapshots(Observer):
 
     name = "snapshots"
     options = {
-        "times": Option(list, PAPER_TIMES, "times of the panels, s", check=_times_ok,
-                        expect="a list of times ≥ 0 (s)"),
+        "times": Option(
+            list,
+            PAPER_TIMES,
+            "times of the panels, s",
+            check=_times_ok,
+            expect="a list of times ≥ 0 (s)",
+        ),
         "path": Option(str, "snapshots.png", "PNG file of the panels"),
         "each": Option(bool, False, "also write one PNG per time, snapshot_<t in µs>us.png"),
-        "ncols": Option(int, 3, "panels per row", check=lambda n: n >= 1,
-                        expect="an integer ≥ 1"),
+        "ncols": Option(int, 3, "panels per row", check=lambda n: n >= 1, expect="an integer ≥ 1"),
     }
 
     @property
@@ -82,12 +86,25 @@ class Snapshots(Observer):
         draw = {"walls": self.walls, "strikers": self.strikers}
         times = [t for t, _ in panels]
         speeds = np.array([v for _, v in panels])
-        snapshot_panels(self.sites, self.radius, times, speeds, self.path("path"),
-                        ncols=self.opts["ncols"], **draw)
+        snapshot_panels(
+            self.sites,
+            self.radius,
+            times,
+            speeds,
+            self.path("path"),
+            ncols=self.opts["ncols"],
+            **draw,
+        )
         if self.opts["each"]:
             for t, v in panels:
-                snapshot_panels(self.sites, self.radius, [t], v[None, :],
-                                self.out / f"snapshot_{_us(t)}us.png", **draw)
+                snapshot_panels(
+                    self.sites,
+                    self.radius,
+                    [t],
+                    v[None, :],
+                    self.out / f"snapshot_{_us(t)}us.png",
+                    **draw,
+                )
 
 
 @hookimpl

@@ -16,16 +16,19 @@ class Store(Observer):
     name = "store"
     options = {
         "path": Option(str, "samples", "folder of the sample store (inside the output folder)"),
-        "every": Option(int, 1, "keep every n-th sample", check=lambda n: n >= 1,
-                        expect="an integer ≥ 1"),
+        "every": Option(
+            int, 1, "keep every n-th sample", check=lambda n: n >= 1, expect="an integer ≥ 1"
+        ),
     }
 
     def on_start(self, system, problem):
         self.every = self.opts["every"]
         self.k = 0
         meta = {"nq": system.nq, "n_beads": system.n_beads}
-        arrays = {"position": system.geometry.sites,
-                  "material": np.array([m.name for m in system.bead_materials])}
+        arrays = {
+            "position": system.geometry.sites,
+            "material": np.array([m.name for m in system.bead_materials]),
+        }
         self.writer = SampleWriter(self.path("path"), problem.u0.size, meta, arrays)
 
     def on_sample(self, t, state):

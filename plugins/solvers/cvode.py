@@ -33,29 +33,57 @@ def _zero_jv(t, y, fy, v, jv, p):
     jv[:] = 0.0
 
 
-
 class CVODEAdams(Algorithm):
     """CVODE's variable-order Adams–Moulton method (orders 1–12), for non-stiff problems."""
 
     name = "cvode-adams"
     method = "Adams"
     options = {
-        "linear_solver": Option(str, "gmres", "linear solver of the Newton iteration",
-                                check=lambda s: s in _LINSOLVERS,
-                                expect=" | ".join(_LINSOLVERS)),
-        "krylov_dim": Option(int, 5, "Krylov basis size of an iterative linear solver",
-                             check=lambda n: n >= 1, expect="an integer ≥ 1"),
-        "jacobian": Option(str, "none", "what the Newton iteration's GMRES multiplies by: "
-                           "none (functional iteration), analytic (the problem's jvp), "
-                           "difference (CVODE's difference quotient), or auto (analytic if "
-                           "the problem has a jvp, else difference)",
-                           check=lambda s: s in _JACOBIANS, expect=" | ".join(_JACOBIANS)),
-        "max_order": Option(int, 0, "maximum method order (0: the method's own maximum)",
-                            check=lambda n: n >= 0, expect="an integer ≥ 0"),
-        "max_step": Option(float, 0.0, "largest step, s (0: unbounded)",
-                           check=lambda x: x >= 0, expect="a step ≥ 0 (s)"),
-        "max_num_steps": Option(int, 1_000_000, "steps allowed between two saved samples",
-                                check=lambda n: n >= 1, expect="an integer ≥ 1"),
+        "linear_solver": Option(
+            str,
+            "gmres",
+            "linear solver of the Newton iteration",
+            check=lambda s: s in _LINSOLVERS,
+            expect=" | ".join(_LINSOLVERS),
+        ),
+        "krylov_dim": Option(
+            int,
+            5,
+            "Krylov basis size of an iterative linear solver",
+            check=lambda n: n >= 1,
+            expect="an integer ≥ 1",
+        ),
+        "jacobian": Option(
+            str,
+            "none",
+            "what the Newton iteration's GMRES multiplies by: "
+            "none (functional iteration), analytic (the problem's jvp), "
+            "difference (CVODE's difference quotient), or auto (analytic if "
+            "the problem has a jvp, else difference)",
+            check=lambda s: s in _JACOBIANS,
+            expect=" | ".join(_JACOBIANS),
+        ),
+        "max_order": Option(
+            int,
+            0,
+            "maximum method order (0: the method's own maximum)",
+            check=lambda n: n >= 0,
+            expect="an integer ≥ 0",
+        ),
+        "max_step": Option(
+            float,
+            0.0,
+            "largest step, s (0: unbounded)",
+            check=lambda x: x >= 0,
+            expect="a step ≥ 0 (s)",
+        ),
+        "max_num_steps": Option(
+            int,
+            1_000_000,
+            "steps allowed between two saved samples",
+            check=lambda n: n >= 1,
+            expect="an integer ≥ 1",
+        ),
     }
 
     def stepper(self, prob, *, rtol, atol, events):
@@ -71,8 +99,13 @@ class CVODEBDF(CVODEAdams):
     method = "BDF"
     options = {
         **CVODEAdams.options,
-        "jacobian": Option(str, "auto", CVODEAdams.options["jacobian"].doc,
-                           check=lambda s: s in _JACOBIANS, expect=" | ".join(_JACOBIANS)),
+        "jacobian": Option(
+            str,
+            "auto",
+            CVODEAdams.options["jacobian"].doc,
+            check=lambda s: s in _JACOBIANS,
+            expect=" | ".join(_JACOBIANS),
+        ),
     }
 
 

@@ -20,8 +20,9 @@ class ScipyRK45(Algorithm):
     name = "scipy-rk45"
     method = RK45
     options = {
-        "max_step": Option(float, float("inf"), "largest step, s",
-                           check=lambda x: x > 0, expect="a step > 0 (s)"),
+        "max_step": Option(
+            float, float("inf"), "largest step, s", check=lambda x: x > 0, expect="a step > 0 (s)"
+        ),
     }
 
     def stepper(self, prob, *, rtol, atol, events):
@@ -66,8 +67,13 @@ class _Stepper:
         self.restarts += 1
         self.t_bound = t_bound if t_bound is not None else self.alg_t_end
         self.solver = self.alg.method(
-            self.fun, t, np.array(u, dtype=float), self.t_bound, rtol=self.rtol,
-            atol=self.atol, max_step=self.alg.opts["max_step"],
+            self.fun,
+            t,
+            np.array(u, dtype=float),
+            self.t_bound,
+            rtol=self.rtol,
+            atol=self.atol,
+            max_step=self.alg.opts["max_step"],
         )
         self.dense = None
         self.t_prev, self.t_cur = t, t
@@ -96,8 +102,9 @@ class _Stepper:
             msg = self.solver.step()
             self.steps += 1
             if self.solver.status == "failed":
-                return StepResult(self.solver.t, self.solver.y, "fail",
-                                  message=f"{self.alg.name}: {msg}")
+                return StepResult(
+                    self.solver.t, self.solver.y, "fail", message=f"{self.alg.name}: {msg}"
+                )
             self.t_prev, self.t_cur = self.solver.t_old, self.solver.t
             self.dense = self.solver.dense_output()
             if self.events:
@@ -114,6 +121,7 @@ class _Stepper:
             up = a < 0 <= b
             down = a > 0 >= b
             if (d == 0 and (up or down)) or (d == 1 and up) or (d == -1 and down):
+
                 def gk(t, k=k):
                     return self._g(t, self.dense(t))[k]
 

@@ -43,11 +43,20 @@ class Angled(Striker):
     name = "angled"
     options = {
         "edge": Option(str, "top", "the struck edge (its middle bead is the target)"),
-        "site": Option(list, None, "instead of the middle bead, the bead nearest [x, y] (m)",
-                       check=_is_point, expect="a point [x, y] in m"),
-        "angle": Option(float, 0.0, "degrees from the edge's inward normal, positive = "
-                        "clockwise (x right, y up)", check=_acute,
-                        expect=f"an angle in degrees with |angle| < {MAX_ANGLE:g}"),
+        "site": Option(
+            list,
+            None,
+            "instead of the middle bead, the bead nearest [x, y] (m)",
+            check=_is_point,
+            expect="a point [x, y] in m",
+        ),
+        "angle": Option(
+            float,
+            0.0,
+            "degrees from the edge's inward normal, positive = clockwise (x right, y up)",
+            check=_acute,
+            expect=f"an angle in degrees with |angle| < {MAX_ANGLE:g}",
+        ),
     }
 
     def apply(self, builder: SystemBuilder) -> None:
@@ -58,7 +67,8 @@ class Angled(Striker):
         if not _acute(angle):
             raise ScenarioError(
                 f"{angle!r} is not allowed: expected an angle in degrees with "
-                f"|angle| < {MAX_ANGLE:g}", key="angle",
+                f"|angle| < {MAX_ANGLE:g}",
+                key="angle",
             )
         g = builder.geometry
         edge_name = self.opts.get("edge", "top")
@@ -69,11 +79,12 @@ class Angled(Striker):
             target = g.nearest_site(site)
             if target not in edge.beads:
                 raise ScenarioError(
-                    f"site {site} is nearest bead {target}, which is not on edge "
-                    f"{edge_name!r}", key="site",
+                    f"site {site} is nearest bead {target}, which is not on edge {edge_name!r}",
+                    key="site",
                 )
-        builder.add_striker(target, turn_clockwise(edge.normal, angle), self.v0, at=self.at,
-                            kind=self.name)
+        builder.add_striker(
+            target, turn_clockwise(edge.normal, angle), self.v0, at=self.at, kind=self.name
+        )
 
 
 @hookimpl

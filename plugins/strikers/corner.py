@@ -16,9 +16,13 @@ class CornerStriker(Striker):
 
     name = "corner"
     options = {
-        "corner": Option(str, "left", "the struck corner (the basin lists its corners; "
-                         "hexagon: left, right, upper-left, upper-right, lower-left, "
-                         "lower-right)"),
+        "corner": Option(
+            str,
+            "left",
+            "the struck corner (the basin lists its corners; "
+            "hexagon: left, right, upper-left, upper-right, lower-left, "
+            "lower-right)",
+        ),
     }
 
     def apply(self, builder: SystemBuilder) -> None:

@@ -21,8 +21,13 @@ class Interior(Striker):
 
     name = "interior"
     options = {
-        "site": Option(list, [0.0, 0.0], "the bead nearest [x, y] (m) is replaced",
-                       check=_is_point, expect="a point [x, y] in m"),
+        "site": Option(
+            list,
+            [0.0, 0.0],
+            "the bead nearest [x, y] (m) is replaced",
+            check=_is_point,
+            expect="a point [x, y] in m",
+        ),
     }
 
     def apply(self, builder):
@@ -32,8 +37,11 @@ class Interior(Striker):
         point = np.asarray(self.opts["site"], dtype=float)
         target = g.nearest_site(point)
         if np.hypot(*(g.sites[target] - point)) > g.radius:
-            raise ScenarioError(f"no bead within one radius of {self.opts['site']} (m): the "
-                                "site is outside the basin", key="site")
+            raise ScenarioError(
+                f"no bead within one radius of {self.opts['site']} (m): the "
+                "site is outside the basin",
+                key="site",
+            )
         d = g.sites - g.sites[target]
         dist = np.hypot(d[:, 0], d[:, 1])
         neighbours = np.nonzero(np.abs(dist - 2.0 * g.radius) < 1e-6 * g.radius)[0]
@@ -41,15 +49,22 @@ class Interior(Striker):
             raise ScenarioError(
                 f"the bead nearest {self.opts['site']} has {len(neighbours)} neighbours, not 6: "
                 "an interior striker needs a site inside the crystal, off the boundary",
-                key="site")
+                key="site",
+            )
         material = builder.bead_materials[target]
         mass = material.sphere_mass(g.radius)
         builder.remove_bead(target)
         for b in neighbours:
             normal = d[b] / dist[b]  # from the removed site towards neighbour b
-            builder.add_moving_wall(int(b), (float(normal[0]), float(normal[1])), self.v0,
-                                    mass=mass, material=material, gap=dist[b] - g.radius,
-                                    kind=self.name)
+            builder.add_moving_wall(
+                int(b),
+                (float(normal[0]), float(normal[1])),
+                self.v0,
+                mass=mass,
+                material=material,
+                gap=dist[b] - g.radius,
+                kind=self.name,
+            )
 
 
 @hookimpl

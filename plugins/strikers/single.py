@@ -17,8 +17,13 @@ class Single(Striker):
     name = "single"
     options = {
         "edge": Option(str, "top", "the struck edge (its middle bead is the target)"),
-        "site": Option(list, None, "instead of the middle bead, the bead nearest [x, y] (m)",
-                       check=_is_point, expect="a point [x, y] in m"),
+        "site": Option(
+            list,
+            None,
+            "instead of the middle bead, the bead nearest [x, y] (m)",
+            check=_is_point,
+            expect="a point [x, y] in m",
+        ),
     }
 
     def apply(self, builder):
@@ -30,7 +35,8 @@ class Single(Striker):
             if target not in edge.beads:
                 raise ScenarioError(
                     f"site {self.opts['site']} is nearest bead {target}, which is not on edge "
-                    f"{self.opts['edge']!r}", key="site",
+                    f"{self.opts['edge']!r}",
+                    key="site",
                 )
         builder.add_striker(target, edge.normal, self.v0, at=self.at, kind=self.name)
 

@@ -55,14 +55,18 @@ class Square(Basin):
             "lower-left": index[0, 0],
             "lower-right": index[0, -1],
         }
-        corners = {
-            name: Corner(int(b), unit(-sites[b])) for name, b in corner_beads.items()
-        }
+        corners = {name: Corner(int(b), unit(-sites[b])) for name, b in corner_beads.items()}
         walls = []
         for name, edge in edges.items():
             shift = -r * np.asarray(edge.normal)  # from the bead centres out to the wall, m
             start = sites[edge.beads[0]] + shift
             end = sites[edge.beads[-1]] + shift
-            walls.append(Wall(name, (float(start[0]), float(start[1])),
-                              (float(end[0]), float(end[1])), edge.normal))
+            walls.append(
+                Wall(
+                    name,
+                    (float(start[0]), float(start[1])),
+                    (float(end[0]), float(end[1])),
+                    edge.normal,
+                )
+            )
         return Geometry(self.name, sites, r, walls, edges, corners)

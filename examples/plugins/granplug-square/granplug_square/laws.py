@@ -19,9 +19,13 @@ from functools import cache
 import numba as nb
 from granplug import Material, Option, PairLaw, WallLaw
 
-ALPHA = Option(float, 1.5, "exponent α of the power law F = k δ^α (1.5: Hertz, 1: linear)",
-               check=lambda a: math.isfinite(a) and a >= 1.0,
-               expect="an exponent α ≥ 1 (below 1, dF/dδ is infinite at first contact)")
+ALPHA = Option(
+    float,
+    1.5,
+    "exponent α of the power law F = k δ^α (1.5: Hertz, 1: linear)",
+    check=lambda a: math.isfinite(a) and a >= 1.0,
+    expect="an exponent α ≥ 1 (below 1, dF/dδ is infinite at first contact)",
+)
 
 
 @cache

@@ -21,8 +21,13 @@ class Arrival(Observer):
 
     name = "arrival"
     options = {
-        "threshold": Option(float, 1e-3, "speed a bead must exceed to count as reached, m/s",
-                            check=lambda v: v > 0, expect="a speed > 0 (m/s)"),
+        "threshold": Option(
+            float,
+            1e-3,
+            "speed a bead must exceed to count as reached, m/s",
+            check=lambda v: v > 0,
+            expect="a speed > 0 (m/s)",
+        ),
         "path": Option(str, "arrival.csv", "CSV file of the arrival times"),
     }
 

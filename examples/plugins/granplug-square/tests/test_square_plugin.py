@@ -61,8 +61,12 @@ def test_square_sites_edges_corners_and_walls(n):
     assert set(g.edges) == {"top", "bottom", "left", "right"}
     assert set(g.corners) == {"upper-left", "upper-right", "lower-left", "lower-right"}
     half = (n - 1) * R
-    for name, axis, value in [("top", 1, half), ("bottom", 1, -half), ("left", 0, -half),
-                              ("right", 0, half)]:
+    for name, axis, value in [
+        ("top", 1, half),
+        ("bottom", 1, -half),
+        ("left", 0, -half),
+        ("right", 0, half),
+    ]:
         edge = g.edge(name)
         assert len(edge.beads) == n
         np.testing.assert_allclose(g.sites[list(edge.beads), axis], value, atol=1e-15)
@@ -98,8 +102,9 @@ def test_force_is_the_derivative_of_the_potential(alpha):
         assert force(delta, k) == pytest.approx(k * delta**alpha, rel=1e-13)
         assert du == pytest.approx(force(delta, k), rel=1e-7)
         assert df == pytest.approx(stiffness(delta, k), rel=1e-7)
-        assert potential(delta, k) == pytest.approx(k * delta ** (alpha + 1) / (alpha + 1),
-                                                    rel=1e-13)
+        assert potential(delta, k) == pytest.approx(
+            k * delta ** (alpha + 1) / (alpha + 1), rel=1e-13
+        )
 
 
 def test_functions_are_built_once_per_exponent():

@@ -83,6 +83,11 @@ def non_negative(x: float) -> bool:
     return x >= 0
 
 
+def is_point(p: list) -> bool:
+    """A point [x, y] of two numbers."""
+    return len(p) == 2 and all(isinstance(x, int | float) for x in p)
+
+
 def resolve_options(
     declared: dict[str, Option],
     given: dict[str, Any],

@@ -18,7 +18,7 @@ import numpy as np
 
 from .errors import ScenarioError
 from .ode import ODEProblem
-from .options import Option, non_negative, positive, resolve_options
+from .options import Option, is_point, non_negative, positive, resolve_options
 from .plugins import Plugins, get_plugins
 from .system import DEFAULT_ATOL_SCALE
 from .validate import check_geometry, check_law
@@ -43,9 +43,7 @@ REGION = {
         list,
         None,
         "unit normal [nx, ny] of the interface",
-        check=lambda v: (
-            len(v) == 2 and all(isinstance(x, int | float) for x in v) and math.hypot(*v) > 0
-        ),
+        check=lambda v: is_point(v) and math.hypot(*v) > 0,
         expect="a non-zero vector [nx, ny]",
     ),
     "offset": Option(float, 0.0, "beads with dot(centre, normal) > offset are in the region, m"),

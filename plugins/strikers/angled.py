@@ -11,18 +11,15 @@ from __future__ import annotations
 import math
 from typing import TYPE_CHECKING
 
-from granplug import Option, Striker, hookimpl
-from granplug.errors import ScenarioError
+from granplug_plugins.strikers.single import Single
+
+from granplug import Option, hookimpl
 
 if TYPE_CHECKING:
     from granplug.system import SystemBuilder
 
 MAX_ANGLE = 90.0
 """|angle| must stay below this (degrees): at 90° the striker would move along the edge."""
-
-
-def _is_point(p) -> bool:
-    return len(p) == 2 and all(isinstance(x, int | float) for x in p)
 
 
 def _acute(angle: float) -> bool:
@@ -36,20 +33,13 @@ def turn_clockwise(v: tuple[float, float], degrees: float) -> tuple[float, float
     return (c * v[0] + s * v[1], -s * v[0] + c * v[1])
 
 
-class Angled(Striker):
+class Angled(Single):
     """A free sphere hitting one boundary bead at ``angle`` degrees from the edge's inward
     normal (positive = clockwise)."""
 
     name = "angled"
     options = {
-        "edge": Option(str, "top", "the struck edge (its middle bead is the target)"),
-        "site": Option(
-            list,
-            None,
-            "instead of the middle bead, the bead nearest [x, y] (m)",
-            check=_is_point,
-            expect="a point [x, y] in m",
-        ),
+        **Single.options,
         "angle": Option(
             float,
             0.0,
@@ -61,30 +51,11 @@ class Angled(Striker):
 
     def apply(self, builder: SystemBuilder) -> None:
         """Add the striker to ``builder``: target the edge's middle bead (or the edge bead
-        nearest ``site``), direction the inward normal turned clockwise by ``angle``."""
-        angle = float(self.opts.get("angle", 0.0))
-        # The scenario reader already checks this; a striker made in Python is not read.
-        if not _acute(angle):
-            raise ScenarioError(
-                f"{angle!r} is not allowed: expected an angle in degrees with "
-                f"|angle| < {MAX_ANGLE:g}",
-                key="angle",
-            )
-        g = builder.geometry
-        edge_name = self.opts.get("edge", "top")
-        edge = g.edge(edge_name, key="edge")
-        target = edge.middle
-        site = self.opts.get("site")
-        if site is not None:
-            target = g.nearest_site(site)
-            if target not in edge.beads:
-                raise ScenarioError(
-                    f"site {site} is nearest bead {target}, which is not on edge {edge_name!r}",
-                    key="site",
-                )
-        builder.add_striker(
-            target, turn_clockwise(edge.normal, angle), self.v0, at=self.at, kind=self.name
-        )
+        nearest ``site``), direction the inward normal turned clockwise by ``angle`` (checked
+        with the other options, also for a striker made in Python)."""
+        target, normal = self.target(builder)
+        direction = turn_clockwise(normal, self.opts["angle"])
+        builder.add_striker(target, direction, self.v0, at=self.at, kind=self.name)
 
 
 @hookimpl

@@ -10,10 +10,7 @@ import numpy as np
 
 from granplug import Option, Striker, hookimpl
 from granplug.errors import ScenarioError
-
-
-def _is_point(p) -> bool:
-    return len(p) == 2 and all(isinstance(x, int | float) for x in p)
+from granplug.options import is_point
 
 
 class Interior(Striker):
@@ -25,7 +22,7 @@ class Interior(Striker):
             list,
             [0.0, 0.0],
             "the bead nearest [x, y] (m) is replaced",
-            check=_is_point,
+            check=is_point,
             expect="a point [x, y] in m",
         ),
     }

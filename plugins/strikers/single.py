@@ -5,10 +5,7 @@ from __future__ import annotations
 
 from granplug import Option, Striker, hookimpl
 from granplug.errors import ScenarioError
-
-
-def _is_point(p) -> bool:
-    return len(p) == 2 and all(isinstance(x, int | float) for x in p)
+from granplug.options import is_point
 
 
 class Single(Striker):
@@ -21,12 +18,14 @@ class Single(Striker):
             list,
             None,
             "instead of the middle bead, the bead nearest [x, y] (m)",
-            check=_is_point,
+            check=is_point,
             expect="a point [x, y] in m",
         ),
     }
 
-    def apply(self, builder):
+    def target(self, builder) -> tuple[int, tuple[float, float]]:
+        """The struck bead (the edge's middle one, or the edge bead nearest ``site``) and the
+        edge's inward unit normal."""
         g = builder.geometry
         edge = g.edge(self.opts["edge"], key="edge")
         target = edge.middle
@@ -38,7 +37,11 @@ class Single(Striker):
                     f"{self.opts['edge']!r}",
                     key="site",
                 )
-        builder.add_striker(target, edge.normal, self.v0, at=self.at, kind=self.name)
+        return target, edge.normal
+
+    def apply(self, builder):
+        target, normal = self.target(builder)
+        builder.add_striker(target, normal, self.v0, at=self.at, kind=self.name)
 
 
 @hookimpl

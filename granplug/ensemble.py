@@ -305,6 +305,9 @@ class EnsembleThreads(EnsembleAlgorithm):
                     fut.cancel()
 
 
+_QUIET_WORKERS = {"distributed.worker.profile.enabled": False}
+
+
 class EnsembleDask(EnsembleAlgorithm):
     """Trajectories as tasks on a Dask cluster (``dask.distributed``).
 
@@ -342,18 +345,23 @@ class EnsembleDask(EnsembleAlgorithm):
         return self._client
 
     def _start(self) -> None:
+        import dask
         from distributed import Client, LocalCluster
 
         if self.address is not None:
             self._client = Client(self.address, set_as_default=False)
             return
-        self._cluster = LocalCluster(
-            n_workers=self.n_workers or os.cpu_count() or 1,
-            threads_per_worker=1,
-            processes=True,
-            host="127.0.0.1",
-            dashboard_address=None,
-        )
+        # Dask's workers sample their own Python stacks every 10 ms for the dashboard's
+        # profile; on a busy 2-core machine that costs a worker about 10% of every run
+        # (benchmarks/ensemble.py: 173 -> 156 ms per run). The workers we start do not.
+        with dask.config.set(_QUIET_WORKERS):
+            self._cluster = LocalCluster(
+                n_workers=self.n_workers or os.cpu_count() or 1,
+                threads_per_worker=1,
+                processes=True,
+                host="127.0.0.1",
+                dashboard_address=None,
+            )
         self._client = Client(self._cluster, set_as_default=False)
 
     def __enter__(self) -> EnsembleDask:

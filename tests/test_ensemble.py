@@ -119,6 +119,12 @@ def test_granplug_solve_dispatches_ensembles():
     assert len(sol.u) == 2
 
 
+def _profiling() -> bool:
+    import dask
+
+    return bool(dask.config.get("distributed.worker.profile.enabled"))
+
+
 def test_dask_equals_serial_bit_for_bit():
     """8 runs of the paper's hexagon (1 ms) on a 2-worker LocalCluster equal the same runs done
     serially here, bit for bit; each worker built its own system."""
@@ -128,8 +134,9 @@ def test_dask_equals_serial_bit_for_bit():
     try:
         with alg:
             dask = solve_ensemble(ens, ensemble_alg=alg, trajectories=8)
-            workers = alg.client.run(lambda: 1)
+            workers = alg.client.run(_profiling)
             assert len(workers) == 2
+            assert not any(workers.values()), "the workers we start do not profile themselves"
     finally:
         alg.close()
     assert alg._cluster is None and alg._client is None

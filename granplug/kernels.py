@@ -8,17 +8,26 @@ looks at a law's name. Nothing is allocated per call, and memory is linear in th
 State layout, with ``nq`` generalised coordinates: ``y = [q, dq/dt]``. Sphere ``s`` (a bead or
 an exterior striker) owns ``q[2s], q[2s+1]``, its displacement in m; a moving wall owns one
 coordinate, its displacement along its normal.
+
+The kernels' source is ``granplug/_kernel_source.py``; :func:`compile_kernels` compiles it for
+a pair of laws, cached on disk between processes where it can be (:func:`cache_dir`).
 """
 
 from __future__ import annotations
 
+import hashlib
+import importlib.util
+import inspect
 import math
+import os
+import sys
+from pathlib import Path
 from typing import Any, NamedTuple
 
 import numba as nb
 import numpy as np
 from numba import types
-from numba.experimental import jitclass
+from numba.experimental import structref
 
 
 class KernelArrays(NamedTuple):
@@ -71,53 +80,76 @@ _FIELD_TYPES = {
 assert tuple(_FIELD_TYPES) == KernelArrays._fields
 
 
-@jitclass(list(_FIELD_TYPES.items()))
-class KernelData:
-    """The kernel arrays as one compiled object: handing it to a kernel unboxes one pointer
-    instead of eighteen arrays (about 0.7 µs per call instead of 2–5 µs). It shares memory
-    with the :class:`KernelArrays` it was made from."""
+@structref.register
+class KernelDataType(types.StructRef):
+    """numba's type of :class:`KernelData`. A StructRef type is named by its fields alone, so
+    functions taking it can be cached on disk (a jitclass type carries its class's address,
+    which differs in every process)."""
 
-    def __init__(
-        self,
-        inv_mass,
-        pair_i,
-        pair_j,
-        pair_rest,
-        pair_reach,
-        pair_k,
-        wall_bead,
-        wall_normal,
-        wall_gap,
-        wall_radius,
-        wall_k,
-        mwall_dof,
-        mwall_bead,
-        mwall_normal,
-        mwall_gap,
-        mwall_radius,
-        mwall_k,
-        calls,
-        scratch,
-    ):
-        self.inv_mass = inv_mass
-        self.pair_i = pair_i
-        self.pair_j = pair_j
-        self.pair_rest = pair_rest
-        self.pair_reach = pair_reach
-        self.pair_k = pair_k
-        self.wall_bead = wall_bead
-        self.wall_normal = wall_normal
-        self.wall_gap = wall_gap
-        self.wall_radius = wall_radius
-        self.wall_k = wall_k
-        self.mwall_dof = mwall_dof
-        self.mwall_bead = mwall_bead
-        self.mwall_normal = mwall_normal
-        self.mwall_gap = mwall_gap
-        self.mwall_radius = mwall_radius
-        self.mwall_k = mwall_k
-        self.calls = calls
-        self.scratch = scratch
+    def preprocess_fields(self, fields):
+        return tuple((name, types.unliteral(t)) for name, t in fields)
+
+
+class KernelData(structref.StructRefProxy):
+    """The kernel arrays as one compiled object: handing it to a kernel unboxes one pointer
+    instead of nineteen arrays (about 0.7 µs per call instead of 2–5 µs). It shares memory
+    with the :class:`KernelArrays` it was made from; make one with :func:`pack`. In Python its
+    fields read as that tuple's (``d.calls``)."""
+
+    def __getattr__(self, name: str) -> Any:
+        arrays = self.__dict__.get("_arrays")
+        if arrays is None or name not in KernelArrays._fields:
+            raise AttributeError(f"{type(self).__name__!r} object has no attribute {name!r}")
+        return getattr(arrays, name)
+
+
+structref.define_proxy(KernelData, KernelDataType, list(_FIELD_TYPES))
+_DATA_TYPE = KernelDataType(list(_FIELD_TYPES.items()))
+
+
+@nb.njit(cache=True)
+def _new_data(
+    inv_mass,
+    pair_i,
+    pair_j,
+    pair_rest,
+    pair_reach,
+    pair_k,
+    wall_bead,
+    wall_normal,
+    wall_gap,
+    wall_radius,
+    wall_k,
+    mwall_dof,
+    mwall_bead,
+    mwall_normal,
+    mwall_gap,
+    mwall_radius,
+    mwall_k,
+    calls,
+    scratch,
+):
+    d = structref.new(_DATA_TYPE)
+    d.inv_mass = inv_mass
+    d.pair_i = pair_i
+    d.pair_j = pair_j
+    d.pair_rest = pair_rest
+    d.pair_reach = pair_reach
+    d.pair_k = pair_k
+    d.wall_bead = wall_bead
+    d.wall_normal = wall_normal
+    d.wall_gap = wall_gap
+    d.wall_radius = wall_radius
+    d.wall_k = wall_k
+    d.mwall_dof = mwall_dof
+    d.mwall_bead = mwall_bead
+    d.mwall_normal = mwall_normal
+    d.mwall_gap = mwall_gap
+    d.mwall_radius = mwall_radius
+    d.mwall_k = mwall_k
+    d.calls = calls
+    d.scratch = scratch
+    return d
 
 
 def pack(arrays: KernelArrays) -> KernelData:
@@ -127,7 +159,9 @@ def pack(arrays: KernelArrays) -> KernelData:
         want = np.int64 if _FIELD_TYPES[name] is _I1 else np.float64
         if value.dtype != want or not value.flags.c_contiguous:
             raise TypeError(f"kernel array {name} must be C-contiguous {want.__name__}")
-    return KernelData(*arrays)
+    data = _new_data(*arrays)
+    data._arrays = arrays
+    return data
 
 
 class Kernels(NamedTuple):
@@ -144,215 +178,119 @@ class Kernels(NamedTuple):
 
 
 _CACHE: dict[tuple, Kernels] = {}
+_MODULES: dict[Path, Any] = {}  # generated kernel modules, by file
+_SOURCE = Path(__file__).with_name("_kernel_source.py")
+_MARKER = "# --- kernels ---\n"
+_LAW_NAMES = (
+    "pair_force",
+    "pair_potential",
+    "pair_stiffness",
+    "wall_force",
+    "wall_potential",
+    "wall_stiffness",
+)
+_OFF = ("", "0", "off", "none")
+
+
+def cache_dir() -> Path | None:
+    """Where compiled kernels are kept between processes: ``$GRANPLUG_CACHE_DIR`` if set
+    (``off``, ``0`` or empty: nowhere), else ``$XDG_CACHE_HOME/granplug`` or
+    ``~/.cache/granplug``; ``None`` if that folder cannot be created or written."""
+    env = os.environ.get("GRANPLUG_CACHE_DIR")
+    if env is not None:
+        if env.strip().lower() in _OFF:
+            return None
+        root = Path(env)
+    else:
+        root = Path(os.environ.get("XDG_CACHE_HOME") or Path.home() / ".cache") / "granplug"
+    folder = root / "kernels"
+    try:
+        folder.mkdir(parents=True, exist_ok=True)
+    except OSError:
+        return None
+    return folder if os.access(folder, os.W_OK) else None
 
 
 def compile_kernels(pair_fns: tuple, wall_fns: tuple) -> Kernels:
     """Kernels specialised on ``pair_fns`` and ``wall_fns`` (each ``(force, potential,
-    stiffness)`` numba functions of ``(delta, k)``), compiled once per process per law pair."""
+    stiffness)`` numba functions of ``(delta, k)``), built once per process per law pair.
+
+    When all six functions are module-level ``@njit`` functions (importable by name), the
+    kernels are compiled as a generated module in :func:`cache_dir` and numba caches them on
+    disk: a later process (a new ``granplug run``, a Dask worker) loads them in well under a
+    second instead of compiling for about 5 s. A change to a law's module, to the kernels'
+    source or to numba's version makes a new module. Laws whose functions are closures (built
+    per instance from options) are compiled in memory, once per process."""
     key = (*pair_fns, *wall_fns)
     if key not in _CACHE:
-        _CACHE[key] = _build(pair_fns, wall_fns)
+        _CACHE[key] = _build(key, cache_dir())
     return _CACHE[key]
 
 
-def _build(pair_fns: tuple, wall_fns: tuple) -> Kernels:
-    pf, pu, pk = pair_fns
-    wf, wu, wk = wall_fns
+def _build(fns: tuple, folder: Path | None) -> Kernels:
+    head, body = _SOURCE.read_text(encoding="utf-8").split(_MARKER, 1)
+    refs = [_import_path(fn) for fn in fns]
+    if folder is not None and all(refs):
+        ns = vars(_generated_module(refs, body, folder))
+    else:
+        ns = {"math": math, "nb": nb, "CACHE": False, **dict(zip(_LAW_NAMES, fns, strict=True))}
+        exec(compile("\n" * (head.count("\n") + 1) + body, str(_SOURCE), "exec"), ns)  # noqa: S102
+    return Kernels(*(ns[name] for name in Kernels._fields))
 
-    @nb.njit(inline="always")
-    def pair_forces(q, out, p, lo, hi):
-        for c in range(lo, hi):
-            k = p.pair_k[c]
-            if k == 0.0:
-                continue
-            i = p.pair_i[c]
-            j = p.pair_j[c]
-            lx = p.pair_rest[c, 0] + q[2 * j] - q[2 * i]
-            ly = p.pair_rest[c, 1] + q[2 * j + 1] - q[2 * i + 1]
-            r = math.sqrt(lx * lx + ly * ly)
-            delta = p.pair_reach[c] - r
-            if delta > 0.0:
-                s = pf(delta, k) / r
-                fx = s * lx
-                fy = s * ly
-                out[2 * i] -= fx
-                out[2 * i + 1] -= fy
-                out[2 * j] += fx
-                out[2 * j + 1] += fy
 
-    @nb.njit(inline="always")
-    def wall_forces(q, out, p, lo, hi):
-        for c in range(lo, hi):
-            i = p.wall_bead[c]
-            nx = p.wall_normal[c, 0]
-            ny = p.wall_normal[c, 1]
-            delta = p.wall_radius[c] - (p.wall_gap[c] + nx * q[2 * i] + ny * q[2 * i + 1])
-            if delta > 0.0:
-                f = wf(delta, p.wall_k[c])
-                out[2 * i] += f * nx
-                out[2 * i + 1] += f * ny
+def _import_path(fn: Any) -> tuple[str, str] | None:
+    """``(module, qualified name)`` under which ``fn`` can be imported, or None."""
+    py = getattr(fn, "py_func", None)
+    module, qualname = getattr(py, "__module__", None), getattr(py, "__qualname__", "")
+    if module is None or "<locals>" in qualname or "." in qualname:
+        return None
+    mod = sys.modules.get(module)
+    return (module, qualname) if getattr(mod, qualname, None) is fn else None
 
-    @nb.njit(inline="always")
-    def moving_wall_forces(q, out, p):
-        for c in range(p.mwall_bead.shape[0]):
-            i = p.mwall_bead[c]
-            w = p.mwall_dof[c]
-            nx = p.mwall_normal[c, 0]
-            ny = p.mwall_normal[c, 1]
-            gap = p.mwall_gap[c] + nx * q[2 * i] + ny * q[2 * i + 1] - q[w]
-            delta = p.mwall_radius[c] - gap
-            if delta > 0.0:
-                f = wf(delta, p.mwall_k[c])
-                out[2 * i] += f * nx
-                out[2 * i + 1] += f * ny
-                out[w] -= f
 
-    @nb.njit(cache=False, nogil=True)
-    def forces_serial(q, out, p):
-        out[:] = 0.0
-        pair_forces(q, out, p, 0, p.pair_i.shape[0])
-        wall_forces(q, out, p, 0, p.wall_bead.shape[0])
-        moving_wall_forces(q, out, p)
+def _generated_module(refs: list[tuple[str, str]], body: str, folder: Path):
+    """The kernels' source as a module in ``folder`` that imports the laws' functions by
+    name: numba can cache what it compiles from a real file. The file's name is a digest of
+    everything the compiled code depends on, and an existing file is never rewritten (numba
+    keys its cache on the file's modification time)."""
+    header = [
+        "# generated by granplug.kernels from granplug/_kernel_source.py; do not edit",
+        "import math",
+        "",
+        "import numba as nb",
+        "",
+        *(f"from {m} import {q} as {n}" for (m, q), n in zip(refs, _LAW_NAMES, strict=True)),
+        "",
+        "CACHE = True",
+    ]
+    text = "\n".join(header) + "\n\n" + body
+    digest = hashlib.sha256(text.encode())
+    digest.update(nb.__version__.encode())
+    for module in sorted({m for m, _ in refs}):
+        digest.update(_module_source(module).encode())
+    name = f"granplug_kernels_{digest.hexdigest()[:20]}"
+    path = folder / f"{name}.py"
+    if not path.exists():
+        folder.mkdir(parents=True, exist_ok=True)
+        tmp = folder / f".{name}.{os.getpid()}.tmp"
+        tmp.write_text(text, encoding="utf-8")
+        try:
+            os.link(tmp, path)  # atomic, and never replaces a file another process wrote
+        except FileExistsError:
+            pass
+        finally:
+            tmp.unlink(missing_ok=True)
+    if path not in _MODULES:
+        spec = importlib.util.spec_from_file_location(name, path)
+        module = importlib.util.module_from_spec(spec)
+        sys.modules.setdefault(name, module)
+        spec.loader.exec_module(module)
+        _MODULES[path] = module
+    return _MODULES[path]
 
-    @nb.njit(cache=False, nogil=True, parallel=True)
-    def forces_parallel(q, out, p):
-        # each chunk of contacts accumulates into its own row of scratch, then the rows are
-        # summed: no two threads write the same memory, and the result does not depend on
-        # how the chunks are scheduled
-        n_chunks = p.scratch.shape[0]
-        n_pairs = p.pair_i.shape[0]
-        n_walls = p.wall_bead.shape[0]
-        for c in nb.prange(n_chunks):
-            buf = p.scratch[c]
-            buf[:] = 0.0
-            pair_forces(q, buf, p, c * n_pairs // n_chunks, (c + 1) * n_pairs // n_chunks)
-            wall_forces(q, buf, p, c * n_walls // n_chunks, (c + 1) * n_walls // n_chunks)
-            if c == 0:
-                moving_wall_forces(q, buf, p)
-        for a in nb.prange(out.shape[0]):
-            total = 0.0
-            for c in range(n_chunks):
-                total += p.scratch[c, a]
-            out[a] = total
 
-    @nb.njit(cache=False, nogil=True)
-    def forces(q, out, p):
-        """Generalised forces at displacements ``q`` into ``out`` (N), overwritten; in
-        parallel when the data carry more than one scratch row."""
-        if p.scratch.shape[0] > 1:
-            forces_parallel(q, out, p)
-        else:
-            forces_serial(q, out, p)
-
-    @nb.njit(cache=False, nogil=True)
-    def rhs(t, y, dy, p):
-        nq = p.inv_mass.shape[0]
-        p.calls[0] += 1
-        for a in range(nq):
-            dy[a] = y[nq + a]
-        acc = dy[nq:]
-        forces(y[:nq], acc, p)
-        for a in range(nq):
-            acc[a] *= p.inv_mass[a]
-
-    @nb.njit(cache=False, nogil=True)
-    def jvp(t, y, dy, v, jv, p):
-        """J·v for J = ∂(rhs)/∂y: [v_dot; M⁻¹ (∂F/∂q) v_q]."""
-        nq = p.inv_mass.shape[0]
-        p.calls[1] += 1
-        for a in range(nq):
-            jv[a] = v[nq + a]
-            jv[nq + a] = 0.0
-        out = jv[nq:]
-        for c in range(p.pair_i.shape[0]):
-            k = p.pair_k[c]
-            if k == 0.0:
-                continue
-            i = p.pair_i[c]
-            j = p.pair_j[c]
-            lx = p.pair_rest[c, 0] + y[2 * j] - y[2 * i]
-            ly = p.pair_rest[c, 1] + y[2 * j + 1] - y[2 * i + 1]
-            r = math.sqrt(lx * lx + ly * ly)
-            delta = p.pair_reach[c] - r
-            if delta > 0.0:
-                nx = lx / r
-                ny = ly / r
-                f = pf(delta, k)
-                kk = pk(delta, k)
-                # force on j is f·n; d(f·n)/dl = −f'(δ) n nᵀ + (f/r)(I − n nᵀ)
-                dlx = v[2 * j] - v[2 * i]
-                dly = v[2 * j + 1] - v[2 * i + 1]
-                ndl = nx * dlx + ny * dly
-                g = f / r
-                fx = -kk * ndl * nx + g * (dlx - ndl * nx)
-                fy = -kk * ndl * ny + g * (dly - ndl * ny)
-                out[2 * j] += fx
-                out[2 * j + 1] += fy
-                out[2 * i] -= fx
-                out[2 * i + 1] -= fy
-        for c in range(p.wall_bead.shape[0]):
-            i = p.wall_bead[c]
-            nx = p.wall_normal[c, 0]
-            ny = p.wall_normal[c, 1]
-            delta = p.wall_radius[c] - (p.wall_gap[c] + nx * y[2 * i] + ny * y[2 * i + 1])
-            if delta > 0.0:
-                s = -wk(delta, p.wall_k[c]) * (nx * v[2 * i] + ny * v[2 * i + 1])
-                out[2 * i] += s * nx
-                out[2 * i + 1] += s * ny
-        for c in range(p.mwall_bead.shape[0]):
-            i = p.mwall_bead[c]
-            w = p.mwall_dof[c]
-            nx = p.mwall_normal[c, 0]
-            ny = p.mwall_normal[c, 1]
-            gap = p.mwall_gap[c] + nx * y[2 * i] + ny * y[2 * i + 1] - y[w]
-            delta = p.mwall_radius[c] - gap
-            if delta > 0.0:
-                s = -wk(delta, p.mwall_k[c]) * (nx * v[2 * i] + ny * v[2 * i + 1] - v[w])
-                out[2 * i] += s * nx
-                out[2 * i + 1] += s * ny
-                out[w] -= s
-        for a in range(nq):
-            out[a] *= p.inv_mass[a]
-
-    @nb.njit(cache=False, nogil=True)
-    def potential(q, p):
-        """Elastic energy stored in every contact at displacements ``q``, J."""
-        e = 0.0
-        for c in range(p.pair_i.shape[0]):
-            k = p.pair_k[c]
-            if k == 0.0:
-                continue
-            i = p.pair_i[c]
-            j = p.pair_j[c]
-            lx = p.pair_rest[c, 0] + q[2 * j] - q[2 * i]
-            ly = p.pair_rest[c, 1] + q[2 * j + 1] - q[2 * i + 1]
-            delta = p.pair_reach[c] - math.sqrt(lx * lx + ly * ly)
-            if delta > 0.0:
-                e += pu(delta, k)
-        for c in range(p.wall_bead.shape[0]):
-            i = p.wall_bead[c]
-            delta = p.wall_radius[c] - (
-                p.wall_gap[c] + p.wall_normal[c, 0] * q[2 * i] + p.wall_normal[c, 1] * q[2 * i + 1]
-            )
-            if delta > 0.0:
-                e += wu(delta, p.wall_k[c])
-        for c in range(p.mwall_bead.shape[0]):
-            i = p.mwall_bead[c]
-            gap = (
-                p.mwall_gap[c]
-                + p.mwall_normal[c, 0] * q[2 * i]
-                + p.mwall_normal[c, 1] * q[2 * i + 1]
-                - q[p.mwall_dof[c]]
-            )
-            delta = p.mwall_radius[c] - gap
-            if delta > 0.0:
-                e += wu(delta, p.mwall_k[c])
-        return e
-
-    @nb.njit(cache=False, nogil=True)
-    def potentials(states, nq, out, p):
-        """Elastic energy (J) of each row of ``states`` (T, ≥ nq) into ``out`` (T,)."""
-        for r in range(states.shape[0]):
-            out[r] = potential(states[r, :nq], p)
-
-    return Kernels(rhs=rhs, jvp=jvp, potential=potential, forces=forces, potentials=potentials)
+def _module_source(module: str) -> str:
+    try:
+        return inspect.getsource(sys.modules[module])
+    except (OSError, TypeError, KeyError):
+        return module

@@ -1,0 +1,223 @@
+"""The kernels' source, compiled once per pair of contact laws (see :mod:`granplug.kernels`).
+
+This file is a template, not a module to import: :func:`granplug.kernels.compile_kernels`
+takes the text below the ``# --- kernels ---`` line and compiles it either as a generated
+module (whose header imports the laws' functions under the six names used here, so that numba
+caches the kernels on disk) or in a namespace holding the laws' functions (laws whose functions
+are closures). The placeholders above the line only keep linters and readers oriented.
+"""
+
+import math
+
+import numba as nb
+
+CACHE = False  # the generated header sets True
+pair_force = pair_potential = pair_stiffness = None  # the pair law's (delta, k) functions
+wall_force = wall_potential = wall_stiffness = None  # the wall law's
+
+
+# --- kernels ---
+@nb.njit(inline="always")
+def pair_forces(q, out, p, lo, hi):
+    for c in range(lo, hi):
+        k = p.pair_k[c]
+        if k == 0.0:
+            continue
+        i = p.pair_i[c]
+        j = p.pair_j[c]
+        lx = p.pair_rest[c, 0] + q[2 * j] - q[2 * i]
+        ly = p.pair_rest[c, 1] + q[2 * j + 1] - q[2 * i + 1]
+        r = math.sqrt(lx * lx + ly * ly)
+        delta = p.pair_reach[c] - r
+        if delta > 0.0:
+            s = pair_force(delta, k) / r
+            fx = s * lx
+            fy = s * ly
+            out[2 * i] -= fx
+            out[2 * i + 1] -= fy
+            out[2 * j] += fx
+            out[2 * j + 1] += fy
+
+
+@nb.njit(inline="always")
+def wall_forces(q, out, p, lo, hi):
+    for c in range(lo, hi):
+        i = p.wall_bead[c]
+        nx = p.wall_normal[c, 0]
+        ny = p.wall_normal[c, 1]
+        delta = p.wall_radius[c] - (p.wall_gap[c] + nx * q[2 * i] + ny * q[2 * i + 1])
+        if delta > 0.0:
+            f = wall_force(delta, p.wall_k[c])
+            out[2 * i] += f * nx
+            out[2 * i + 1] += f * ny
+
+
+@nb.njit(inline="always")
+def moving_wall_forces(q, out, p):
+    for c in range(p.mwall_bead.shape[0]):
+        i = p.mwall_bead[c]
+        w = p.mwall_dof[c]
+        nx = p.mwall_normal[c, 0]
+        ny = p.mwall_normal[c, 1]
+        gap = p.mwall_gap[c] + nx * q[2 * i] + ny * q[2 * i + 1] - q[w]
+        delta = p.mwall_radius[c] - gap
+        if delta > 0.0:
+            f = wall_force(delta, p.mwall_k[c])
+            out[2 * i] += f * nx
+            out[2 * i + 1] += f * ny
+            out[w] -= f
+
+
+@nb.njit(cache=CACHE, nogil=True)
+def forces_serial(q, out, p):
+    out[:] = 0.0
+    pair_forces(q, out, p, 0, p.pair_i.shape[0])
+    wall_forces(q, out, p, 0, p.wall_bead.shape[0])
+    moving_wall_forces(q, out, p)
+
+
+@nb.njit(cache=CACHE, nogil=True, parallel=True)
+def forces_parallel(q, out, p):
+    # each chunk of contacts accumulates into its own row of scratch, then the rows are
+    # summed: no two threads write the same memory, and the result does not depend on
+    # how the chunks are scheduled
+    n_chunks = p.scratch.shape[0]
+    n_pairs = p.pair_i.shape[0]
+    n_walls = p.wall_bead.shape[0]
+    for c in nb.prange(n_chunks):
+        buf = p.scratch[c]
+        buf[:] = 0.0
+        pair_forces(q, buf, p, c * n_pairs // n_chunks, (c + 1) * n_pairs // n_chunks)
+        wall_forces(q, buf, p, c * n_walls // n_chunks, (c + 1) * n_walls // n_chunks)
+        if c == 0:
+            moving_wall_forces(q, buf, p)
+    for a in nb.prange(out.shape[0]):
+        total = 0.0
+        for c in range(n_chunks):
+            total += p.scratch[c, a]
+        out[a] = total
+
+
+@nb.njit(cache=CACHE, nogil=True)
+def forces(q, out, p):
+    """Generalised forces at displacements ``q`` into ``out`` (N), overwritten; in
+    parallel when the data carry more than one scratch row."""
+    if p.scratch.shape[0] > 1:
+        forces_parallel(q, out, p)
+    else:
+        forces_serial(q, out, p)
+
+
+@nb.njit(cache=CACHE, nogil=True)
+def rhs(t, y, dy, p):
+    nq = p.inv_mass.shape[0]
+    p.calls[0] += 1
+    for a in range(nq):
+        dy[a] = y[nq + a]
+    acc = dy[nq:]
+    forces(y[:nq], acc, p)
+    for a in range(nq):
+        acc[a] *= p.inv_mass[a]
+
+
+@nb.njit(cache=CACHE, nogil=True)
+def jvp(t, y, dy, v, jv, p):
+    """J·v for J = ∂(rhs)/∂y: [v_dot; M⁻¹ (∂F/∂q) v_q]."""
+    nq = p.inv_mass.shape[0]
+    p.calls[1] += 1
+    for a in range(nq):
+        jv[a] = v[nq + a]
+        jv[nq + a] = 0.0
+    out = jv[nq:]
+    for c in range(p.pair_i.shape[0]):
+        k = p.pair_k[c]
+        if k == 0.0:
+            continue
+        i = p.pair_i[c]
+        j = p.pair_j[c]
+        lx = p.pair_rest[c, 0] + y[2 * j] - y[2 * i]
+        ly = p.pair_rest[c, 1] + y[2 * j + 1] - y[2 * i + 1]
+        r = math.sqrt(lx * lx + ly * ly)
+        delta = p.pair_reach[c] - r
+        if delta > 0.0:
+            nx = lx / r
+            ny = ly / r
+            f = pair_force(delta, k)
+            kk = pair_stiffness(delta, k)
+            # force on j is f·n; d(f·n)/dl = −f'(δ) n nᵀ + (f/r)(I − n nᵀ)
+            dlx = v[2 * j] - v[2 * i]
+            dly = v[2 * j + 1] - v[2 * i + 1]
+            ndl = nx * dlx + ny * dly
+            g = f / r
+            fx = -kk * ndl * nx + g * (dlx - ndl * nx)
+            fy = -kk * ndl * ny + g * (dly - ndl * ny)
+            out[2 * j] += fx
+            out[2 * j + 1] += fy
+            out[2 * i] -= fx
+            out[2 * i + 1] -= fy
+    for c in range(p.wall_bead.shape[0]):
+        i = p.wall_bead[c]
+        nx = p.wall_normal[c, 0]
+        ny = p.wall_normal[c, 1]
+        delta = p.wall_radius[c] - (p.wall_gap[c] + nx * y[2 * i] + ny * y[2 * i + 1])
+        if delta > 0.0:
+            s = -wall_stiffness(delta, p.wall_k[c]) * (nx * v[2 * i] + ny * v[2 * i + 1])
+            out[2 * i] += s * nx
+            out[2 * i + 1] += s * ny
+    for c in range(p.mwall_bead.shape[0]):
+        i = p.mwall_bead[c]
+        w = p.mwall_dof[c]
+        nx = p.mwall_normal[c, 0]
+        ny = p.mwall_normal[c, 1]
+        gap = p.mwall_gap[c] + nx * y[2 * i] + ny * y[2 * i + 1] - y[w]
+        delta = p.mwall_radius[c] - gap
+        if delta > 0.0:
+            s = -wall_stiffness(delta, p.mwall_k[c]) * (nx * v[2 * i] + ny * v[2 * i + 1] - v[w])
+            out[2 * i] += s * nx
+            out[2 * i + 1] += s * ny
+            out[w] -= s
+    for a in range(nq):
+        out[a] *= p.inv_mass[a]
+
+
+@nb.njit(cache=CACHE, nogil=True)
+def potential(q, p):
+    """Elastic energy stored in every contact at displacements ``q``, J."""
+    e = 0.0
+    for c in range(p.pair_i.shape[0]):
+        k = p.pair_k[c]
+        if k == 0.0:
+            continue
+        i = p.pair_i[c]
+        j = p.pair_j[c]
+        lx = p.pair_rest[c, 0] + q[2 * j] - q[2 * i]
+        ly = p.pair_rest[c, 1] + q[2 * j + 1] - q[2 * i + 1]
+        delta = p.pair_reach[c] - math.sqrt(lx * lx + ly * ly)
+        if delta > 0.0:
+            e += pair_potential(delta, k)
+    for c in range(p.wall_bead.shape[0]):
+        i = p.wall_bead[c]
+        delta = p.wall_radius[c] - (
+            p.wall_gap[c] + p.wall_normal[c, 0] * q[2 * i] + p.wall_normal[c, 1] * q[2 * i + 1]
+        )
+        if delta > 0.0:
+            e += wall_potential(delta, p.wall_k[c])
+    for c in range(p.mwall_bead.shape[0]):
+        i = p.mwall_bead[c]
+        gap = (
+            p.mwall_gap[c]
+            + p.mwall_normal[c, 0] * q[2 * i]
+            + p.mwall_normal[c, 1] * q[2 * i + 1]
+            - q[p.mwall_dof[c]]
+        )
+        delta = p.mwall_radius[c] - gap
+        if delta > 0.0:
+            e += wall_potential(delta, p.mwall_k[c])
+    return e
+
+
+@nb.njit(cache=CACHE, nogil=True)
+def potentials(states, nq, out, p):
+    """Elastic energy (J) of each row of ``states`` (T, ≥ nq) into ``out`` (T,)."""
+    for r in range(states.shape[0]):
+        out[r] = potential(states[r, :nq], p)

@@ -8,6 +8,7 @@ STAMP  := $(VENV)/.installed
 DEMO_OUT ?= demo-out
 
 export NUMBA_CACHE_DIR ?= $(CURDIR)/.venv/numba-cache
+export GRANPLUG_CACHE_DIR ?= $(CURDIR)/.venv/granplug-cache
 
 .PHONY: demo test install lint figures clean
 

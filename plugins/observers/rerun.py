@@ -23,15 +23,18 @@ Entities (coordinates in m, as in the basin's geometry):
 
 Samples are buffered and sent with one ``send_columns`` call per entity every ``batch``
 samples, so a run of many samples costs a few calls per batch, not one per bead or sample.
-A sample only copies the state vector and asks for the total energy (a compiled kernel);
-positions, colours, arrows, kinetic energies and probe speeds are computed per batch with
-vectorised numpy.
+A sample only copies the state vector. A batch is handed to a sender thread, which computes
+positions, colours, arrows and probe speeds with vectorised numpy, the energies with the
+compiled stacked kernel, and sends them as ready Arrow columns while the run goes on (those
+loops and Rerun's own writer thread work without the GIL, so on a second core).
 :func:`granplug.recording.load_recording` reads a saved recording back into arrays.
 """
 
 from __future__ import annotations
 
+import functools
 from collections.abc import Callable
+from concurrent.futures import Future, ThreadPoolExecutor
 from typing import TYPE_CHECKING
 
 import numpy as np
@@ -40,6 +43,7 @@ from granplug import Observer, Option, ScenarioError, hookimpl
 from granplug.options import positive
 
 if TYPE_CHECKING:
+    import pyarrow as pa
     import rerun as rr
     import rerun.blueprint as rrb
 
@@ -50,6 +54,7 @@ MODES = ("save", "spawn", "connect")
 TIMELINE = "sim_time"
 COLORMAP = "viridis"
 _LUT_SIZE = 256
+_SCALARS = "Scalars:scalars"
 _WALL_COLOR = 0x808080FF  # packed 0xRRGGBBAA
 _ARROW_COLOR = 0xFFFFFFFF
 _KINETIC_COLOR = 0x1F77B4FF
@@ -69,13 +74,27 @@ def _bead_list(value: list) -> bool:
     return all(isinstance(i, int) and not isinstance(i, bool) and i >= 0 for i in value)
 
 
-def _sim_time(t: np.ndarray | list[float]) -> rr.TimeColumn:
+class _TimeColumn:
+    """A ready Arrow column of times for ``send_columns`` (a ``rr.TimeColumnLike``)."""
+
+    def __init__(self, timeline: str, times: pa.Array):
+        self.timeline, self.times = timeline, times
+
+    def timeline_name(self) -> str:
+        return self.timeline
+
+    def as_arrow_array(self) -> pa.Array:
+        return self.times
+
+
+def _sim_time(t: np.ndarray | list[float]) -> _TimeColumn:
     """A ``sim_time`` duration column for times ``t`` (s), rounded to the nanosecond."""
-    import rerun as rr
+    import pyarrow as pa
 
     # Rerun truncates float seconds to ns (3e-6 s would land on 2999 ns): round first.
-    ns = np.rint(np.asarray(t, dtype=float) * 1e9).astype(np.int64)
-    return rr.TimeColumn(TIMELINE, duration=ns.astype("timedelta64[ns]"))
+    ns, array = _arrow_empty((len(t),), np.int64)
+    np.rint(np.asarray(t, dtype=float) * 1e9, out=ns, casting="unsafe")
+    return _TimeColumn(TIMELINE, array.view(pa.duration("ns")))
 
 
 def speed_colors(name: str = COLORMAP, n: int = _LUT_SIZE) -> np.ndarray:
@@ -159,8 +178,9 @@ class Rerun(Observer):
         self.v_max = self.opts["v_max"] or _fastest_striker(system)
         self.arrow_scale = self.opts["arrow"] * g.radius / self.v_max
         self.lut = speed_colors()
+        self.site_flat = g.sites.reshape(-1)  # (2N,) x0, y0, x1, ... m
         self.samples = 0
-        self._new_buffer()
+        self._start_batches()
 
         # Not rr.init's global stream: several runs in one process each get their own.
         self.rec = rr.RecordingStream(application_id="granplug")
@@ -283,82 +303,135 @@ class Rerun(Observer):
     def on_finish(self, solution: Solution) -> None:
         try:
             self._flush()
+            self._wait()
             # Raises if a viewer never answered (modes spawn and connect).
             self.rec.flush()
         finally:
+            self.sender.shutdown()
             # Closing the sink writes the .rrd footer; without it the file stays incomplete
             # until the stream is garbage-collected.
             self.rec.disconnect()
 
     # --- internals ----------------------------------------------------------------------
-    def _new_buffer(self) -> None:
-        # Fresh arrays for every batch rather than reused ones: Arrow may share the previous
-        # batch's memory with Rerun's send queue.
+    def _start_batches(self) -> None:
+        import pyarrow as pa
+
         b = self.opts["batch"]
         self.fill = 0
-        self.t = np.empty(b)
-        self.u = np.empty((b, 2 * self.nq))
+        # Two sample buffers: the run fills one while the sender computes from the other.
+        self.t, self.u = np.empty(b), np.empty((b, 2 * self.nq))
+        self.spare = np.empty(b), np.empty((b, 2 * self.nq))
+        # The sender's scratch arrays; Rerun only ever gets arrays computed from them.
+        self.v2 = np.empty((b, 2 * self.n_beads))
+        self.level = np.empty((b, self.n_beads))
+        # Sample k's instances are rows offsets[k] to offsets[k + 1] of a column; a batch of
+        # m samples uses the first m + 1. Held here for the whole run, so Rerun's writer never
+        # frees them (see _arrow_empty).
+        k = np.arange(b + 1, dtype=np.int32)
+        self.offsets = {
+            each: pa.array(k * each)
+            for each in {self.n_beads, len(self.striker_sphere), len(self.mwall_dof), 1}
+        }
+        # One thread sends the batches, so the run goes on meanwhile: the numpy loops, the
+        # energy kernel and Rerun's native code release the GIL while they work.
+        self.sender = ThreadPoolExecutor(1, thread_name_prefix="granplug-rerun")
+        self.sending: Future | None = None
 
     def _flush(self) -> None:
-        """Send the buffered samples: one send_columns call per entity."""
-        import rerun as rr
-
-        m, n = self.fill, self.n_beads
+        """Hand the buffered samples to the sender and fill the other buffer meanwhile."""
+        m = self.fill
         if m == 0:
             return
-        u, nq = self.u[:m], self.nq
-        times = [_sim_time(self.t[:m])]
-        lengths = np.full(m, n)
-        # Positions, colours, arrows and energies of the whole batch at once (float64, then
-        # float32 for Rerun): no per-sample Python work.
-        v = u[:, nq : nq + 2 * n]  # (m, 2N) bead velocities, m/s
-        v2 = v * v
-        kinetic = 0.5 * v2 @ self.bead_masses  # (m,) J
-        speed = np.sqrt(v2[:, 0::2] + v2[:, 1::2])  # (m, N) m/s; np.hypot is 5x slower
-        positions = (self.sites + u[:, : 2 * n].reshape(m, n, 2)).astype(np.float32)
-        positions = positions.reshape(m * n, 2)
-        level = np.minimum(speed.ravel() * ((_LUT_SIZE - 1) / self.v_max), _LUT_SIZE - 1)
-        arrows = (v * self.arrow_scale).astype(np.float32).reshape(m * n, 2)
+        self._wait()  # the other buffer is free once its batch is sent
+        t, u = self.t, self.u
+        self.t, self.u = self.spare
+        self.spare = t, u
+        self.fill = 0
+        self.sending = self.sender.submit(self._send, t[:m], u[:m])
+
+    def _wait(self) -> None:
+        """Wait for the batch being sent; its error, if any, is raised here."""
+        sending, self.sending = self.sending, None
+        if sending is not None:
+            sending.result()
+
+    def _send(self, t: np.ndarray, u: np.ndarray) -> None:
+        """Send samples ``t`` (m,) s and states ``u`` (m, n): one send_columns call per
+        entity."""
+        m, n, nq = len(t), self.n_beads, self.nq
+        times = [_sim_time(t)]
         send = self.rec.send_columns
+
+        def offsets(each: int):
+            return self.offsets[each].slice(0, m + 1)
+
+        # Positions, colours, arrows and energies of the whole batch at once, computed in
+        # float64 and rounded once into fresh float32 arrays in Arrow's memory (see
+        # _arrow_empty), which Rerun takes as they are (see _column).
+        v = u[:, nq : nq + 2 * n]  # (m, 2N) bead velocities, m/s
+        centres, centres_a = _arrow_empty((m, 2 * n), np.float32)
+        np.add(u[:, : 2 * n], self.site_flat, out=centres, casting="same_kind")
+        arrows, arrows_a = _arrow_empty((m, 2 * n), np.float32)
+        np.multiply(v, self.arrow_scale, out=arrows, casting="same_kind")
+        v2 = np.multiply(v, v, out=self.v2[:m])
+        kinetic, kinetic_a = _arrow_empty((m,), np.float64)
+        np.matmul(v2, self.bead_masses, out=kinetic)
+        kinetic *= 0.5  # J
+        level = np.add(v2[:, 0::2], v2[:, 1::2], out=self.level[:m])  # |v|², m²/s²
+        np.sqrt(level, out=level)  # np.hypot is 5x slower
+        level *= (_LUT_SIZE - 1) / self.v_max
+        np.minimum(level, _LUT_SIZE - 1, out=level)
+        colors, colors_a = _arrow_empty((m, n), np.uint32)
+        np.take(self.lut, level.astype(np.intp), out=colors)
         send(
             "crystal/beads",
             indexes=times,
-            columns=rr.Points2D.columns(
-                positions=positions, colors=self.lut[level.astype(np.intp)]
-            ).partition(lengths),
+            columns=[
+                _column("Points2D:positions", centres_a, offsets(n)),
+                _column("Points2D:colors", colors_a, offsets(n)),
+            ],
         )
         send(
             "crystal/velocity",
             indexes=times,
-            columns=rr.Arrows2D.columns(origins=positions, vectors=arrows).partition(lengths),
+            columns=[
+                _column("Arrows2D:origins", centres_a, offsets(n)),
+                _column("Arrows2D:vectors", arrows_a, offsets(n)),
+            ],
         )
-        if len(self.striker_sphere):
-            centres = self.striker_site + u[:, self.striker_q].reshape(m, -1, 2)
+        if s := len(self.striker_sphere):
+            strikers, strikers_a = _arrow_empty((m, s, 2), np.float32)
+            np.add(
+                self.striker_site,
+                u[:, self.striker_q].reshape(m, s, 2),
+                out=strikers,
+                casting="same_kind",
+            )
             send(
                 "crystal/strikers",
                 indexes=times,
-                columns=rr.Points2D.columns(
-                    positions=centres.astype(np.float32).reshape(-1, 2)
-                ).partition(np.full(m, len(self.striker_sphere))),
+                columns=[_column("Points2D:positions", strikers_a, offsets(s))],
             )
-        if len(self.mwall_dof):
+        if w := len(self.mwall_dof):
+            segments, segments_a = _arrow_empty((m * w, 2, 2), np.float32)
+            segments[...] = self._wall_segments(u[:, self.mwall_dof])
             send(
                 "crystal/moving_walls",
                 indexes=times,
-                columns=rr.LineStrips2D.columns(
-                    strips=self._wall_segments(u[:, self.mwall_dof])
-                ).partition(np.full(m, len(self.mwall_dof))),
+                columns=[_column("LineStrips2D:strips", segments_a, offsets(w))],
             )
-        send("energy/kinetic", indexes=times, columns=rr.Scalars.columns(scalars=kinetic))
-        total = self.system.total_energy(u)
-        send("energy/total", indexes=times, columns=rr.Scalars.columns(scalars=total))
+        send("energy/kinetic", indexes=times, columns=[_column(_SCALARS, kinetic_a, offsets(1))])
+        total, total_a = _arrow_empty((m,), np.float64)
+        total[:] = self.system.total_energy(u)
+        send("energy/total", indexes=times, columns=[_column(_SCALARS, total_a, offsets(1))])
         for bead in self.probes:
+            speed, speed_a = _arrow_empty((m,), np.float64)
+            np.sqrt(v2[:, 2 * bead] + v2[:, 2 * bead + 1], out=speed)
             send(
                 f"probes/bead_{bead}/speed",
                 indexes=times,
-                columns=rr.Scalars.columns(scalars=speed[:, bead]),
+                columns=[_column(_SCALARS, speed_a, offsets(1))],
             )
-        self._new_buffer()
 
     def _strikers_and_walls(self, system: System) -> None:
         """Index arrays of the exterior strikers and the moving walls into the state vector,
@@ -396,6 +469,80 @@ class Rerun(Observer):
             f"({self.opts['arrow'] * radius:.6g} m) long.\n"
             f"- Bead radius: {radius:.6g} m. Coordinates in m; time `{TIMELINE}` in s.\n"
         )
+
+
+@functools.cache
+def _components() -> dict[str, tuple[rr.ComponentDescriptor, type, pa.DataType]]:
+    """Descriptor, batch class and Arrow type of each component the samples log."""
+    import rerun as rr
+
+    c = rr.components
+    found = {
+        "Points2D:positions": (rr.Points2D.descriptor_positions(), c.Position2DBatch),
+        "Points2D:colors": (rr.Points2D.descriptor_colors(), c.ColorBatch),
+        "Arrows2D:origins": (rr.Arrows2D.descriptor_origins(), c.Position2DBatch),
+        "Arrows2D:vectors": (rr.Arrows2D.descriptor_vectors(), c.Vector2DBatch),
+        "LineStrips2D:strips": (rr.LineStrips2D.descriptor_strips(), c.LineStrip2DBatch),
+        "Scalars:scalars": (rr.Scalars.descriptor_scalars(), c.ScalarBatch),
+    }
+    # Each batch class's Arrow type, as its own conversion makes it.
+    examples = {
+        c.Position2DBatch: [[0.0, 0.0]],
+        c.ColorBatch: [0],
+        c.Vector2DBatch: [[0.0, 0.0]],
+        c.LineStrip2DBatch: [[[0.0, 0.0], [1.0, 1.0]]],
+        c.ScalarBatch: [0.0],
+    }
+    return {
+        name: (d, batch, batch(examples[batch]).as_arrow_array().type)
+        for name, (d, batch) in found.items()
+    }
+
+
+def _arrow_empty(shape: tuple[int, ...], dtype: type) -> tuple[np.ndarray, pa.Array]:
+    """An uninitialised numpy array of ``shape`` to compute into, and the flat Arrow array of
+    the same memory, which Arrow allocated.
+
+    Rerun's writer threads free the arrays they are sent once written. Freeing an Arrow array
+    that wraps numpy memory (what ``pa.array`` of a numpy array makes) must take the GIL,
+    which stalls the writer and interrupts the solver; Arrow's own memory is freed without it.
+    """
+    import pyarrow as pa
+
+    size = int(np.prod(shape))
+    buffer = pa.allocate_buffer(size * np.dtype(dtype).itemsize)
+    array = pa.Array.from_buffers(pa.from_numpy_dtype(dtype), size, [None, buffer])
+    return np.frombuffer(buffer, dtype=dtype).reshape(shape), array
+
+
+def _column(component: str, values: pa.Array, offsets: pa.Array) -> rr.ComponentColumn:
+    """A ``send_columns`` column of ``component`` (e.g. ``"Points2D:positions"``) whose k-th
+    sample holds rows ``offsets[k]`` to ``offsets[k + 1]`` of ``values``, a flat float32
+    array of x, y pairs (points, vectors, or two per line segment), or uint32 colours or
+    float64 scalars.
+
+    The Arrow array shares ``values``' memory and has the batch class's own type, so Rerun
+    takes it as it is (its conversion of numpy input costs ~2 ms per column of 10⁵ points).
+    """
+    import pyarrow as pa
+    import rerun as rr
+
+    descriptor, batch, arrow_type = _components()[component]
+    if pa.types.is_fixed_size_list(arrow_type):
+        array = pa.FixedSizeListArray.from_arrays(values, type=arrow_type)
+    elif pa.types.is_list(arrow_type):
+        points = pa.FixedSizeListArray.from_arrays(values, type=arrow_type.value_type)
+        array = pa.ListArray.from_arrays(_pairs(len(points) // 2), points, type=arrow_type)
+    else:
+        array = values
+    return rr.ComponentColumn(descriptor, batch(array), offsets=offsets)
+
+
+def _pairs(count: int) -> pa.Array:
+    """Offsets 0, 2, 4, ... of ``count`` two-point line strips."""
+    values, array = _arrow_empty((count + 1,), np.int32)
+    values[:] = np.arange(0, 2 * count + 1, 2, dtype=np.int32)
+    return array
 
 
 def _probe_beads(beads: list[int], n_beads: int) -> list[int]:

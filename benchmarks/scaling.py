@@ -25,7 +25,7 @@ def measure(size: int, t_end: float) -> dict:
     import time
 
     import granplug
-    from granplug.kernels import pack
+    from granplug.kernels import pack, pair_chunks
     from granplug.scenario import scenario_from_dict
 
     sc = scenario_from_dict(
@@ -44,8 +44,9 @@ def measure(size: int, t_end: float) -> dict:
     y = np.array(sol.u[-1])  # a state with the wave under way
     dy = np.zeros_like(y)
     kernel = {}
-    for name, rows in (("serial", 0), ("parallel", 2)):
-        data = pack(system.arrays._replace(scratch=np.zeros((rows, system.nq))))
+    a = system.arrays
+    for name, threads in (("serial", 1), ("parallel", 2)):
+        data = pack(a._replace(pair_chunks=pair_chunks(a.pair_i, a.pair_j, threads)))
         system.kernels.rhs(0.0, y, dy, data)
         reps = max(3, int(2e6 / system.n_contacts))
         t0 = time.perf_counter()
@@ -63,7 +64,7 @@ def measure(size: int, t_end: float) -> dict:
         "nfev": sol.stats["nfev"],
         "per_us_s": sol.stats["wall_time"] / (t_end * 1e6),
         "peak_mb": resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024,
-        "parallel_default": bool(system.arrays.scratch.shape[0] > 1),
+        "parallel_default": bool(len(system.arrays.pair_chunks) > 2),
     }
 
 

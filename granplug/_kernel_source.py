@@ -78,31 +78,29 @@ def forces_serial(q, out, p):
 
 @nb.njit(cache=CACHE, nogil=True, parallel=True)
 def forces_parallel(q, out, p):
-    # each chunk of contacts accumulates into its own row of scratch, then the rows are
-    # summed: no two threads write the same memory, and the result does not depend on
-    # how the chunks are scheduled
-    n_chunks = p.scratch.shape[0]
-    n_pairs = p.pair_i.shape[0]
-    n_walls = p.wall_bead.shape[0]
-    for c in nb.prange(n_chunks):
-        buf = p.scratch[c]
-        buf[:] = 0.0
-        pair_forces(q, buf, p, c * n_pairs // n_chunks, (c + 1) * n_pairs // n_chunks)
-        wall_forces(q, buf, p, c * n_walls // n_chunks, (c + 1) * n_walls // n_chunks)
-        if c == 0:
-            moving_wall_forces(q, buf, p)
+    # The first pair_chunks[-1] contacts come in chunks whose beads do not overlap those of
+    # the chunk after next (see granplug.kernels.pair_chunks): the even chunks run at once,
+    # then the odd ones, each writing straight into ``out``. No two threads write the same
+    # memory, and the sums do not depend on how the chunks are scheduled. The rest (the
+    # strikers' contacts) and the walls follow on one thread.
     for a in nb.prange(out.shape[0]):
-        total = 0.0
-        for c in range(n_chunks):
-            total += p.scratch[c, a]
-        out[a] = total
+        out[a] = 0.0
+    ch = p.pair_chunks
+    half = (ch.shape[0] - 1) // 2
+    for c in nb.prange(half):
+        pair_forces(q, out, p, ch[2 * c], ch[2 * c + 1])
+    for c in nb.prange(half):
+        pair_forces(q, out, p, ch[2 * c + 1], ch[2 * c + 2])
+    pair_forces(q, out, p, ch[2 * half], p.pair_i.shape[0])
+    wall_forces(q, out, p, 0, p.wall_bead.shape[0])
+    moving_wall_forces(q, out, p)
 
 
 @nb.njit(cache=CACHE, nogil=True)
 def forces(q, out, p):
     """Generalised forces at displacements ``q`` into ``out`` (N), overwritten; in
-    parallel when the data carry more than one scratch row."""
-    if p.scratch.shape[0] > 1:
+    parallel when the data carry at least two chunks of contacts."""
+    if p.pair_chunks.shape[0] > 2:
         forces_parallel(q, out, p)
     else:
         forces_serial(q, out, p)

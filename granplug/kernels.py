@@ -52,7 +52,7 @@ class KernelArrays(NamedTuple):
     mwall_radius: np.ndarray  # (M,) bead radius
     mwall_k: np.ndarray  # (M,) wall-law coefficient
     calls: np.ndarray  # (2,) int64 counters: rhs calls, jvp calls
-    scratch: np.ndarray  # (C, nq) per-thread force buffers; C ≤ 1 means a serial kernel
+    pair_chunks: np.ndarray  # (K+1,) int64 offsets of contact chunks (pair_chunks()); K < 2: serial
 
 
 _F1, _F2, _I1 = types.float64[::1], types.float64[:, ::1], types.int64[::1]
@@ -75,7 +75,7 @@ _FIELD_TYPES = {
     "mwall_radius": _F1,
     "mwall_k": _F1,
     "calls": _I1,
-    "scratch": _F2,
+    "pair_chunks": _I1,
 }
 assert tuple(_FIELD_TYPES) == KernelArrays._fields
 
@@ -127,7 +127,7 @@ def _new_data(
     mwall_radius,
     mwall_k,
     calls,
-    scratch,
+    pair_chunks,
 ):
     d = structref.new(_DATA_TYPE)
     d.inv_mass = inv_mass
@@ -148,7 +148,7 @@ def _new_data(
     d.mwall_radius = mwall_radius
     d.mwall_k = mwall_k
     d.calls = calls
-    d.scratch = scratch
+    d.pair_chunks = pair_chunks
     return d
 
 
@@ -162,6 +162,34 @@ def pack(arrays: KernelArrays) -> KernelData:
     data = _new_data(*arrays)
     data._arrays = arrays
     return data
+
+
+def pair_chunks(pair_i: np.ndarray, pair_j: np.ndarray, n_threads: int) -> np.ndarray:
+    """Offsets ``o`` (K+1,) splitting the first ``o[-1]`` contacts into K chunks that the
+    parallel force kernel runs in two waves (even chunks, then odd), or ``[0]`` (serial) when
+    no such split exists.
+
+    A chunk touches the beads from its contacts' smallest to largest index; chunks k and k+2
+    must touch disjoint beads, which holds when contacts are listed by their lower bead and
+    join beads a few rows apart (every built-in basin). The prefix ends where the lower bead
+    index first decreases (the strikers' contacts, appended last). K is 4 per thread, halved
+    until the chunks are disjoint; below 4 there is nothing to gain and the answer is serial.
+    """
+    if n_threads < 2 or len(pair_i) == 0:
+        return np.zeros(1, dtype=np.int64)
+    lo = np.minimum(pair_i, pair_j)
+    hi = np.maximum(pair_i, pair_j)
+    down = np.flatnonzero(np.diff(lo) < 0)
+    n = int(down[0]) + 1 if len(down) else len(lo)
+    k = 4 * n_threads
+    while k >= 4 and n >= 16 * k:
+        o = (np.arange(k + 1) * n) // k
+        first = lo[o[:-1]]  # lo is sorted in the prefix: a chunk's smallest bead is its first
+        last = np.maximum.reduceat(hi[:n], o[:-1])
+        if np.all(last[:-2] < first[2:]):
+            return o.astype(np.int64)
+        k //= 2
+    return np.zeros(1, dtype=np.int64)
 
 
 class Kernels(NamedTuple):
@@ -219,7 +247,7 @@ def compile_kernels(pair_fns: tuple, wall_fns: tuple) -> Kernels:
     kernels are compiled as a generated module in :func:`cache_dir` and numba caches them on
     disk: a later process (a new ``granplug run``, a Dask worker) loads them in well under a
     second instead of compiling for about 5 s. A change to a law's module, to the kernels'
-    source or to numba's version makes a new module. Laws whose functions are closures (built
+    source (or this module) or to numba's version makes a new module. Laws whose functions are closures (built
     per instance from options) are compiled in memory, once per process."""
     key = (*pair_fns, *wall_fns)
     if key not in _CACHE:
@@ -266,6 +294,7 @@ def _generated_module(refs: list[tuple[str, str]], body: str, folder: Path):
     text = "\n".join(header) + "\n\n" + body
     digest = hashlib.sha256(text.encode())
     digest.update(nb.__version__.encode())
+    digest.update(Path(__file__).read_bytes())  # KernelData's layout
     for module in sorted({m for m, _ in refs}):
         digest.update(_module_source(module).encode())
     name = f"granplug_kernels_{digest.hexdigest()[:20]}"

@@ -15,7 +15,7 @@ from scipy.optimize import brentq
 from scipy.spatial import cKDTree
 
 from .geometry import Corner, Edge, Geometry
-from .kernels import KernelArrays, KernelData, Kernels, compile_kernels, pack
+from .kernels import KernelArrays, KernelData, Kernels, compile_kernels, pack, pair_chunks
 from .laws import PairLaw, WallLaw
 from .materials import Material
 from .ode import ODEFunction, ODEProblem, PresetTimeCallback, VectorContinuousCallback
@@ -25,9 +25,9 @@ _INT = np.int64
 DEFAULT_ATOL_SCALE = 0.1
 
 
-def _chunks(parallel: bool) -> int:
-    """Scratch rows for the force kernel: one per numba thread when parallel, else 0."""
-    return nb.get_num_threads() if parallel and nb.get_num_threads() > 1 else 0
+def _threads(parallel: bool) -> int:
+    """Threads the force kernel may use: numba's when parallel, else 1."""
+    return nb.get_num_threads() if parallel else 1
 
 
 @dataclass(frozen=True)
@@ -280,7 +280,7 @@ class SystemBuilder:
                 dtype=float,
             ),
             calls=np.zeros(2, dtype=_INT),
-            scratch=np.zeros((_chunks(self.parallel), nq)),
+            pair_chunks=pair_chunks(pairs[:, 0], pairs[:, 1], _threads(self.parallel)),
         )
         u0 = np.zeros(2 * nq)
         for s in strikers:

@@ -117,7 +117,7 @@ def _two_beads(k: float, radius: float, gap: float) -> kernels.KernelArrays:
         mwall_radius=f1,
         mwall_k=f1,
         calls=np.zeros(2, dtype=np.int64),
-        scratch=np.zeros((0, 4)),
+        pair_chunks=np.zeros(1, dtype=np.int64),
     )
 
 

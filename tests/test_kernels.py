@@ -6,7 +6,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from granplug.kernels import pack
+from granplug.kernels import pack, pair_chunks
 from granplug.scenario import scenario_from_dict
 from granplug.system import SystemBuilder
 
@@ -25,8 +25,9 @@ def _system(size=11, parallel=None, interior=False):
     )
     system = sc.build_system()
     if parallel is not None:
-        arrays = system.arrays._replace(scratch=np.zeros((4 if parallel else 0, system.nq)))
-        return system, pack(arrays)
+        a = system.arrays
+        chunks = pair_chunks(a.pair_i, a.pair_j, 2 if parallel else 1)
+        return system, pack(a._replace(pair_chunks=chunks))
     return system, system.data
 
 
@@ -42,7 +43,8 @@ def _random_state(system, scale=2e-6, seed=0):
 def test_parallel_kernel_equals_serial():
     system, serial = _system(parallel=False, interior=True)
     _, parallel = _system(parallel=True, interior=True)
-    assert parallel.scratch.shape[0] == 4
+    assert len(parallel.pair_chunks) == 9  # 8 chunks: 4 per thread
+    assert parallel.pair_chunks[-1] < system.n_contacts  # the strikers' contacts come after
     y = _random_state(system)
     a, b = np.zeros_like(y), np.zeros_like(y)
     system.kernels.rhs(0.0, y, a, serial)
@@ -56,10 +58,29 @@ def test_the_parallel_kernel_is_chosen_by_the_run_table():
 
     for parallel in (False, True):
         sc = scenario_from_dict(
-            {"basin": {"shape": "hexagon", "size": 4}, "run": {"parallel": parallel}}
+            {"basin": {"shape": "hexagon", "size": 8}, "run": {"parallel": parallel}}
         )
-        rows = sc.build_system().arrays.scratch.shape[0]
-        assert rows == (numba.get_num_threads() if parallel and numba.get_num_threads() > 1 else 0)
+        chunks = len(sc.build_system().arrays.pair_chunks) - 1
+        threads = numba.get_num_threads()
+        assert chunks == (4 * threads if parallel and threads > 1 else 0)
+
+
+def test_contact_chunks_never_share_beads_two_apart():
+    """The two waves of the parallel kernel: chunks k and k+2 touch disjoint beads, for every
+    built-in basin; contacts out of order make the split serial."""
+    for shape, size in (("hexagon", 30), ("triangle", 41), ("circle", 31)):
+        sc = scenario_from_dict({"basin": {"shape": shape, "size": size}})
+        a = sc.build_system().arrays
+        o = pair_chunks(a.pair_i, a.pair_j, 2)
+        assert len(o) == 9, shape
+        lo = np.minimum(a.pair_i, a.pair_j)
+        hi = np.maximum(a.pair_i, a.pair_j)
+        spans = [(lo[o[k] : o[k + 1]].min(), hi[o[k] : o[k + 1]].max()) for k in range(8)]
+        assert all(spans[k][1] < spans[k + 2][0] for k in range(6)), shape
+    rng = np.random.default_rng(0)
+    shuffled = rng.permutation(len(a.pair_i))
+    assert list(pair_chunks(a.pair_i[shuffled], a.pair_j[shuffled], 2)) == [0]
+    assert list(pair_chunks(a.pair_i, a.pair_j, 1)) == [0]
 
 
 @pytest.mark.parametrize("interior", [False, True])

@@ -247,8 +247,9 @@ def compile_kernels(pair_fns: tuple, wall_fns: tuple) -> Kernels:
     kernels are compiled as a generated module in :func:`cache_dir` and numba caches them on
     disk: a later process (a new ``granplug run``, a Dask worker) loads them in well under a
     second instead of compiling for about 5 s. A change to a law's module, to the kernels'
-    source (or this module) or to numba's version makes a new module. Laws whose functions are closures (built
-    per instance from options) are compiled in memory, once per process."""
+    source (or this module) or to numba's version makes a new module. Laws whose functions
+    are closures (built per instance from options) are compiled in memory, once per
+    process."""
     key = (*pair_fns, *wall_fns)
     if key not in _CACHE:
         _CACHE[key] = _build(key, cache_dir())

@@ -7,8 +7,12 @@ The basin hexagon of size 11 (397 beads), struck on its top edge at 0.4 m/s, ove
 "on" adds one ``rerun`` observer (mode "save") writing its ``.rrd`` file into a temporary
 folder. Each variant gets one warm-up run (compilation, Rerun's import) and then ``--repeats``
 timed runs, alternating; the table shows medians of the wall time (s) around
-``Scenario.run``, the overhead of recording (%, goal: at most 25 %) and the ``.rrd`` size (MB).
-Nothing reaches the network: ``CI`` is set, which keeps Rerun's analytics off.
+``Scenario.run``, the overhead of recording (%, goal: at most 25 %), the process's CPU time
+(s, all threads: the recording's sender and Rerun's file writer run beside the solver, so on a
+machine with a free core the wall time grows by less than the CPU time) and the ``.rrd`` size
+(MB). The load average before and after is printed too: other processes busy on every core
+leave the recording's threads no core of their own. Nothing reaches the network: ``CI`` is
+set, which keeps Rerun's analytics off.
 """
 
 from __future__ import annotations
@@ -40,16 +44,16 @@ def scenario(recording: bool):
     )
 
 
-def timed_run(recording: bool, root: Path) -> tuple[float, float]:
-    """Wall time (s) of one run into a fresh folder under ``root``, and its .rrd size (MB;
-    0 without recording)."""
+def timed_run(recording: bool, root: Path) -> tuple[float, float, float]:
+    """Wall time (s) and CPU time (s, all threads) of one run into a fresh folder under
+    ``root``, and its .rrd size (MB; 0 without recording)."""
     out = Path(tempfile.mkdtemp(dir=root))
     sc = scenario(recording)
-    start = time.perf_counter()
+    start, cpu = time.perf_counter(), time.process_time()
     sc.run(out=out, progress=False)
-    wall = time.perf_counter() - start
+    wall, cpu = time.perf_counter() - start, time.process_time() - cpu
     rrd = out / "run.rrd"
-    return wall, (rrd.stat().st_size / 1e6 if rrd.is_file() else 0.0)
+    return wall, cpu, (rrd.stat().st_size / 1e6 if rrd.is_file() else 0.0)
 
 
 def main(argv=None) -> None:
@@ -58,26 +62,30 @@ def main(argv=None) -> None:
     args = ap.parse_args(argv)
     os.environ["CI"] = "1"  # Rerun's analytics off
     os.environ.pop("FORCE_RERUN_ANALYTICS", None)
+    load = os.getloadavg()[0]
     with tempfile.TemporaryDirectory(prefix="granplug-recording-") as tmp:
         root = Path(tmp)
         timed_run(False, root)  # warm-up: compilation
         timed_run(True, root)  # warm-up: Rerun's import and first recording
-        off, on, size = [], [], []
+        off, on = [], []
         for _ in range(args.repeats):
-            off.append(timed_run(False, root)[0])
-            wall, mb = timed_run(True, root)
-            on.append(wall)
-            size.append(mb)
-    t_off, t_on = statistics.median(off), statistics.median(on)
+            off.append(timed_run(False, root))
+            on.append(timed_run(True, root))
+    t_off, c_off = (statistics.median(r[i] for r in off) for i in (0, 1))
+    t_on, c_on, size = (statistics.median(r[i] for r in on) for i in (0, 1, 2))
     print(
         f"hexagon 11, single strike at {V0} m/s, t_end = {T_END * 1e3:g} ms, "
-        f"{round(T_END / SAVE_EVERY)} samples, medians of {args.repeats} runs"
+        f"{round(T_END / SAVE_EVERY) + 1} samples, medians of {args.repeats} runs, "
+        f"load average {load:.2f} before, {os.getloadavg()[0]:.2f} after"
     )
-    print("| wall time off (s) | wall time on (s) | overhead (%) | .rrd size (MB) |")
-    print("|---|---|---|---|")
     print(
-        f"| {t_off:.2f} | {t_on:.2f} | {100 * (t_on / t_off - 1):.1f} | "
-        f"{statistics.median(size):.1f} |"
+        "| wall time off (s) | wall time on (s) | overhead (%) "
+        "| CPU time off (s) | CPU time on (s) | .rrd size (MB) |"
+    )
+    print("|---|---|---|---|---|---|")
+    print(
+        f"| {t_off:.2f} | {t_on:.2f} | {100 * (t_on / t_off - 1):.1f} "
+        f"| {c_off:.2f} | {c_on:.2f} | {size:.1f} |"
     )
 
 

@@ -18,7 +18,7 @@ from conftest import rerun_cli
 from granplug_plugins.observers.rerun import speed_colors
 from rerun.chunk import RrdReader
 
-from granplug import PresetTimeCallback, ScenarioError, solve
+from granplug import ObserverError, PresetTimeCallback, ScenarioError, solve
 from granplug.runner import observe
 from granplug.scenario import scenario_from_dict
 
@@ -235,6 +235,28 @@ def test_two_runs_in_one_process_get_their_own_recordings(tmp_path):
     assert ra.recording_id != rb.recording_id
     assert len(temporal(a / "run.rrd", "/crystal/beads")["sim_time"]) == 11
     assert len(temporal(b / "run.rrd", "/crystal/beads")["sim_time"]) == 21
+
+
+def test_a_batch_rerun_refuses_fails_the_run(tmp_path, monkeypatch):
+    """Batches are sent from a thread of the observer's own; a batch Rerun refuses (here its
+    send_columns raises, as for a full disk) still fails the run, with an ObserverError
+    naming the observer and the samples saved so far."""
+    import rerun as rr
+
+    sent = []
+    send_columns = rr.RecordingStream.send_columns
+
+    def refuse_the_second_batch(self, entity_path, **kwargs):
+        sent.append(entity_path)
+        if sent.count("crystal/beads") == 2:
+            raise OSError("disk full")
+        send_columns(self, entity_path, **kwargs)
+
+    monkeypatch.setattr(rr.RecordingStream, "send_columns", refuse_the_second_batch)
+    with pytest.raises(ObserverError, match="'rerun' failed: OSError: disk full") as err:
+        scenario(t_end=3e-5, batch=4).run(out=tmp_path, progress=False)
+    assert 8 <= len(err.value.solution.t) < 31
+    assert (tmp_path / "solution.npz").is_file()
 
 
 def test_bad_options_are_rejected():

@@ -19,11 +19,16 @@ class ODEFunction:
     Both may be numba-compiled functions: an algorithm then calls them with no Python in
     between. ``pack(p)``, if given, turns the problem's parameters into the object ``f`` and
     ``jvp`` actually take (sharing memory with ``p``), once per solve rather than per call.
+
+    ``jac(t, u, du, values, p)``, if given, fills the nonzero values of ∂f/∂u in the order of
+    ``jac_prototype``, a scipy CSC sparsity pattern (for sparse direct linear solvers).
     """
 
     f: Callable
     jvp: Callable | None = None
     pack: Callable | None = None
+    jac: Callable | None = None
+    jac_prototype: Any = None
 
     def packed(self, p: Any) -> Any:
         """What ``f`` and ``jvp`` take for parameters ``p``."""

@@ -7,30 +7,69 @@ Jacobian, ruinous here. The linear solver is therefore matrix-free GMRES, and th
 
 - ``"none"`` (default): J·v = 0. GMRES then returns the residual in one iteration and Newton's
   method becomes the functional (fixed-point) iteration that Adams methods use on non-stiff
-  problems; each iteration costs one RHS call and O(n) vector work. For the paper's strike
-  this is the fastest setting at equal error (benchmarks/work_precision.py).
+  problems; each iteration costs one RHS call and O(n) vector work.
 - ``"analytic"``: the system's compiled Jacobian–vector product (about one RHS evaluation).
 - ``"difference"``: CVODE's difference quotient (one extra RHS call per product).
 - ``"auto"``: analytic when the problem has a jvp, else difference (the BDF default).
+
+Other settings, each an entry of benchmarks/work_precision.py (docs/performance.md has the
+table that chose the defaults):
+
+- ``preconditioner = "identity"``: with no linear-solver setup at all (matrix-free GMRES, no
+  preconditioner) CVODE forgets its estimate of the Newton convergence rate at every step and
+  needs about two iterations per step; an identity preconditioner with a setup routine makes
+  it keep the estimate, and one iteration usually suffices. That saves a third of the RHS
+  calls, but every iteration then makes two more Python callbacks (the preconditioner solves)
+  through scikit-sundae, which costs about as much as it saves.
+- ``linear_solver = "sparse"``: SuperLU_MT on the sparse analytic Jacobian
+  (:mod:`granplug.jacobian`; the problem must carry it, see
+  :func:`granplug.jacobian.with_sparse_jacobian`). Newton's method proper; SuperLU_MT's
+  factorisations and solves dominate the time.
+- ``max_order``, ``max_nonlinear_iters``, ``krylov_dim``, ``max_step``, ``max_num_steps``.
 """
 
 from __future__ import annotations
 
+import warnings
+
 import numba as nb
 import numpy as np
-from sksundae.cvode import CVODE, CVODEJacTimes
+from sksundae.cvode import CVODE, CVODEJacTimes, CVODEPrecond
 
 from granplug import Algorithm, Option, hookimpl
 from granplug.ode import StepResult
 
 _ITERATIVE = ("gmres", "bicgstab", "tfqmr")
-_LINSOLVERS = (*_ITERATIVE, "dense")
+_LINSOLVERS = (*_ITERATIVE, "sparse", "dense")
 _JACOBIANS = ("none", "analytic", "difference", "auto")
+_PRECONDITIONERS = ("none", "identity")
+
+
+def _zero_jv(t, y, fy, v, jv, p):
+    # plain Python: ndarray.fill costs about half of a numba call's argument unboxing
+    jv.fill(0.0)
 
 
 @nb.njit(cache=True)
-def _zero_jv(t, y, fy, v, jv, p):
-    jv[:] = 0.0
+def _identity_psolve(t, y, fy, r, z, gamma, delta, lr, p):
+    z[:] = r
+
+
+def _psetup(t, y, fy, jok, jcur, gamma, p):
+    jcur[0] = True  # nothing to set up; reported as fresh so that CVODE trusts it
+
+
+def _identity_precond(direct: bool) -> CVODEPrecond:
+    if direct:
+        return CVODEPrecond(_psetup, _identity_psolve)
+
+    def setup(t, y, fy, jok, jcur, gamma):
+        jcur[0] = True
+
+    def solve(t, y, fy, r, z, gamma, delta, lr):
+        z[:] = r
+
+    return CVODEPrecond(setup, solve)
 
 
 class CVODEAdams(Algorithm):
@@ -45,6 +84,29 @@ class CVODEAdams(Algorithm):
             "linear solver of the Newton iteration",
             check=lambda s: s in _LINSOLVERS,
             expect=" | ".join(_LINSOLVERS),
+        ),
+        "preconditioner": Option(
+            str,
+            "none",
+            "none, or identity: a preconditioner that does nothing but gives CVODE a "
+            "linear-solver setup, after which it keeps its Newton convergence-rate estimate "
+            "from step to step (about one RHS call per step instead of two with J·v = 0)",
+            check=lambda s: s in _PRECONDITIONERS,
+            expect=" | ".join(_PRECONDITIONERS),
+        ),
+        "max_nonlinear_iters": Option(
+            int,
+            3,
+            "Newton iterations allowed per step",
+            check=lambda n: n >= 1,
+            expect="an integer ≥ 1",
+        ),
+        "sparse_threads": Option(
+            int,
+            1,
+            "threads of the sparse direct solver (SuperLU_MT)",
+            check=lambda n: n >= 1,
+            expect="an integer ≥ 1",
         ),
         "krylov_dim": Option(
             int,
@@ -120,6 +182,7 @@ class _Stepper:
             linsolver=o["linear_solver"],
             max_num_steps=o["max_num_steps"],
             max_step=o["max_step"],
+            max_nonlin_iters=o["max_nonlinear_iters"],
         )
         # Packed parameters (granplug's KernelData) or a non-empty tuple go to CVODE as
         # userdata, and the compiled functions are called with no Python frame in between.
@@ -135,6 +198,15 @@ class _Stepper:
 
         if o["max_order"]:
             kw["max_order"] = o["max_order"]
+        if o["linear_solver"] == "sparse":
+            jac, pattern = getattr(prob.f, "jac", None), getattr(prob.f, "jac_prototype", None)
+            if jac is None or pattern is None:
+                raise ValueError(
+                    "linear_solver = 'sparse' needs a problem with a sparse Jacobian "
+                    "(ODEFunction jac and jac_prototype; granplug.jacobian.with_sparse_jacobian)"
+                )
+            kw.update(sparsity=pattern, nthreads=o["sparse_threads"])
+            kw["jacfn"] = jac if direct else (lambda t, y, yp, jj: jac(t, y, yp, jj, p))
         if o["linear_solver"] in _ITERATIVE:
             kw["krylov_dim"] = o["krylov_dim"]
             jacobian = o["jacobian"]
@@ -147,6 +219,8 @@ class _Stepper:
             if jacobian != "difference":
                 jv = jvp if direct else (lambda t, y, yp, v, out: jvp(t, y, yp, v, out, p))
                 kw["jactimes"] = CVODEJacTimes(None, jv)
+            if o["preconditioner"] == "identity":
+                kw["precond"] = _identity_precond(direct)
         if events is not None:
             g = events.g
             p_user = prob.p  # conditions see the problem's own parameters
@@ -162,7 +236,10 @@ class _Stepper:
             eventsfn.terminal = [True] * events.n
             eventsfn.direction = list(events.directions)
             kw.update(eventsfn=eventsfn, num_events=events.n)
-        self.solver = CVODE(rhs, **kw)
+        with warnings.catch_warnings():
+            # scikit-sundae warns that our jacfn replaces its difference-quotient one
+            warnings.filterwarnings("ignore", "Custom sparse Jacobian", UserWarning)
+            self.solver = CVODE(rhs, **kw)
         self._counts = {"nfev": 0, "njev": 0, "restarts": -1}
         self._last = None
 

@@ -106,12 +106,17 @@ class _Stepper:
                     self.solver.t, self.solver.y, "fail", message=f"{self.alg.name}: {msg}"
                 )
             self.t_prev, self.t_cur = self.solver.t_old, self.solver.t
-            self.dense = self.solver.dense_output()
+            self.dense = None  # built when a sample or an event needs it, not at every step
             if self.events:
                 self._find_roots()
 
     def _y_at(self, t):
-        return self.solver.y if t == self.solver.t else self.dense(t)
+        return self.solver.y if t == self.solver.t else self._dense()(t)
+
+    def _dense(self):
+        if self.dense is None:
+            self.dense = self.solver.dense_output()
+        return self.dense
 
     def _find_roots(self):
         g_new = self._g(self.t_cur, self.solver.y)
@@ -121,9 +126,10 @@ class _Stepper:
             up = a < 0 <= b
             down = a > 0 >= b
             if (d == 0 and (up or down)) or (d == 1 and up) or (d == -1 and down):
+                dense = self._dense()
 
-                def gk(t, k=k):
-                    return self._g(t, self.dense(t))[k]
+                def gk(t, k=k, dense=dense):
+                    return self._g(t, dense(t))[k]
 
                 # the dense output may not bracket the zero exactly as the step values do
                 # (LSODA's interpolant): then the crossing is placed at the step's end

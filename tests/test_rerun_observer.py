@@ -238,9 +238,8 @@ def test_two_runs_in_one_process_get_their_own_recordings(tmp_path):
 
 
 def test_a_batch_rerun_refuses_fails_the_run(tmp_path, monkeypatch):
-    """Batches are sent from a thread of the observer's own; a batch Rerun refuses (here its
-    send_columns raises, as for a full disk) still fails the run, with an ObserverError
-    naming the observer and the samples saved so far."""
+    """A batch Rerun refuses (here its send_columns raises, as for a full disk) fails the run
+    with an ObserverError naming the observer, and the samples saved so far are written."""
     import rerun as rr
 
     sent = []
@@ -255,7 +254,7 @@ def test_a_batch_rerun_refuses_fails_the_run(tmp_path, monkeypatch):
     monkeypatch.setattr(rr.RecordingStream, "send_columns", refuse_the_second_batch)
     with pytest.raises(ObserverError, match="'rerun' failed: OSError: disk full") as err:
         scenario(t_end=3e-5, batch=4).run(out=tmp_path, progress=False)
-    assert 8 <= len(err.value.solution.t) < 31
+    assert 8 <= len(err.value.solution.t) < 31  # refused at the second batch of 4
     assert (tmp_path / "solution.npz").is_file()
 
 

@@ -23,10 +23,10 @@ Entities (coordinates in m, as in the basin's geometry):
 
 Samples are buffered and sent with one ``send_columns`` call per entity every ``batch``
 samples, so a run of many samples costs a few calls per batch, not one per bead or sample.
-A sample only copies the state vector. A batch is handed to a sender thread, which computes
-positions, colours, arrows and probe speeds with vectorised numpy, the energies with the
-compiled stacked kernel, and sends them as ready Arrow columns while the run goes on (those
-loops and Rerun's own writer thread work without the GIL, so on a second core).
+A sample only copies the state vector; per batch, positions, colours, arrows and probe speeds
+come from vectorised numpy, the energies from the compiled kernel over the stacked states,
+and each column goes to Rerun as a ready Arrow array of the component's own type (see
+``_column``). Rerun's own thread encodes and writes them.
 :func:`granplug.recording.load_recording` reads a saved recording back into arrays.
 """
 
@@ -34,7 +34,6 @@ from __future__ import annotations
 
 import functools
 from collections.abc import Callable
-from concurrent.futures import Future, ThreadPoolExecutor
 from typing import TYPE_CHECKING
 
 import numpy as np
@@ -303,11 +302,9 @@ class Rerun(Observer):
     def on_finish(self, solution: Solution) -> None:
         try:
             self._flush()
-            self._wait()
             # Raises if a viewer never answered (modes spawn and connect).
             self.rec.flush()
         finally:
-            self.sender.shutdown()
             # Closing the sink writes the .rrd footer; without it the file stays incomplete
             # until the stream is garbage-collected.
             self.rec.disconnect()
@@ -318,10 +315,9 @@ class Rerun(Observer):
 
         b = self.opts["batch"]
         self.fill = 0
-        # Two sample buffers: the run fills one while the sender computes from the other.
+        # Reused from batch to batch, like the scratch arrays: Rerun only ever gets arrays
+        # computed from them.
         self.t, self.u = np.empty(b), np.empty((b, 2 * self.nq))
-        self.spare = np.empty(b), np.empty((b, 2 * self.nq))
-        # The sender's scratch arrays; Rerun only ever gets arrays computed from them.
         self.v2 = np.empty((b, 2 * self.n_beads))
         self.level = np.empty((b, self.n_beads))
         # Sample k's instances are rows offsets[k] to offsets[k + 1] of a column; a batch of
@@ -332,32 +328,15 @@ class Rerun(Observer):
             each: pa.array(k * each)
             for each in {self.n_beads, len(self.striker_sphere), len(self.mwall_dof), 1}
         }
-        # One thread sends the batches, so the run goes on meanwhile: the numpy loops, the
-        # energy kernel and Rerun's native code release the GIL while they work.
-        self.sender = ThreadPoolExecutor(1, thread_name_prefix="granplug-rerun")
-        self.sending: Future | None = None
 
     def _flush(self) -> None:
-        """Hand the buffered samples to the sender and fill the other buffer meanwhile."""
-        m = self.fill
-        if m == 0:
-            return
-        self._wait()  # the other buffer is free once its batch is sent
-        t, u = self.t, self.u
-        self.t, self.u = self.spare
-        self.spare = t, u
-        self.fill = 0
-        self.sending = self.sender.submit(self._send, t[:m], u[:m])
-
-    def _wait(self) -> None:
-        """Wait for the batch being sent; its error, if any, is raised here."""
-        sending, self.sending = self.sending, None
-        if sending is not None:
-            sending.result()
+        """Send the buffered samples: one send_columns call per entity."""
+        if self.fill:
+            m, self.fill = self.fill, 0
+            self._send(self.t[:m], self.u[:m])
 
     def _send(self, t: np.ndarray, u: np.ndarray) -> None:
-        """Send samples ``t`` (m,) s and states ``u`` (m, n): one send_columns call per
-        entity."""
+        """Send samples at times ``t`` (m,) s of states ``u`` (m, n)."""
         m, n, nq = len(t), self.n_beads, self.nq
         times = [_sim_time(t)]
         send = self.rec.send_columns

@@ -170,7 +170,6 @@ class Rerun(Observer):
         self.system = system
         self.n_beads = g.n_beads
         self.nq = system.nq
-        self.sites = g.sites
         self.bead_masses = system.masses[: 2 * g.n_beads]
         self._strikers_and_walls(system)
         self.probes = _probe_beads(self.opts["probe_beads"], g.n_beads)
@@ -514,6 +513,8 @@ def _column(component: str, values: pa.Array, offsets: pa.Array) -> rr.Component
         array = pa.ListArray.from_arrays(_pairs(len(points) // 2), points, type=arrow_type)
     else:
         array = values
+    # Offsets as an Arrow array (not numpy): ComponentColumn hands them to
+    # pa.ListArray.from_arrays, which uses them as they are.
     return rr.ComponentColumn(descriptor, batch(array), offsets=offsets)
 
 

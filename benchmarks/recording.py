@@ -8,10 +8,10 @@ The basin hexagon of size 11 (397 beads), struck on its top edge at 0.4 m/s, ove
 folder. Each variant gets one warm-up run (compilation, Rerun's import) and then ``--repeats``
 timed runs, alternating; the table shows medians of the wall time (s) around
 ``Scenario.run``, the overhead of recording (%, goal: at most 25 %), the process's CPU time
-(s, all threads: the recording's sender and Rerun's file writer run beside the solver, so on a
-machine with a free core the wall time grows by less than the CPU time) and the ``.rrd`` size
-(MB). The load average before and after is printed too: other processes busy on every core
-leave the recording's threads no core of their own. Nothing reaches the network: ``CI`` is
+(s, all threads: Rerun's file writer encodes and compresses the recording beside the solver,
+so on a machine with a free core the wall time grows by less than the CPU time) and the
+``.rrd`` size (MB). The load average before and after is printed too: other processes busy on
+every core leave that writer no core of its own. Nothing reaches the network: ``CI`` is
 set, which keeps Rerun's analytics off.
 """
 

@@ -1,39 +1,78 @@
-"""Work–precision of the paper's hexagon strike (331 beads, 2 ms): granplug's CVODE default
-against scipy's solve_ivp (RK45, DOP853) on a vectorised numpy RHS and on granplug's own
-compiled RHS, all in one run.
+"""Work–precision of the paper's strikes: the hexagon (331 beads, 2 ms) and the circle (1615
+beads, 1 ms), granplug's CVODE settings against scipy's solve_ivp (RK45, DOP853, LSODA) on a
+vectorised numpy RHS and on granplug's own compiled RHS, all in one run.
 
-Error: the worst relative L2 error of the velocity field at 0.275, 0.525, 1.0 and 2.0 ms against
-a reference run (DOP853, rtol 1e-12). Wall times are medians of ``--repeats`` runs.
+Error: the worst relative L2 error of the bead velocity field at the sample times against a
+reference run (DOP853, rtol 1e-12, on the compiled RHS). Wall times are medians of
+``--repeats`` runs (one run where a single run takes over half a second). Every entry uses the same
+per-component absolute tolerances (``System.default_atol``) unless it says otherwise.
 
-    python benchmarks/work_precision.py [--repeats 3] [--quick] [--markdown docs/performance.md]
+Each granplug run's time is split into the kernels (call counts × the kernels' own time per
+call), the Python between CVODE and the kernels (every scikit-sundae callback, counted, × the
+cost of one callback measured on a tiny crystal, plus granplug's driver outside CVODE) and
+CVODE's own work (the rest: its vector operations and linear algebra).
+
+    python benchmarks/work_precision.py [--repeats 3] [--quick] [--markdown table.md]
+        [--plot docs/figures/work_precision.png]
 """
 
 from __future__ import annotations
 
 import argparse
+import dataclasses
+import re
+import shutil
 import statistics
+import subprocess
+import sys
+import tempfile
 import time
+from dataclasses import dataclass, field
+from pathlib import Path
 
+import granplug_plugins.solvers.cvode as cvode_plugin
 import numba as nb
 import numpy as np
 from scipy.integrate import solve_ivp
-from sksundae.cvode import CVODE, CVODEJacTimes
 
 import granplug
+from granplug.jacobian import system_jacobian
 from granplug.scenario import scenario_from_dict
 
-TIMES = np.array([0.0, 0.275e-3, 0.525e-3, 1.0e-3, 2.0e-3])
+CASES = {
+    "hexagon": ({"shape": "hexagon", "size": 11}, [0.275e-3, 0.525e-3, 1.0e-3, 2.0e-3]),
+    "circle": ({"shape": "circle", "size": 43}, [0.25e-3, 0.5e-3, 1.0e-3]),
+}
+TARGETS = (1e-2, 1e-3, 1e-4)
+DEFAULT = "cvode Adams, GMRES J·v = 0 (default)"
+GRANPLUG_RK45 = "granplug scipy-rk45 (compiled RHS, granplug's driver)"
 
 
-def paper_system():
+@dataclass
+class Case:
+    name: str
+    system: object
+    times: np.ndarray
+    jac: object = None
+    ref: np.ndarray | None = None
+    costs: dict = field(default_factory=dict)
+
+    @property
+    def t_end(self) -> float:
+        return float(self.times[-1])
+
+
+def make_case(name: str) -> Case:
+    basin, times = CASES[name]
     sc = scenario_from_dict(
         {
-            "basin": {"shape": "hexagon", "size": 11},
+            "basin": basin,
             "strikers": [{"kind": "single", "edge": "top", "v0": 0.4}],
-            "run": {"t_end": 2e-3},
+            "run": {"t_end": times[-1]},
         }
     )
-    return sc.build_system()
+    system = sc.build_system()
+    return Case(name, system, np.array([0.0, *times]), jac=system_jacobian(system))
 
 
 def numpy_rhs(system):
@@ -74,40 +113,172 @@ def compiled_fun(system):
     return f
 
 
-def velocity_error(system, u, ref):
+def velocity_error(case: Case, u: np.ndarray) -> float:
+    s = case.system
     worst = 0.0
-    for k in range(1, len(TIMES)):
-        v, vr = system.velocity(u[k]), system.velocity(ref[k])
-        worst = max(worst, np.linalg.norm(v - vr) / np.linalg.norm(vr))
+    for k in range(1, len(case.times)):
+        v, vr = s.velocity(u[k]), s.velocity(case.ref[k])
+        worst = max(worst, float(np.linalg.norm(v - vr) / np.linalg.norm(vr)))
     return worst
 
 
-def run_granplug(system, rtol, **alg):
-    prob = system.ode_problem((0.0, TIMES[-1]), rtol=rtol)
-    sol = granplug.solve(
-        prob, granplug.plugins.get_solver("cvode-adams")(**alg), saveat=TIMES, progress=False
-    )
-    return sol.u, sol.stats["wall_time"], int(sol.p.calls[0]), int(sol.p.calls[1])
+# --- granplug runs ----------------------------------------------------------------------------
+class _Timed:
+    """An algorithm whose stepper's calls are timed: what ``granplug.solve`` spends outside
+    them (building the CVODE object included) is the driver's Python."""
+
+    def __init__(self, alg):
+        self.alg, self.name, self.opts = alg, alg.name, alg.opts
+        self.inside = 0.0
+
+    def stepper(self, prob, **kw):
+        st = self.alg.stepper(prob, **kw)
+        for method in ("advance", "reset"):
+            inner = getattr(st, method)
+
+            def timed(*args, inner=inner, **kw):
+                t0 = time.perf_counter()
+                try:
+                    return inner(*args, **kw)
+                finally:
+                    self.inside += time.perf_counter() - t0
+
+            setattr(st, method, timed)
+        return st
 
 
-def run_scipy(system, fun, method, rtol):
-    atol = system.default_atol(rtol)
-    t0 = time.perf_counter()
-    res = solve_ivp(
-        fun, (0.0, TIMES[-1]), system.u0, method=method, rtol=rtol, atol=atol, t_eval=TIMES
-    )
-    wall = time.perf_counter() - t0
-    return res.y.T, wall, res.nfev, 0
+class _Counts:
+    """Counts the calls of the plugin's own callbacks (zero J·v, identity preconditioner) by
+    swapping them for counting Python functions while a counting run builds its solver."""
+
+    NAMES = ("_zero_jv", "_identity_psolve", "_psetup")
+
+    def __enter__(self):
+        self.n = 0
+        self.saved = {k: getattr(cvode_plugin, k) for k in self.NAMES}
+        zero_jv, psolve, psetup = self.saved.values()
+
+        def count_jv(t, y, fy, v, jv, p):
+            self.n += 1
+            zero_jv(t, y, fy, v, jv, p)
+
+        def count_psolve(t, y, fy, r, z, gamma, delta, lr, p):
+            self.n += 1
+            psolve(t, y, fy, r, z, gamma, delta, lr, p)
+
+        def count_psetup(t, y, fy, jok, jcur, gamma, p):
+            self.n += 1
+            psetup(t, y, fy, jok, jcur, gamma, p)
+
+        for k, fn in zip(self.NAMES, (count_jv, count_psolve, count_psetup), strict=True):
+            setattr(cvode_plugin, k, fn)
+        return self
+
+    def __exit__(self, *exc):
+        for k, fn in self.saved.items():
+            setattr(cvode_plugin, k, fn)
 
 
-def timed(fn, repeats):
-    runs = [fn() for _ in range(repeats)]
-    u, _, nf, nj = runs[0]
-    return u, statistics.median(r[1] for r in runs), nf, nj
+@dataclass(frozen=True)
+class GranplugEntry:
+    label: str
+    solver: str = "cvode-adams"
+    options: dict = field(default_factory=dict)
+    atol_scale: float = 0.1
+    sparse: bool = False
+    min_rtol: float = 0.0
+
+    def problem(self, case: Case, rtol: float):
+        prob = case.system.ode_problem((0.0, case.t_end), rtol=rtol, atol_scale=self.atol_scale)
+        if self.sparse:
+            f = dataclasses.replace(prob.f, jac=case.jac.fill, jac_prototype=case.jac.pattern)
+            prob = granplug.ode.remake(prob, f=f)
+        return prob
+
+    def run(self, case: Case, rtol: float, count: bool = False) -> dict:
+        prob = self.problem(case, rtol)
+        alg = granplug.plugins.get_solver(self.solver)(**self.options)
+        if count:
+            with _Counts() as c:
+                sol = granplug.solve(prob, alg, saveat=case.times, progress=False)
+            calls = sol.p.calls
+            return {
+                "callbacks": int(calls[0] + calls[1] + sol.stats.get("njev", 0) + c.n),
+                "rhs": int(calls[0]),
+                "jvp": int(calls[1]),
+                "jac": int(sol.stats.get("njev", 0)) if self.sparse else 0,
+            }
+        timed = _Timed(alg)
+        sol = granplug.solve(prob, timed, saveat=case.times, progress=False)
+        if sol.retcode != "Success":
+            raise RuntimeError(f"{self.label}: {sol.message}")
+        wall = sol.stats["wall_time"]
+        return {
+            "u": sol.u,
+            "time": wall,
+            "driver": wall - timed.inside,
+            "nfev": int(sol.p.calls[0]),
+        }
 
 
+@dataclass(frozen=True)
+class ScipyEntry:
+    label: str
+    method: str
+    numpy: bool
+    min_rtol: float = 0.0
+
+    def run(self, case: Case, rtol: float) -> dict:
+        s = case.system
+        fun = numpy_rhs(s) if self.numpy else compiled_fun(s)
+        atol = s.default_atol(rtol)
+        t0 = time.perf_counter()
+        res = solve_ivp(
+            fun,
+            (0.0, case.t_end),
+            s.u0,
+            method=self.method,
+            rtol=rtol,
+            atol=atol,
+            t_eval=case.times,
+        )
+        wall = time.perf_counter() - t0
+        if res.status != 0:
+            raise RuntimeError(f"{self.label}: {res.message}")
+        return {"u": res.y.T, "time": wall, "nfev": int(res.nfev)}
+
+
+ENTRIES = [
+    GranplugEntry(DEFAULT),
+    GranplugEntry(
+        "cvode Adams, J·v = 0, identity preconditioner", options={"preconditioner": "identity"}
+    ),
+    GranplugEntry("cvode Adams, GMRES analytic J·v", options={"jacobian": "analytic"}),
+    GranplugEntry(
+        "cvode Adams, sparse direct, analytic J",
+        options={"linear_solver": "sparse"},
+        sparse=True,
+        min_rtol=1e-7,  # about 1 s a run at 1e-7 already
+    ),
+    GranplugEntry("cvode BDF, GMRES analytic J·v", solver="cvode-bdf"),
+    GranplugEntry("cvode Adams, max order 3", options={"max_order": 3}),
+    GranplugEntry("cvode Adams, max order 4", options={"max_order": 4}),
+    GranplugEntry("cvode Adams, max order 5", options={"max_order": 5}),
+    GranplugEntry("cvode Adams, atol scale 1", atol_scale=1.0),
+    GranplugEntry("cvode Adams, atol scale 0.01", atol_scale=0.01),
+    GranplugEntry(GRANPLUG_RK45, solver="scipy-rk45"),
+    ScipyEntry("scipy RK45, numpy RHS", "RK45", True),
+    ScipyEntry("scipy DOP853, numpy RHS", "DOP853", True),
+    ScipyEntry("scipy LSODA, numpy RHS", "LSODA", True),
+    ScipyEntry("scipy RK45, compiled RHS", "RK45", False),
+    ScipyEntry("scipy DOP853, compiled RHS", "DOP853", False),
+    ScipyEntry("scipy LSODA, compiled RHS", "LSODA", False),
+]
+
+
+# --- per-call costs ---------------------------------------------------------------------------
 @nb.njit
-def _kernel_loop(rhs, y, dy, p, n):
+def _rhs_loop(rhs, y, dy, p, n):
     for _ in range(n):
         rhs(0.0, y, dy, p)
 
@@ -118,194 +289,360 @@ def _jvp_loop(jvp, y, dy, v, jv, p, n):
         jvp(0.0, y, dy, v, jv, p)
 
 
-@nb.njit
-def _zero_jv(t, y, dy, v, jv, p):
-    jv[:] = 0.0
+def _per_call(fn, reps):
+    fn(10)
+    t0 = time.perf_counter()
+    fn(reps)
+    return (time.perf_counter() - t0) / reps
 
 
-@nb.njit
-def _noop(t, y, dy, p):
-    dy[:] = 0.0
-
-
-def breakdown(system, reps=20000):
-    """Per-call costs in µs: the kernel alone, the jvp alone, the Python→numba call, and a
-    CVODE step with a no-op RHS of the same size (CVODE's vector work plus the wrapper)."""
-    sol = granplug.solve(system.ode_problem((0, 0.5e-3)), saveat=[0, 0.5e-3], progress=False)
+def kernel_costs(case: Case, reps: int = 5000) -> dict:
+    """The kernels' own time per call (s) at the state halfway through the run."""
+    s = case.system
+    half = case.t_end / 2
+    sol = granplug.solve(s.ode_problem((0, half)), saveat=[half], progress=False)
     y = np.array(sol.u[-1])
-    dy, v, jv = np.zeros_like(y), np.random.default_rng(0).normal(size=y.size), np.zeros_like(y)
-    p, k = system.data, system.kernels
-    _kernel_loop(k.rhs, y, dy, p, 10)
-    _jvp_loop(k.jvp, y, dy, v, jv, p, 10)
-    t0 = time.perf_counter()
-    _kernel_loop(k.rhs, y, dy, p, reps)
-    t_kernel = (time.perf_counter() - t0) / reps
-    t0 = time.perf_counter()
-    _jvp_loop(k.jvp, y, dy, v, jv, p, reps)
-    t_jvp = (time.perf_counter() - t0) / reps
-    _noop(0.0, y, dy, p)
-    t0 = time.perf_counter()
-    for _ in range(reps):
-        _noop(0.0, y, dy, p)
-    t_dispatch = (time.perf_counter() - t0) / reps
-    # CVODE with a no-op RHS, forced to take small steps: its own per-call work + the wrapper
-    # (three output times: with two, scikit-sundae keeps every step by concatenation)
-    solver = CVODE(
-        _noop,
-        method="Adams",
-        userdata=p,
-        linsolver="gmres",
-        rtol=1e-6,
-        atol=1e-12,
-        max_step=1e-9,
-        max_num_steps=10**7,
-        max_order=5,
-        jactimes=CVODEJacTimes(None, _zero_jv),
-    )
-    t0 = time.perf_counter()
-    res = solver.solve(np.array([0.0, 1e-5, 2e-5]), np.zeros(y.size))
-    t_cvode_call = (time.perf_counter() - t0) / res.nfev
+    dy, jv = np.zeros_like(y), np.zeros_like(y)
+    v = np.random.default_rng(0).normal(size=y.size)
+    p, k = s.data, s.kernels
+    values = np.zeros(case.jac.pattern.nnz)
     return {
-        "kernel_us": t_kernel * 1e6,
-        "jvp_us": t_jvp * 1e6,
-        "dispatch_us": t_dispatch * 1e6,
-        "cvode_noop_per_call_us": t_cvode_call * 1e6,
-        "contacts": system.n_contacts,
-        "contacts_per_s": system.n_contacts / t_kernel,
+        "rhs": _per_call(lambda n: _rhs_loop(k.rhs, y, dy, p, n), reps),
+        "jvp": _per_call(lambda n: _jvp_loop(k.jvp, y, dy, v, jv, p, n), reps),
+        "jac": _per_call(lambda n: [case.jac.fill(0.0, y, dy, values, p) for _ in range(n)], 200),
     }
 
 
-def time_at_error(rows, target):
+def _profile_key(entry: GranplugEntry) -> tuple:
+    """Entries that make the same kinds of callbacks share one profile."""
+    opts = {k: v for k, v in entry.options.items() if k != "max_order"}
+    return (entry.solver, tuple(sorted(opts.items())), entry.sparse)
+
+
+def _py_spy() -> str | None:
+    here = Path(sys.executable).with_name("py-spy")
+    return str(here) if here.exists() else shutil.which("py-spy")
+
+
+def profile_shares(case_name: str, index: int, rtol: float, seconds: float) -> dict | None:
+    """Kernel, CVODE and Python shares of entry ``index``'s runs at ``rtol``, from a py-spy
+    native profile of a child process repeating the run for ``seconds``: a sample whose
+    innermost frame is numba-compiled code (unsymbolised) is the kernel; one inside a
+    scikit-sundae callback wrapper, or in granplug's or scipy's Python, is Python; one in the
+    SUNDIALS (or SuperLU_MT, OpenMP) libraries is CVODE's own work."""
+    spy = _py_spy()
+    if spy is None:
+        return None
+    with tempfile.TemporaryDirectory() as tmp:
+        out = Path(tmp) / "profile.txt"
+        cmd = [spy, "record", "--native", "-r", "200", "-f", "raw", "-o", str(out), "--"]
+        cmd += [sys.executable, __file__, "--profile-child", case_name, str(index), str(rtol)]
+        cmd += [str(seconds)]
+        subprocess.run(cmd, capture_output=True, check=False)
+        if not out.exists():
+            return None
+        counts = {"kernel": 0, "cvode": 0, "python": 0}
+        for line in out.read_text().splitlines():
+            stack, _, n = line.rpartition(" ")
+            if "_profile_loop (" not in stack or "solve (granplug/ode/solve.py" not in stack:
+                continue
+            frames = stack.split(";")
+            if re.match(r"\s*0x[0-9a-f]+ \(\?\)", frames[-1]):
+                kind = "kernel"
+            elif any("_wrapper (" in f and "_cy_" in f for f in frames):
+                kind = "python"
+            elif any(re.search(r"libsundials|superlu|libgomp|libomp", f, re.I) for f in frames):
+                kind = "cvode"
+            else:
+                kind = "python"
+            counts[kind] += int(n)
+    total = sum(counts.values())
+    return {k: v / total for k, v in counts.items()} if total else None
+
+
+def _profile_loop(solve_once, seconds: float) -> None:
+    t0 = time.perf_counter()
+    while time.perf_counter() - t0 < seconds:
+        solve_once()
+
+
+def _profile_child(case_name: str, index: int, rtol: float, seconds: float) -> None:
+    """Repeat one granplug entry's solve (the problem built once, as the table's wall times
+    exclude building it)."""
+    case = make_case(case_name)
+    entry = ENTRIES[index]
+    prob = entry.problem(case, rtol)
+    alg = granplug.plugins.get_solver(entry.solver)(**entry.options)
+
+    def solve_once():
+        granplug.solve(prob, alg, saveat=case.times, progress=False)
+
+    solve_once()
+    _profile_loop(solve_once, seconds)
+
+
+# --- tables -----------------------------------------------------------------------------------
+def time_at_error(rows: list[dict], target: float) -> float:
     """Wall time at ``target`` error from a least-squares line through log(time) against
-    log(error). The error of this chaotic system scatters by a factor of about 2 around its
-    trend from one tolerance to the next, so a fit over the whole table is a steadier
-    comparison than interpolating between two neighbouring rows."""
-    pts = np.array([(r["error"], r["time"]) for r in rows if 1e-5 <= r["error"] <= 1e-1])
-    if len(pts) < 2:
+    log(error) over the rows within a factor 30 of the target; NaN where the rows do not
+    reach within a factor 2 of it. The error of this chaotic system scatters by about 2× from
+    one tolerance to the next, so a fit is steadier than interpolating two neighbours."""
+    err = np.array([r["error"] for r in rows])
+    if not (err.min() <= 2 * target and err.max() >= target / 2):
         return float("nan")
-    slope, intercept = np.polyfit(np.log(pts[:, 0]), np.log(pts[:, 1]), 1)
+    near = [r for r in rows if target / 30 <= r["error"] <= target * 30]
+    if len(near) < 2:
+        return float("nan")
+    x = np.log([r["error"] for r in near])
+    y = np.log([r["time"] for r in near])
+    slope, intercept = np.polyfit(x, y, 1)
     return float(np.exp(intercept + slope * np.log(target)))
+
+
+def measure(case: Case, rtols: list[float], repeats: int) -> dict:
+    table = {}
+    for entry in ENTRIES:
+        rows = []
+        for rtol in [r for r in rtols if r >= entry.min_rtol]:
+            first = entry.run(case, rtol)
+            more = repeats - 1 if first["time"] < 0.5 else 0
+            runs = [first] + [entry.run(case, rtol) for _ in range(more)]
+            row = {
+                "rtol": rtol,
+                "error": velocity_error(case, first["u"]),
+                "time": statistics.median(r["time"] for r in runs),
+                "runs": len(runs),
+                "nfev": first["nfev"],
+            }
+            if isinstance(entry, GranplugEntry):
+                row["driver"] = statistics.median(r["driver"] for r in runs)
+                row.update(entry.run(case, rtol, count=True))
+            rows.append(row)
+        table[entry.label] = rows
+        print(f"  {case.name}: {entry.label} done", flush=True)
+    return table
+
+
+PROFILE_RTOL = 1e-7
+
+
+def calibrate(case: Case, table: dict, seconds: float) -> tuple[dict, list[str]]:
+    """Python time per callback for each kind of granplug entry, from a profile of its run at
+    PROFILE_RTOL (or its tightest tolerance) and the counts of that run; and the sampled
+    shares as table rows."""
+    per_cb, lines = {}, []
+    for i, entry in enumerate(ENTRIES):
+        key = _profile_key(entry) if isinstance(entry, GranplugEntry) else None
+        if key is None or key in per_cb:
+            continue
+        rows = table[entry.label]
+        row = min(rows, key=lambda r: abs(np.log(r["rtol"] / PROFILE_RTOL)))
+        shares = profile_shares(case.name, i, row["rtol"], seconds)
+        if shares is None:
+            per_cb[key] = None
+            continue
+        per_cb[key] = shares["python"] * row["time"] / row["callbacks"]
+        k, c, p = (100 * shares[x] for x in ("kernel", "cvode", "python"))
+        lines.append(
+            f"| {entry.label} | {row['rtol']:.0e} | {k:.0f}% | {c:.0f}% | {p:.0f}% | "
+            f"{row['callbacks']} | {per_cb[key] * 1e6:.2f} |"
+        )
+    head = [
+        "| method | rtol | kernel | CVODE (SUNDIALS libraries) | Python | callbacks | "
+        "Python per callback (µs) |",
+        "|---|---|---|---|---|---|---|",
+    ]
+    return per_cb, head + lines
+
+
+def breakdown(entry, row: dict, costs: dict, per_cb: dict) -> tuple[float, float, float] | None:
+    """Kernel, CVODE and Python seconds of a granplug run: kernel calls × their cost; the
+    callbacks × the profiled Python per callback; CVODE the rest (for scipy-rk45 the rest is
+    scipy's Python)."""
+    cb = per_cb.get(_profile_key(entry))
+    kernel = row["rhs"] * costs["rhs"] + row["jvp"] * costs["jvp"] + row["jac"] * costs["jac"]
+    if entry.solver.startswith("scipy"):
+        return kernel, 0.0, row["time"] - kernel
+    if cb is None:
+        return None
+    python = row["callbacks"] * cb
+    return kernel, row["time"] - kernel - python, python
+
+
+def report(case: Case, table: dict, per_cb: dict) -> list[str]:
+    entries = {e.label: e for e in ENTRIES}
+    out = [
+        "| method | rtol | error | wall time (s) | runs | RHS evals | kernel | CVODE | Python |",
+        "|---|---|---|---|---|---|---|---|---|",
+    ]
+    python_shares = []
+    for name, rows in table.items():
+        for r in rows:
+            split = "– | – | –"
+            parts = breakdown(entries[name], r, case.costs, per_cb) if "rhs" in r else None
+            if parts is not None:
+                k, c, p = (100 * x / r["time"] for x in parts)
+                split = f"{k:.0f}% | {c:.0f}% | {p:.0f}%"
+                if not entries[name].solver.startswith("scipy"):
+                    python_shares.append(p)
+            out.append(
+                f"| {name} | {r['rtol']:.0e} | {r['error']:.2e} | {r['time']:.4f} | {r['runs']} | "
+                f"{r['nfev']} | {split} |"
+            )
+    t_at = {name: [time_at_error(rows, e) for e in TARGETS] for name, rows in table.items()}
+    best = [np.nanmin([t[i] for t in t_at.values()]) for i in range(len(TARGETS))]
+    ours = t_at[DEFAULT]
+    head = " | ".join(f"error {e:g}" for e in TARGETS)
+    out += [
+        "",
+        f"Wall time (s, fitted) at each error, in brackets its ratio to granplug's default "
+        f"({case.name}):",
+        "",
+        f"| method | {head} |",
+        "|---|" + "---|" * len(TARGETS),
+    ]
+    for name, ts in t_at.items():
+        cells = " | ".join(
+            "–" if np.isnan(t) else f"{t:.4f} ({t / o:.2f})" for t, o in zip(ts, ours, strict=True)
+        )
+        out.append(f"| {name} | {cells} |")
+    numpy_names = [n for n in table if "numpy RHS" in n]
+    out += ["", f"| goal ({case.name}) | " + head + " |", "|---|" + "---|" * len(TARGETS)]
+    for label, short in ((DEFAULT, "cvode default"), (GRANPLUG_RK45, "granplug scipy-rk45")):
+        mine = t_at[label]
+        vs_numpy = [np.nanmin([t_at[n][i] for n in numpy_names]) / mine[i] for i in range(3)]
+        vs_best = [mine[i] / best[i] for i in range(len(TARGETS))]
+        out += [
+            f"| fastest scipy entry on the numpy RHS ÷ {short} (goal ≥ 5) | "
+            + " | ".join(f"{x:.2f}" for x in vs_numpy)
+            + " |",
+            f"| {short} ÷ fastest entry of the table (goal ≤ 1.2) | "
+            + " | ".join(f"{x:.2f}" for x in vs_best)
+            + " |",
+        ]
+    out.append(
+        "| fastest entry | " + " | ".join(_fastest(t_at, i) for i in range(len(TARGETS))) + " |"
+    )
+    if python_shares:
+        out.append(
+            f"| Python share of the CVODE runs (goal ≤ 10%) | {min(python_shares):.0f}–"
+            f"{max(python_shares):.0f}% over all CVODE rows | | |"
+        )
+    return out
+
+
+def _fastest(t_at: dict, i: int) -> str:
+    return min(t_at, key=lambda n: np.nan_to_num(t_at[n][i], nan=np.inf))
+
+
+def plot(cases: list[Case], tables: dict, path: str) -> None:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, axes = plt.subplots(1, len(cases), figsize=(7 * len(cases), 7.5), squeeze=False)
+    cmap = plt.get_cmap("tab20")
+    for ax, case in zip(axes[0], cases, strict=True):
+        for k, (name, rows) in enumerate(tables[case.name].items()):
+            ours = not name.startswith("scipy")
+            style = "-" if ours else ("--" if "numpy" in name else ":")
+            ax.loglog(
+                [r["time"] for r in rows],
+                [r["error"] for r in rows],
+                style,
+                marker="s" if name == GRANPLUG_RK45 else "o",
+                ms=3,
+                lw=2.5 if name == DEFAULT else 1.2,
+                color="black" if name == DEFAULT else cmap(k),
+                label=name,
+            )
+        ax.axhspan(1e-4, 1e-2, color="0.93", zorder=0)
+        s = case.system
+        ax.set_title(f"{case.name}: {s.n_beads} beads, {case.t_end * 1e3:g} ms")
+        ax.set_xlabel("wall time (s)")
+        ax.set_ylabel("velocity-field error (relative L2, worst sample)")
+        ax.grid(True, which="both", alpha=0.3)
+    handles, labels = axes[0][0].get_legend_handles_labels()
+    fig.legend(handles, labels, loc="lower center", ncol=3, fontsize=8, frameon=False)
+    fig.tight_layout(rect=(0, 0.2, 1, 1))
+    fig.savefig(path, dpi=110)
 
 
 def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--repeats", type=int, default=3)
-    ap.add_argument("--quick", action="store_true", help="fewer tolerances")
+    ap.add_argument("--quick", action="store_true", help="two tolerances, one run, hexagon only")
     ap.add_argument("--markdown", help="also write the tables to this Markdown file")
+    ap.add_argument("--plot", help="write the work–precision figure (PNG) here")
+    ap.add_argument("--profile-child", nargs=4, help=argparse.SUPPRESS)
     args = ap.parse_args(argv)
+    if args.profile_child:
+        name, index, rtol, seconds = args.profile_child
+        _profile_child(name, int(index), float(rtol), float(seconds))
+        return
 
-    system = paper_system()
-    compiled = compiled_fun(system)
-    numpy_f = numpy_rhs(system)
-    y_test = system.u0 + 1e-7 * np.random.default_rng(1).normal(size=system.u0.size)
-    assert np.allclose(compiled(0, y_test), numpy_f(0, y_test), rtol=1e-9, atol=1e-9)
-    run_granplug(system, 1e-4)  # compile
-
-    print("reference: DOP853, rtol 1e-12 ...", flush=True)
-    t0 = time.perf_counter()
-    ref = solve_ivp(
-        compiled,
-        (0, TIMES[-1]),
-        system.u0,
-        method="DOP853",
-        rtol=1e-12,
-        atol=system.default_atol(1e-12),
-        t_eval=TIMES,
-    ).y.T
-    print(f"  {time.perf_counter() - t0:.1f} s")
-
-    rtols = (
-        [1e-4, 1e-5, 1e-6, 1e-7]
-        if args.quick
-        else [1e-4, 3e-5, 1e-5, 3e-6, 1e-6, 3e-7, 1e-7, 3e-8, 1e-8]
-    )
-    entries = {
-        "granplug cvode-adams (default)": lambda r: run_granplug(system, r),
-        "granplug cvode-adams, analytic Jv": lambda r: run_granplug(system, r, jacobian="analytic"),
-        "granplug cvode-adams, difference Jv": lambda r: run_granplug(
-            system, r, jacobian="difference"
-        ),
-        "scipy RK45, numpy RHS": lambda r: run_scipy(system, numpy_f, "RK45", r),
-        "scipy DOP853, numpy RHS": lambda r: run_scipy(system, numpy_f, "DOP853", r),
-        "scipy RK45, compiled RHS": lambda r: run_scipy(system, compiled, "RK45", r),
-        "scipy DOP853, compiled RHS": lambda r: run_scipy(system, compiled, "DOP853", r),
-    }
-    table = {}
-    for name, fn in entries.items():
-        rows = []
-        for rtol in rtols:
-            u, wall, nf, nj = timed(lambda fn=fn, rtol=rtol: fn(rtol), args.repeats)
-            rows.append(
-                {
-                    "rtol": rtol,
-                    "error": velocity_error(system, u, ref),
-                    "time": wall,
-                    "nfev": nf,
-                    "njv": nj,
-                }
+    names = ["hexagon"] if args.quick else list(CASES)
+    repeats = 1 if args.quick else args.repeats
+    rtols = [1e-4, 3e-5, 1e-5, 3e-6, 1e-6, 3e-7, 1e-7, 3e-8, 1e-8, 1e-9]
+    if args.quick:
+        rtols = [1e-6, 1e-8]
+    ref_rtol = 1e-10 if args.quick else 1e-12
+    t_start = time.perf_counter()
+    with open("/proc/loadavg") as fh:
+        load = " ".join(fh.read().split()[:3])
+    cases, tables, lines = [], {}, [f"Load average at the start: {load}.", ""]
+    for name in names:
+        case = make_case(name)
+        s = case.system
+        y = s.u0 + 1e-7 * np.random.default_rng(1).normal(size=s.u0.size)
+        assert np.allclose(compiled_fun(s)(0.0, y), numpy_rhs(s)(0.0, y), rtol=1e-9, atol=1e-9)
+        print(f"{name}: reference DOP853 rtol {ref_rtol:g} ...", flush=True)
+        refs = []
+        for r in (ref_rtol, ref_rtol * 10):
+            res = solve_ivp(
+                compiled_fun(s),
+                (0, case.t_end),
+                s.u0,
+                method="DOP853",
+                rtol=r,
+                atol=s.default_atol(r),
+                t_eval=case.times,
             )
-        table[name] = rows
-
-    lines = [
-        "| method | rtol | error | wall time (s) | RHS evals | Jv evals |",
-        "|---|---|---|---|---|---|",
-    ]
-    for name, rows in table.items():
-        for r in rows:
-            lines.append(
-                f"| {name} | {r['rtol']:.0e} | {r['error']:.2e} | {r['time']:.4f} | "
-                f"{r['nfev']} | {r['njv']} |"
-            )
-    target = 2e-3
-    t_at = {name: time_at_error(rows, target) for name, rows in table.items()}
-    ours = t_at["granplug cvode-adams (default)"]
-    lines2 = [
-        f"| method | wall time at error {target:g} (s, fitted) | ratio to granplug default |",
-        "|---|---|---|",
-    ]
-    for name, t in t_at.items():
-        lines2.append(f"| {name} | {t:.4f} | {t / ours:.2f} |")
-    b = breakdown(system)
-    default_rows = table["granplug cvode-adams (default)"]
-    mid = min(default_rows, key=lambda r: abs(np.log(r["error"] / target)))
-    kernel_s = (mid["nfev"] * b["kernel_us"] + mid["njv"] * b["jvp_us"]) * 1e-6
-    cvode_s = mid["nfev"] * b["cvode_noop_per_call_us"] * 1e-6
-    lines3 = [
-        "| per call | µs |",
-        "|---|---|",
-        f"| RHS kernel ({b['contacts']} contacts; {b['contacts_per_s'] / 1e6:.0f} M contacts/s) "
-        f"| {b['kernel_us']:.2f} |",
-        f"| Jacobian–vector product kernel | {b['jvp_us']:.2f} |",
-        f"| Python → numba call (dispatch, unboxing 4 arguments) | {b['dispatch_us']:.2f} |",
-        f"| CVODE Adams with a no-op RHS of the same size, per RHS call (its vector work, "
-        f"scikit-sundae's wrappers, dispatch) | {b['cvode_noop_per_call_us']:.2f} |",
-        "",
-        f"At rtol {mid['rtol']:.0e} (error {mid['error']:.1e}) the default run takes "
-        f"{mid['time'] * 1e3:.1f} ms for {mid['nfev']} RHS and {mid['njv']} analytic Jv calls: "
-        f"kernels {kernel_s * 1e3:.1f} ms ({100 * kernel_s / mid['time']:.0f}%), CVODE's own "
-        f"work and the wrappers around each call about {cvode_s * 1e3:.1f} ms "
-        f"({100 * cvode_s / mid['time']:.0f}%), the rest "
-        f"({(mid['time'] - kernel_s - cvode_s) * 1e3:.1f} ms) the driver's Python.",
-    ]
-    out = "\n".join(
-        [
-            "## Work–precision: paper hexagon, 2 ms",
+            refs.append(res.y.T)
+        case.ref = refs[0]
+        ref_err = velocity_error(case, refs[1])
+        case.costs = kernel_costs(case)
+        for entry in ENTRIES:  # compile everything outside the timings
+            entry.run(case, 1e-4)
+        tables[name] = measure(case, rtols, repeats)
+        per_cb, sampled = calibrate(case, tables[name], 1.5 if args.quick else 4.0)
+        cases.append(case)
+        c = case.costs
+        lines += [
+            f"### {name}: {s.n_beads} beads, {s.u0.size} unknowns, {s.n_contacts} contacts, "
+            f"{case.t_end * 1e3:g} ms",
             "",
-            *lines,
+            *report(case, tables[name], per_cb),
             "",
-            f"## Time to reach an error of {target:g}",
+            "Where a CVODE run's time goes, sampled by py-spy (--native) at one tolerance "
+            "per kind of run:",
             "",
-            *lines2,
+            *sampled,
             "",
-            "## Where the time goes",
+            f"Reference check: DOP853 at rtol {ref_rtol * 10:g} differs from the reference by "
+            f"{ref_err:.1e}. Kernels per call: RHS {c['rhs'] * 1e6:.2f} µs, J·v "
+            f"{c['jvp'] * 1e6:.2f} µs, sparse Jacobian fill {c['jac'] * 1e6:.1f} µs.",
             "",
-            *lines3,
         ]
-    )
+    lines.append(f"Whole benchmark: {time.perf_counter() - t_start:.0f} s.")
+    out = "\n".join(lines)
     print(out)
     if args.markdown:
         with open(args.markdown, "w") as fh:
             fh.write(out + "\n")
+    if args.plot:
+        plot(cases, tables, args.plot)
 
 
 if __name__ == "__main__":

@@ -47,11 +47,12 @@ def measure(size: int, t_end: float) -> dict:
     a = system.arrays
     for name, threads in (("serial", 1), ("parallel", 2)):
         data = pack(a._replace(pair_chunks=pair_chunks(a.pair_i, a.pair_j, threads)))
-        system.kernels.rhs(0.0, y, dy, data)
+        rhs = system.kernels.rhs_parallel if threads > 1 else system.kernels.rhs
+        rhs(0.0, y, dy, data)
         reps = max(3, int(2e6 / system.n_contacts))
         t0 = time.perf_counter()
         for _ in range(reps):
-            system.kernels.rhs(0.0, y, dy, data)
+            rhs(0.0, y, dy, data)
         kernel[name] = (time.perf_counter() - t0) / reps
     return {
         "size": size,

@@ -76,7 +76,10 @@ def forces_serial(q, out, p):
     moving_wall_forces(q, out, p)
 
 
-@nb.njit(cache=CACHE, nogil=True, parallel=True)
+# Never cached: numba's disk cache mishandles parallel functions called from cached ones (a
+# process that loads a second overload, say rhs with an int t, crashed). The parallel
+# variants compile in memory, only for systems that ask for them.
+@nb.njit(cache=False, nogil=True, parallel=True)
 def forces_parallel(q, out, p):
     # The first pair_chunks[-1] contacts come in chunks whose beads do not overlap those of
     # the chunk after next (see granplug.kernels.pair_chunks): the even chunks run at once,
@@ -98,24 +101,40 @@ def forces_parallel(q, out, p):
 
 @nb.njit(cache=CACHE, nogil=True)
 def forces(q, out, p):
-    """Generalised forces at displacements ``q`` into ``out`` (N), overwritten; in
-    parallel when the data carry at least two chunks of contacts."""
-    if p.pair_chunks.shape[0] > 2:
-        forces_parallel(q, out, p)
-    else:
-        forces_serial(q, out, p)
+    """Generalised forces at displacements ``q`` into ``out`` (N), overwritten."""
+    forces_serial(q, out, p)
 
 
-@nb.njit(cache=CACHE, nogil=True)
-def rhs(t, y, dy, p):
+@nb.njit(inline="always")
+def velocities(y, dy, p):
+    """dq/dt = v into the first half of ``dy``, counting the call; returns nq."""
     nq = p.inv_mass.shape[0]
     p.calls[0] += 1
     for a in range(nq):
         dy[a] = y[nq + a]
-    acc = dy[nq:]
-    forces(y[:nq], acc, p)
-    for a in range(nq):
+    return nq
+
+
+@nb.njit(inline="always")
+def accelerations(acc, p):
+    """Forces in ``acc`` divided by the masses, in place."""
+    for a in range(acc.shape[0]):
         acc[a] *= p.inv_mass[a]
+
+
+@nb.njit(cache=CACHE, nogil=True)
+def rhs(t, y, dy, p):
+    nq = velocities(y, dy, p)
+    forces_serial(y[:nq], dy[nq:], p)
+    accelerations(dy[nq:], p)
+
+
+@nb.njit(cache=False, nogil=True)
+def rhs_parallel(t, y, dy, p):
+    """:func:`rhs` with the forces from :func:`forces_parallel`."""
+    nq = velocities(y, dy, p)
+    forces_parallel(y[:nq], dy[nq:], p)
+    accelerations(dy[nq:], p)
 
 
 @nb.njit(cache=CACHE, nogil=True)

@@ -196,13 +196,24 @@ class Kernels(NamedTuple):
     """Compiled functions for one pair of laws, taking a :class:`KernelData` ``d``:
     ``rhs(t, y, dy, d)`` and ``jvp(t, y, dy, v, jv, d)`` fill their output in place;
     ``potential(q, d)`` returns J; ``potentials(states, nq, out, d)`` fills the energy of each
-    row of a (T, n) stack; ``forces(q, out, d)`` fills generalised forces (N)."""
+    row of a (T, n) stack; ``forces(q, out, d)`` fills generalised forces (N).
+
+    ``rhs_parallel`` and ``forces_parallel`` are the same on every numba thread, over the
+    chunks in ``d.pair_chunks`` (serially if it has none); they are compiled in memory on
+    first use, never cached on disk. :meth:`parallel` is this set with them as ``rhs`` and
+    ``forces``."""
 
     rhs: Any
     jvp: Any
     potential: Any
     potentials: Any
     forces: Any
+    rhs_parallel: Any
+    forces_parallel: Any
+
+    def parallel(self) -> Kernels:
+        """These kernels with ``rhs`` and ``forces`` running in parallel."""
+        return self._replace(rhs=self.rhs_parallel, forces=self.forces_parallel)
 
 
 _CACHE: dict[tuple, Kernels] = {}

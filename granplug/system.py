@@ -295,6 +295,8 @@ class SystemBuilder:
             callbacks.append(_freeze_walls(walls, nq))
         if kernels is None:
             kernels = compile_kernels(self.pair_law.functions(), self.wall_law.functions())
+        if len(arrays.pair_chunks) > 2:
+            kernels = kernels.parallel()
         return System(
             geometry=g,
             bead_materials=mats,

@@ -34,6 +34,7 @@ from granplug.scenario import scenario_from_dict
 system = scenario_from_dict(json.loads(sys.argv[1])).build_system()
 y = np.array(json.loads(sys.argv[2]))
 dy = np.zeros_like(y)
+system.kernels.rhs(0, y, np.zeros_like(y), system.data)  # a second overload (int t)
 system.kernels.rhs(0.0, y, dy, system.data)
 energy = system.kernels.potential(y[: system.nq], system.data)
 stats = {
@@ -53,6 +54,7 @@ def test_a_second_process_loads_the_kernels_from_disk(tmp_path):
     rng = np.random.default_rng(1)
     y = np.concatenate([rng.normal(scale=2e-6, size=system.nq), rng.normal(size=system.nq)])
     dy = np.zeros_like(y)
+    built.rhs(0, y, np.zeros_like(y), system.data)  # numba once crashed loading this overload
     built.rhs(0.0, y, dy, system.data)
     energy = built.potential(y[: system.nq], system.data)
     assert energy > 0 and np.count_nonzero(dy[system.nq :]) > system.nq // 2
@@ -69,7 +71,7 @@ def test_a_second_process_loads_the_kernels_from_disk(tmp_path):
     child = json.loads(out.stdout.splitlines()[-1])
     assert child["module"].startswith(str(tmp_path / "kernels"))
     for name, (hits, misses) in child["stats"].items():
-        assert (hits, misses) == (1, 0), f"{name} was compiled again instead of loaded"
+        assert misses == 0 and hits >= 1, f"{name} was compiled again instead of loaded"
     np.testing.assert_array_equal(np.array(child["dy"]), dy)
     assert child["energy"] == energy
 

@@ -48,7 +48,7 @@ def test_parallel_kernel_equals_serial():
     y = _random_state(system)
     a, b = np.zeros_like(y), np.zeros_like(y)
     system.kernels.rhs(0.0, y, a, serial)
-    system.kernels.rhs(0.0, y, b, parallel)
+    system.kernels.rhs_parallel(0.0, y, b, parallel)
     assert np.count_nonzero(a) > system.nq  # real forces
     np.testing.assert_allclose(b, a, rtol=1e-12, atol=1e-12 * np.max(np.abs(a)))
 
@@ -60,9 +60,11 @@ def test_the_parallel_kernel_is_chosen_by_the_run_table():
         sc = scenario_from_dict(
             {"basin": {"shape": "hexagon", "size": 8}, "run": {"parallel": parallel}}
         )
-        chunks = len(sc.build_system().arrays.pair_chunks) - 1
+        system = sc.build_system()
+        chunks = len(system.arrays.pair_chunks) - 1
         threads = numba.get_num_threads()
         assert chunks == (4 * threads if parallel and threads > 1 else 0)
+        assert (system.kernels.rhs is system.kernels.rhs_parallel) == bool(chunks)
 
 
 def test_contact_chunks_never_share_beads_two_apart():

@@ -1,6 +1,8 @@
 """Ensemble benchmark: 16 runs of the paper's hexagon (11 beads per edge, struck at 0.4..1.6 m/s
 on its top edge, 1 ms, samples every 0.25 us) on a 2-worker Dask LocalCluster against the same
-16 runs one after the other in this process.
+16 runs one after the other in this process, and against the same 16 runs on a plain
+``ProcessPoolExecutor`` of as many processes (no scheduler: what the machine itself gives two
+processes doing this work).
 
     python benchmarks/ensemble.py [--runs 16] [--workers 2] [--repeats 2]
 
@@ -49,6 +51,24 @@ def timed(ens: EnsembleProblem, alg, runs: int) -> tuple[float, list[dict], floa
     return time.perf_counter() - t0, sol.u, sol.stats["run_time"]
 
 
+def _pool_init() -> None:
+    EnsembleSerial().warm_up(ScenarioProblem(PAPER))
+
+
+def _pool_run(i: int) -> float:
+    """Trajectory ``i`` in a worker of the process pool; its maximum kinetic energy (J)."""
+    sol = V0s()(ScenarioProblem(PAPER), i, 1).run()
+    return float(sol.metrics["max_kinetic_energy"])
+
+
+def timed_pool(pool, runs: int) -> float:
+    """Wall time (s) of the runs spread over an already warm ``ProcessPoolExecutor``: the
+    same work with no scheduler at all, i.e. what this machine gives two processes."""
+    t0 = time.perf_counter()
+    list(pool.map(_pool_run, range(runs)))
+    return time.perf_counter() - t0
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--runs", type=int, default=16)
@@ -71,6 +91,14 @@ def main() -> None:
         dask_alg.warm_up(prob)
         warm = time.perf_counter() - t1
         dist = [timed(ens, dask_alg, args.runs) for _ in range(args.repeats)]
+
+    import multiprocessing
+    from concurrent.futures import ProcessPoolExecutor
+
+    ctx = multiprocessing.get_context("spawn")
+    with ProcessPoolExecutor(args.workers, mp_context=ctx, initializer=_pool_init) as pool:
+        list(pool.map(_pool_run, range(args.workers)))  # every worker started and warm
+        pooled = [timed_pool(pool, args.runs) for _ in range(args.repeats)]
 
     same = all(
         a["max_kinetic_energy"] == b["max_kinetic_energy"]
@@ -95,9 +123,15 @@ def main() -> None:
         f"({in_worker * 1e3:.0f} ms/run on a worker; all: "
         f"{', '.join(f'{t:.2f}' for t, _, _ in dist)} s)"
     )
+    tp = statistics.median(pooled)
     print(
-        f"  speed-up {ts / td:.2f}x; distributed overhead {overhead * 1e3:.0f} ms per run "
-        f"(worker time outside the runs)"
+        f"  plain ProcessPoolExecutor, {args.workers} processes (no Dask): {tp:7.2f} s  "
+        f"(all: {', '.join(f'{t:.2f}' for t in pooled)} s)"
+    )
+    print(
+        f"  speed-up {ts / td:.2f}x on Dask, {ts / tp:.2f}x on the plain process pool (the "
+        f"machine's own ceiling for this work); distributed overhead "
+        f"{overhead * 1e3:.0f} ms per run (worker time outside the runs)"
     )
     print(
         f"  cold costs, not in the above: compile here {compile_here:.1f} s; cluster start "

@@ -305,7 +305,18 @@ class EnsembleThreads(EnsembleAlgorithm):
                     fut.cancel()
 
 
-_QUIET_WORKERS = {"distributed.worker.profile.enabled": False}
+# What the LocalCluster we start runs with (benchmarks/ensemble.py, 16 hexagon runs on 2
+# workers: 1.55x -> 1.67x against serial). Dask's workers sample their own stacks every 10 ms
+# for the dashboard's profile; their event loops wake every 20 ms to measure their own lag,
+# every 500 ms for system statistics and every 100 ms for memory. Each wake-up takes the GIL
+# from a run, which hands it over at every one of scikit-sundae's Python callbacks. None of it
+# is shown without a dashboard; memory is still watched, once a second.
+_QUIET_WORKERS = {
+    "distributed.worker.profile.enabled": False,
+    "distributed.admin.tick.interval": "1s",
+    "distributed.admin.system-monitor.interval": "5s",
+    "distributed.worker.memory.monitor-interval": "1s",
+}
 
 
 class EnsembleDask(EnsembleAlgorithm):
@@ -351,9 +362,6 @@ class EnsembleDask(EnsembleAlgorithm):
         if self.address is not None:
             self._client = Client(self.address, set_as_default=False)
             return
-        # Dask's workers sample their own Python stacks every 10 ms for the dashboard's
-        # profile; on a busy 2-core machine that costs a worker about 10% of every run
-        # (benchmarks/ensemble.py: 173 -> 156 ms per run). The workers we start do not.
         with dask.config.set(_QUIET_WORKERS):
             self._cluster = LocalCluster(
                 n_workers=self.n_workers or os.cpu_count() or 1,

@@ -179,7 +179,12 @@ class Scenario:
         """The ODE problem of this scenario (builds the system if not given)."""
         system = system or self.build_system()
         r = self.data["run"]
-        return system.ode_problem((0.0, r["t_end"]), rtol=r["rtol"], atol_scale=r["atol_scale"])
+        prob = system.ode_problem((0.0, r["t_end"]), rtol=r["rtol"], atol_scale=r["atol_scale"])
+        if r["solver_options"].get("linear_solver") == "sparse":
+            from .jacobian import with_sparse_jacobian
+
+            prob = with_sparse_jacobian(prob, system)  # CVODE's sparse direct solver needs it
+        return prob
 
     def algorithm(self):
         r = self.data["run"]

@@ -98,3 +98,19 @@ def test_sparse_solver_without_a_jacobian_is_refused():
     prob = system.ode_problem((0.0, 1e-5))
     with pytest.raises(ValueError, match="sparse Jacobian"):
         granplug.solve(prob, granplug.plugins.get_solver("cvode-adams")(linear_solver="sparse"))
+
+
+def test_a_scenario_asking_for_the_sparse_solver_gets_the_jacobian():
+    from granplug.scenario import scenario_from_dict
+
+    sc = scenario_from_dict(
+        {
+            "basin": {"shape": "hexagon", "size": 3},
+            "strikers": [{"kind": "single", "edge": "top", "v0": 0.4}],
+            "run": {"t_end": 5e-5, "solver_options": {"linear_solver": "sparse"}},
+        }
+    )
+    prob = sc.problem()
+    assert prob.f.jac is not None and prob.f.jac_prototype is not None
+    sol = sc.run(None, progress=False)
+    assert sol.retcode == "Success" and sol.stats["njev"] > 0

@@ -1,9 +1,10 @@
-"""Cost against crystal size: hexagons of 331, 3k, 30k, 300k and 1M beads struck at 0.4 m/s.
+"""Cost against crystal size: hexagons of 331, 3k, 30k, 100k, 300k and 1M beads struck at 0.4 m/s.
 
 For each size, in a fresh process: the time per RHS evaluation (kernel alone, serial and
 parallel), the solver's wall time per simulated microsecond over the first ``--t-end`` seconds
 (observers off, two samples), and the process's peak memory. Prints a table and the fitted
-exponent of RHS cost against N (the goal is at most 1.1).
+exponents of RHS cost against N (the goal is at most 1.1) for the serial kernel and for the
+faster of the serial and parallel kernels.
 
     python benchmarks/scaling.py [--t-end 2e-5] [--max-size 578]
 """
@@ -17,7 +18,7 @@ import sys
 
 import numpy as np
 
-SIZES = [11, 32, 100, 317, 578]  # beads per edge: 331, 2977, 29701, 300547, 1000519 beads
+SIZES = [11, 32, 100, 183, 317, 578]  # beads per edge: 331, 2977, 29701, 99919, 300517, 1000519
 
 
 def measure(size: int, t_end: float) -> dict:
@@ -102,11 +103,13 @@ def main(argv=None):
             flush=True,
         )
     n = np.array([r["beads"] for r in rows], dtype=float)
-    cost = np.array([min(r["rhs_serial_s"], r["rhs_parallel_s"]) for r in rows])
-    big = n >= 3000  # below that, fixed costs per call dominate
+    serial = np.array([r["rhs_serial_s"] for r in rows])
+    best = np.minimum(serial, [r["rhs_parallel_s"] for r in rows])
+    big = n >= 2500  # below about 3k beads fixed costs per call dominate
     if big.sum() >= 2:
-        slope = np.polyfit(np.log(n[big]), np.log(cost[big]), 1)[0]
-        print(f"\nRHS cost ∝ N^{slope:.3f} (fitted over {int(big.sum())} sizes ≥ 3k beads)")
+        for label, cost in (("serial kernel", serial), ("faster of serial and parallel", best)):
+            slope = np.polyfit(np.log(n[big]), np.log(cost[big]), 1)[0]
+            print(f"RHS cost ∝ N^{slope:.3f}, {label} (fitted over {int(big.sum())} sizes ≥ 3k)")
 
 
 if __name__ == "__main__":

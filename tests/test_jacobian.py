@@ -112,5 +112,5 @@ def test_a_scenario_asking_for_the_sparse_solver_gets_the_jacobian():
     )
     prob = sc.problem()
     assert prob.f.jac is not None and prob.f.jac_prototype is not None
-    sol = sc.run(None, progress=False)
+    sol = sc.run(None, progress=False).solution
     assert sol.retcode == "Success" and sol.stats["njev"] > 0

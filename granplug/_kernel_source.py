@@ -4,12 +4,13 @@ This file is a template, not a module to import: :func:`granplug.kernels.compile
 takes the text below the ``# --- kernels ---`` line and compiles it either as a generated
 module (whose header imports the laws' functions under the six names used here, so that numba
 caches the kernels on disk) or in a namespace holding the laws' functions (laws whose functions
-are closures). The placeholders above the line only keep linters and readers oriented.
+are closures). The placeholders above the line only keep linters and readers oriented; the
+contact geometry comes from :mod:`granplug.overlaps` in both cases.
 """
 
-import math
-
 import numba as nb
+
+from granplug.overlaps import moving_wall_overlap, pair_overlap, wall_overlap
 
 CACHE = False  # the generated header sets True
 pair_force = pair_potential = pair_stiffness = None  # the pair law's (delta, k) functions
@@ -23,12 +24,7 @@ def pair_forces(q, out, p, lo, hi):
         k = p.pair_k[c]
         if k == 0.0:
             continue
-        i = p.pair_i[c]
-        j = p.pair_j[c]
-        lx = p.pair_rest[c, 0] + q[2 * j] - q[2 * i]
-        ly = p.pair_rest[c, 1] + q[2 * j + 1] - q[2 * i + 1]
-        r = math.sqrt(lx * lx + ly * ly)
-        delta = p.pair_reach[c] - r
+        i, j, lx, ly, r, delta = pair_overlap(q, p, c)
         if delta > 0.0:
             s = pair_force(delta, k) / r
             fx = s * lx
@@ -42,10 +38,7 @@ def pair_forces(q, out, p, lo, hi):
 @nb.njit(inline="always")
 def wall_forces(q, out, p, lo, hi):
     for c in range(lo, hi):
-        i = p.wall_bead[c]
-        nx = p.wall_normal[c, 0]
-        ny = p.wall_normal[c, 1]
-        delta = p.wall_radius[c] - (p.wall_gap[c] + nx * q[2 * i] + ny * q[2 * i + 1])
+        i, nx, ny, delta = wall_overlap(q, p, c)
         if delta > 0.0:
             f = wall_force(delta, p.wall_k[c])
             out[2 * i] += f * nx
@@ -55,12 +48,7 @@ def wall_forces(q, out, p, lo, hi):
 @nb.njit(inline="always")
 def moving_wall_forces(q, out, p):
     for c in range(p.mwall_bead.shape[0]):
-        i = p.mwall_bead[c]
-        w = p.mwall_dof[c]
-        nx = p.mwall_normal[c, 0]
-        ny = p.mwall_normal[c, 1]
-        gap = p.mwall_gap[c] + nx * q[2 * i] + ny * q[2 * i + 1] - q[w]
-        delta = p.mwall_radius[c] - gap
+        i, w, nx, ny, delta = moving_wall_overlap(q, p, c)
         if delta > 0.0:
             f = wall_force(delta, p.mwall_k[c])
             out[2 * i] += f * nx
@@ -150,12 +138,7 @@ def jvp(t, y, dy, v, jv, p):
         k = p.pair_k[c]
         if k == 0.0:
             continue
-        i = p.pair_i[c]
-        j = p.pair_j[c]
-        lx = p.pair_rest[c, 0] + y[2 * j] - y[2 * i]
-        ly = p.pair_rest[c, 1] + y[2 * j + 1] - y[2 * i + 1]
-        r = math.sqrt(lx * lx + ly * ly)
-        delta = p.pair_reach[c] - r
+        i, j, lx, ly, r, delta = pair_overlap(y, p, c)
         if delta > 0.0:
             nx = lx / r
             ny = ly / r
@@ -173,21 +156,13 @@ def jvp(t, y, dy, v, jv, p):
             out[2 * i] -= fx
             out[2 * i + 1] -= fy
     for c in range(p.wall_bead.shape[0]):
-        i = p.wall_bead[c]
-        nx = p.wall_normal[c, 0]
-        ny = p.wall_normal[c, 1]
-        delta = p.wall_radius[c] - (p.wall_gap[c] + nx * y[2 * i] + ny * y[2 * i + 1])
+        i, nx, ny, delta = wall_overlap(y, p, c)
         if delta > 0.0:
             s = -wall_stiffness(delta, p.wall_k[c]) * (nx * v[2 * i] + ny * v[2 * i + 1])
             out[2 * i] += s * nx
             out[2 * i + 1] += s * ny
     for c in range(p.mwall_bead.shape[0]):
-        i = p.mwall_bead[c]
-        w = p.mwall_dof[c]
-        nx = p.mwall_normal[c, 0]
-        ny = p.mwall_normal[c, 1]
-        gap = p.mwall_gap[c] + nx * y[2 * i] + ny * y[2 * i + 1] - y[w]
-        delta = p.mwall_radius[c] - gap
+        i, w, nx, ny, delta = moving_wall_overlap(y, p, c)
         if delta > 0.0:
             s = -wall_stiffness(delta, p.mwall_k[c]) * (nx * v[2 * i] + ny * v[2 * i + 1] - v[w])
             out[2 * i] += s * nx
@@ -205,29 +180,15 @@ def potential(q, p):
         k = p.pair_k[c]
         if k == 0.0:
             continue
-        i = p.pair_i[c]
-        j = p.pair_j[c]
-        lx = p.pair_rest[c, 0] + q[2 * j] - q[2 * i]
-        ly = p.pair_rest[c, 1] + q[2 * j + 1] - q[2 * i + 1]
-        delta = p.pair_reach[c] - math.sqrt(lx * lx + ly * ly)
+        delta = pair_overlap(q, p, c)[5]
         if delta > 0.0:
             e += pair_potential(delta, k)
     for c in range(p.wall_bead.shape[0]):
-        i = p.wall_bead[c]
-        delta = p.wall_radius[c] - (
-            p.wall_gap[c] + p.wall_normal[c, 0] * q[2 * i] + p.wall_normal[c, 1] * q[2 * i + 1]
-        )
+        delta = wall_overlap(q, p, c)[3]
         if delta > 0.0:
             e += wall_potential(delta, p.wall_k[c])
     for c in range(p.mwall_bead.shape[0]):
-        i = p.mwall_bead[c]
-        gap = (
-            p.mwall_gap[c]
-            + p.mwall_normal[c, 0] * q[2 * i]
-            + p.mwall_normal[c, 1] * q[2 * i + 1]
-            - q[p.mwall_dof[c]]
-        )
-        delta = p.mwall_radius[c] - gap
+        delta = moving_wall_overlap(q, p, c)[4]
         if delta > 0.0:
             e += wall_potential(delta, p.mwall_k[c])
     return e

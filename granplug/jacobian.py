@@ -18,7 +18,6 @@ The block formulas are those of the kernels' Jacobian–vector product
 
 from __future__ import annotations
 
-import math
 from typing import Any, NamedTuple
 
 import numba as nb
@@ -26,6 +25,7 @@ import numpy as np
 import scipy.sparse as sp
 
 from .kernels import KernelArrays
+from .overlaps import moving_wall_overlap, pair_overlap, wall_overlap
 
 
 class SparseJacobian(NamedTuple):
@@ -135,12 +135,7 @@ def _build_fill(pair_fns: tuple, wall_fns: tuple):
             k = p.pair_k[c]
             if k == 0.0:
                 continue
-            i = p.pair_i[c]
-            j = p.pair_j[c]
-            lx = p.pair_rest[c, 0] + y[2 * j] - y[2 * i]
-            ly = p.pair_rest[c, 1] + y[2 * j + 1] - y[2 * i + 1]
-            r = math.sqrt(lx * lx + ly * ly)
-            delta = p.pair_reach[c] - r
+            i, j, lx, ly, r, delta = pair_overlap(y, p, c)
             if delta <= 0.0:
                 continue
             nx = lx / r
@@ -166,10 +161,7 @@ def _build_fill(pair_fns: tuple, wall_fns: tuple):
                         val = bxy if rb == 0 else byy
                     values[pos[4 * a + b]] += row_sign * col_sign * val * m
         for c in range(p.wall_bead.shape[0]):
-            i = p.wall_bead[c]
-            nx = p.wall_normal[c, 0]
-            ny = p.wall_normal[c, 1]
-            delta = p.wall_radius[c] - (p.wall_gap[c] + nx * y[2 * i] + ny * y[2 * i + 1])
+            i, nx, ny, delta = wall_overlap(y, p, c)
             if delta <= 0.0:
                 continue
             s = -wk(delta, p.wall_k[c])  # ∂F/∂q_i = −f′ n nᵀ
@@ -181,12 +173,7 @@ def _build_fill(pair_fns: tuple, wall_fns: tuple):
             values[pos[2]] += s * ny * nx * my
             values[pos[3]] += s * ny * ny * my
         for c in range(p.mwall_bead.shape[0]):
-            i = p.mwall_bead[c]
-            w = p.mwall_dof[c]
-            nx = p.mwall_normal[c, 0]
-            ny = p.mwall_normal[c, 1]
-            gap = p.mwall_gap[c] + nx * y[2 * i] + ny * y[2 * i + 1] - y[w]
-            delta = p.mwall_radius[c] - gap
+            i, w, nx, ny, delta = moving_wall_overlap(y, p, c)
             if delta <= 0.0:
                 continue
             s = wk(delta, p.mwall_k[c])

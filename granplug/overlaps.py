@@ -1,0 +1,46 @@
+"""Where a contact stands: the overlap of each kind of contact at displacements ``q``.
+
+One definition of the contact geometry for every compiled pass over the contacts (forces,
+Jacobian–vector product, potential energy, sparse Jacobian). Each function takes the kernel data
+``p`` (:class:`~granplug.kernels.KernelData`) and a contact index ``c``, is inlined where it is
+called, and returns the overlap ``delta`` (m, > 0 when touching) with what the caller needs to
+turn a law's force into components.
+"""
+
+import math
+
+import numba as nb
+
+
+@nb.njit(inline="always")
+def pair_overlap(q, p, c):
+    """Bead–bead contact ``c``: ``(i, j, lx, ly, r, delta)`` with ``l`` the vector from centre
+    ``i`` to centre ``j``, ``r = |l|`` and ``delta = R_i + R_j − r``."""
+    i = p.pair_i[c]
+    j = p.pair_j[c]
+    lx = p.pair_rest[c, 0] + q[2 * j] - q[2 * i]
+    ly = p.pair_rest[c, 1] + q[2 * j + 1] - q[2 * i + 1]
+    r = math.sqrt(lx * lx + ly * ly)
+    return i, j, lx, ly, r, p.pair_reach[c] - r
+
+
+@nb.njit(inline="always")
+def wall_overlap(q, p, c):
+    """Bead–fixed-wall contact ``c``: ``(i, nx, ny, delta)`` with ``n`` the wall's normal into
+    the basin."""
+    i = p.wall_bead[c]
+    nx = p.wall_normal[c, 0]
+    ny = p.wall_normal[c, 1]
+    return i, nx, ny, p.wall_radius[c] - (p.wall_gap[c] + nx * q[2 * i] + ny * q[2 * i + 1])
+
+
+@nb.njit(inline="always")
+def moving_wall_overlap(q, p, c):
+    """Bead–moving-wall contact ``c``: ``(i, w, nx, ny, delta)`` with ``w`` the wall's
+    coordinate in ``q`` and ``n`` its direction of motion, towards the bead."""
+    i = p.mwall_bead[c]
+    w = p.mwall_dof[c]
+    nx = p.mwall_normal[c, 0]
+    ny = p.mwall_normal[c, 1]
+    gap = p.mwall_gap[c] + nx * q[2 * i] + ny * q[2 * i + 1] - q[w]
+    return i, w, nx, ny, p.mwall_radius[c] - gap

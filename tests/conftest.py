@@ -35,6 +35,22 @@ def rerun_cli() -> Path:
     return script if script.is_file() else Path(package.__file__).with_name("rerun")
 
 
+def rrd_verify(path: Path) -> None:
+    """Assert that ``rerun rrd verify`` accepts the recording at ``path``."""
+    cli = rerun_cli()
+    assert cli.is_file(), "rerun-sdk ships the rerun CLI"
+    proc = subprocess.run(
+        [str(cli), "rrd", "verify", str(path)],
+        capture_output=True,
+        text=True,
+        timeout=120,
+        env={**os.environ, "CI": "1"},
+    )
+    assert proc.returncode == 0, proc.stderr
+    # verify also exits 0 on a file it does not recognise ("0 files verified").
+    assert "1 file verified without error" in proc.stderr + proc.stdout
+
+
 @pytest.fixture(scope="session")
 def paper_hexagon():
     """The paper's crystal: 11 steel beads per edge, struck at the middle of the top edge."""

@@ -6,12 +6,9 @@ rerun's analytics stay off through ``CI`` (see tests/test_rerun_observer.py).
 
 from __future__ import annotations
 
-import os
-import subprocess
-
 import numpy as np
 import pytest
-from conftest import rerun_cli
+from conftest import rrd_verify
 
 from granplug.recording import RecordingError, load_recording
 from granplug.scenario import scenario_from_dict
@@ -77,17 +74,7 @@ def test_round_trip_equals_the_samples(run):
 
 def test_rerun_verifies_the_file(run):
     _, out = run
-    cli = rerun_cli()
-    assert cli.is_file(), "rerun-sdk ships the rerun CLI"
-    proc = subprocess.run(
-        [str(cli), "rrd", "verify", str(out / "run.rrd")],
-        capture_output=True,
-        text=True,
-        timeout=120,
-        env={**os.environ, "CI": "1"},
-    )
-    assert proc.returncode == 0, proc.stderr
-    assert "1 file verified without error" in proc.stderr + proc.stdout
+    rrd_verify(out / "run.rrd")
 
 
 def test_every_nth_sample(tmp_path):

@@ -7,14 +7,12 @@ unless ``FORCE_RERUN_ANALYTICS`` is), set for this module and for the ``rerun`` 
 
 from __future__ import annotations
 
-import os
-import subprocess
 from pathlib import Path
 
 import numpy as np
 import pyarrow as pa
 import pytest
-from conftest import rerun_cli
+from conftest import rrd_verify
 from granplug_plugins.observers.rerun import speed_colors
 from rerun.chunk import RrdReader
 
@@ -22,7 +20,6 @@ from granplug import ObserverError, PresetTimeCallback, ScenarioError, solve
 from granplug.runner import observe
 from granplug.scenario import scenario_from_dict
 
-RERUN_CLI = rerun_cli()
 SAVE_EVERY = 1e-6
 T_END = 1e-4
 
@@ -84,17 +81,7 @@ def test_file_written_and_verified(run):
     _, path = run
     assert path.is_file()
     assert path.stat().st_size > 10_000  # 101 samples × 37 beads of positions alone: ~30 kB
-    assert RERUN_CLI.is_file(), "rerun-sdk ships the rerun CLI"
-    proc = subprocess.run(
-        [str(RERUN_CLI), "rrd", "verify", str(path)],
-        capture_output=True,
-        text=True,
-        timeout=120,
-        env={**os.environ, "CI": "1"},
-    )
-    assert proc.returncode == 0, proc.stderr
-    # verify also exits 0 on a file it does not recognise ("0 files verified").
-    assert "1 file verified without error" in proc.stderr + proc.stdout
+    rrd_verify(path)
 
 
 def test_one_recording_of_application_granplug(run):

@@ -1,25 +1,40 @@
 # Two commands set everything up on a fresh machine with Python 3.11 and pip:
-#   make demo   - create .venv if missing, install, run the paper's hexagon strike
-#   make test   - the same set-up, then the whole test suite
+#   make demo   - create .venv if missing, install the locked versions, run the paper's hexagon strike
+#   make test   - the same set-up, then the test suite (the slow tests: make test-slow)
+#
+# Installs go through uv (https://docs.astral.sh/uv/), which pip puts into .venv first, and take
+# exactly the versions in uv.lock. `make lock` re-resolves to the newest versions pyproject.toml
+# allows and rewrites uv.lock; `make test-oldest` / `make test-latest` run the suite on the lowest
+# and on the newest versions allowed, each in a virtual environment of its own.
 PYTHON ?= python3
 VENV   := .venv
 BIN    := $(VENV)/bin
+UV     := $(BIN)/uv
 STAMP  := $(VENV)/.installed
 DEMO_OUT ?= demo-out
+UV_VERSION := 0.13.15
+PYTEST_ARGS ?=
+TESTS  := tests examples/plugins/granplug-square/tests
+PROJECTS := pyproject.toml examples/plugins/granplug-square/pyproject.toml
 
-export NUMBA_CACHE_DIR ?= $(CURDIR)/.venv/numba-cache
-export GRANPLUG_CACHE_DIR ?= $(CURDIR)/.venv/granplug-cache
+export NUMBA_CACHE_DIR ?= $(CURDIR)/$(VENV)/numba-cache
+export GRANPLUG_CACHE_DIR ?= $(CURDIR)/$(VENV)/granplug-cache
+# uv: install into .venv, use the Python that made it (never download one)
+export UV_PROJECT_ENVIRONMENT := $(CURDIR)/$(VENV)
+export UV_PYTHON_DOWNLOADS := never
 
-.PHONY: demo test install lint figures clean
+.PHONY: demo test test-slow test-oldest test-latest install lock lint figures clean
 
-$(BIN)/python:
+$(UV):
 	$(PYTHON) -m venv $(VENV)
-	$(BIN)/python -m pip install --quiet --upgrade pip
+	@# -qq: the bootstrap says nothing unless it fails
+	$(BIN)/python -m pip install -qq uv==$(UV_VERSION)
 
-$(STAMP): $(BIN)/python pyproject.toml examples/plugins/granplug-square/pyproject.toml
-	$(BIN)/python -m pip install --quiet -e ".[test]" -e examples/plugins/granplug-square
-	-$(BIN)/rerun analytics disable >/dev/null 2>&1
-	touch $(STAMP)
+# --inexact keeps pip and uv itself, which the lock does not list
+$(STAMP): $(UV) uv.lock $(PROJECTS)
+	$(UV) sync --locked --inexact --extra test
+	-@$(BIN)/rerun analytics disable >/dev/null 2>&1
+	@touch $(STAMP)
 
 install: $(STAMP)
 
@@ -29,7 +44,30 @@ demo: $(STAMP)
 	@echo "view the recording with: $(BIN)/rerun $(DEMO_OUT)/hexagon_edge_strike.rrd"
 
 test: $(STAMP)
-	$(BIN)/python -m pytest -q tests examples/plugins/granplug-square/tests
+	$(BIN)/python -m pytest -q $(PYTEST_ARGS) $(TESTS)
+
+test-slow: $(STAMP)
+	$(BIN)/python -m pytest -q -m slow $(PYTEST_ARGS) $(TESTS)
+
+lock: $(UV)
+	$(UV) lock --upgrade
+
+# The two lanes: lowest-direct takes the lowest version of every dependency pyproject.toml names
+# (what those need is resolved as usual); highest the newest of everything, ignoring uv.lock.
+test-oldest: RESOLUTION := lowest-direct
+test-latest: RESOLUTION := highest
+test-oldest test-latest: $(UV)
+	rm -rf .venv-$(RESOLUTION)
+	$(UV) venv --quiet --python $(BIN)/python .venv-$(RESOLUTION)
+	VIRTUAL_ENV=$(CURDIR)/.venv-$(RESOLUTION) $(UV) pip install --resolution $(RESOLUTION) \
+		-e ".[test]" -e examples/plugins/granplug-square
+	VIRTUAL_ENV=$(CURDIR)/.venv-$(RESOLUTION) $(UV) pip list --format freeze \
+		> .venv-$(RESOLUTION)/versions.txt
+	@echo "installed ($(RESOLUTION)):"; grep -iE "^(scikit-sundae|numpy|scipy|numba|pluggy|rerun-sdk|matplotlib|tqdm|dask|distributed|pyarrow|cloudpickle|pytest|ruff|pillow)==" .venv-$(RESOLUTION)/versions.txt | tr '\n' ' '; echo
+	-@.venv-$(RESOLUTION)/bin/rerun analytics disable >/dev/null 2>&1
+	NUMBA_CACHE_DIR=$(CURDIR)/.venv-$(RESOLUTION)/numba-cache \
+	GRANPLUG_CACHE_DIR=$(CURDIR)/.venv-$(RESOLUTION)/granplug-cache \
+		.venv-$(RESOLUTION)/bin/python -m pytest -q $(PYTEST_ARGS) $(TESTS)
 
 figures: $(STAMP)
 	$(BIN)/python examples/paper/make_figures.py
@@ -39,4 +77,4 @@ lint: $(STAMP)
 	$(BIN)/ruff format --check granplug plugins tests benchmarks examples
 
 clean:
-	rm -rf $(VENV) $(DEMO_OUT) .pytest_cache
+	rm -rf $(VENV) .venv-lowest-direct .venv-highest $(DEMO_OUT) .pytest_cache

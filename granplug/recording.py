@@ -35,11 +35,18 @@ BEADS = "/crystal/beads"
 VELOCITY = "/crystal/velocity"
 KINETIC = "/energy/kinetic"
 TOTAL = "/energy/total"
+RUN = "/info/run"
 TIMELINE = "sim_time"
 
 
 class RecordingError(GranplugError, ValueError):
     """A file is not a readable granplug recording; the message says what is wrong with it."""
+
+
+class IncompleteRecordingWarning(UserWarning):
+    """A recording holds fewer samples than its run: the file was cut short (a copy stopped
+    early, a run killed while recording) or the run itself failed. The samples it does hold
+    are returned."""
 
 
 def load_recording(path: str | os.PathLike) -> dict[str, np.ndarray]:
@@ -57,8 +64,19 @@ def load_recording(path: str | os.PathLike) -> dict[str, np.ndarray]:
     logged one entity's batch and not the next's). Velocities are the recorded arrows divided
     by their static ``arrow_scale_s``.
 
+    Also returned, as 0-d arrays: ``status``, the run's state as its recording last stated it
+    (``"complete"``, ``"failed"``, ``"running"`` for a file that ends before its run did, or
+    ``"unknown"`` for a recording of an older granplug, which stated none) and ``t_reached``
+    (s, the time the run reached; NaN unless the status is complete or failed), and
+    ``truncated``, true for a file without the footer Rerun writes when a recording is closed
+    (cut short, or its run killed). A recording that is not complete, or is truncated, also
+    gives an :class:`IncompleteRecordingWarning` saying how many samples were recovered and
+    up to which time: a file cut at any byte after its first sample still loads up to its
+    last whole sample.
+
     Raises :class:`FileNotFoundError` for a missing file and :class:`RecordingError` for a file
-    that is not an ``.rrd`` file, or is one but not a granplug recording.
+    that is not an ``.rrd`` file, is one but not a granplug recording, or ends before its
+    first whole sample.
     """
     import pyarrow as pa
     from rerun.chunk import RrdReader
@@ -69,11 +87,14 @@ def load_recording(path: str | os.PathLike) -> dict[str, np.ndarray]:
     if not p.is_file():
         raise RecordingError(f"{p} is not a file")
     try:
-        with warnings.catch_warnings():
-            # an .rrd without its footer (a run killed before the end) is still readable
-            warnings.filterwarnings("ignore", message="RRD file has no footer")
+        with warnings.catch_warnings(record=True) as caught:
+            # An .rrd without its footer (cut short, or its run killed) is still readable:
+            # every Rerun version from the lowest granplug supports says so in this warning
+            # and reads the whole messages it holds.
+            warnings.simplefilter("always")
             reader = RrdReader(p)
             recordings = reader.recordings()
+        truncated = any("no footer" in str(w.message) for w in caught)
     except (RuntimeError, ValueError) as err:
         hint = (
             " (the file ends inside a frame: was the run killed while it was recording?)"
@@ -100,10 +121,23 @@ def load_recording(path: str | os.PathLike) -> dict[str, np.ndarray]:
         except (RuntimeError, ValueError) as err:
             raise RecordingError(f"{p}: cannot read {entity}: {err}") from None
 
+    def statics(entity: str) -> dict:
+        out: dict = {}
+        for c in chunks(entity, True):
+            for name, rows in c.to_record_batch().to_pydict().items():
+                if name != "rerun.controls.RowId" and rows:
+                    out[name] = rows[-1]
+        return out
+
+    run = statics(RUN)
+    status = run.get("status", ["unknown"])[0]
+
     def temporal(entity: str) -> pa.Table:
         batches = [c.to_record_batch() for c in chunks(entity, False)]
         batches = [b for b in batches if TIMELINE in b.schema.names]
         if not batches:
+            if status == "running" or truncated:
+                raise _no_whole_sample(p)
             raise RecordingError(
                 f"{p} is not a granplug recording of a run: it has no samples "
                 f"of {entity} on the {TIMELINE!r} timeline"
@@ -112,14 +146,6 @@ def load_recording(path: str | os.PathLike) -> dict[str, np.ndarray]:
         return pa.concat_tables(
             [pa.Table.from_batches([b]) for b in batches], promote_options="permissive"
         ).combine_chunks()
-
-    def statics(entity: str) -> dict:
-        out: dict = {}
-        for c in chunks(entity, True):
-            for name, rows in c.to_record_batch().to_pydict().items():
-                if name != "rerun.controls.RowId" and rows:
-                    out[name] = rows[-1]
-        return out
 
     beads = temporal(BEADS)
     arrows = temporal(VELOCITY)
@@ -130,6 +156,8 @@ def load_recording(path: str | os.PathLike) -> dict[str, np.ndarray]:
     common = times[BEADS]
     for ns in times.values():
         common = np.intersect1d(common, ns)
+    if not len(common):
+        raise _no_whole_sample(p)
 
     def rows(name: str) -> np.ndarray:
         """Row of each common time in ``name``'s table (the last one logged for that time)."""
@@ -165,15 +193,40 @@ def load_recording(path: str | os.PathLike) -> dict[str, np.ndarray]:
     else:
         position = np.zeros((n, 2))
         t_position = 0.0
+    t = common.astype(np.float64) * 1e-9
+    t_reached = float(run["t_reached_s"][0]) if status in ("complete", "failed") else np.nan
+    why = {
+        "failed": f"its run failed at t = {t_reached:.6g} s: {run.get('message', [''])[0]}",
+        "running": "the file ends before its run did (cut short, or the run was killed)",
+        "unknown": "it does not say whether its run finished (an older granplug wrote it)",
+    }.get(status)
+    if why is None and truncated:
+        why = "the file is cut short after its last sample (its footer is missing)"
+    if why is not None:
+        warnings.warn(
+            f"{p}: {why}; recovered {len(t)} samples, t = {t[0]:.6g} … {t[-1]:.6g} s",
+            IncompleteRecordingWarning,
+            stacklevel=2,
+        )
     return {
-        "t": common.astype(np.float64) * 1e-9,
+        "t": t,
         "position": position,
         "displacement": positions.astype(np.float64) - position,
         "velocity": velocity,
         "kinetic_energy": _scalars(kinetic, rows(KINETIC)),
         "total_energy": _scalars(total, rows(TOTAL)),
         "t_position": np.asarray(t_position),
+        "status": np.asarray(status),
+        "t_reached": np.asarray(t_reached),
+        "truncated": np.asarray(truncated),
     }
+
+
+def _no_whole_sample(path: Path) -> RecordingError:
+    return RecordingError(
+        f"{path} ends before its first whole sample: the file was cut short, or its run "
+        "was stopped before the first batch of samples was written"
+    )
 
 
 def _ns(table) -> np.ndarray:

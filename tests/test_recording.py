@@ -10,7 +10,7 @@ import numpy as np
 import pytest
 from conftest import rrd_verify
 
-from granplug.recording import RecordingError, load_recording
+from granplug.recording import IncompleteRecordingWarning, RecordingError, load_recording
 from granplug.scenario import scenario_from_dict
 
 SAVE_EVERY = 1e-6
@@ -126,12 +126,72 @@ def test_a_granplug_recording_without_samples(tmp_path):
         load_recording(tmp_path / "empty.rrd")
 
 
-def test_a_recording_cut_inside_a_frame(run, tmp_path):
-    """A file that ends inside one of its frames (a copy cut short, a run killed while writing)
-    is refused with a message saying so, not read half-way."""
-    _, out = run
-    data = (out / "run.rrd").read_bytes()
-    cut = tmp_path / "cut.rrd"
-    cut.write_bytes(data[: len(data) // 2])
-    with pytest.raises(RecordingError, match="ends inside a frame"):
-        load_recording(cut)
+@pytest.fixture(scope="module")
+def long_run(tmp_path_factory):
+    """A recording long enough (501 samples in batches of 16, ~0.9 MB) that a tenth of it
+    lies well past its statics and blueprint (~60 kB)."""
+    out = tmp_path_factory.mktemp("long")
+    res = scenario(t_end=5e-4, batch=16).run(out=out, progress=False)
+    return res, out, (out / "run.rrd").read_bytes()
+
+
+def cut_at(tmp_path, data: bytes, n: int):
+    cut = tmp_path / f"cut{n}.rrd"
+    cut.write_bytes(data[:n])
+    return cut
+
+
+def test_a_whole_recording_says_it_is_complete(long_run, recwarn):
+    res, out, _ = long_run
+    rec = load_recording(out / "run.rrd")
+    assert str(rec["status"]) == "complete" and not bool(rec["truncated"])
+    assert float(rec["t_reached"]) == res.solution.t_reached == 5e-4
+    assert not [w for w in recwarn if w.category is IncompleteRecordingWarning]
+
+
+@pytest.mark.parametrize("fraction", [0.1, 0.5, 0.9])
+def test_a_recording_cut_short_loads_its_whole_batches(long_run, tmp_path, fraction):
+    """A file cut at any byte past its first batch (a copy stopped early, a run killed while
+    writing) gives every sample of its whole batches, exactly, and says it is incomplete."""
+    res, out, data = long_run
+    npz = np.load(out / "solution.npz")
+    with pytest.warns(IncompleteRecordingWarning) as caught:
+        rec = load_recording(cut_at(tmp_path, data, int(fraction * len(data))))
+    k = len(rec["t"])
+    nt = len(res.solution.t)
+    # whole batches of 16 only; about that fraction of them (samples are ~95% of the bytes)
+    assert k % 16 == 0 and 0 < k < nt
+    assert abs(k / nt - fraction) < 0.1
+    assert str(rec["status"]) == "running" and bool(rec["truncated"])
+    assert np.isnan(rec["t_reached"])
+    message = str(caught[0].message)
+    assert message.endswith(
+        "the file ends before its run did (cut short, or the run was killed); "
+        f"recovered {k} samples, t = 0 … {rec['t'][-1]:.6g} s"
+    )
+    np.testing.assert_allclose(rec["t"], npz["t"][:k], rtol=0, atol=0.51e-9)
+    np.testing.assert_allclose(
+        rec["velocity"], npz["velocity"][:k], rtol=4 * np.finfo(np.float32).eps, atol=TINY
+    )
+    np.testing.assert_allclose(rec["total_energy"], npz["total_energy"][:k], rtol=1e-14)
+
+
+def test_a_recording_cut_in_its_footer_keeps_every_sample(long_run, tmp_path):
+    res, _, data = long_run
+    with pytest.warns(IncompleteRecordingWarning, match=r"footer is missing\); recovered 501 "):
+        rec = load_recording(cut_at(tmp_path, data, len(data) - 20))
+    assert len(rec["t"]) == len(res.solution.t) == 501
+    assert str(rec["status"]) == "complete" and bool(rec["truncated"])
+
+
+@pytest.mark.parametrize("n", [2_000, 8_000, 20_000])
+def test_a_recording_cut_inside_its_statics(long_run, tmp_path, n):
+    """Cut before the first batch of samples: nothing to recover, and the message says why."""
+    _, _, data = long_run
+    with pytest.raises(
+        RecordingError,
+        match=r"ends before its first whole sample: the file "
+        r"was cut short, or its run was stopped before the first batch of "
+        r"samples was written$",
+    ):
+        load_recording(cut_at(tmp_path, data, n))

@@ -19,7 +19,12 @@ Entities (coordinates in m, as in the basin's geometry):
   bead can be plotted over time;
 - ``events``: the callbacks that fired;
 - ``info/strikers`` and ``info/scales``: the strikers' initial state and what the colours and
-  arrow lengths mean (also static ``AnyValues`` on ``crystal/beads`` and ``crystal/velocity``).
+  arrow lengths mean (also static ``AnyValues`` on ``crystal/beads`` and ``crystal/velocity``);
+- ``info/run``: static ``AnyValues`` ``status`` (``running`` while the run goes on, then
+  ``complete`` or ``failed``), ``t_reached_s``, ``samples`` and the solver's ``message``.
+
+Every static a reader needs is written (and, for a saved file, flushed) before the first
+sample, so a file cut short anywhere after that point still loads up to its last whole sample.
 
 Samples are buffered and sent with one ``send_columns`` call per entity every ``batch``
 samples, so a run of many samples costs a few calls per batch, not one per bead or sample.
@@ -51,6 +56,7 @@ if TYPE_CHECKING:
 
 MODES = ("save", "spawn", "connect")
 TIMELINE = "sim_time"
+RUN_ENTITY = "info/run"
 COLORMAP = "viridis"
 _LUT_SIZE = 256
 _SCALARS = "Scalars:scalars"
@@ -183,15 +189,16 @@ class Rerun(Observer):
         # Not rr.init's global stream: several runs in one process each get their own.
         self.rec = rr.RecordingStream(application_id="granplug")
         mode = self.opts["mode"]
-        blueprint = _blueprint(probes=bool(self.probes))
         if mode == "save":
             self.out.mkdir(parents=True, exist_ok=True)
-            self.rec.save(self.path("path"), default_blueprint=blueprint)
+            self.rec.save(self.path("path"))
         elif mode == "spawn":
-            self.rec.spawn(default_blueprint=blueprint)
+            self.rec.spawn()
         else:
-            self.rec.connect_grpc(self.opts["url"] or None, default_blueprint=blueprint)
+            self.rec.connect_grpc(self.opts["url"] or None)
 
+        # First, so that any file holding this run's data says whether the run finished.
+        self._log_status("running", problem.tspan[0])
         log = self.rec.log
         for entity in _CRYSTAL:
             # Rerun's 2D view draws y downwards; the basin's y points up.
@@ -272,6 +279,14 @@ class Rerun(Observer):
             rr.TextDocument(_strikers_text(system), media_type=rr.MediaType.MARKDOWN),
             static=True,
         )
+        if mode == "save":
+            # Everything a reader needs goes to the file before the first sample, so a file
+            # cut anywhere after it still reads up to its last whole sample; the blueprint
+            # (only the viewer's layout) follows.
+            self.rec.flush()
+        self.rec.send_blueprint(
+            _blueprint(probes=bool(self.probes)), make_active=False, make_default=True
+        )
 
     def on_sample(self, t: float, state: State) -> None:
         k = self.samples
@@ -301,6 +316,8 @@ class Rerun(Observer):
     def on_finish(self, solution: Solution) -> None:
         try:
             self._flush()
+            status = "complete" if solution.success else "failed"
+            self._log_status(status, solution.t_reached, solution.message)
             # Raises if a viewer never answered (modes spawn and connect).
             self.rec.flush()
         finally:
@@ -309,6 +326,23 @@ class Rerun(Observer):
             self.rec.disconnect()
 
     # --- internals ----------------------------------------------------------------------
+    def _log_status(self, status: str, t_reached: float, message: str = "") -> None:
+        """The run's state as the static ``info/run`` values: ``running`` (logged at the
+        start, so a file whose run never finished says so), then ``complete`` or ``failed``
+        with the time reached (s), the number of samples sent and the solver's message."""
+        import rerun as rr
+
+        self.rec.log(
+            RUN_ENTITY,
+            rr.AnyValues(
+                status=status,
+                t_reached_s=float(t_reached),
+                samples=-(-self.samples // self.opts["every"]),  # those recorded
+                message=message,
+            ),
+            static=True,
+        )
+
     def _start_batches(self) -> None:
         import pyarrow as pa
 

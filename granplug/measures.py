@@ -1,4 +1,4 @@
-"""What is measured (MODEL.md): energies and the wave-front speed."""
+"""What is measured (docs/model.md): energies and the wave-front speed."""
 
 from __future__ import annotations
 

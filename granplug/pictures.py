@@ -470,7 +470,7 @@ def front_plot(
 ) -> Path:
     """The wave front: m_k(t), the largest |v| (m/s) in row k, against t (``t`` in s, drawn in
     ms), one line per column of ``row_max`` (T, K) for rows k = 1..K counted from the struck
-    row. Each row's first peak (MODEL.md; ``peak_times`` in s, None or NaN for a row the front
+    row. Each row's first peak (docs/model.md; ``peak_times`` in s, None or NaN for a row the front
     never reached; computed with :func:`granplug.measures.first_peak_time` when not given) is
     marked with a dot. Writes a PNG to ``path`` and returns it."""
     t = np.asarray(t, dtype=float)
@@ -734,7 +734,7 @@ def max_energy_vs_v0(
 
 
 NESTERENKO_EXPONENT = 0.2
-"""The front speed grows like v0^(1/5) (MODEL.md)."""
+"""The front speed grows like v0^(1/5) (docs/model.md)."""
 
 
 def front_speed_vs(

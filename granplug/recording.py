@@ -2,7 +2,7 @@
 
 :func:`load_recording` uses Rerun's own reader (``rerun.chunk.RrdReader``), so a recording can
 be analysed without re-running the simulation and without the viewer. The arrays are those of
-``solution.npz`` (see ``SCENARIO.md``), in SI units:
+``solution.npz`` (see ``docs/scenarios.md``), in SI units:
 
 - ``t`` (T,): sample times, s (from the ``sim_time`` timeline, stored in whole ns);
 - ``position`` (N, 2): bead centres at t = 0, m;

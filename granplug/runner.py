@@ -153,7 +153,7 @@ def compute_metrics(
 
 
 def _one_direction(system) -> bool:
-    """The front speed is defined (MODEL.md) for strikes that share one direction."""
+    """The front speed is defined (docs/model.md) for strikes that share one direction."""
     dirs = {tuple(np.round(s.direction, 12)) for s in system.strikers}
     return len(dirs) == 1
 

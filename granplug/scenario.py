@@ -1,4 +1,4 @@
-"""Scenario files (``SCENARIO.md`` is the contract): reading, checking, overriding, building.
+"""Scenario files (``docs/scenarios.md`` is the contract): reading, checking, overriding, building.
 
 Every key is checked when the scenario is loaded, against the core's tables below and the
 options each named plugin declares, so a bad file fails before anything is computed, with the

@@ -339,7 +339,7 @@ class SystemBuilder:
         return table[code[pairs[:, 0]], code[pairs[:, 1]]]
 
     def _balancing_wall_overlap(self, k_pair: np.ndarray, k_wall: np.ndarray) -> float:
-        """Wall overlap that balances an edge bead pressed by two neighbours at 60° (MODEL.md).
+        """Wall overlap that balances an edge bead pressed by two neighbours at 60° (docs/model.md).
 
         Solves F_wall(δ_w) = √3·F_pair(δ0) with the laws' own force functions; for Hertz this is
         δ_w = (√3·A/B)^(2/3)·δ0.
@@ -616,7 +616,7 @@ class System:
 
     def rows_from(self, target: int, direction: tuple[float, float]) -> np.ndarray:
         """Row number of every bead counted along ``direction`` from bead ``target``'s row
-        (row 1), with row spacing √3R (MODEL.md's front-speed rows)."""
+        (row 1), with row spacing √3R (docs/model.md's front-speed rows)."""
         h = np.sqrt(3.0) * self.geometry.radius
         rel = (self.geometry.sites - self.geometry.sites[target]) @ np.asarray(direction)
         return np.rint(rel / h).astype(_INT) + 1

@@ -103,7 +103,7 @@ def test_triangle_matches_dop853_on_independent_equations():
         for m in range(n - k)
     ]
     x = np.array(rows)
-    x -= x.mean(axis=0)  # origin at the centroid of the bead centres (MODEL.md)
+    x -= x.mean(axis=0)  # origin at the centroid of the bead centres (docs/model.md)
     bottom_left, apex = x[0], x[-1]
     lines = [
         ((0.0, 1.0), bottom_left),

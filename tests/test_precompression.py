@@ -1,4 +1,4 @@
-"""Precompression (MODEL.md): edge beads balanced by the wall overlaps, corners not; a strike
+"""Precompression (docs/model.md): edge beads balanced by the wall overlaps, corners not; a strike
 that starts later is placed against its target's position at that instant."""
 
 from __future__ import annotations

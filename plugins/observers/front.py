@@ -1,4 +1,4 @@
-"""The wave-front speed of MODEL.md, measured as the run goes (memory: 10 numbers a sample)."""
+"""The wave-front speed of docs/model.md, measured as the run goes (memory: 10 numbers a sample)."""
 
 from __future__ import annotations
 
@@ -24,7 +24,7 @@ class Front(Observer):
         self.radius = system.geometry.radius
         self.rows = None
         directions = {tuple(np.round(s.direction, 12)) for s in system.strikers}
-        if len(directions) == 1:  # defined for strikes sharing one direction (MODEL.md)
+        if len(directions) == 1:  # defined for strikes sharing one direction (docs/model.md)
             s = system.strikers[0]
             self.rows = system.rows_from(s.target, s.direction)
         self.t: list[float] = []

@@ -1,5 +1,5 @@
 """One striker at the middle bead of an edge (or at the bead nearest ``site``), moving along the
-edge's inward normal turned by ``angle`` degrees (MODEL.md "angled").
+edge's inward normal turned by ``angle`` degrees (docs/model.md, "angled").
 
 Sign convention: a positive ``angle`` turns the normal clockwise as seen with x to the right and
 y up. The top edge's inward normal (0, −1) turned by θ is (−sin θ, −cos θ): at +30° the striker

@@ -1,5 +1,5 @@
 """One striker per bead of an edge, all with the same speed and the edge's inward normal
-(MODEL.md "array"; 11 strikers on an edge of the paper's hexagon)."""
+(docs/model.md "array"; 11 strikers on an edge of the paper's hexagon)."""
 
 from __future__ import annotations
 

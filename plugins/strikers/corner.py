@@ -1,5 +1,5 @@
 """One striker at a corner bead, moving along the inward bisector of the two edges that meet
-there, towards the basin's centre (MODEL.md "corner")."""
+there, towards the basin's centre (docs/model.md, "corner")."""
 
 from __future__ import annotations
 

@@ -1,4 +1,4 @@
-"""The interior six-wall striker (paper §4, MODEL.md): the bead at ``site`` is replaced by six
+"""The interior six-wall striker (paper §4, docs/model.md): the bead at ``site`` is replaced by six
 flat walls, one facing each neighbour where the removed bead touched it. Each wall has the
 removed bead's mass, moves along its own normal starting at v0 outwards, pushes its neighbour by
 the wall law (wall material = the removed bead's) and is pushed back; when it comes back to its

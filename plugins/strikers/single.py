@@ -1,5 +1,5 @@
 """One striker at the middle bead of an edge (or at the bead nearest ``site``), moving along the
-edge's inward normal (MODEL.md "single")."""
+edge's inward normal (docs/model.md, "single")."""
 
 from __future__ import annotations
 

@@ -35,6 +35,7 @@ from .ode import (
 )
 from .options import Option
 from .plugins import Plugins, get_plugins
+from .recording import load_recording
 from .scenario import Scenario, scenario_from_dict
 from .strikers import Striker
 from .system import System, SystemBuilder
@@ -90,13 +91,6 @@ __all__ = [
     "solve",
 ]
 
-
-def load_recording(path):
-    """Read a granplug ``.rrd`` recording back into ``solution.npz``'s arrays (see
-    :func:`granplug.recording.load_recording`)."""
-    from .recording import load_recording as _load
-
-    return _load(path)
 
 
 def load_scenario(path, *, overrides=None, plugins=None):

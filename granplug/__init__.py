@@ -92,7 +92,6 @@ __all__ = [
 ]
 
 
-
 def load_scenario(path, *, overrides=None, plugins=None):
     """Read a scenario TOML file (see ``docs/scenarios.md``) into a
     :class:`~granplug.scenario.Scenario`; ``overrides`` maps dotted key paths

@@ -20,6 +20,7 @@ from matplotlib.collections import EllipseCollection, LineCollection
 from matplotlib.figure import Figure
 from matplotlib.lines import Line2D
 
+from .atomic import atomic_path
 from .measures import first_peak_time
 
 DPI = 150
@@ -319,7 +320,8 @@ def draw_setup(system: Any, path: PathLike, *, title: str | None = None) -> Path
     # cut off.
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
-    fig.savefig(path, dpi=DPI, format="png", bbox_inches="tight", pad_inches=0.1)
+    with atomic_path(path) as tmp:
+        fig.savefig(tmp, dpi=DPI, format="png", bbox_inches="tight", pad_inches=0.1)
     return path
 
 
@@ -573,7 +575,8 @@ def _clean(ax: Axes) -> None:
 def _save(fig: Figure, path: PathLike) -> Path:
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
-    fig.savefig(path, dpi=DPI, format="png")
+    with atomic_path(path) as tmp:
+        fig.savefig(tmp, dpi=DPI, format="png")
     return path
 
 
@@ -832,7 +835,7 @@ def animate(
     fig.draw_without_rendering()
     fig.set_layout_engine("none")
     writer = PillowWriter(fps=fps)
-    with writer.saving(fig, path, dpi):
+    with atomic_path(path) as tmp, writer.saving(fig, tmp, dpi):
         for k in frames:
             discs.set_array(speeds[k])
             ax.set_title(time_label(t[k]))

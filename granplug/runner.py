@@ -16,6 +16,7 @@ from typing import Any
 import numpy as np
 
 from . import measures
+from .atomic import atomic_path, write_text
 from .errors import ObserverError, SolverError
 from .observers import Observer, State
 from .ode import ODEProblem, Solution, solve
@@ -182,18 +183,19 @@ def write_outputs(out_dir, scenario, system, sol, observers) -> dict:
         if system.strikers
         else np.full(system.n_beads, -1)
     )
-    np.savez(
-        out_dir / "solution.npz",
-        t=sol.t,
-        position=system.geometry.sites,
-        displacement=system.displacement(sol.u),
-        velocity=system.velocity(sol.u),
-        kinetic_energy=energies[0],
-        total_energy=energies[1],
-        material=np.array([m.name for m in system.bead_materials]),
-        row=rows,
-    )
-    (out_dir / "metrics.json").write_text(json.dumps(metrics, indent=2, default=_json))
+    with atomic_path(out_dir / "solution.npz") as tmp:
+        np.savez(
+            tmp,
+            t=sol.t,
+            position=system.geometry.sites,
+            displacement=system.displacement(sol.u),
+            velocity=system.velocity(sol.u),
+            kinetic_energy=energies[0],
+            total_energy=energies[1],
+            material=np.array([m.name for m in system.bead_materials]),
+            row=rows,
+        )
+    write_text(out_dir / "metrics.json", json.dumps(metrics, indent=2, default=_json))
     return metrics
 
 

@@ -14,6 +14,8 @@ from pathlib import Path
 
 import numpy as np
 
+from .atomic import write_text
+
 _META = "meta.json"
 
 
@@ -35,7 +37,7 @@ class SampleWriter:
         for name, value in (arrays or {}).items():
             np.save(self.path / f"{name}.npy", np.asarray(value))
         meta = {"n": n, **(meta or {}), "arrays": sorted(arrays or {})}
-        (self.path / _META).write_text(json.dumps(meta, indent=1))
+        write_text(self.path / _META, json.dumps(meta, indent=1))
         self._t = open(self.path / "t.f64", "wb")  # noqa: SIM115 - closed in close()
         self._u = open(self.path / "u.f64", "wb")  # noqa: SIM115
         self.count = 0

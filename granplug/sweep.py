@@ -40,6 +40,7 @@ from typing import Any
 
 import numpy as np
 
+from .atomic import atomic_path
 from .ensemble import (
     EnsembleAlgorithm,
     EnsembleProblem,
@@ -364,14 +365,10 @@ def read_table(path: Path, columns: list[str] | None = None) -> list[dict]:
 
 
 def _rewrite(path: Path, columns: list[str], rows: list[dict]) -> None:
-    tmp = path.with_suffix(".csv.tmp")
-    with tmp.open("w", newline="", encoding="utf-8") as f:
+    with atomic_path(path) as tmp, tmp.open("w", newline="", encoding="utf-8") as f:
         w = csv.DictWriter(f, columns)
         w.writeheader()
         w.writerows(rows)
-        f.flush()
-        os.fsync(f.fileno())
-    os.replace(tmp, path)
 
 
 def run_sweep(

@@ -5,6 +5,7 @@ from __future__ import annotations
 import numpy as np
 
 from granplug import Observer, Option, hookimpl
+from granplug.atomic import atomic_path
 from granplug.measures import energy_drift
 
 
@@ -36,13 +37,10 @@ class Energy(Observer):
     def on_finish(self, solution):
         data = np.column_stack([self.t, self.ke, self.te])
         self.out.mkdir(parents=True, exist_ok=True)
-        np.savetxt(
-            self.path("path"),
-            data,
-            delimiter=",",
-            header="t_s,kinetic_energy_J,total_energy_J",
-            comments="",
-        )
+        with atomic_path(self.path("path")) as tmp:
+            np.savetxt(
+                tmp, data, delimiter=",", header="t_s,kinetic_energy_J,total_energy_J", comments=""
+            )
         if self.opts["plot"]:
             from granplug.pictures import energy_plot
 

@@ -7,6 +7,7 @@ import json
 import numpy as np
 
 from granplug import Observer, Option, hookimpl
+from granplug.atomic import write_text
 from granplug.measures import FRONT_LAST_ROW, first_peak_time, front_speed, row_maxima
 
 
@@ -46,14 +47,15 @@ class Front(Observer):
         times = [first_peak_time(t, m[:, k]) for k in range(m.shape[1])] if len(t) else []
         speed = self.speed()
         self.out.mkdir(parents=True, exist_ok=True)
-        self.path("path").write_text(
+        write_text(
+            self.path("path"),
             json.dumps(
                 {
                     "front_speed": speed if np.isfinite(speed) else None,
                     "row_peak_times": [x if np.isfinite(x) else None for x in times],
                 },
                 indent=2,
-            )
+            ),
         )
 
     def result(self):

@@ -1,0 +1,136 @@
+"""Every output file is whole or absent: written under a temporary name and renamed into place
+(granplug.atomic), so a run killed at any moment, the final writes included, never leaves a
+truncated file under its final name."""
+
+from __future__ import annotations
+
+import json
+import os
+import random
+import signal
+import subprocess
+import sys
+import textwrap
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+from PIL import Image
+
+from granplug.atomic import atomic_path, write_text
+from granplug.recording import RecordingError, load_recording
+
+SCENARIO = textwrap.dedent(
+    """
+    title = "hexagon 7, killed at random"
+    [basin]
+    shape = "hexagon"
+    size = 7
+    [[strikers]]
+    kind = "single"
+    edge = "top"
+    v0 = 0.4
+    [run]
+    t_end = 3e-4
+    save_every = 1e-6
+    [[observers]]
+    kind = "energy"
+    [[observers]]
+    kind = "front"
+    [[observers]]
+    kind = "snapshots"
+    times = [1e-4, 2e-4, 3e-4]
+    [[observers]]
+    kind = "rerun"
+    path = "run.rrd"
+    batch = 32
+    """
+)
+
+
+def test_a_completed_write_replaces_the_file(tmp_path):
+    path = tmp_path / "a.json"
+    path.write_text("old")
+    write_text(path, '{"new": 1}')
+    assert json.loads(path.read_text()) == {"new": 1}
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["a.json"]
+
+
+def test_a_failed_write_keeps_the_old_file_and_leaves_no_temporary(tmp_path):
+    path = tmp_path / "solution.npz"
+    np.savez(path, x=np.arange(3))
+    with pytest.raises(OSError, match="disk full"), atomic_path(path) as tmp:
+        assert tmp.parent == tmp_path and tmp.suffix == ".npz" and tmp.name.startswith(".")
+        tmp.write_bytes(b"PK\x03\x04 half a zip")
+        raise OSError("disk full")
+    np.testing.assert_array_equal(np.load(path)["x"], np.arange(3))
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["solution.npz"]
+
+
+def check_whole(folder: Path) -> list[str]:
+    """Load every file under a final name in ``folder``; return the names that loaded."""
+    loaded = []
+    for path in sorted(folder.iterdir()):
+        if path.name.startswith("."):  # a temporary of a write that was cut short
+            continue
+        if path.suffix == ".npz":
+            with np.load(path) as npz:
+                for name in npz.files:
+                    npz[name]
+        elif path.suffix == ".json":
+            json.loads(path.read_text())
+        elif path.suffix == ".csv":
+            assert np.loadtxt(path, delimiter=",", skiprows=1, ndmin=2).shape[1] == 3
+        elif path.suffix == ".png":
+            with Image.open(path) as im:
+                im.load()
+        elif path.suffix == ".rrd":
+            # streamed by Rerun as the run goes: it says itself how far it got
+            try:
+                load_recording(path)
+            except RecordingError as err:
+                assert "ends before its first whole sample" in str(err)
+            continue
+        else:
+            raise AssertionError(f"unexpected output {path.name}")
+        loaded.append(path.name)
+    return loaded
+
+
+def granplug_run(scenario: Path, out: Path) -> subprocess.Popen:
+    return subprocess.Popen(
+        [sys.executable, "-m", "granplug.cli", "run", str(scenario), "--out", str(out)],
+        stdout=subprocess.DEVNULL,
+        stderr=subprocess.DEVNULL,
+        env={**os.environ, "PYTHONWARNINGS": "ignore"},
+    )
+
+
+def test_sigkill_at_random_moments_leaves_no_truncated_file(tmp_path):
+    scenario = tmp_path / "s.toml"
+    scenario.write_text(SCENARIO)
+    start = time.perf_counter()
+    whole = granplug_run(scenario, tmp_path / "whole")
+    assert whole.wait(timeout=300) == 0
+    duration = time.perf_counter() - start
+    every = check_whole(tmp_path / "whole")
+    assert every == [
+        "energy.csv",
+        "energy.png",
+        "front.json",
+        "metrics.json",
+        "snapshots.png",
+        "solution.npz",
+    ]
+    rng = random.Random(20261216)
+    # the last kills fall in the final writes: the outputs take the last part of the run
+    delays = sorted(rng.uniform(0.3, 1.0) * duration for _ in range(4))
+    for n, delay in enumerate(delays):
+        out = tmp_path / f"killed{n}"
+        proc = granplug_run(scenario, out)
+        time.sleep(delay)
+        proc.send_signal(signal.SIGKILL)
+        proc.wait(timeout=60)
+        if out.exists():
+            assert set(check_whole(out)) <= set(every)

@@ -5,10 +5,19 @@ from __future__ import annotations
 
 import argparse
 import json
+import os
+import signal
 import sys
 from pathlib import Path
 
-from .errors import GranplugError, ObserverError, PluginError, ScenarioError, SolverError
+from .errors import (
+    GranplugError,
+    Interrupted,
+    ObserverError,
+    PluginError,
+    ScenarioError,
+    SolverError,
+)
 
 
 def _overrides(args: argparse.Namespace) -> dict:
@@ -54,6 +63,11 @@ def cmd_run(args: argparse.Namespace) -> int:
         overrides.update({f"strikers.{k}.v0": args.v0 for k in range(n)})
     scenario = load_scenario(args.file, overrides=overrides)
     progress = False if args.no_progress else ("auto" if not args.progress else True)
+    # While it integrates, the driver turns the first SIGINT/SIGTERM into a clean stop at the
+    # next sample; at any other moment (set-up, writing the outputs) a signal ends the process
+    # at once: there is nothing to save yet, or the files are being written atomically.
+    for s in (signal.SIGINT, signal.SIGTERM):
+        signal.signal(s, _abort)
     result = scenario.run(args.out, progress=progress)
     m = result.metrics
     fs = m["front_speed"]
@@ -73,6 +87,12 @@ def cmd_run(args: argparse.Namespace) -> int:
     )
     print(f"  outputs in {args.out}/")
     return 0
+
+
+def _abort(signum, frame) -> None:
+    print(f"granplug: aborted by {signal.Signals(signum).name}", file=sys.stderr, flush=True)
+    signal.signal(signum, signal.SIG_DFL)
+    os.kill(os.getpid(), signum)
 
 
 def cmd_sweep(args: argparse.Namespace) -> int:
@@ -269,6 +289,24 @@ def main(argv: list[str] | None = None) -> int:
     except GranplugError as err:
         print(f"granplug: error: {err}", file=sys.stderr)
         return 1
+    except Interrupted as err:
+        print(f"granplug: {_interrupted(err, args)}", file=sys.stderr)
+        return 128 + err.signal
+
+
+def _interrupted(err: Interrupted, args: argparse.Namespace) -> str:
+    """One line: how far the run got and where its outputs are."""
+    sol = err.solution
+    if sol is None:
+        return f"interrupted by {err.signal_name}"
+    t_end = sol.prob.tspan[1]
+    where = (
+        f"; outputs for {len(sol.t):,} samples in {args.out}/" if getattr(args, "out", None) else ""
+    )
+    return (
+        f"interrupted by {err.signal_name} at {sol.t_reached * 1e3:.4g} ms of "
+        f"{t_end * 1e3:.4g} ms{where}"
+    )
 
 
 if __name__ == "__main__":

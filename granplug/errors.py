@@ -62,3 +62,20 @@ class ObserverError(GranplugError):
         self.observer = observer
         self.solution = solution
         super().__init__(f"observer {observer!r} failed: {type(cause).__name__}: {cause}")
+
+
+class Interrupted(KeyboardInterrupt):
+    """A run was stopped by SIGINT (Ctrl-C) or SIGTERM; it stopped at the next sample and kept
+    every sample saved so far in ``solution`` (``retcode == "Interrupted"``, ``t_reached``).
+    A ``KeyboardInterrupt`` (not an ``Exception``), so that a script looping over runs stops
+    as it would anyway.
+    ``signal`` is the signal's number; a command-line tool exits with 128 + ``signal``."""
+
+    def __init__(self, signum: int, *, solution=None):
+        import signal as _signal
+
+        self.signal = signum
+        self.solution = solution
+        self.signal_name = _signal.Signals(signum).name
+        t = f" at t = {solution.t_reached:.6g} s" if solution is not None else ""
+        super().__init__(f"interrupted by {self.signal_name}{t}")

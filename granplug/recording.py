@@ -65,9 +65,10 @@ def load_recording(path: str | os.PathLike) -> dict[str, np.ndarray]:
     by their static ``arrow_scale_s``.
 
     Also returned, as 0-d arrays: ``status``, the run's state as its recording last stated it
-    (``"complete"``, ``"failed"``, ``"running"`` for a file that ends before its run did, or
-    ``"unknown"`` for a recording of an older granplug, which stated none) and ``t_reached``
-    (s, the time the run reached; NaN unless the status is complete or failed), and
+    (``"complete"``, ``"failed"``, ``"interrupted"`` by SIGINT or SIGTERM, ``"running"`` for a
+    file that ends before its run did, or ``"unknown"`` for a recording of an older granplug,
+    which stated none) and ``t_reached`` (s, the time the run reached; NaN for running and
+    unknown), and
     ``truncated``, true for a file without the footer Rerun writes when a recording is closed
     (cut short, or its run killed). A recording that is not complete, or is truncated, also
     gives an :class:`IncompleteRecordingWarning` saying how many samples were recovered and
@@ -194,9 +195,12 @@ def load_recording(path: str | os.PathLike) -> dict[str, np.ndarray]:
         position = np.zeros((n, 2))
         t_position = 0.0
     t = common.astype(np.float64) * 1e-9
-    t_reached = float(run["t_reached_s"][0]) if status in ("complete", "failed") else np.nan
+    ended = ("complete", "failed", "interrupted")
+    t_reached = float(run["t_reached_s"][0]) if status in ended else np.nan
     why = {
         "failed": f"its run failed at t = {t_reached:.6g} s: {run.get('message', [''])[0]}",
+        "interrupted": f"its run was {run.get('message', ['interrupted'])[0]} at "
+        f"t = {t_reached:.6g} s",
         "running": "the file ends before its run did (cut short, or the run was killed)",
         "unknown": "it does not say whether its run finished (an older granplug wrote it)",
     }.get(status)

@@ -17,7 +17,7 @@ import numpy as np
 
 from . import measures
 from .atomic import atomic_path, write_text
-from .errors import ObserverError, SolverError
+from .errors import Interrupted, ObserverError, SolverError
 from .observers import Observer, State
 from .ode import ODEProblem, Solution, solve
 
@@ -101,7 +101,8 @@ def run_scenario(scenario, out: str | Path | None = None, *, progress: bool | st
             save_samples=keep,
             progress=progress,
         )
-    except ObserverError as err:
+    except (ObserverError, Interrupted) as err:
+        # every output of the samples so far, as after a solver failure
         if out_dir is not None and err.solution is not None:
             write_outputs(out_dir, scenario, system, err.solution, observers)
         raise

@@ -12,6 +12,7 @@ import subprocess
 import sys
 import textwrap
 import time
+import warnings
 from pathlib import Path
 
 import numpy as np
@@ -19,7 +20,7 @@ import pytest
 from PIL import Image
 
 from granplug.atomic import atomic_path, write_text
-from granplug.recording import RecordingError, load_recording
+from granplug.recording import IncompleteRecordingWarning, RecordingError, load_recording
 
 SCENARIO = textwrap.dedent(
     """
@@ -88,7 +89,9 @@ def check_whole(folder: Path) -> list[str]:
         elif path.suffix == ".rrd":
             # streamed by Rerun as the run goes: it says itself how far it got
             try:
-                load_recording(path)
+                with warnings.catch_warnings():
+                    warnings.simplefilter("ignore", IncompleteRecordingWarning)
+                    load_recording(path)
             except RecordingError as err:
                 assert "ends before its first whole sample" in str(err)
             continue

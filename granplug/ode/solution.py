@@ -27,9 +27,11 @@ class Event:
 class Solution:
     """Saved times ``t`` (T,) and states ``u`` (T, n) of a solve.
 
-    ``retcode`` is ``"Success"``, ``"Terminated"`` (a callback ended it) or ``"Failure"`` (then
-    ``message`` says why and ``t[-1]`` is the last time reached). ``stats`` counts the work
-    (RHS and Jacobian–vector evaluations, wall time in s, ...). ``sol(t)`` interpolates.
+    ``retcode`` is ``"Success"``, ``"Terminated"`` (a callback ended it), ``"Failure"`` (then
+    ``message`` says why and ``t[-1]`` is the last time reached) or ``"Interrupted"`` (SIGINT
+    or SIGTERM stopped it at a sample; see :class:`granplug.errors.Interrupted`). ``stats``
+    counts the work (RHS and Jacobian–vector evaluations, wall time in s, ...). ``sol(t)``
+    interpolates.
     """
 
     t: np.ndarray

@@ -15,7 +15,7 @@ from typing import Any
 
 import numpy as np
 
-from ..errors import ObserverError
+from ..errors import Interrupted, ObserverError
 from .algorithm import Algorithm, EventFunction
 from .callbacks import (
     ContinuousCallback,
@@ -24,6 +24,7 @@ from .callbacks import (
     VectorContinuousCallback,
     flatten,
 )
+from .interrupt import StopRequest
 from .problem import ODEProblem
 from .solution import Event, Solution
 
@@ -59,7 +60,10 @@ def solve(
 
     A failure of the integrator returns a solution with ``retcode == "Failure"`` holding every
     sample saved so far; a failing observer raises :class:`~granplug.errors.ObserverError`
-    carrying that partial solution.
+    carrying that partial solution. In the main thread, SIGINT (Ctrl-C) or SIGTERM stops the
+    run at the next sample: the observers finish as after a failure, and
+    :class:`~granplug.errors.Interrupted` is raised carrying the solution so far
+    (``retcode == "Interrupted"``); a second signal aborts at once.
     """
     from ..plugins import get_solver
 
@@ -135,8 +139,12 @@ def solve(
     last_root: dict[int, float] = {}
     root_tol = 1e-10 * (t1 - t0)
     retcode, message = "Success", ""
+    stop = StopRequest.install()
     try:
         while t < t1:
+            if stop:  # SIGINT or SIGTERM: end here, at a sample, as after a failure
+                retcode, message = "Interrupted", f"interrupted by {stop.name}"
+                break
             tstop = presets[j][0] if j < len(presets) else t1
             tout = min(times[i], tstop) if i < len(times) else tstop
             res = stepper.advance(tout, tstop)
@@ -201,11 +209,14 @@ def solve(
         err.solution = sol
         raise
     finally:
+        stop.restore()
         if bar is not None:
             bar.close()
     _finish(sol, record, stepper, wall0, retcode, message, t)
     for obs in observers:
         _call(obs, "on_finish", sol, sol=sol)
+    if retcode == "Interrupted":
+        raise Interrupted(stop.signum, solution=sol)
     return sol
 
 

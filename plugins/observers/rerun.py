@@ -21,7 +21,8 @@ Entities (coordinates in m, as in the basin's geometry):
 - ``info/strikers`` and ``info/scales``: the strikers' initial state and what the colours and
   arrow lengths mean (also static ``AnyValues`` on ``crystal/beads`` and ``crystal/velocity``);
 - ``info/run``: static ``AnyValues`` ``status`` (``running`` while the run goes on, then
-  ``complete`` or ``failed``), ``t_reached_s``, ``samples`` and the solver's ``message``.
+  ``complete``, ``failed`` or ``interrupted``), ``t_reached_s``, ``samples`` and the
+  solver's ``message``.
 
 Every static a reader needs is written (and, for a saved file, flushed) before the first
 sample, so a file cut short anywhere after that point still loads up to its last whole sample.
@@ -316,7 +317,9 @@ class Rerun(Observer):
     def on_finish(self, solution: Solution) -> None:
         try:
             self._flush()
-            status = "complete" if solution.success else "failed"
+            status = {"Interrupted": "interrupted"}.get(
+                solution.retcode, "complete" if solution.success else "failed"
+            )
             self._log_status(status, solution.t_reached, solution.message)
             # Raises if a viewer never answered (modes spawn and connect).
             self.rec.flush()
@@ -328,7 +331,8 @@ class Rerun(Observer):
     # --- internals ----------------------------------------------------------------------
     def _log_status(self, status: str, t_reached: float, message: str = "") -> None:
         """The run's state as the static ``info/run`` values: ``running`` (logged at the
-        start, so a file whose run never finished says so), then ``complete`` or ``failed``
+        start, so a file whose run never finished says so), then ``complete``, ``failed`` or
+        ``interrupted`` (SIGINT or SIGTERM)
         with the time reached (s), the number of samples sent and the solver's message."""
         import rerun as rr
 

@@ -1,0 +1,120 @@
+"""SIGINT (Ctrl-C) and SIGTERM end a run cleanly: it stops at the next sample, writes every
+output for the samples so far with retcode "Interrupted", says so in one line and exits with
+128 + the signal; a second signal aborts at once. Real signals to a real `granplug run`."""
+
+from __future__ import annotations
+
+import json
+import os
+import re
+import signal
+import subprocess
+import sys
+import textwrap
+import time
+import warnings
+
+import numpy as np
+import pytest
+from test_atomic_outputs import check_whole
+
+from granplug.recording import IncompleteRecordingWarning, load_recording
+
+SAVE_EVERY = 1e-5
+T_END = 0.05  # long enough (several seconds of integration) to be interrupted in the middle
+SCENARIO = textwrap.dedent(
+    f"""
+    title = "hexagon 5, to be interrupted"
+    [basin]
+    shape = "hexagon"
+    size = 5
+    [[strikers]]
+    kind = "single"
+    edge = "top"
+    v0 = 0.4
+    [run]
+    t_end = {T_END}
+    save_every = {SAVE_EVERY}
+    [[observers]]
+    kind = "energy"
+    [[observers]]
+    kind = "rerun"
+    path = "run.rrd"
+    batch = 64
+    """
+)
+
+
+def start_run(tmp_path):
+    scenario = tmp_path / "s.toml"
+    scenario.write_text(SCENARIO)
+    out = tmp_path / "out"
+    proc = subprocess.Popen(
+        [sys.executable, "-m", "granplug.cli", "run", str(scenario), "--out", str(out)],
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+        env={**os.environ, "PYTHONWARNINGS": "ignore", "RUST_LOG": "off"},
+    )
+    # integrating: the recording grows by a batch of samples at a time
+    rrd = out / "run.rrd"
+    deadline = time.monotonic() + 120
+    while not (rrd.exists() and rrd.stat().st_size > 300_000):
+        assert proc.poll() is None, proc.communicate()
+        assert time.monotonic() < deadline, "the run never started recording"
+        time.sleep(0.05)
+    return proc, out
+
+
+@pytest.mark.parametrize("sig", [signal.SIGINT, signal.SIGTERM], ids=["SIGINT", "SIGTERM"])
+def test_a_signal_mid_run_keeps_every_sample(tmp_path, sig):
+    proc, out = start_run(tmp_path)
+    proc.send_signal(sig)
+    _, err = proc.communicate(timeout=120)
+    assert proc.returncode == 128 + sig
+    assert "Traceback" not in err
+    name = signal.Signals(sig).name
+    line = err.strip().splitlines()[-1]
+    match = re.fullmatch(
+        rf"granplug: interrupted by {name} at ([0-9.]+) ms of 50 ms; "
+        rf"outputs for ([0-9,]+) samples in {re.escape(str(out))}/",
+        line,
+    )
+    assert match, line
+    metrics = json.loads((out / "metrics.json").read_text())
+    npz = np.load(out / "solution.npz")
+    nt = len(npz["t"])
+    assert metrics["retcode"] == "Interrupted"
+    assert metrics["message"] == f"interrupted by {name}"
+    assert 0 < nt < round(T_END / SAVE_EVERY) + 1  # stopped in the middle
+    assert int(match.group(2).replace(",", "")) == nt
+    # it stopped at a sample: t_reached is the last saved time (printed to 4 digits)
+    assert metrics["t_reached"] == pytest.approx(npz["t"][-1], abs=0.5 * SAVE_EVERY)
+    assert float(match.group(1)) == pytest.approx(metrics["t_reached"] * 1e3, rel=1e-3)
+    np.testing.assert_allclose(npz["t"], SAVE_EVERY * np.arange(nt), rtol=1e-9, atol=1e-15)
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        rec = load_recording(out / "run.rrd")
+    assert str(rec["status"]) == "interrupted"
+    assert float(rec["t_reached"]) == metrics["t_reached"]
+    np.testing.assert_allclose(rec["t"], npz["t"], rtol=0, atol=0.51e-9)
+    assert [
+        str(w.message).split(": ", 1)[1] for w in caught if w.category is IncompleteRecordingWarning
+    ] == [
+        f"its run was interrupted by {name} at t = {metrics['t_reached']:.6g} s; "
+        f"recovered {nt} samples, t = 0 … {rec['t'][-1]:.6g} s"
+    ]
+    energy = np.loadtxt(out / "energy.csv", delimiter=",", skiprows=1)
+    assert energy.shape == (nt, 3)
+
+
+def test_a_second_signal_aborts_at_once(tmp_path):
+    proc, out = start_run(tmp_path)
+    proc.send_signal(signal.SIGINT)
+    time.sleep(0.05)
+    proc.send_signal(signal.SIGINT)
+    _, err = proc.communicate(timeout=60)
+    assert proc.returncode in (-signal.SIGINT, 128 + signal.SIGINT)
+    assert "Traceback" not in err
+    # whatever it had written is whole (or it is absent)
+    assert set(check_whole(out)) <= {"energy.csv", "energy.png", "metrics.json", "solution.npz"}

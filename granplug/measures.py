@@ -6,6 +6,10 @@ import numpy as np
 
 FRONT_FIRST_ROW = 1
 FRONT_LAST_ROW = 10
+ENERGY_FLOOR = 1e-20
+"""J: a run whose total energy never exceeds this has no energy to speak of (a crystal at
+rest holds rounding noise of ~1e-38 J; the paper's lightest strike, 0.1 m/s on a polycarbonate
+bead, carries ~1e-5 J), so no energy drift is measured for it."""
 
 
 def first_peak_time(t: np.ndarray, m: np.ndarray) -> float:
@@ -65,9 +69,10 @@ def energy_drift(
 ) -> float:
     """max |E(t) − E(t_s)| / max |E|, where t_s starts each stretch between events that change
     the energy on purpose (a strike starting, a wall freezing); with no events, t_s = 0 and the
-    reference is E(0) for a strike. NaN for a run with no energy."""
+    reference is E(0) for a strike. NaN for a run with no energy to speak of (max |E| at most
+    :data:`ENERGY_FLOOR`) or with a non-finite energy."""
     e = np.asarray(total_energy, dtype=float)
-    if not len(e) or not np.max(np.abs(e)) > 0:
+    if not len(e) or not np.max(np.abs(e)) > ENERGY_FLOOR:
         return float("nan")
     if t is None or not len(event_times):
         starts = [0]

@@ -137,21 +137,70 @@ def compute_metrics(
         "solver": {"name": sol.alg, **sol.stats, **calls},
         "events": [{"t": e.t, "name": e.name, "index": e.index, **e.info} for e in sol.events],
     }
+    reasons = {}
     if len(sol.t) > 1:
         ke, te = energies if energies is not None else _energies(system, sol)
         m["max_kinetic_energy"] = float(np.max(ke))
-        m["energy_drift"] = _finite(measures.energy_drift(te, sol.t, [e.t for e in sol.events]))
+        m["energy_drift"] = measures.energy_drift(te, sol.t, [e.t for e in sol.events])
+        if not np.max(np.abs(te)) > measures.ENERGY_FLOOR:
+            reasons["energy_drift"] = (
+                f"no energy to speak of: the total energy never exceeds {measures.ENERGY_FLOOR:g} J"
+            )
         if _one_direction(system):
             s = system.strikers[0]
             rows = system.rows_from(s.target, s.direction)
             speed = measures.row_maxima(system.speed(sol.u), rows)
-            m["front_speed"] = _finite(measures.front_speed(sol.t, speed, system.geometry.radius))
+            m["front_speed"] = measures.front_speed(sol.t, speed, system.geometry.radius)
+            if int(rows.max()) < measures.FRONT_LAST_ROW:
+                reasons["front_speed"] = (
+                    f"the crystal has {int(rows.max())} rows along the strike, fewer than "
+                    f"{measures.FRONT_LAST_ROW}"
+                )
+            else:
+                reasons["front_speed"] = (
+                    f"the front's first peak did not reach row {measures.FRONT_LAST_ROW} "
+                    "before the run ended"
+                )
+        elif system.strikers:
+            reasons["front_speed"] = "the strikers do not share one direction"
+        else:
+            reasons["front_speed"] = "no striker"
+    else:
+        reasons["energy_drift"] = reasons["front_speed"] = "fewer than two samples"
     for o in observers:
         for key, value in o.result().items():
-            if m.get(key) is None:
+            if m.get(key) is None or _nonfinite(m[key]):
                 m[key] = value
+                reasons.setdefault(key, f"not a finite number from observer {o.name!r}")
     m["scenario"] = scenario.data
-    return m
+    return _nulls(m, reasons)
+
+
+def _nonfinite(x) -> bool:
+    return isinstance(x, float) and not math.isfinite(x)
+
+
+def _nulls(d: dict, reasons: dict[str, str]) -> dict:
+    """``d`` with every non-finite number (at any depth) replaced by None, and beside each
+    top-level key left None, ``<key>_reason`` from ``reasons`` (JSON has no NaN or inf)."""
+
+    def clean(x):
+        if isinstance(x, dict):
+            return {k: clean(v) for k, v in x.items()}
+        if isinstance(x, list | tuple):
+            return [clean(v) for v in x]
+        if isinstance(x, np.ndarray):
+            return clean(x.tolist())
+        if isinstance(x, float | np.floating) and not math.isfinite(x):
+            return None
+        return x
+
+    out = {}
+    for key, value in d.items():
+        out[key] = clean(value)
+        if out[key] is None and key in reasons:
+            out[f"{key}_reason"] = reasons[key]
+    return out
 
 
 def _one_direction(system) -> bool:
@@ -196,12 +245,9 @@ def write_outputs(out_dir, scenario, system, sol, observers) -> dict:
             material=np.array([m.name for m in system.bead_materials]),
             row=rows,
         )
-    write_text(out_dir / "metrics.json", json.dumps(metrics, indent=2, default=_json))
+    text = json.dumps(metrics, indent=2, default=_json, allow_nan=False)
+    write_text(out_dir / "metrics.json", text)
     return metrics
-
-
-def _finite(x: float) -> float | None:
-    return float(x) if x is not None and np.isfinite(x) else None
 
 
 def _json(obj):

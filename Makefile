@@ -39,7 +39,7 @@ $(STAMP): $(UV) uv.lock $(PROJECTS)
 install: $(STAMP)
 
 demo: $(STAMP)
-	$(BIN)/granplug run examples/hexagon_edge_strike.toml --out $(DEMO_OUT) --progress
+	$(BIN)/granplug run examples/hexagon_edge_strike.toml --out $(DEMO_OUT) --overwrite --progress
 	@echo "pictures: $(DEMO_OUT)/*.png   recording: $(DEMO_OUT)/hexagon_edge_strike.rrd"
 	@echo "view the recording with: $(BIN)/rerun $(DEMO_OUT)/hexagon_edge_strike.rrd"
 

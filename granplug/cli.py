@@ -68,7 +68,7 @@ def cmd_run(args: argparse.Namespace) -> int:
     # at once: there is nothing to save yet, or the files are being written atomically.
     for s in (signal.SIGINT, signal.SIGTERM):
         signal.signal(s, _abort)
-    result = scenario.run(args.out, progress=progress)
+    result = scenario.run(args.out, progress=progress, overwrite=args.overwrite)
     m = result.metrics
     fs = m["front_speed"]
     front = f"{fs:.4g} m/s" if fs is not None else "undefined for this run"
@@ -194,6 +194,11 @@ def parser() -> argparse.ArgumentParser:
     )
     r.add_argument("file", help="scenario TOML file")
     r.add_argument("--out", "-o", default="out", help="output folder (default: out)")
+    r.add_argument(
+        "--overwrite",
+        action="store_true",
+        help="replace an earlier run's outputs in the output folder (refused without it)",
+    )
     r.add_argument("--t-end", type=float, help="override run.t_end (s)")
     r.add_argument("--saveat", help="override the sample times: T1,T2,... (s)")
     r.add_argument("--save-every", type=float, help="override run.save_every (s)")

@@ -81,20 +81,34 @@ class Observer:
         """The file named by option ``key``, inside the output folder."""
         return self.out / self.opts[key]
 
+    def outputs(self) -> dict[str, Path]:
+        """The files this observer will write, by option name: every ``str`` option marked
+        ``file=True`` or named ``...path``, unless empty. The runner refuses two outputs on one
+        path before the run starts; override to leave out what a setting does not write."""
+        return {
+            key: self.path(key)
+            for key, option in self.options.items()
+            if (option.file or key.endswith("path")) and option.kind is str and self.opts.get(key)
+        }
+
     def validate(self, system: System) -> None:
         """Raise a :class:`~granplug.errors.ScenarioError` (with ``key`` the option's name)
         for options that do not fit ``system``. Called after the system is built and before
-        anything is written or integrated. The base class checks that every file option
-        (a name ending in ``path``) lies in the output folder or in a folder that exists."""
+        anything is written or integrated. The base class checks that every file of
+        :meth:`outputs` lies in the output folder or in a folder that exists and can be written."""
+        import os
+
         from .errors import ScenarioError
 
-        for key, option in self.options.items():
-            if not key.endswith("path") or option.kind is not str or not self.opts.get(key):
-                continue
-            parent = self.path(key).parent
+        for key, path in self.outputs().items():
+            parent = path.parent
             if parent != self.out and not parent.is_dir():
                 raise ScenarioError(
                     f"{self.opts[key]!r}: the folder {parent} does not exist", key=key
+                )
+            if parent.is_dir() and not os.access(parent, os.W_OK | os.X_OK):
+                raise ScenarioError(
+                    f"{self.opts[key]!r}: the folder {parent} cannot be written", key=key
                 )
 
     def wanted_times(self, t_end: float) -> list[float]:

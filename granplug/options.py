@@ -29,13 +29,16 @@ _TYPE_NAMES = {
 class Option:
     """One option: ``kind`` its Python type (int, float, str, bool, list), ``default`` its value
     when absent (``REQUIRED`` for none), ``check`` a predicate on the value, ``expect`` how the
-    error message describes a valid value, ``doc`` one sentence with units."""
+    error message describes a valid value, ``doc`` one sentence with units. ``file``: the value
+    names a file the plugin writes, inside the output folder (an observer's options whose name
+    ends in ``path`` are file options too)."""
 
     kind: type | tuple[type, ...]
     default: Any = _REQUIRED
     doc: str = ""
     check: Callable[[Any], bool] | None = None
     expect: str = ""
+    file: bool = False
 
     @property
     def required(self) -> bool:

@@ -9,6 +9,8 @@ from __future__ import annotations
 
 import json
 import math
+import os
+import shutil
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -17,7 +19,7 @@ import numpy as np
 
 from . import measures
 from .atomic import atomic_path, write_text
-from .errors import Interrupted, ObserverError, SolverError
+from .errors import Interrupted, ObserverError, ScenarioError, SolverError
 from .observers import Observer, State
 from .ode import ODEProblem, Solution, solve
 
@@ -78,12 +80,22 @@ def sample_times(scenario, observers: list[Observer]) -> np.ndarray:
     return merged[keep]
 
 
-def run_scenario(scenario, out: str | Path | None = None, *, progress: bool | str = "auto"):
+CORE_OUTPUTS = ("solution.npz", "metrics.json")
+"""The files every run writes into its output folder."""
+
+
+def run_scenario(
+    scenario,
+    out: str | Path | None = None,
+    *,
+    progress: bool | str = "auto",
+    overwrite: bool = False,
+):
     """See :meth:`granplug.scenario.Scenario.run`."""
+    out_dir = _output_folder(out) if out is not None else None
     system = scenario.build_system()
     problem = scenario.problem(system)
     alg = scenario.algorithm()
-    out_dir = Path(out) if out is not None else None
     # observers write files: without an output folder a run writes nothing, so none is attached
     observers = scenario.observers(out_dir) if out_dir is not None else []
     for n, observer in enumerate(observers):
@@ -91,6 +103,8 @@ def run_scenario(scenario, out: str | Path | None = None, *, progress: bool | st
     times = sample_times(scenario, observers)
     keep = scenario.data["run"]["keep_samples"]
     if out_dir is not None:
+        planned = _planned_outputs(scenario, out_dir, observers)
+        _claim(out_dir, planned, overwrite)
         out_dir.mkdir(parents=True, exist_ok=True)
     try:
         sol = solve(
@@ -111,6 +125,77 @@ def run_scenario(scenario, out: str | Path | None = None, *, progress: bool | st
     if not sol.success:
         raise SolverError(sol.message, t_reached=sol.t_reached, solution=sol)
     return result
+
+
+def _output_folder(out: str | Path) -> Path:
+    """``out`` as a folder a run can write into, or a ScenarioError saying why not."""
+    if not str(out).strip():
+        raise ScenarioError("the output folder is an empty name: give a folder (--out DIR)")
+    out_dir = Path(out)
+    if out_dir.exists() and not out_dir.is_dir():
+        raise ScenarioError(f"the output folder {out_dir} is a file, not a folder")
+    existing = out_dir
+    while not existing.exists():  # the nearest folder that exists, which mkdir writes into
+        existing = existing.parent
+    if not os.access(existing, os.W_OK | os.X_OK):
+        raise ScenarioError(
+            f"the output folder {out_dir} cannot be written ({existing} is read-only)"
+        )
+    return out_dir
+
+
+def _planned_outputs(scenario, out_dir: Path, observers: list[Observer]) -> dict[Path, str]:
+    """Every file the run will write, resolved, to who writes it; two on one path refused."""
+    planned: dict[Path, str] = {}
+
+    def claim(path: Path, who: str, key: str | None) -> None:
+        resolved = path.resolve()
+        if resolved in planned:
+            raise ScenarioError(
+                f"{path} would be written by both {planned[resolved]} and {who}: "
+                "give one of them another file name",
+                key=key,
+                path=scenario.path,
+            )
+        planned[resolved] = who
+
+    for name in CORE_OUTPUTS:
+        claim(out_dir / name, f"the run itself ({name})", None)
+    for n, observer in enumerate(observers):
+        for key, path in observer.outputs().items():
+            claim(path, f"observers.{n}.{key} ({observer.name})", f"observers.{n}.{key}")
+    return planned
+
+
+def _claim(out_dir: Path, planned: dict[Path, str], overwrite: bool) -> None:
+    """An output folder holds one run: refuse one holding an earlier run's outputs, unless
+    ``overwrite``; then remove them first (what its metrics.json lists, and whatever this run
+    will write), so that nothing of the old run stays beside the new one."""
+    if not out_dir.is_dir():
+        return
+    old = set(planned)
+    metrics = out_dir / "metrics.json"
+    if metrics.is_file():
+        try:
+            listed = json.loads(metrics.read_text()).get("outputs", [])
+        except (OSError, ValueError, AttributeError):
+            listed = []
+        old |= {(out_dir / name).resolve() for name in listed if isinstance(name, str)}
+    present = sorted(p for p in old if p.exists() and p.is_relative_to(out_dir.resolve()))
+    if not present:
+        return
+    if not overwrite:
+        names = ", ".join(p.relative_to(out_dir.resolve()).as_posix() for p in present[:4])
+        more = f" and {len(present) - 4} more" if len(present) > 4 else ""
+        raise ScenarioError(
+            f"the output folder {out_dir} holds an earlier run's outputs ({names}{more}): "
+            "choose another folder, or overwrite them (--overwrite)"
+        )
+    for p in present:
+        if p.is_dir():
+            shutil.rmtree(p)
+        else:
+            p.unlink()
 
 
 def compute_metrics(
@@ -228,6 +313,16 @@ def write_outputs(out_dir, scenario, system, sol, observers) -> dict:
     metrics = compute_metrics(scenario, system, sol, observers, energies)
     if out_dir is None:
         return metrics
+    inside = out_dir.resolve()
+    metrics["outputs"] = [
+        *CORE_OUTPUTS,
+        *(
+            p.resolve().relative_to(inside).as_posix()
+            for o in observers
+            for p in o.outputs().values()
+            if p.resolve().is_relative_to(inside)
+        ),
+    ]
     rows = (
         system.rows_from(system.strikers[0].target, system.strikers[0].direction)
         if system.strikers

@@ -203,13 +203,23 @@ class Scenario:
         """``observer.validate(system)``, its errors keyed ``observers.<n>.<option>``."""
         _at(f"observers.{n}", self.path, lambda: observer.validate(system))
 
-    def run(self, out: str | Path | None = None, *, progress: bool | str = "auto"):
+    def run(
+        self,
+        out: str | Path | None = None,
+        *,
+        progress: bool | str = "auto",
+        overwrite: bool = False,
+    ):
         """Build, integrate and (if ``out`` is given) write ``solution.npz``, ``metrics.json``
         and the observers' files into ``out``. Observers write files, so without ``out`` none
-        is attached and nothing is written. Returns a :class:`~granplug.runner.RunResult`."""
+        is attached and nothing is written. Returns a :class:`~granplug.runner.RunResult`.
+
+        An output folder holds one run: a folder with an earlier run's outputs is refused
+        (:class:`~granplug.errors.ScenarioError`) unless ``overwrite``, which removes them
+        first; two outputs on one path are refused. Both before anything is computed."""
         from .runner import run_scenario
 
-        return run_scenario(self, out, progress=progress)
+        return run_scenario(self, out, progress=progress, overwrite=overwrite)
 
 
 def _who(pl: Plugins, kind: str, name: str) -> str:

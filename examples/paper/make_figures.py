@@ -105,7 +105,7 @@ class Context:
         """Run the scenario file with ``overrides`` into ``out`` (default: out/<name>)."""
         t0 = time.perf_counter()
         sc = granplug.load_scenario(scenario_path, overrides=overrides or {})
-        res = sc.run(out=out or self.out / name, progress=False)
+        res = sc.run(out=out or self.out / name, progress=False, overwrite=True)
         self.runs.append((name, time.perf_counter() - t0))
         return res
 

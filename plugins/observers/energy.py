@@ -17,7 +17,7 @@ class Energy(Observer):
     name = "energy"
     options = {
         "path": Option(str, "energy.csv", "CSV file of t, kinetic and total energy"),
-        "plot": Option(str, "energy.png", "PNG plot of the energies ('' for none)"),
+        "plot": Option(str, "energy.png", "PNG plot of the energies ('' for none)", file=True),
     }
 
     def on_start(self, system, problem):

@@ -99,7 +99,9 @@ class Probes(Observer):
             expect="a non-zero vector [x, y], or [] for the striker's",
         ),
         "path": Option(str, "probes.csv", "CSV file of the time series"),
-        "plot": Option(str, "probes.png", "PNG plot of |v| and the acceleration ('' for none)"),
+        "plot": Option(
+            str, "probes.png", "PNG plot of |v| and the acceleration ('' for none)", file=True
+        ),
     }
 
     # --- choosing the beads ---------------------------------------------------------------

@@ -166,6 +166,9 @@ class Rerun(Observer):
         ),
     }
 
+    def outputs(self):
+        return super().outputs() if self.opts["mode"] == "save" else {}
+
     def validate(self, system: System) -> None:
         super().validate(system)
         _probe_beads(self.opts["probe_beads"], system.n_beads)

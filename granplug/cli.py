@@ -14,6 +14,7 @@ from .errors import (
     GranplugError,
     Interrupted,
     ObserverError,
+    OutputError,
     PluginError,
     ScenarioError,
     SolverError,
@@ -291,12 +292,25 @@ def main(argv: list[str] | None = None) -> int:
         if getattr(args, "out", None):
             print(f"granplug: the samples saved so far are in {args.out}/", file=sys.stderr)
         return 1
+    except OutputError as err:
+        print(f"granplug: run stopped: {err}", file=sys.stderr)
+        kept = _whole_outputs(getattr(args, "out", None))
+        if kept:
+            print(f"granplug: kept in {args.out}/: {', '.join(kept)}", file=sys.stderr)
+        return 1
     except GranplugError as err:
         print(f"granplug: error: {err}", file=sys.stderr)
         return 1
     except Interrupted as err:
         print(f"granplug: {_interrupted(err, args)}", file=sys.stderr)
         return 128 + err.signal
+
+
+def _whole_outputs(out: str | None) -> list[str]:
+    """The files under their final names in ``out`` (each whole: see granplug.atomic)."""
+    if not out or not Path(out).is_dir():
+        return []
+    return sorted(p.name for p in Path(out).iterdir() if not p.name.startswith("."))
 
 
 def _interrupted(err: Interrupted, args: argparse.Namespace) -> str:

@@ -55,6 +55,16 @@ class SolverError(GranplugError, RuntimeError):
         super().__init__(f"{message} (integration reached t = {t_reached:.6g} s)")
 
 
+class OutputError(GranplugError, OSError):
+    """An output file could not be written (a full disk, a folder gone); ``path`` names it.
+    The outputs already written are whole and stay (see :mod:`granplug.atomic`)."""
+
+    def __init__(self, path, cause: OSError):
+        self.path = path
+        self.cause = cause
+        super().__init__(f"cannot write {path}: {cause.strerror or cause}")
+
+
 class ObserverError(GranplugError):
     """An observer raised; ``observer`` names it and ``solution`` keeps the samples saved so far."""
 

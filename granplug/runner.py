@@ -19,7 +19,7 @@ import numpy as np
 
 from . import measures
 from .atomic import atomic_path, write_text
-from .errors import Interrupted, ObserverError, ScenarioError, SolverError
+from .errors import Interrupted, ObserverError, OutputError, ScenarioError, SolverError
 from .observers import Observer, State
 from .ode import ODEProblem, Solution, solve
 
@@ -118,6 +118,10 @@ def run_scenario(
     except (ObserverError, Interrupted) as err:
         # every output of the samples so far, as after a solver failure
         if out_dir is not None and err.solution is not None:
+            cause = err.__cause__
+            if isinstance(cause, OSError) and not isinstance(cause, OutputError):
+                # an observer could not write (a full disk): neither will the rest
+                raise OutputError(cause.filename or out_dir, cause) from err
             write_outputs(out_dir, scenario, system, err.solution, observers)
         raise
     metrics = write_outputs(out_dir, scenario, system, sol, observers)
@@ -328,20 +332,25 @@ def write_outputs(out_dir, scenario, system, sol, observers) -> dict:
         if system.strikers
         else np.full(system.n_beads, -1)
     )
-    with atomic_path(out_dir / "solution.npz") as tmp:
-        np.savez(
-            tmp,
-            t=sol.t,
-            position=system.geometry.sites,
-            displacement=system.displacement(sol.u),
-            velocity=system.velocity(sol.u),
-            kinetic_energy=energies[0],
-            total_energy=energies[1],
-            material=np.array([m.name for m in system.bead_materials]),
-            row=rows,
-        )
-    text = json.dumps(metrics, indent=2, default=_json, allow_nan=False)
-    write_text(out_dir / "metrics.json", text)
+    path = out_dir / "solution.npz"
+    try:
+        with atomic_path(path) as tmp:
+            np.savez(
+                tmp,
+                t=sol.t,
+                position=system.geometry.sites,
+                displacement=system.displacement(sol.u),
+                velocity=system.velocity(sol.u),
+                kinetic_energy=energies[0],
+                total_energy=energies[1],
+                material=np.array([m.name for m in system.bead_materials]),
+                row=rows,
+            )
+        text = json.dumps(metrics, indent=2, default=_json, allow_nan=False)
+        path = out_dir / "metrics.json"
+        write_text(path, text)
+    except OSError as err:
+        raise OutputError(path, err) from None
     return metrics
 
 

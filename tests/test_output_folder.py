@@ -6,6 +6,7 @@ folder that cannot be written is refused up front."""
 from __future__ import annotations
 
 import json
+import re
 import subprocess
 import textwrap
 from pathlib import Path
@@ -171,3 +172,35 @@ def test_an_observer_path_in_a_read_only_folder_is_refused_up_front(tmp_path, re
         f"[observers.0.path] {str(read_only / 'e.csv')!r}: the folder {read_only} cannot be written"
     )
     assert not (tmp_path / "out").exists()
+
+
+@pytest.fixture
+def tiny_disk(tmp_path):
+    """A 2 MB file system (tmpfs): the demo's outputs need ~180 MB."""
+    folder = tmp_path / "tiny"
+    folder.mkdir()
+    done = subprocess.run(
+        ["mount", "-t", "tmpfs", "-o", "size=2m", "tmpfs", str(folder)], capture_output=True
+    )
+    if done.returncode != 0:
+        pytest.skip(f"cannot mount a tmpfs here: {done.stderr.decode().strip()}")
+    yield folder
+    subprocess.run(["umount", str(folder)], check=True)
+
+
+def test_a_full_disk_stops_the_run_at_its_first_failed_write(tiny_disk, capsys):
+    from test_atomic_outputs import check_whole
+
+    out = tiny_disk / "out"
+    demo = Path(__file__).resolve().parents[1] / "examples" / "hexagon_edge_strike.toml"
+    assert granplug(str(demo), "--out", str(out)) == 1
+    err = capsys.readouterr().err.splitlines()
+    assert re.fullmatch(
+        rf"granplug: run stopped: cannot write {re.escape(str(out))}/hexagon_edge_strike\.rrd: "
+        r"No space left on device: [0-9.]+ MB free, the recording's next batch needs about "
+        r"[0-9.]+ MB",
+        err[0],
+    ), err
+    assert err[1:] == [f"granplug: kept in {out}/: hexagon_edge_strike.rrd"]
+    # stopped at once (the first batches), and what is there is whole or says how far it got
+    assert check_whole(out) == []

@@ -374,6 +374,10 @@ class Rerun(Observer):
         if self.fill:
             m, self.fill = self.fill, 0
             self._send(self.t[:m], self.u[:m])
+            if self.opts["mode"] == "save":
+                # Rerun's writer thread only logs a full disk and drops the rest: stop the
+                # run instead, with the recording whole up to its last written batch.
+                _check_space(self.path("path"), m * (32 * self.n_beads + 64))
 
     def _send(self, t: np.ndarray, u: np.ndarray) -> None:
         """Send samples at times ``t`` (m,) s of states ``u`` (m, n)."""
@@ -491,6 +495,22 @@ class Rerun(Observer):
 
 
 @functools.cache
+def _check_space(path, need: int) -> None:
+    """Raise ENOSPC when the file system of ``path`` has fewer than ``need`` bytes free."""
+    import errno
+    import os
+
+    st = os.statvfs(path.parent)
+    free = st.f_bavail * st.f_frsize
+    if free < need:
+        raise OSError(
+            errno.ENOSPC,
+            f"No space left on device: {free / 1e6:.2f} MB free, the recording's next batch "
+            f"needs about {need / 1e6:.2f} MB",
+            str(path),
+        )
+
+
 def _components() -> dict[str, tuple[rr.ComponentDescriptor, type, pa.DataType]]:
     """Descriptor, batch class and Arrow type of each component the samples log."""
     import rerun as rr

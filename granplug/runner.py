@@ -7,6 +7,7 @@ sample saved so far.
 
 from __future__ import annotations
 
+import errno
 import json
 import math
 import os
@@ -80,6 +81,8 @@ def sample_times(scenario, observers: list[Observer]) -> np.ndarray:
     return merged[keep]
 
 
+_NO_ROOM = (errno.ENOSPC, errno.EDQUOT, errno.EROFS)
+
 CORE_OUTPUTS = ("solution.npz", "metrics.json")
 """The files every run writes into its output folder."""
 
@@ -119,8 +122,8 @@ def run_scenario(
         # every output of the samples so far, as after a solver failure
         if out_dir is not None and err.solution is not None:
             cause = err.__cause__
-            if isinstance(cause, OSError) and not isinstance(cause, OutputError):
-                # an observer could not write (a full disk): neither will the rest
+            if isinstance(cause, OSError) and cause.errno in _NO_ROOM:
+                # an observer could not write for want of room: neither will the rest
                 raise OutputError(cause.filename or out_dir, cause) from err
             write_outputs(out_dir, scenario, system, err.solution, observers)
         raise

@@ -122,10 +122,14 @@ def run_scenario(
         # every output of the samples so far, as after a solver failure
         if out_dir is not None and err.solution is not None:
             cause = err.__cause__
-            if isinstance(cause, OSError) and cause.errno in _NO_ROOM:
-                # an observer could not write for want of room: neither will the rest
+            no_room = isinstance(cause, OSError) and cause.errno in _NO_ROOM
+            try:
+                write_outputs(out_dir, scenario, system, err.solution, observers)
+            except OutputError:
+                if not no_room:
+                    raise
+            if no_room:  # the run stopped for want of room: say so, whatever else was kept
                 raise OutputError(cause.filename or out_dir, cause) from err
-            write_outputs(out_dir, scenario, system, err.solution, observers)
         raise
     metrics = write_outputs(out_dir, scenario, system, sol, observers)
     result = RunResult(system, problem, sol, metrics, out_dir)

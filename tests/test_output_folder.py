@@ -15,6 +15,7 @@ import pytest
 
 from granplug.cli import main
 from granplug.errors import ScenarioError
+from granplug.recording import load_recording
 from granplug.scenario import scenario_from_dict
 
 SCENARIO = textwrap.dedent(
@@ -188,6 +189,7 @@ def tiny_disk(tmp_path):
     subprocess.run(["umount", str(folder)], check=True)
 
 
+@pytest.mark.filterwarnings("ignore::granplug.recording.IncompleteRecordingWarning")
 def test_a_full_disk_stops_the_run_at_its_first_failed_write(tiny_disk, capsys):
     from test_atomic_outputs import check_whole
 
@@ -201,6 +203,13 @@ def test_a_full_disk_stops_the_run_at_its_first_failed_write(tiny_disk, capsys):
         r"[0-9.]+ MB",
         err[0],
     ), err
-    assert err[1:] == [f"granplug: kept in {out}/: hexagon_edge_strike.rrd"]
-    # stopped at once (the first batches), and what is there is whole or says how far it got
-    assert check_whole(out) == []
+    # stopped at once, at the recording's first batches; the small outputs of the samples so
+    # far may still fit, the solution does not; what is there is whole
+    kept = check_whole(out)
+    assert set(kept) <= {"energy.csv", "energy.png", "front.json", "metrics.json"}
+    assert "solution.npz" not in kept
+    assert err[1:] == [
+        f"granplug: kept in {out}/: {', '.join(sorted([*kept, 'hexagon_edge_strike.rrd']))}"
+    ]
+    rec = load_recording(out / "hexagon_edge_strike.rrd")
+    assert str(rec["status"]) == "failed" and 0 < len(rec["t"]) < 10001

@@ -8,6 +8,7 @@ far whatever goes wrong.
 
 from __future__ import annotations
 
+import contextlib
 import copy
 import time
 from collections.abc import Iterable
@@ -207,6 +208,11 @@ def solve(
     except ObserverError as err:
         _finish(sol, record, stepper, wall0, "Failure", str(err), t)
         err.solution = sol
+        # every observer still finishes (a recording closes and says the run failed); the
+        # first error is the one reported
+        for obs in observers:
+            with contextlib.suppress(Exception):
+                _call(obs, "on_finish", sol, sol=sol)
         raise
     finally:
         stop.restore()

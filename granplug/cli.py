@@ -8,6 +8,7 @@ import json
 import os
 import signal
 import sys
+import warnings
 from pathlib import Path
 
 from .errors import (
@@ -38,6 +39,8 @@ def _overrides(args: argparse.Namespace) -> dict:
             ) from None
     if args.rtol is not None:
         out["run.rtol"] = args.rtol
+    if getattr(args, "allow_large_overlap", False):
+        out["run.allow_large_overlap"] = True
     for item in args.set or []:
         key, sep, value = item.partition("=")
         if not sep or not key:
@@ -196,6 +199,11 @@ def parser() -> argparse.ArgumentParser:
     r.add_argument("file", help="scenario TOML file")
     r.add_argument("--out", "-o", default="out", help="output folder (default: out)")
     r.add_argument(
+        "--allow-large-overlap",
+        action="store_true",
+        help="run even when the overlaps leave the Hertz model's range, δ/R ≤ 1e-2",
+    )
+    r.add_argument(
         "--overwrite",
         action="store_true",
         help="replace an earlier run's outputs in the output folder (refused without it)",
@@ -277,8 +285,13 @@ def parser() -> argparse.ArgumentParser:
     return p
 
 
+def _show_warning(message, category, filename, lineno, file=None, line=None) -> None:
+    print(f"granplug: warning: {message}", file=sys.stderr)
+
+
 def main(argv: list[str] | None = None) -> int:
     args = parser().parse_args(argv)
+    warnings.showwarning = _show_warning  # one line each, no source line
     try:
         return args.func(args)
     except ScenarioError as err:

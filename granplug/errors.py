@@ -74,6 +74,10 @@ class ObserverError(GranplugError):
         super().__init__(f"observer {observer!r} failed: {type(cause).__name__}: {cause}")
 
 
+class PhysicsWarning(UserWarning):
+    """A run left the range its model holds in (an overlap beyond the Hertz law's range)."""
+
+
 class Interrupted(KeyboardInterrupt):
     """A run was stopped by SIGINT (Ctrl-C) or SIGTERM; it stopped at the next sample and kept
     every sample saved so far in ``solution`` (``retcode == "Interrupted"``, ``t_reached``).

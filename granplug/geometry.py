@@ -133,6 +133,12 @@ class Basin:
         """The basin's bead sites, walls, edges and corners."""
         raise NotImplementedError
 
+    def bead_count(self) -> int | None:
+        """How many beads :meth:`geometry` will make, computed without making them (so that
+        a run too large for the machine's memory is refused before anything is allocated);
+        None if the basin cannot tell."""
+        return None
+
 
 def lattice_rows(counts: list[int], first_row: int, radius: float) -> tuple[np.ndarray, list]:
     """Sites of a hexagonal lattice given bead counts per row, bottom row first.

@@ -44,3 +44,24 @@ def moving_wall_overlap(q, p, c):
     ny = p.mwall_normal[c, 1]
     gap = p.mwall_gap[c] + nx * q[2 * i] + ny * q[2 * i + 1] - q[w]
     return i, w, nx, ny, p.mwall_radius[c] - gap
+
+
+@nb.njit(cache=True)
+def largest_overlap(us, nq, p):
+    """The largest overlap over the states ``us`` (T, n), as a fraction of the radius of the
+    bead it presses (for a bead pair, of their mean radius): max δ/R over every contact that
+    is switched on, 0 where nothing touches."""
+    best = 0.0
+    for k in range(us.shape[0]):
+        q = us[k, :nq]
+        for c in range(len(p.pair_i)):
+            if p.pair_k[c] != 0.0:
+                delta = pair_overlap(q, p, c)[5]
+                best = max(best, 2.0 * delta / p.pair_reach[c])
+        for c in range(len(p.wall_bead)):
+            if p.wall_k[c] != 0.0:
+                best = max(best, wall_overlap(q, p, c)[3] / p.wall_radius[c])
+        for c in range(len(p.mwall_bead)):
+            if p.mwall_k[c] != 0.0:
+                best = max(best, moving_wall_overlap(q, p, c)[4] / p.mwall_radius[c])
+    return best

@@ -12,6 +12,7 @@ import json
 import math
 import os
 import shutil
+import warnings
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -20,9 +21,17 @@ import numpy as np
 
 from . import measures
 from .atomic import atomic_path, write_text
-from .errors import Interrupted, ObserverError, OutputError, ScenarioError, SolverError
+from .errors import (
+    Interrupted,
+    ObserverError,
+    OutputError,
+    PhysicsWarning,
+    ScenarioError,
+    SolverError,
+)
 from .observers import Observer, State
 from .ode import ODEProblem, Solution, solve
+from .overlaps import largest_overlap
 
 
 @dataclass
@@ -83,6 +92,12 @@ def sample_times(scenario, observers: list[Observer]) -> np.ndarray:
 
 _NO_ROOM = (errno.ENOSPC, errno.EDQUOT, errno.EROFS)
 
+HERTZ_RANGE = 1e-2
+"""The largest overlap δ/R the Hertz contact law is used for. Hertz's theory assumes a contact
+radius a much smaller than the sphere's radius; for two equal spheres a² = Rδ/2, so δ/R = 1e-2
+is a/R ≈ 0.07 (Johnson, *Contact Mechanics*, 1985, §4.2). The paper's strikes at 0.4 m/s reach
+δ/R ≈ 1e-3; steel yields well before the bound, so runs near it are already idealised."""
+
 CORE_OUTPUTS = ("solution.npz", "metrics.json")
 """The files every run writes into its output folder."""
 
@@ -97,6 +112,7 @@ def run_scenario(
     """See :meth:`granplug.scenario.Scenario.run`."""
     out_dir = _output_folder(out) if out is not None else None
     system = scenario.build_system()
+    check_overlaps(scenario, system)
     problem = scenario.problem(system)
     alg = scenario.algorithm()
     # observers write files: without an output folder a run writes nothing, so none is attached
@@ -136,6 +152,54 @@ def run_scenario(
     if not sol.success:
         raise SolverError(sol.message, t_reached=sol.t_reached, solution=sol)
     return result
+
+
+def check_overlaps(scenario, system) -> None:
+    """Refuse, before the run, overlaps beyond :data:`HERTZ_RANGE`: those the precompression
+    sets (between beads and against the walls) and the peak overlap of the fastest strike,
+    where the pair law stores the kinetic energy ½μv0² of two colliding beads
+    (:meth:`~granplug.system.System.scales`), unless ``run.allow_large_overlap``."""
+    if scenario.data["run"]["allow_large_overlap"]:
+        return
+    radius = system.geometry.radius
+    hint = (
+        f"beyond the Hertz model's range δ/R ≤ {HERTZ_RANGE:g}; set run.allow_large_overlap "
+        "= true (or --allow-large-overlap) to run anyway"
+    )
+    pre = scenario.data["contact"]["precompression"]
+    gaps = system.arrays.wall_gap
+    wall = float(np.max(radius - gaps)) / radius if len(gaps) else 0.0
+    if max(pre, wall) > HERTZ_RANGE:
+        raise ScenarioError(
+            f"precompression = {pre:g} presses touching beads by δ0/R = {pre:.3g} and beads "
+            f"against the walls by δ/R = {wall:.3g}, {hint}",
+            key="contact.precompression",
+            path=scenario.path,
+        )
+    if not system.strikers and not system.moving_walls:
+        return
+    delta, v = system.scales()
+    peak = delta / radius
+    n = max(
+        range(len(scenario.data["strikers"])),
+        key=lambda k: scenario.data["strikers"][k].get("v0", 0.0),
+        default=0,
+    )
+    if peak > HERTZ_RANGE:
+        limit = v * (HERTZ_RANGE / peak) ** 1.25  # the peak overlap grows as v0^(4/5)
+        raise ScenarioError(
+            f"the strike at v0 = {v:g} m/s presses its bead by about δ/R = {peak:.3g} at its "
+            f"peak, {hint} (here v0 up to about {limit:.3g} m/s)",
+            key=f"strikers.{n}.v0",
+            path=scenario.path,
+        )
+    if v > 0 and not peak > 1e-30:
+        raise ScenarioError(
+            f"v0 = {v:g} m/s is too slow to resolve: its strike's peak overlap, "
+            f"δ/R = {peak:.3g}, is lost in double precision",
+            key=f"strikers.{n}.v0",
+            path=scenario.path,
+        )
 
 
 def _output_folder(out: str | Path) -> Path:
@@ -268,6 +332,15 @@ def compute_metrics(
             if m.get(key) is None or _nonfinite(m[key]):
                 m[key] = value
                 reasons.setdefault(key, f"not a finite number from observer {o.name!r}")
+    if len(sol.t):
+        m["max_overlap_per_radius"] = float(largest_overlap(sol.u, system.nq, system.data))
+        if m["max_overlap_per_radius"] > HERTZ_RANGE:
+            warnings.warn(
+                f"the largest overlap reached, δ/R = {m['max_overlap_per_radius']:.3g}, leaves "
+                f"the Hertz model's range δ/R ≤ {HERTZ_RANGE:g}",
+                PhysicsWarning,
+                stacklevel=2,
+            )
     m["scenario"] = scenario.data
     return _nulls(m, reasons)
 

@@ -82,6 +82,12 @@ RUN = {
     "solver": Option(str, "cvode-adams", "integration algorithm (a registered solver)"),
     "solver_options": Option(dict, {}, "options of the solver (see its docs)"),
     "keep_samples": Option(bool, True, "keep every sample in memory and in solution.npz"),
+    "allow_large_overlap": Option(
+        bool,
+        False,
+        "run even when the estimated overlaps leave the Hertz model's range, δ/R ≤ 1e-2 "
+        "(refused otherwise)",
+    ),
     "parallel": Option(
         bool,
         False,
@@ -116,7 +122,11 @@ class Scenario:
         b = d["basin"]
         basin_cls = pl.get("basin", b["shape"])
         opts = {k: v for k, v in b.items() if k != "shape"}
-        geometry = _at("basin", self.path, lambda: basin_cls(**opts).geometry())
+        basin = _at("basin", self.path, lambda: basin_cls(**opts))
+        count = basin.bead_count()
+        if count is not None:
+            check_memory(count, d["run"], self.path)
+        geometry = _at("basin", self.path, basin.geometry)
         check_geometry(geometry, _who(pl, "basin", b["shape"]))
         mats = d["materials"]
         beads = [pl.get("material", mats["beads"])] * geometry.n_beads
@@ -222,6 +232,48 @@ class Scenario:
         return run_scenario(self, out, progress=progress, overwrite=overwrite)
 
 
+BYTES_PER_BEAD = 1500
+"""Memory a bead costs besides its samples, bytes: the crystal's arrays (~300) and CVODE's
+vectors (up to 23 state-sized vectors of 4 numbers a bead for Adams at order 12)."""
+
+
+def check_memory(n_beads: int, run: dict, path: str | None = None) -> None:
+    """Refuse a run whose arrays would not fit in the memory available now, with the estimate:
+    :data:`BYTES_PER_BEAD` per bead, and with ``keep_samples`` twice 4 × 8 bytes per bead and
+    sample (the samples, and their copy while solution.npz is written)."""
+    available = _available_memory()
+    if available is None:
+        return
+    if run.get("saveat") is not None:
+        samples = len(run["saveat"])
+    else:
+        samples = int(min(run["t_end"] / run["save_every"], 1e18)) + 1
+    base = n_beads * BYTES_PER_BEAD
+    kept = 2 * 32 * n_beads * samples if run.get("keep_samples", True) else 0
+    if base + kept <= available:
+        return
+    part = f" ({kept / 1e9:.3g} GB of it for {samples:,} samples)" if kept else ""
+    raise ScenarioError(
+        f"a run of {n_beads:,} beads needs about {(base + kept) / 1e9:.3g} GB of memory{part}, "
+        f"more than the {available / 1e9:.3g} GB available: lower basin.size"
+        + (", save fewer samples (run.save_every) or set run.keep_samples = false" if kept else ""),
+        key="basin.size" if base > available else "run.save_every",
+        path=path,
+    )
+
+
+def _available_memory() -> int | None:
+    """Bytes of memory available to a new allocation (Linux's MemAvailable), or None."""
+    try:
+        with open("/proc/meminfo") as f:
+            for line in f:
+                if line.startswith("MemAvailable:"):
+                    return int(line.split()[1]) * 1024
+    except OSError:
+        pass
+    return None
+
+
 def _who(pl: Plugins, kind: str, name: str) -> str:
     entry = pl.registries[kind].entry(name)
     return f"plugin {entry.plugin!r} (distribution {entry.distribution!r})"
@@ -268,6 +320,7 @@ def scenario_from_dict(
     raw = copy.deepcopy(raw)
     for key, value in (overrides or {}).items():
         set_key(raw, key, value, path=path)
+    _refuse_non_finite(raw, "", path)
     pl = plugins or get_plugins()
     d = resolve_options(TOP, raw, prefix="", path=path)
     if d["basin"] is None:
@@ -377,6 +430,19 @@ def parse_value(text: str) -> Any:
         return tomllib.loads(f"v = {text}")["v"]
     except tomllib.TOMLDecodeError:
         return text
+
+
+def _refuse_non_finite(value: Any, key: str, path: str | None) -> None:
+    """NaN and ±inf (TOML's ``nan``, ``inf``) are no value any key accepts: refuse them first,
+    naming the key, before a check compares them (a NaN passes every ``x > 0``)."""
+    if isinstance(value, float) and not math.isfinite(value):
+        raise ScenarioError(f"{value} is not a finite number", key=key or None, path=path)
+    if isinstance(value, dict):
+        for k, v in value.items():
+            _refuse_non_finite(v, f"{key}.{k}" if key else str(k), path)
+    elif isinstance(value, list):
+        for k, v in enumerate(value):
+            _refuse_non_finite(v, f"{key}.{k}", path)
 
 
 def set_key(raw: dict, dotted: str, value: Any, *, path: str | None = None) -> None:

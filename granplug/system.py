@@ -6,6 +6,7 @@ with its compiled kernels, initial state and the helpers that read a state vecto
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass, field, replace
 from functools import cached_property
 
@@ -130,6 +131,23 @@ class SystemBuilder:
         and material default to the target's."""
         self._check_bead(target, "striker target")
         d = _unit_vector(direction, "striker direction")
+        size = float(radius if radius is not None else self.geometry.radius)
+        for other in self._strikers:
+            if other.target != target or other.at != at:
+                continue
+            # both start touching the target: their centres sit (R_s + R_t) behind it
+            r_t = self.geometry.radius
+            gap = np.hypot(
+                *((size + r_t) * np.asarray(d) - (other.radius + r_t) * np.asarray(other.direction))
+            )
+            if gap < (size + other.radius) * (1.0 - 1e-9):
+                angle = math.degrees(
+                    math.acos(max(-1.0, min(1.0, float(np.dot(d, other.direction)))))
+                )
+                raise ValueError(
+                    f"another striker already strikes bead {target} at t = {at:g} s from a "
+                    f"direction {angle:.3g}° away: the two spheres would start inside each other"
+                )
         body = StrikerBody(
             sphere=-1,
             target=int(target),
@@ -572,9 +590,9 @@ class System:
         is 1.
         """
         sources = [s.target for s in self.strikers] + [w.bead for w in self.moving_walls]
-        if not sources:
-            return 1.0
         dq, v = self.scales()
+        if not sources or not dq > 0:  # no source, or a strike too weak to have a scale
+            return 1.0
         reach = 2.0 * self.geometry.radius * v / dq * duration
         tree = cKDTree(self.geometry.sites)
         near = tree.query_ball_point(self.geometry.sites[sources], reach)

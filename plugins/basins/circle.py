@@ -94,6 +94,9 @@ class Circle(Basin):
     def __init__(self, size: int = 43, radius: float = 9.025e-3, **options):
         super().__init__(size, radius, **options)
 
+    def bead_count(self) -> int:
+        return sum(circle_row_counts(self.size)[0])
+
     def geometry(self) -> Geometry:
         r = self.radius
         counts, first = circle_row_counts(self.size)

@@ -20,6 +20,10 @@ class Hexagon(Basin):
     name = "hexagon"
     size_doc = "beads per edge"
 
+    def bead_count(self) -> int:
+        n = self.size
+        return 3 * n * (n - 1) + 1
+
     def geometry(self) -> Geometry:
         n, r = self.size, self.radius
         counts = [2 * n - 1 - abs(k) for k in range(-(n - 1), n)]

@@ -28,6 +28,9 @@ class Triangle(Basin):
     name = "triangle"
     size_doc = "beads per edge"
 
+    def bead_count(self) -> int:
+        return self.size * (self.size + 1) // 2
+
     def geometry(self) -> Geometry:
         n, r = self.size, self.radius
         sites, rows = lattice_rows(list(range(n, 0, -1)), 0, r)

@@ -132,6 +132,11 @@ def cmd_sweep(args: argparse.Namespace) -> int:
         f"{sweep.base.get('title') or args.file}: {len(result.rows)} runs, {n_ok} ok, "
         f"{len(result.failed)} failed ({result.ran} run now, {result.skipped} already done)"
     )
+    if result.stale:
+        print(
+            f"  re-ran {result.stale} runs whose rows were computed from an earlier version of "
+            "the scenario (the base file or granplug's model changed)"
+        )
     for row in result.failed:
         values = ", ".join(f"{k} = {row[k]!r}" for k in sweep.keys)
         print(f"  failed: {values}: {row['error']}")

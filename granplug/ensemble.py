@@ -178,6 +178,8 @@ class TrajectoryFailure:
     i: int
     kind: str
     message: str
+    t_reached: float | None = None
+    retcode: str | None = None
 
     def __str__(self) -> str:
         return f"{self.kind}: {self.message}" if self.message else self.kind
@@ -231,7 +233,15 @@ def run_trajectory(task: _Task, i: int) -> tuple[Any, dict]:
     except Exception as exc:  # noqa: BLE001 - handed back as data or re-raised by the caller
         if not task.catch:
             raise
-        result = TrajectoryFailure(i, type(exc).__name__, str(exc))
+        # a solver failure says how far it got
+        sol = getattr(exc, "solution", None)
+        result = TrajectoryFailure(
+            i,
+            type(exc).__name__,
+            str(exc),
+            t_reached=getattr(exc, "t_reached", None),
+            retcode=getattr(sol, "retcode", None),
+        )
     info = {"reruns": repeat - 1, "wall_time": time.perf_counter() - t0, "pid": os.getpid()}
     return result, info
 

@@ -27,6 +27,7 @@ that had finished. At the end the paper's curves are drawn from the table.
 
 from __future__ import annotations
 
+import copy
 import csv
 import hashlib
 import itertools
@@ -54,6 +55,7 @@ from .errors import ScenarioError
 RESULTS = "results.csv"
 METRIC_COLUMNS = [
     "status",
+    "digest",
     "front_speed",
     "max_kinetic_energy",
     "energy_drift",
@@ -69,7 +71,12 @@ METRIC_COLUMNS = [
 ``max_kinetic_energy`` in J, ``energy_drift`` relative, ``t_reached`` in s, ``nfev`` the
 solver's RHS evaluations, ``solver_wall_time`` the integration's wall time (s, numba's first
 compilation in a process included), ``wall_time`` the whole run on its worker (s: checking,
-building, integrating, measuring)."""
+building, integrating, measuring). ``digest`` identifies what the row ran (see
+:func:`scenario_digest`): ``--resume`` keeps a row only if it still matches."""
+
+MODEL_VERSION = "1"
+"""Bumped when granplug's physics changes what a scenario computes; part of every digest, so
+that a resumed sweep re-runs what an older model computed."""
 
 _STRUCTURAL = ("unknown key", "no item", "cannot override")
 
@@ -116,12 +123,14 @@ class Sweep:
 class SweepResult:
     """What :func:`run_sweep` did: the table's ``path``, its ``rows`` for this sweep's runs in
     product order (dicts of the CSV's columns, numbers as floats), how many runs it
-    ``ran`` now and how many it ``skipped`` (already in the table), and the ``pictures``."""
+    ``ran`` now and how many it ``skipped`` (already in the table), how many of those it ran
+    were ``stale`` (a row of an earlier scenario, re-run), and the ``pictures``."""
 
     path: Path
     rows: list[dict]
     ran: int = 0
     skipped: int = 0
+    stale: int = 0
     pictures: list[Path] = field(default_factory=list)
 
     @property
@@ -135,6 +144,19 @@ def run_id(keys: list[str], values: tuple | list) -> str:
     compared as floats, so 1 and 1.0 are the same run)."""
     canon = [[k, _canon(v)] for k, v in zip(keys, values, strict=True)]
     return hashlib.sha1(json.dumps(canon, sort_keys=True).encode()).hexdigest()[:12]
+
+
+def scenario_digest(sweep: Sweep, run: SweepRun) -> str:
+    """The first 16 hex digits of the SHA-256 of everything a run depends on: the base
+    scenario with the run's values set, and :data:`MODEL_VERSION`. Editing the base file (its
+    t_end, its basin...) changes every run's digest."""
+    from .scenario import set_key
+
+    data = copy.deepcopy(sweep.base)
+    for key, value in run.values.items():
+        set_key(data, key, value, path=sweep.path)
+    text = json.dumps([MODEL_VERSION, data], sort_keys=True, default=str)
+    return hashlib.sha256(text.encode()).hexdigest()[:16]
 
 
 def _canon(v: Any) -> Any:
@@ -385,14 +407,16 @@ def run_sweep(
     module's doc). A failing run is recorded with its error and the others go on.
 
     Without ``resume`` an existing table is an error (nothing is overwritten); with it, the
-    runs whose rows say ``ok`` are skipped, the rest (failed or missing) run again and the
-    table ends with one row per run."""
+    runs whose rows say ``ok`` and whose ``digest`` still matches the scenario are skipped,
+    the rest (failed, missing, or computed from an earlier version of the scenario) run again
+    and the table ends with one row per run."""
     invalid = validate_sweep(sweep)
     runs = sweep.runs()
     out = Path(out)
     table_path = out / RESULTS
     columns = ["run_id", *sweep.keys, *METRIC_COLUMNS]
     done: dict[str, dict] = {}
+    stale = 0
     if table_path.exists():
         if not resume:
             raise ScenarioError(
@@ -400,8 +424,10 @@ def run_sweep(
                 f"runs, or choose another --out",
                 path=str(table_path),
             )
+        digests = {r.id: _digest(sweep, r) for r in runs}
         kept = [r for r in read_table(table_path, columns) if r["status"] == "ok"]
-        done = {r["run_id"]: r for r in kept}
+        done = {r["run_id"]: r for r in kept if r.get("digest") == digests.get(r["run_id"])}
+        stale = sum(1 for r in kept if r["run_id"] in digests and r["run_id"] not in done)
         _rewrite(table_path, columns, list(done.values()))
     out.mkdir(parents=True, exist_ok=True)
     todo = [r for r in runs if r.id not in done]
@@ -412,7 +438,9 @@ def run_sweep(
     try:
         for r in todo:
             if r.index in invalid:
-                rows[r.id] = _row(r, {"status": "failed", "error": invalid[r.index]})
+                rows[r.id] = _row(
+                    r, {"status": "failed", "error": invalid[r.index], "digest": _digest(sweep, r)}
+                )
                 table.write(rows[r.id])
                 bar.update(1)
         ens = EnsembleProblem(
@@ -427,10 +455,16 @@ def run_sweep(
                 if isinstance(result, TrajectoryFailure):
                     # a ScenarioError's message names the key already
                     error = result.message if result.kind == "ScenarioError" else str(result)
-                    fields = {"status": "failed", "error": error}
+                    fields = {
+                        "status": "failed",
+                        "error": error,
+                        "t_reached": result.t_reached,
+                        "retcode": result.retcode or "Failure",
+                    }
                 else:
                     fields = {"status": "ok", **result}
-                rows[run.id] = _row(run, {**fields, "wall_time": info.get("wall_time")})
+                fields.update(digest=_digest(sweep, run), wall_time=info.get("wall_time"))
+                rows[run.id] = _row(run, fields)
                 table.write(rows[run.id])
                 bar.update(1)
                 if fields["status"] == "failed":
@@ -444,10 +478,18 @@ def run_sweep(
         [_typed(final[r.id], sweep.keys) for r in runs if r.id in final],
         ran=len(todo),
         skipped=len(runs) - len(todo),
+        stale=stale,
     )
     if pictures:
         result.pictures = draw_sweep(sweep, result.rows, out)
     return result
+
+
+def _digest(sweep: Sweep, run: SweepRun) -> str:
+    try:
+        return scenario_digest(sweep, run)
+    except ScenarioError:  # a value that cannot be set: the run fails, and says why
+        return ""
 
 
 def _row(run: SweepRun, fields: dict) -> dict:
@@ -463,7 +505,7 @@ def _typed(row: dict, keys: list[str]) -> dict:
     TOML (so 0.4 is a float and "top" a string)."""
     out: dict[str, Any] = {}
     for k, v in row.items():
-        if k in ("run_id", "status", "retcode", "error"):
+        if k in ("run_id", "status", "digest", "retcode", "error"):
             out[k] = v
         elif k in keys:
             out[k] = _parse(v)

@@ -115,18 +115,26 @@ def cmd_sweep(args: argparse.Namespace) -> int:
         alg = EnsembleSerial()
     else:
         alg = EnsembleDask(address=args.scheduler, n_workers=args.workers)
+    stopped = [signal.SIGINT]
+
+    def on_term(signum, frame):  # SIGTERM ends a sweep as Ctrl-C does
+        stopped[0] = signum
+        raise KeyboardInterrupt
+
+    signal.signal(signal.SIGTERM, on_term)
     try:
         with alg:
             result = run_sweep(
                 sweep, args.out, ensemble_alg=alg, resume=args.resume, progress=not args.no_progress
             )
-    except KeyboardInterrupt:
+    except KeyboardInterrupt as exc:
+        signum = getattr(exc, "signal", stopped[0])  # Interrupted: a run in this process
         print(
-            f"granplug: sweep interrupted; the finished runs are in {args.out}/results.csv "
-            f"(run again with --resume for the others)",
+            f"granplug: sweep interrupted by {signal.Signals(signum).name}; the finished "
+            f"runs are in {args.out}/results.csv (run again with --resume for the others)",
             file=sys.stderr,
         )
-        return 130
+        return 128 + signum
     n_ok = len(result.rows) - len(result.failed)
     print(
         f"{sweep.base.get('title') or args.file}: {len(result.rows)} runs, {n_ok} ok, "

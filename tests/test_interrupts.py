@@ -118,3 +118,58 @@ def test_a_second_signal_aborts_at_once(tmp_path):
     assert "Traceback" not in err
     # whatever it had written is whole (or it is absent)
     assert set(check_whole(out)) <= {"energy.csv", "energy.png", "metrics.json", "solution.npz"}
+
+
+SWEEP = textwrap.dedent(
+    """
+    title = "a sweep to interrupt"
+    [basin]
+    shape = "hexagon"
+    size = 5
+    [[strikers]]
+    kind = "single"
+    edge = "top"
+    v0 = 0.4
+    [run]
+    t_end = 2e-3
+    save_every = 1e-5
+    [sweep]
+    "strikers.0.v0" = [0.1, 0.2, 0.3, 0.4, 0.5, 0.6, 0.7, 0.8]
+    """
+)
+
+
+@pytest.mark.parametrize("sig", [signal.SIGINT, signal.SIGTERM], ids=["SIGINT", "SIGTERM"])
+def test_a_signal_ends_a_sweep_keeping_its_finished_rows(tmp_path, sig):
+    path = tmp_path / "sweep.toml"
+    path.write_text(SWEEP)
+    out = tmp_path / "out"
+    cmd = [sys.executable, "-m", "granplug.cli", "sweep", str(path), "--out", str(out)]
+    proc = subprocess.Popen(
+        [*cmd, "--workers", "0", "--no-progress"],
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+        env={**os.environ, "PYTHONWARNINGS": "ignore"},
+    )
+    table = out / "results.csv"
+    deadline = time.monotonic() + 120
+    while not (table.exists() and len(table.read_text().splitlines()) >= 3):  # header + 2
+        assert proc.poll() is None, proc.communicate()
+        assert time.monotonic() < deadline
+        time.sleep(0.05)
+    proc.send_signal(sig)
+    _, err = proc.communicate(timeout=120)
+    assert proc.returncode == 128 + sig
+    assert "Traceback" not in err
+    assert err.strip().splitlines()[-1] == (
+        f"granplug: sweep interrupted by {signal.Signals(sig).name}; the finished runs are in "
+        f"{out}/results.csv (run again with --resume for the others)"
+    )
+    done = len(table.read_text().splitlines()) - 1
+    assert 2 <= done < 8
+    again = subprocess.run(
+        [*cmd, "--workers", "0", "--no-progress", "--resume"], capture_output=True, text=True
+    )
+    assert again.returncode == 0, again.stderr
+    assert f"({8 - done} run now, {done} already done)" in again.stdout

@@ -326,7 +326,14 @@ def compute_metrics(
         else:
             reasons["front_speed"] = "no striker"
     else:
-        reasons["energy_drift"] = reasons["front_speed"] = "fewer than two samples"
+        why = (
+            "the run kept only its last sample (run.keep_samples = false): the energy and "
+            "front observers measure it as the run goes"
+            if not scenario.data["run"]["keep_samples"]
+            else "fewer than two samples"
+        )
+        for key in ("max_kinetic_energy", "energy_drift", "front_speed"):
+            reasons[key] = why
     for o in observers:
         for key, value in o.result().items():
             if m.get(key) is None or _nonfinite(m[key]):

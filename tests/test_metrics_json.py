@@ -108,3 +108,19 @@ def test_energy_drift_below_the_floor_is_nan():
     # just above the floor it is measured: max |E − E(0)| / max |E|
     e = 2e-20 * np.array([1.0, 1.5, 1.0, 1.0, 1.0])
     assert measures.energy_drift(e, t) == 0.5 / 1.5
+
+
+def test_a_run_that_kept_one_sample_says_why_its_figures_are_null(tmp_path):
+    m = run(
+        tmp_path,
+        {
+            "strikers": [{"kind": "single", "edge": "top", "v0": 0.4}],
+            "run": {"t_end": 2e-5, "save_every": 1e-6, "keep_samples": False},
+        },
+    )
+    why = (
+        "the run kept only its last sample (run.keep_samples = false): the energy and front "
+        "observers measure it as the run goes"
+    )
+    for key in ("max_kinetic_energy", "energy_drift", "front_speed"):
+        assert m[key] is None and m[f"{key}_reason"] == why

@@ -249,9 +249,35 @@ def test_circle_size_must_be_odd():
     assert get_plugins().get("basin", "circle")().size == 43
 
 
+def circle_count(size: int) -> int:
+    """Sites (m·R, k·√3R) with m ≡ k (mod 2) and m² + 3k² ≤ (size − 1)², counted row by row
+    without building them: row k holds the m of one parity in |m| ≤ √((size−1)² − 3k²)."""
+    rho2 = (size - 1) ** 2
+    total = 0
+    for k in range(-math.isqrt(rho2 // 3), math.isqrt(rho2 // 3) + 1):
+        top = math.isqrt(rho2 - 3 * k * k)
+        top -= (top - k) % 2  # the largest m ≤ top of row k's parity
+        total += top + 1  # m = -top, -top + 2, ..., top
+    return total
+
+
+def test_circle_count_rule_matches_the_built_circles():
+    assert [circle_count(s) for s in (13, 15, 27, 43)] == [
+        geometry("circle", s).n_beads for s in (13, 15, 27, 43)
+    ]
+    assert circle_count(43) == 2 * sum(CIRCLE_43_UPPER) - CIRCLE_43_UPPER[0] == 1615
+
+
+def test_a_million_bead_circle_by_the_count_rule():
+    # size 1051 is the largest odd size under a million beads (the rule, nothing built)
+    assert circle_count(1051) == 999_853
+    assert circle_count(1051) < 1_000_000 < circle_count(1053)
+
+
+@pytest.mark.slow
 def test_circle_scales_to_a_million_beads():
     g = geometry("circle", 1051)
-    assert g.n_beads > 990_000
+    assert g.n_beads == circle_count(1051)
     assert len(g.walls) < 5000
     assert np.abs(np.mean(g.sites, axis=0)).max() < 1e-12
 

@@ -149,12 +149,20 @@ def hexagon4():
     return sc.build_system()
 
 
-@pytest.mark.parametrize(("samples", "frames"), [(30, 30), (450, 200)])
-def test_animate_writes_a_gif_of_at_most_200_frames(tmp_path, hexagon4, samples, frames):
+@pytest.mark.parametrize(
+    ("samples", "cap", "frames"),
+    [
+        (30, None, 30),
+        (45, 12, 12),  # the cap on a small case: more samples than max_frames
+        pytest.param(450, None, pictures.ANIMATION_MAX_FRAMES, marks=pytest.mark.slow),
+    ],
+)
+def test_animate_writes_a_gif_of_at_most_max_frames(tmp_path, hexagon4, samples, cap, frames):
     n = hexagon4.n_beads
     t = np.linspace(0.0, 1e-3, samples)
     speeds = np.abs(np.sin(np.outer(t * 5e3, np.ones(n)) + np.arange(n)))
-    path = pictures.animate(hexagon4, t, speeds, tmp_path / "a.gif", fps=10, dpi=60)
+    kw = {} if cap is None else {"max_frames": cap}
+    path = pictures.animate(hexagon4, t, speeds, tmp_path / "a.gif", fps=10, dpi=60, **kw)
     with Image.open(path) as gif:
         assert gif.format == "GIF"
         assert gif.n_frames == frames
@@ -169,6 +177,13 @@ def test_animate_writes_a_gif_of_at_most_200_frames(tmp_path, hexagon4, samples,
         gif.seek(frames - 1)
         last = np.asarray(gif.convert("RGB"), dtype=float)
     assert np.abs(first - last).mean() > 1.0  # the discs changed colour
+
+
+def test_animate_caps_at_200_frames_by_default():
+    import inspect
+
+    assert pictures.ANIMATION_MAX_FRAMES == 200  # docs/api.md: "at most `max_frames` (200)"
+    assert inspect.signature(pictures.animate).parameters["max_frames"].default == 200
 
 
 def test_animate_subsamples_evenly_keeping_the_ends(tmp_path, hexagon4, monkeypatch):

@@ -1,5 +1,8 @@
 """The paper's equations (1)–(5) written again with plain numpy, independently of granplug, for
-cross-checks on small crystals with scipy's DOP853. Small N only: neighbour search is dense."""
+cross-checks on small crystals with scipy's DOP853. Small N only: neighbour search is dense.
+
+Nothing here imports granplug: coefficients, neighbours, walls, strikers, moving walls and their
+freeze events are written out again from the paper's equations."""
 
 from __future__ import annotations
 
@@ -100,4 +103,184 @@ def worst_error(system, sol, x, v_ref):
     v = system.velocity(sol.u)[:, order]
     return max(
         np.linalg.norm(v[k] - v_ref[k]) / np.linalg.norm(v_ref[k]) for k in range(1, len(v_ref))
+    )
+
+
+# --- the general model: strikers (delayed, angled, arrays), precompression, moving walls -----
+
+
+def pair_list(x):
+    """Touching pairs (i < j) of the sites ``x`` by a dense distance search."""
+    d = np.linalg.norm(x[:, None] - x[None], axis=2)
+    return np.nonzero(np.triu(np.isclose(d, 2 * R, rtol=1e-9), 1))
+
+
+def a_coefficient(m1, m2) -> float:
+    """Hertz A of two beads of radius R (R_iR_j/(R_i+R_j) = R/2)."""
+    return 4 / 3 / (compliance(m1) + compliance(m2)) * math.sqrt(R / 2)
+
+
+def b_coefficient(m_bead, m_wall) -> float:
+    """Hertz B of a bead of radius R on a flat wall."""
+    return 4 / 3 / (compliance(m_bead) + compliance(m_wall)) * math.sqrt(R)
+
+
+def sphere_mass(m) -> float:
+    return m[0] * 4 / 3 * math.pi * R**3
+
+
+def balancing_wall_overlap(delta0, a, b) -> float:
+    """The wall overlap that holds a flat-edge bead pushed outwards by its two inner
+    neighbours at ±30° from the wall normal: B δw^{3/2} = 2 cos 30° · A δ0^{3/2}."""
+    return (2 * math.cos(math.pi / 6) * a / b) ** (2 / 3) * delta0
+
+
+def simulate(
+    x,
+    mats,
+    walls,
+    times,
+    *,
+    strikers=(),
+    moving=(),
+    delta0=0.0,
+    wall_mat=STEEL,
+    rtol=1e-11,
+    atol=1e-16,
+):
+    """The crystal of sites ``x`` (bead materials ``mats``, wall contacts ``walls`` as from
+    :func:`touching_walls`) on DOP853, sampled at ``times``.
+
+    ``strikers``: dicts with ``target``, ``eta`` (unit direction), ``v0`` and optionally ``at``
+    (s): a sphere of the target's material touching the target with zero overlap at ``at``,
+    moving at v0 along eta; before ``at`` it is absent. ``moving``: dicts with ``bead`` and
+    ``normal`` (from the removed site towards the bead), ``v0``, ``mass`` and ``mat``: a wall
+    starting at the bead's surface moving along the normal, frozen (a scipy event) where its
+    displacement returns to zero moving back. ``delta0``: precompression overlap (m) of every
+    touching pair; the lattice is shrunk to spacing 2R − δ0 and every wall contact starts at
+    the balancing overlap. Returns (velocities (T, N, 2), displacements (T, N, 2),
+    freeze events [(t, wall index, wall velocity)])."""
+    x = np.asarray(x, dtype=float)
+    nb, ns, nm = len(x), len(strikers), len(moving)
+    i, j = pair_list(x)
+    a = np.array([a_coefficient(mats[p], mats[q]) for p, q in zip(i, j, strict=True)])
+    y = x * (2 * R - delta0) / (2 * R)  # shrunk lattice: neighbours at 2R − δ0
+    wb = np.array([w[0] for w in walls], dtype=int)
+    wn = np.array([w[1] for w in walls], dtype=float).reshape(-1, 2)
+    bw = np.array([b_coefficient(mats[q], wall_mat) for q in wb])
+    dw = balancing_wall_overlap(delta0, a[0], bw[0]) if delta0 > 0 and len(bw) else 0.0
+    st = np.array([s["target"] for s in strikers], dtype=int)
+    eta = np.array([s["eta"] for s in strikers], dtype=float).reshape(-1, 2)
+    a_s = np.array([a_coefficient(mats[t], mats[t]) for t in st])
+    at = np.array([s.get("at", 0.0) for s in strikers])
+    m_b = np.array([sphere_mass(m) for m in mats])
+    m_s = np.array([sphere_mass(mats[t]) for t in st])
+    mb = np.array([w["bead"] for w in moving], dtype=int)
+    mn = np.array([w["normal"] for w in moving], dtype=float).reshape(-1, 2)
+    mk = np.array([b_coefficient(mats[w["bead"]], w["mat"]) for w in moving])
+    mm = np.array([w["mass"] for w in moving], dtype=float)
+    nq = 2 * nb + 2 * ns + nm
+    inv = np.concatenate([np.repeat(1 / m_b, 2), np.repeat(1 / m_s, 2), 1 / mm])
+
+    def rhs(t, u, active, free):
+        q = u[:nq]
+        qb = q[: 2 * nb].reshape(nb, 2)
+        qs = q[2 * nb : 2 * nb + 2 * ns].reshape(ns, 2)
+        w = q[2 * nb + 2 * ns :]
+        fb = np.zeros((nb, 2))
+        fs = np.zeros((ns, 2))
+        fw = np.zeros(nm)
+        lij = y[j] - y[i] + qb[j] - qb[i]
+        r = np.linalg.norm(lij, axis=1)
+        f = (a * np.clip(2 * R - r, 0, None) ** 1.5 / r)[:, None] * lij  # on j, along i -> j
+        np.add.at(fb, j, f)
+        np.add.at(fb, i, -f)
+        if len(wb):
+            over = np.clip(dw - np.einsum("ij,ij->i", qb[wb], wn), 0, None)
+            np.add.at(fb, wb, (bw * over**1.5)[:, None] * wn)
+        for k in np.nonzero(active)[0]:
+            ls = y[st[k]] + qb[st[k]] - (y[st[k]] - 2 * R * eta[k] + qs[k])  # sphere -> target
+            rs = math.hypot(*ls)
+            fk = a_s[k] * max(2 * R - rs, 0.0) ** 1.5 / rs * ls
+            fb[st[k]] += fk
+            fs[k] -= fk
+        if nm:
+            over = np.clip(w - np.einsum("ij,ij->i", qb[mb], mn), 0, None)  # wall catches up
+            fm = mk * over**1.5
+            np.add.at(fb, mb, fm[:, None] * mn)
+            fw -= fm
+        acc = np.concatenate([fb.ravel(), fs.ravel(), fw]) * inv
+        acc[2 * nb + 2 * ns :] *= free
+        return np.concatenate([u[nq:], acc])
+
+    u = np.zeros(2 * nq)
+    active = at == 0.0
+    for k in np.nonzero(active)[0]:
+        u[nq + 2 * nb + 2 * k : nq + 2 * nb + 2 * k + 2] = strikers[k]["v0"] * eta[k]
+    free = np.ones(nm)
+    for k, w in enumerate(moving):
+        u[nq + 2 * nb + 2 * ns + k] = w["v0"]
+    times = np.asarray(times, dtype=float)
+    out = np.full((len(times), 2 * nq), np.nan)
+    if times[0] == 0.0:
+        out[0] = u
+    t, t_end, freezes = 0.0, times[-1], []
+    starts = sorted({float(s) for s in at if s > 0})
+    while t < t_end:
+        t_stop = min([s for s in starts if s > t] + [t_end])
+        events = []
+        for k in np.nonzero(free)[0]:
+
+            def g(t, u, *args, k=k):
+                return u[2 * nb + 2 * ns + k]
+
+            g.terminal, g.direction = True, -1
+            events.append((k, g))
+        sel = (times > t) & (times <= t_stop)
+        sol = solve_ivp(
+            rhs,
+            (t, t_stop),
+            u,
+            method="DOP853",
+            rtol=rtol,
+            atol=atol,
+            events=[g for _, g in events] or None,
+            args=(active, free),
+            dense_output=True,
+        )
+        assert sol.success, sol.message
+        t_new = float(sol.t[-1])
+        done = sel & (times <= t_new)
+        if done.any():
+            out[done] = sol.sol(times[done]).T
+        u = sol.y[:, -1].copy()
+        if sol.status == 1:  # a wall came back: freeze it
+            for (k, _), te in zip(events, sol.t_events, strict=True):
+                c = 2 * nb + 2 * ns + k
+                # walls that meet their roots together (by symmetry) may be reported one at
+                # a time: a wall back at zero to rounding (1e-12 R), moving in, freezes too
+                if len(te) or (abs(u[c]) <= 1e-12 * R and u[nq + c] < 0):
+                    freezes.append((t_new, k, float(u[nq + c])))
+                    u[c] = u[nq + c] = 0.0
+                    free[k] = 0.0
+        for k in np.nonzero((at > t) & (at <= t_new))[0]:
+            if at[k] == t_new:  # the strike starts: touching its target, moving at v0
+                c = 2 * nb + 2 * k
+                u[c : c + 2] = u[2 * st[k] : 2 * st[k] + 2]
+                u[nq + c : nq + c + 2] = strikers[k]["v0"] * eta[k]
+                active[k] = True
+        t = t_new
+    v = out[:, nq : nq + 2 * nb].reshape(len(times), nb, 2)
+    q = out[:, : 2 * nb].reshape(len(times), nb, 2)
+    return v, q, freezes
+
+
+def field_error(system, sol, x, v_ref, skip=1) -> float:
+    """Worst relative L2 error over the samples (from ``skip`` on) of granplug's bead velocities
+    against ``v_ref``, beads matched by their lattice sites ``x``."""
+    order = [int(np.argmin(np.sum((system.geometry.sites - p) ** 2, axis=1))) for p in x]
+    np.testing.assert_allclose(system.geometry.sites[order], x, atol=1e-12)
+    v = system.velocity(sol.u)[:, order]
+    return max(
+        np.linalg.norm(v[k] - v_ref[k]) / np.linalg.norm(v_ref[k]) for k in range(skip, len(v_ref))
     )

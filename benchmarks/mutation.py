@@ -144,9 +144,14 @@ def run_tests(tree: Path, tests: tuple[str, ...]) -> tuple[bool, list[str], floa
 def check_imports(tree: Path) -> None:
     """The copy's granplug is the one the tests import, not the editable install's."""
     out = subprocess.run(
-        [sys.executable, "-c", "import granplug, granplug_plugins.laws.hertz as h; "
-         "print(granplug.__file__); print(h.__file__)"],
+        [
+            sys.executable,
+            "-c",
+            "import granplug, granplug_plugins.laws.hertz as h; "
+            "print(granplug.__file__); print(h.__file__)",
+        ],
         env={**os.environ, "PYTHONPATH": str(tree / "_imports")},
+        cwd=tree,  # as the tests run: ``python -m pytest`` in the copy
         capture_output=True,
         text=True,
         check=True,
@@ -177,13 +182,13 @@ def main(words: list[str]) -> int:
             print(f"  {m.name}: {'caught' if not ok else 'SURVIVED'} ({secs:.0f} s)", flush=True)
             shutil.rmtree(tree)
     print()
-    print("| mutant | file | tests run | caught | first failing test |")
-    print("|---|---|---|---|---|")
+    print("| mutant | file | tests run | caught | first failing test | s |")
+    print("|---|---|---|---|---|---|")
     for m, caught, failed, secs in rows:
         first = failed[0] if failed else ""
         print(
             f"| {m.name} | {m.path} | {', '.join(Path(t).name for t in m.tests)} | "
-            f"{'yes' if caught else '**no**'} | {first} |"
+            f"{'yes' if caught else '**no**'} | {first} | {secs:.0f} |"
         )
     return 0 if all(caught for _, caught, _, _ in rows) else 1
 

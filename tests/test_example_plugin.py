@@ -155,10 +155,10 @@ def test_a_linear_spring_contact_lasts_half_a_period():
     sol = solve(prob, callback=release, rtol=1e-10, atol=1e-16)
     assert sol.retcode == "Terminated"
     assert [e.name for e in sol.events] == ["release"]
-    assert sol.events[0].t == pytest.approx(duration, rel=1e-6)
+    assert sol.events[0].t == pytest.approx(duration, rel=5e-9)  # measured 2.8e-10
     # an elastic collision of equal masses: the velocities are exchanged
     v = system.velocity(sol.u[-1])
-    np.testing.assert_allclose(v[:, 0], [0.0, V0], atol=1e-6 * V0)
+    np.testing.assert_allclose(v[:, 0], [0.0, V0], atol=5e-9)  # measured 1.8e-10 m/s
 
 
 def test_the_arrival_csv_has_one_row_per_bead_and_the_struck_bead_first(power_run):

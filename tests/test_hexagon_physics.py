@@ -73,14 +73,15 @@ def test_small_hexagon_matches_dop853_on_independent_equations():
     assert worst_error(system, sol, x, v_ref) <= 1e-4
 
 
-@pytest.mark.slow
 def test_front_speed_grows_like_v0_to_the_one_fifth():
+    """Doubling v0 multiplies the front speed by 2^(1/5) (Hertz, α = 3/2: (α − 1)/(α + 1)); a
+    δ^1.45 law would give 2^0.184, 1.1% less."""
     speeds = []
     for v0 in (0.2, 0.4, 0.8):
         sc = scenario_from_dict(hexagon_dict(11, v0=v0, t_end=0.9e-3, save_every=2.5e-7))
         speeds.append(sc.run(progress=False).metrics["front_speed"])
     ratios = np.array(speeds[1:]) / np.array(speeds[:-1])
-    np.testing.assert_allclose(ratios, 2**0.2, rtol=0.02)
+    np.testing.assert_allclose(ratios, 2**0.2, rtol=5e-4)  # measured -2.1e-5, -3.7e-5
 
 
 def test_front_speed_is_undefined_before_the_front_reaches_row_ten():

@@ -7,11 +7,10 @@ import math
 
 import numpy as np
 import pytest
+from independent import STEEL, R, a_coefficient, b_coefficient, balancing_wall_overlap
 
 import granplug
 from granplug.scenario import scenario_from_dict
-
-R = 9.025e-3
 
 
 def _hexagon(size=11, precompression=1e-4, strikers=(), t_end=1e-3, **run):
@@ -53,14 +52,31 @@ def test_precompressed_crystal_starts_waves_from_the_corners():
     corners = [c.bead for c in system.geometry.corners.values()]
     assert set(np.argsort(speed)[-6:]) == set(corners)
     assert res.metrics["energy_drift"] <= 1e-4
-    assert system.total_energy(sol.u[0]) > 0  # the energy stored in the precompression
+    # the energy stored in the precompression, by hand: 2/5 A δ0^{5/2} per touching pair and
+    # 2/5 B δw^{5/2} per wall contact, δw the balancing overlap derived in tests/independent.py
+    a, b = a_coefficient(STEEL, STEEL), b_coefficient(STEEL, STEEL)
+    d0 = 1e-4 * R
+    dw = balancing_wall_overlap(d0, a, b)
+    counts = [11 - abs(k) for k in range(-5, 6)]
+    pairs = sum(c - 1 for c in counts) + sum(
+        2 * min(p, q) for p, q in zip(counts, counts[1:], strict=False)
+    )
+    assert (system.n_contacts, system.n_wall_contacts) == (pairs, 6 * 6)
+    e0 = pairs * 0.4 * a * d0**2.5 + 36 * 0.4 * b * dw**2.5
+    assert system.total_energy(sol.u[0]) == pytest.approx(e0, rel=1e-9)
 
 
 def test_delayed_strike_is_the_same_wave_shifted_in_time():
     at = 1e-4
     strike = {"kind": "single", "edge": "top", "v0": 0.4}
+    # both at rtol 1e-8, where the integrators' own error (1e-6) does not hide a shift
     now = _hexagon(
-        size=5, precompression=0.0, strikers=[strike], t_end=3e-4, saveat=[0.0, 1e-4, 2e-4, 3e-4]
+        size=5,
+        precompression=0.0,
+        strikers=[strike],
+        t_end=3e-4,
+        saveat=[0.0, 1e-4, 2e-4, 3e-4],
+        rtol=1e-8,
     )
     later = _hexagon(
         size=5,
@@ -68,18 +84,20 @@ def test_delayed_strike_is_the_same_wave_shifted_in_time():
         strikers=[{**strike, "at": at}],
         t_end=4e-4,
         saveat=[0.0, 1e-4, 2e-4, 3e-4, 4e-4],
+        rtol=1e-8,
     )
     a = now.run(progress=False)
     b = later.run(progress=False)
     assert [e.name for e in b.solution.events] == ["strike"]
     assert b.solution.events[0].t == at
-    # nothing moves before the strike (rounding in the lattice leaves ~1e-18 m overlaps)
-    assert np.max(np.abs(b.system.velocity(b.solution.u[:2]))) < 1e-15
+    # nothing moves before the strike (rounding in the lattice leaves ~1e-18 m overlaps:
+    # measured 2.2e-19 m/s)
+    assert np.max(np.abs(b.system.velocity(b.solution.u[:2]))) < 5e-18
     va = a.system.velocity(a.solution.u)
     vb = b.system.velocity(b.solution.u)
     for k in (1, 2, 3):
         err = np.linalg.norm(vb[k + 1] - va[k]) / np.linalg.norm(va[k])
-        assert err < 1e-3, f"{k}: {err:.2e}"
+        assert err < 2e-5, f"{k}: {err:.2e}"  # measured 3.1e-7, 9.0e-7, 1.3e-6
     # the striker started touching its target: no overlap, no gap
     s = b.system.strikers[0]
     u = b.solution.events[0].u_after

@@ -8,6 +8,7 @@ import numpy as np
 import pytest
 
 from granplug.cli import main
+from granplug.plugins import get_plugins
 
 GOOD = """
 [basin]
@@ -31,50 +32,103 @@ def _run(tmp_path, text, *extra):
     return rc, out
 
 
+def known(kind: str) -> str:
+    """The registered names of ``kind``, as an unknown-name error lists them (the installed
+    plugins decide which there are)."""
+    return ", ".join(get_plugins().registries[kind].names())
+
+
+HEXAGON_EDGES = "top, bottom, upper-left, upper-right, lower-left, lower-right"
+
+
 @pytest.mark.parametrize(
-    ("text", "key", "words"),
+    ("text", "message"),
     [
-        ("[basin\nshape = 'hexagon'", None, "not valid TOML"),
-        (GOOD.replace("size = 4", "size = 4\ncolour = 'red'"), "basin.colour", "unknown key"),
-        (GOOD.replace("size = 4", "size = 'big'"), "basin.size", "expected an integer"),
-        (GOOD.replace('"hexagon"', '"octagon"'), "basin.shape", "known basins:"),
-        (GOOD + "[materials]\nbeads = 'gold'\n", "materials.beads", "steel"),
-        (GOOD.replace('kind = "single"', 'kind = "hammer"'), "strikers.0.kind", "single"),
-        (GOOD.replace("size = 4", "size = 1"), "basin.size", "≥ 2"),
-        (GOOD.replace("size = 4", "size = 4\nradius = 0.0"), "basin.radius", "> 0"),
-        (GOOD.replace("v0 = 0.4", "v0 = -0.4"), "strikers.0.v0", "> 0"),
-        (GOOD.replace("t_end = 1e-5", "t_end = 0.0"), "run.t_end", "> 0"),
+        (
+            "[basin\nshape = 'hexagon'",
+            "not valid TOML: Expected ']' at the end of a table declaration (at line 1, column 7)",
+        ),
+        (
+            GOOD.replace("size = 4", "size = 4\ncolour = 'red'"),
+            "[basin.colour] unknown key 'colour'; known keys here: radius, shape, size",
+        ),
+        (
+            GOOD.replace("size = 4", "size = 'big'"),
+            "[basin.size] expected an integer, got str 'big'",
+        ),
+        (
+            GOOD.replace('"hexagon"', '"octagon"'),
+            "[basin.shape] unknown basin 'octagon'; known basins: {basin}",
+        ),
+        (
+            GOOD + "[materials]\nbeads = 'gold'\n",
+            "[materials.beads] unknown material 'gold'; known materials: {material}",
+        ),
+        (
+            GOOD.replace('kind = "single"', 'kind = "hammer"'),
+            "[strikers.0.kind] unknown striker 'hammer'; known strikers: {striker}",
+        ),
+        (
+            GOOD.replace("size = 4", "size = 1"),
+            "[basin.size] 1 is not allowed: expected an integer ≥ 2",
+        ),
+        (
+            GOOD.replace("size = 4", "size = 4\nradius = 0.0"),
+            "[basin.radius] 0.0 is not allowed: expected a radius > 0 (m)",
+        ),
+        (
+            GOOD.replace("v0 = 0.4", "v0 = -0.4"),
+            "[strikers.0.v0] -0.4 is not allowed: expected a speed > 0 (m/s)",
+        ),
+        (
+            GOOD.replace("t_end = 1e-5", "t_end = 0.0"),
+            "[run.t_end] 0.0 is not allowed: expected a time > 0 (s)",
+        ),
         (
             GOOD.replace('edge = "top"', 'edge = "left"'),
-            "strikers.0.edge",
-            "upper-left, upper-right",
+            "[strikers.0.edge] the hexagon basin has no edge 'left'; its edges are: "
+            + HEXAGON_EDGES,
         ),
-        (GOOD.replace("v0 = 0.4", "v0 = true"), "strikers.0.v0", "expected a number"),
-        (GOOD + "[contact]\nlaw = 'wall-hertz'\n", "contact.law", "not a bead-bead law"),
-        (GOOD.replace("save_every = 1e-6", "solver = 'rk4'"), "run.solver", "cvode-adams"),
+        (
+            GOOD.replace("v0 = 0.4", "v0 = true"),
+            "[strikers.0.v0] expected a number, got bool True",
+        ),
+        (
+            GOOD + "[contact]\nlaw = 'wall-hertz'\n",
+            "[contact.law] 'wall-hertz' is not a bead-bead law",
+        ),
+        (
+            GOOD.replace("save_every = 1e-6", "solver = 'rk4'"),
+            "[run.solver] unknown solver 'rk4'; known solvers: {solver}",
+        ),
     ],
 )
-def test_bad_input_names_the_key_and_writes_nothing(tmp_path, capsys, text, key, words):
+def test_bad_input_names_the_key_and_writes_nothing(tmp_path, capsys, text, message):
     rc, out = _run(tmp_path, text)
     err = capsys.readouterr().err
     assert rc == 2
     assert not out.exists()
-    assert "s.toml" in err
-    if key:
-        assert f"[{key}]" in err
-    assert words in err
+    kinds = ("basin", "material", "striker", "solver")
+    expected = message.format(**{k: known(k) for k in kinds})
+    assert err == f"granplug: error: {tmp_path / 's.toml'}: {expected}\n"
 
 
 def test_override_with_bad_value_is_named(tmp_path, capsys):
     rc, out = _run(tmp_path, GOOD, "--set", "basin.size=0")
     assert rc == 2 and not out.exists()
-    assert "[basin.size]" in capsys.readouterr().err
+    assert capsys.readouterr().err == (
+        f"granplug: error: {tmp_path / 's.toml'}: [basin.size] 0 is not allowed: expected an "
+        "integer ≥ 2\n"
+    )
 
 
 def test_missing_file(tmp_path, capsys):
     rc = main(["run", str(tmp_path / "nope.toml"), "--out", str(tmp_path / "o")])
     assert rc == 2
-    assert "cannot read the scenario" in capsys.readouterr().err
+    assert capsys.readouterr().err == (
+        f"granplug: error: {tmp_path / 'nope.toml'}: cannot read the scenario: No such file or "
+        "directory\n"
+    )
 
 
 def test_solver_failure_reports_time_and_keeps_samples(tmp_path, capsys):
@@ -120,20 +174,36 @@ def test_good_run_writes_the_contracted_outputs(tmp_path):
 
 
 @pytest.mark.parametrize(
-    ("observer", "key", "words"),
+    ("observer", "message"),
     [
-        ("kind = 'energy'\npath = 'no/such/folder/e.csv'", "observers.0.path", "does not exist"),
-        ("kind = 'microscope'", "observers.0.kind", "known observers"),
-        ("kind = 'probes'\nbeads = [0, 5000]", "observers.0.beads", "5000"),
-        ("kind = 'rerun'\nprobe_beads = [99]", "observers.0.probe_beads", "no bead 99"),
+        (
+            "kind = 'energy'\npath = 'no/such/folder/e.csv'",
+            "[observers.0.path] 'no/such/folder/e.csv': the folder {out}/no/such/folder does not "
+            "exist",
+        ),
+        (
+            "kind = 'microscope'",
+            "[observers.0.kind] unknown observer 'microscope'; known observers: {observers}",
+        ),
+        (
+            "kind = 'probes'\nbeads = [0, 5000]",
+            "[observers.0.beads] probes: no bead 5000 in this basin: its 37 beads are numbered 0 "
+            "to 36",
+        ),
+        (
+            "kind = 'rerun'\nprobe_beads = [99]",
+            "[observers.0.probe_beads] rerun: no bead 99 in this basin: its 37 beads are "
+            "numbered 0 to 36",
+        ),
     ],
 )
-def test_bad_observers_fail_before_the_run(tmp_path, capsys, observer, key, words):
+def test_bad_observers_fail_before_the_run(tmp_path, capsys, observer, message):
     rc, out = _run(tmp_path, GOOD + "[[observers]]\n" + observer + "\n")
     err = capsys.readouterr().err
     assert rc == 2, err
     assert not out.exists()
-    assert f"[{key}]" in err and words in err
+    expected = message.format(out=out, observers=known("observer"))
+    assert err == f"granplug: error: {tmp_path / 's.toml'}: {expected}\n"
 
 
 def test_summary_copes_with_unmeasured_metrics(tmp_path, capsys):

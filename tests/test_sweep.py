@@ -153,8 +153,8 @@ def test_v0_sweep_reproduces_the_papers_laws(tmp_path):
     assert v0 == [0.1, 0.2, 0.4, 0.8, 1.6]
     _, p_speed = power_law_fit(v0, [r["front_speed"] for r in res.rows])
     _, p_energy = power_law_fit(v0, [r["max_kinetic_energy"] for r in res.rows])
-    assert p_speed == pytest.approx(0.20, abs=0.01)
-    assert p_energy == pytest.approx(2.00, abs=0.02)
+    assert p_speed == pytest.approx(0.20, abs=1e-3)  # measured 0.2 − 4.8e-5
+    assert p_energy == pytest.approx(2.00, abs=1e-3)  # measured 2 + 6.2e-5
     names = sorted(p.name for p in res.pictures)
     assert names == ["front_speed_vs_strikers_0_v0.png", "max_kinetic_energy_vs_v0.png"]
     assert all(p.stat().st_size > 1000 for p in res.pictures)

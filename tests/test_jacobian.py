@@ -1,13 +1,12 @@
 """The sparse analytic Jacobian against finite differences of the compiled RHS, and against
-the kernels' own Jacobian–vector product; CVODE's sparse direct solver against its default."""
+the kernels' own Jacobian–vector product."""
 
 from __future__ import annotations
 
 import numpy as np
 import pytest
 
-import granplug
-from granplug.jacobian import system_jacobian, with_sparse_jacobian
+from granplug.jacobian import system_jacobian
 from granplug.scenario import scenario_from_dict
 
 
@@ -78,39 +77,4 @@ def test_pattern_has_the_diagonal_and_int32_indices():
     assert np.all(pattern.diagonal() != 0)
 
 
-def test_sparse_direct_solver_agrees_with_the_default():
-    system = _system()
-    prob = system.ode_problem((0.0, 1e-4), rtol=1e-8)
-    ref = granplug.solve(prob, saveat=[1e-4], progress=False)
-    sol = granplug.solve(
-        with_sparse_jacobian(prob, system),
-        granplug.plugins.get_solver("cvode-adams")(linear_solver="sparse"),
-        saveat=[1e-4],
-        progress=False,
-    )
-    assert sol.retcode == "Success" and sol.stats["njev"] > 0
-    v, vr = system.velocity(sol.u[-1]), system.velocity(ref.u[-1])
-    assert np.linalg.norm(v - vr) <= 1e-4 * np.linalg.norm(vr)
-
-
-def test_sparse_solver_without_a_jacobian_is_refused():
-    system = _system()
-    prob = system.ode_problem((0.0, 1e-5))
-    with pytest.raises(ValueError, match="sparse Jacobian"):
-        granplug.solve(prob, granplug.plugins.get_solver("cvode-adams")(linear_solver="sparse"))
-
-
-def test_a_scenario_asking_for_the_sparse_solver_gets_the_jacobian():
-    from granplug.scenario import scenario_from_dict
-
-    sc = scenario_from_dict(
-        {
-            "basin": {"shape": "hexagon", "size": 3},
-            "strikers": [{"kind": "single", "edge": "top", "v0": 0.4}],
-            "run": {"t_end": 5e-5, "solver_options": {"linear_solver": "sparse"}},
-        }
-    )
-    prob = sc.problem()
-    assert prob.f.jac is not None and prob.f.jac_prototype is not None
-    sol = sc.run(None, progress=False).solution
-    assert sol.retcode == "Success" and sol.stats["njev"] > 0
+# CVODE's sparse direct solver (scikit-sundae's) is tested in tests/test_solver_options.py

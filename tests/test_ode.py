@@ -217,4 +217,69 @@ def test_a_failure_reports_where_the_integrator_stopped():
         prob, "cvode-adams", saveat=[0.0, 10.0], max_num_steps=5, max_step=1e-3, progress=False
     )
     assert sol.retcode == "Failure"
-    assert 0.0 < sol.t_reached < 10.0 and list(sol.t) == [0.0]
+    # five steps of at most 1 ms each, then the step cap: t_reached ≤ 5 ms
+    assert 0.0 < sol.t_reached <= 5 * 1e-3 * (1 + 1e-12) and list(sol.t) == [0.0]
+    assert sol.message.startswith("CVODE: ")
+
+
+def _two_balls():
+    """Two balls dropped from 2 m and 1 m, each frozen (p[k] = 0) when it lands."""
+
+    def f(t, u, du, p):
+        du[:2] = u[2:] * p
+        du[2:] = -9.81 * p
+
+    def cond(out, t, u, p):
+        out[:] = u[:2] + (1 - p)
+
+    def freeze(integ, k):
+        integ.u[2 + k] = 0.0
+        integ.p[k] = 0.0
+
+    cb = VectorContinuousCallback(cond, freeze, 2, direction=-1, name="land")
+    return ODEProblem(f, [2.0, 1.0, 0.0, 0.0], (0.0, 1.0), np.ones(2), callback=cb)
+
+
+def test_solve_works_on_a_copy_of_p_and_keeps_the_segments():
+    prob = _two_balls()
+    sol = solve(prob, saveat=0.05, rtol=1e-10, atol=1e-12, progress=False)
+    t1, t0 = math.sqrt(2 / 9.81), math.sqrt(4 / 9.81)  # ball 1 lands first
+    # the problem's parameters are untouched; the solution has the changed copy
+    np.testing.assert_array_equal(prob.p, [1.0, 1.0])
+    assert sol.p is not prob.p
+    np.testing.assert_array_equal(sol.p, [0.0, 0.0])
+    # one segment per stretch between events, each with the parameters in force there
+    assert [s[0] for s in sol.segments] == pytest.approx([0.0, t1, t0], rel=1e-8)
+    assert [list(s[1]) for s in sol.segments] == [[1.0, 1.0], [1.0, 0.0], [0.0, 0.0]]
+    # solving again gives the same answer, bit for bit
+    again = solve(prob, saveat=0.05, rtol=1e-10, atol=1e-12, progress=False)
+    np.testing.assert_array_equal(again.u, sol.u)
+
+
+def test_interpolation_uses_each_segments_parameters():
+    sol = solve(_two_balls(), saveat=0.05, rtol=1e-10, atol=1e-12, progress=False)
+    t1 = math.sqrt(2 / 9.81)
+    # between samples after ball 1 landed: it lies still at 0 (with the initial p its Hermite
+    # derivative would be -9.81 m/s² and the interpolant would dip below the floor)
+    ts = np.array([0.52, 0.57, 0.59])  # samples at 0.5, 0.55, 0.6: no event in between
+    assert ts.min() > t1 + 0.05
+    got = sol(ts)
+    np.testing.assert_allclose(got[:, 1], 0.0, atol=5e-12)  # measured 1.6e-13 m
+    np.testing.assert_allclose(got[:, 3], 0.0, atol=1e-12)  # measured 0 (4.7e-2 with p0)
+    # ball 0 still falls: x = 2 − g t²/2 (the cubic interpolant of a parabola is exact)
+    np.testing.assert_allclose(got[:, 0], 2 - 9.81 * ts**2 / 2, atol=2e-9)  # measured 1.0e-10
+
+
+def test_a_preset_time_at_t0_is_not_run():
+    """PresetTimeCallback times lie in (t0, t1] (docs/api.md): one at t0 does nothing."""
+
+    def kick(integ):
+        integ.u[1] += 1.0
+
+    prob = ODEProblem(
+        lambda t, u, du, p: du.__setitem__(slice(None), [u[1], 0.0]), [0.0, 0.0], (0.0, 2.0)
+    )
+    cb = PresetTimeCallback([0.0, 1.0], kick, name="kick")
+    sol = solve(prob, saveat=[0.0, 2.0], callback=cb, rtol=1e-10, atol=1e-12, progress=False)
+    assert [e.t for e in sol.events] == [1.0]
+    assert sol.u[-1, 0] == pytest.approx(1.0, abs=1e-9)  # one kick at 1: x(2) = 1

@@ -77,19 +77,32 @@ def occupied(sites: np.ndarray) -> set[tuple[int, int]]:
 # --- counts ------------------------------------------------------------------------------------
 
 
+def expected_counts(shape: str, size: int) -> tuple[int, int]:
+    """(beads, wall contacts) by rule: the hexagon 3n(n−1)+1 beads, n on each of 6 edges (a
+    corner bead on two); the triangle n(n+1)/2 beads, n on each of 3 edges; the circle its site
+    rule and the walls §3.3 gives each bead (re-derived below)."""
+    if shape == "hexagon":
+        return 3 * size * (size - 1) + 1, 6 * size
+    if shape == "triangle":
+        return size * (size + 1) // 2, 3 * size
+    return circle_count(size), sum(len(w) for w in expected_circle_walls(geometry(shape, size)))
+
+
 @pytest.mark.parametrize(
-    ("shape", "size", "beads", "wall_contacts"),
-    [
-        ("hexagon", 11, 331, 66),
-        ("triangle", 21, 231, 63),
-        ("circle", 43, 1615, 136),
-        ("circle", 15, 187, 48),
-    ],
+    ("shape", "size", "paper"),
+    [("hexagon", 11, (331, 66)), ("triangle", 21, (231, 63)), ("circle", 43, (1615, None))],
 )
-def test_paper_counts(shape, size, beads, wall_contacts):
+def test_paper_counts(shape, size, paper):
     system = build(shape, size)
-    assert system.n_beads == beads
-    assert system.n_wall_contacts == wall_contacts
+    beads, walls = expected_counts(shape, size)
+    assert (system.n_beads, system.n_wall_contacts) == (beads, walls)
+    assert beads == paper[0] and walls == (paper[1] or walls)  # the paper's figures
+
+
+@pytest.mark.parametrize("size", [13, 15, 27])
+def test_small_circle_counts(size):
+    system = build("circle", size)
+    assert (system.n_beads, system.n_wall_contacts) == expected_counts("circle", size)
 
 
 def test_triangle_rows_and_corners():
@@ -386,10 +399,14 @@ def test_boundary_beads_touch_a_wall(basin):
     if shape != "circle":
         assert unwalled == []
     elif g.n_beads == 1615:
-        # rows ±2, ±4, ±8 are shorter than both neighbours (6 rows × 2 ends), and each step of
-        # 3 or more beads has one inner-corner bead (rows 15→16, 18→19, 19→20, 21→22, 22→23,
-        # 23→24 and their mirrors: 12 steps × 2 sides)
-        assert len(unwalled) == 12 + 24
+        # rows shorter than both neighbours (±2, ±4, ±8) leave both ends in a notch, and each
+        # step of 3 or more beads between rows (15→16, 18→19, 19→20, 21→22, 22→23, 23→24 and
+        # their mirrors) one inner-corner bead on each side
+        c = {k: CIRCLE_43_UPPER[abs(k)] for k in range(-24, 25)}
+        notches = sum(c[k - 1] > c[k] < c[k + 1] for k in range(-23, 24))
+        steps = sum(abs(c[k] - c[k + 1]) >= 3 for k in range(-24, 24))
+        assert (notches, steps) == (6, 12)
+        assert len(unwalled) == 2 * notches + 2 * steps
 
 
 def test_edges_are_rows_of_walled_beads(basin):
@@ -445,14 +462,10 @@ def test_striking_a_missing_edge_is_a_scenario_error():
 
 
 @pytest.mark.parametrize(
-    ("shape", "size", "edge", "beads", "wall_contacts"),
-    [
-        ("triangle", 6, "bottom", 21, 18),
-        ("circle", 15, "bottom", 187, 48),
-        ("circle", 15, "upper-right", 187, 48),
-    ],
+    ("shape", "size", "edge"),
+    [("triangle", 6, "bottom"), ("circle", 15, "bottom"), ("circle", 15, "upper-right")],
 )
-def test_short_strike_conserves_energy(shape, size, edge, beads, wall_contacts):
+def test_short_strike_conserves_energy(shape, size, edge):
     sc = scenario_from_dict(
         {
             "basin": {"shape": shape, "size": size},
@@ -461,15 +474,18 @@ def test_short_strike_conserves_energy(shape, size, edge, beads, wall_contacts):
         }
     )
     res = sc.run(progress=False)
-    assert res.system.n_beads == beads
-    assert res.system.n_wall_contacts == wall_contacts
-    assert res.metrics["energy_drift"] <= 1e-4
-    # the wave has reached the walls: some wall contact is compressed at some sample
+    assert (res.system.n_beads, res.system.n_wall_contacts) == expected_counts(shape, size)
+    assert res.metrics["energy_drift"] <= 1e-4  # measured 3.4e-5, 9.3e-6, 4.6e-5
+    # the wave has reached the walls: a wall contact is pressed by a good part of δc, the
+    # overlap of two beads colliding at v0 (measured 0.65 δc, 0.32 δc, 0.33 δc)
     u = res.solution.u
     disp = res.system.displacement(u)
     a = res.system.arrays
     press = np.einsum("tbk,bk->tb", disp[:, a.wall_bead, :], -a.wall_normal)
-    assert press.max() > 0
+    mass = 8000.0 * 4 / 3 * math.pi * R**3
+    coeff = 4 / 3 / (2 * (1 - 0.3**2) / 193e9) * math.sqrt(R / 2)
+    delta_c = (5 * mass * 0.4**2 / (8 * coeff)) ** 0.4  # ¼ M v0² = (2/5) A δc^{5/2}
+    assert press.max() >= 0.15 * delta_c
 
 
 def test_triangle_strike_is_mirror_symmetric():

@@ -106,17 +106,12 @@ def test_scenario_problem_refuses_solve_options():
         solve_ensemble(ens, trajectories=1, saveat=1e-6)
 
 
-def _dispatches() -> bool:
-    import inspect
-
-    return "is_ensemble" in inspect.getsource(granplug.ode.solve)
-
-
-@pytest.mark.skipif(not _dispatches(), reason="granplug.solve does not dispatch ensembles yet")
 def test_granplug_solve_dispatches_ensembles():
     ens = EnsembleProblem(ScenarioProblem(SMALL), prob_func=v0_of)
     sol = granplug.solve(ens, ensemble_alg=EnsembleSerial(), trajectories=2)
-    assert len(sol.u) == 2
+    direct = solve_ensemble(ens, ensemble_alg=EnsembleSerial(), trajectories=2)
+    assert [m["scenario"]["strikers"][0]["v0"] for m in sol.u] == [0.1, 0.2]
+    assert all(same_metrics(a, b) for a, b in zip(sol.u, direct.u, strict=True))
 
 
 def _profiling() -> bool:

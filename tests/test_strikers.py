@@ -292,10 +292,6 @@ def test_setup_draws_removed_sites_when_the_system_has_them(tmp_path):
 
 
 def test_show_of_an_interior_strike_counts_and_draws_its_moving_walls(tmp_path, capsys):
-    from granplug.plugins import get_plugins
-
-    if "interior" not in get_plugins().registries["striker"]:
-        pytest.skip("no interior striker registered")
     f = tmp_path / "s.toml"
     f.write_text(
         '[basin]\nshape = "hexagon"\nsize = 5\n[[strikers]]\nkind = "interior"\nsite = [0.0, 0.0]\n'
@@ -303,6 +299,10 @@ def test_show_of_an_interior_strike_counts_and_draws_its_moving_walls(tmp_path, 
     png = tmp_path / "interior.png"
     assert main(["show", str(f), "-o", str(png)]) == 0
     out = capsys.readouterr().out
-    # 61 beads less the removed centre, whose six contacts are now the six moving walls
-    assert "60 beads" in out and "0 strikers, 6 moving walls" in out
+    # 61 beads less the removed centre, whose six contacts are now the six moving walls: the
+    # hexagon's 156 bead-bead contacts less those six, its 30 wall contacts
+    assert (
+        out
+        == f"{f}: 60 beads, 150 contacts, 30 wall contacts, 0 strikers, 6 moving walls -> {png}\n"
+    )
     assert _has_colour(imread(png), pictures.STRIKER_COLOR)

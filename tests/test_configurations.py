@@ -244,3 +244,62 @@ def test_the_centre_burst_freezes_all_six_walls_at_one_time():
     assert len(times) == 6
     # symmetry: one time for the six (measured spread 3.9e-17 s at 250.65 µs)
     assert max(times) - min(times) <= 1e-15
+
+
+# --- symmetries of the circle and of the triangle's interior burst ------------------------------
+def _rotation(degrees: float) -> np.ndarray:
+    a = math.radians(degrees)
+    return np.array([[math.cos(a), -math.sin(a)], [math.sin(a), math.cos(a)]])
+
+
+def _symmetry_error(res, m: np.ndarray) -> float:
+    """max |v(image(i)) − M v(i)| over beads and samples, relative to max |v|, where image(i)
+    is the bead at M x_i (M orthogonal: a mirror or a rotation about the origin)."""
+    system = res.system
+    sites = system.geometry.sites
+    images = sites @ m.T
+    image = np.array([int(np.argmin(np.hypot(*(sites - p).T))) for p in images])
+    np.testing.assert_allclose(sites[image], images, atol=1e-12 * R)
+    v = system.velocity(res.solution.u)
+    return float(np.max(np.abs(v[:, image, :] - v @ m.T)) / np.max(np.abs(v)))
+
+
+MIRROR_X = np.diag([-1.0, 1.0])
+MIRROR_Y = np.diag([1.0, -1.0])
+
+
+@pytest.mark.parametrize(
+    ("shape", "size", "striker", "symmetries", "bound"),
+    [
+        # measured 3.6e-14
+        ("circle", 15, {"kind": "single", "edge": "bottom"}, [MIRROR_X], 1e-12),
+        # measured 3.1e-13, 3.7e-13
+        ("circle", 15, {"kind": "interior", "site": [0.0, 0.0]}, [MIRROR_X, MIRROR_Y], 1e-11),
+        # measured 1.5e-13 (mirror) and 1.9e-12 (the 120° turn about the centroid bead)
+        (
+            "triangle",
+            7,
+            {"kind": "interior", "site": [0.0, 0.0]},
+            [MIRROR_X, _rotation(120)],
+            3e-11,
+        ),
+    ],
+    ids=["circle-bottom", "circle-interior", "triangle-interior"],
+)
+def test_circle_and_triangle_strikes_keep_their_symmetries(shape, size, striker, symmetries, bound):
+    sc = scenario_from_dict(
+        {
+            "basin": {"shape": shape, "size": size},
+            "strikers": [{**striker, "v0": V0}],
+            "run": {"t_end": 5e-4, "save_every": 1e-6},
+        }
+    )
+    res = sc.run(progress=False)
+    sites = res.system.geometry.sites
+    rim = np.hypot(*sites.T) > 0.7 * np.hypot(*sites.T).max()
+    assert np.max(res.system.speed(res.solution.u)[:, rim]) > 0.1 * V0  # measured ≥ 0.15 m/s
+    for m in symmetries:
+        assert _symmetry_error(res, m) <= bound
+    if striker["kind"] == "interior":
+        assert len(res.solution.events) == 6  # every wall came back and froze
+    assert res.metrics["energy_drift"] <= 1e-4  # measured 1.5e-5, 3.4e-5, 3.8e-5

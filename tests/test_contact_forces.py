@@ -100,3 +100,49 @@ def test_two_equal_spheres_exchange_velocities():
     vel = system.velocity(sol.u[-1])
     np.testing.assert_allclose(vel[0], [0.0, 0.0], atol=1e-6 * v)
     np.testing.assert_allclose(vel[1], [v, 0.0], atol=1e-6 * v)
+
+
+def test_wall_potential_is_two_fifths_b_delta_to_the_five_halves():
+    wall = Wall("floor", (-R, -R), (R, -R), (0.0, 1.0))
+    system = _system([[0.0, 0.0]], [wall])
+    y = system.u0.copy()
+    y[0], y[1] = 3e-6, -2e-6  # along the wall changes nothing, 2 µm into it
+    pe = system.kernels.potential(y[: system.nq], system.data)
+    assert pe == pytest.approx(0.4 * B_HAND * (2e-6) ** 2.5, rel=1e-12)
+    y[1] = 1e-7  # lifted off: no energy
+    assert system.kernels.potential(y[: system.nq], system.data) == 0.0
+
+
+def test_moving_wall_force_and_energy_by_hand():
+    """A polycarbonate wall of mass 2 g moving along +x towards a steel bead it touches: with the
+    wall moved 3 µm and the bead 1 µm the overlap is 2 µm; the bead is pushed along +x and the
+    wall back by B δ^{3/2}, B mixed from both materials, and the contact stores 2/5 B δ^{5/2}."""
+    pl = get_plugins()
+    steel, pc = pl.get("material", "steel"), pl.get("material", "polycarbonate")
+    geom = Geometry("test", np.array([[0.0, 0.0]]), R, [])
+    builder = SystemBuilder(
+        geom,
+        [steel],
+        steel,
+        pl.get("contact law", "hertz")(),
+        pl.get("contact law", "wall-hertz")(),
+    )
+    builder.add_moving_wall(0, (1.0, 0.0), 0.1, mass=2e-3, material=pc)
+    system = builder.build()
+    (w,) = system.moving_walls
+    assert (system.nq, w.dof) == (3, 2)
+    b_mixed = 4 / 3 / ((1 - NU**2) / E + (1 - 0.37**2) / 2.3e9) * math.sqrt(R)
+    y = system.u0.copy()
+    assert y[system.nq + w.dof] == 0.1  # the wall starts at v0 along its normal
+    y[0], y[1], y[w.dof] = 1e-6, 5e-7, 3e-6
+    dy = np.zeros_like(y)
+    system.kernels.rhs(0.0, y, dy, system.data)
+    f = b_mixed * (2e-6) ** 1.5
+    acc = dy[system.nq :]
+    np.testing.assert_allclose(acc[:2] * MASS, [f, 0.0], rtol=1e-12, atol=1e-12 * f)
+    assert acc[w.dof] * 2e-3 == pytest.approx(-f, rel=1e-12)
+    pe = system.kernels.potential(y[: system.nq], system.data)
+    assert pe == pytest.approx(0.4 * b_mixed * (2e-6) ** 2.5, rel=1e-12)
+    y[w.dof] = 5e-7  # the wall behind the bead's surface: no force
+    system.kernels.rhs(0.0, y, dy, system.data)
+    assert np.all(dy[system.nq :] == 0.0)

@@ -133,3 +133,28 @@ def test_overlapping_regions_are_refused():
     )
     with pytest.raises(granplug.ScenarioError, match=r"\[materials.regions.1\].*overlap"):
         sc.build_system()
+
+
+def test_solution_npz_names_each_beads_material(tmp_path):
+    """The npz ``material`` array follows the region rule dot(centre, n/|n|) > offset."""
+    off = 2.5 * R
+    sc = scenario_from_dict(
+        {
+            "basin": {"shape": "hexagon", "size": 5},
+            "materials": {
+                "regions": [{"material": "polycarbonate", "normal": [2.0, 2.0], "offset": off}]
+            },
+            "strikers": [{"kind": "single", "edge": "top", "v0": 0.4}],
+            "run": {"t_end": 2e-6, "save_every": 1e-6},
+        }
+    )
+    res = sc.run(tmp_path, progress=False)
+    data = np.load(tmp_path / "solution.npz")
+    x = data["position"]
+    inside = (x[:, 0] + x[:, 1]) / math.sqrt(2) > off
+    assert 0 < inside.sum() < len(x)
+    np.testing.assert_array_equal(data["material"], np.where(inside, "polycarbonate", "steel"))
+    # and the masses follow: ρ 4/3 π R³ with each bead's density
+    vol = 4 / 3 * math.pi * R**3
+    masses = res.system.masses[0 : 2 * res.system.n_beads : 2]
+    np.testing.assert_allclose(masses, np.where(inside, PC[0], STEEL[0]) * vol, rtol=1e-14)

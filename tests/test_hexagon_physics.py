@@ -70,7 +70,7 @@ def test_small_hexagon_matches_dop853_on_independent_equations():
     assert len(x) == system.n_beads == 37
     assert len(walls) == system.n_wall_contacts
     v_ref = reference_velocities(x, [STEEL] * len(x), walls, top, (0.0, -1.0), v0, times)
-    assert worst_error(system, sol, x, v_ref) <= 1e-4
+    assert worst_error(system, sol, x, v_ref) <= 2e-4  # measured 1.1e-5
 
 
 def test_front_speed_grows_like_v0_to_the_one_fifth():

@@ -84,7 +84,7 @@ def test_two_material_hexagon_matches_dop853_on_independent_equations():
     mats = [POLYCARBONATE if p[1] < -1e-12 else STEEL for p in x]
     assert sum(m is POLYCARBONATE for m in mats) == 15
     v_ref = reference_velocities(x, mats, walls, top, (0.0, -1.0), v0, times)
-    assert worst_error(system, sol, x, v_ref) <= 1e-4
+    assert worst_error(system, sol, x, v_ref) <= 1e-5  # measured 7.1e-7
 
 
 def test_triangle_matches_dop853_on_independent_equations():
@@ -115,7 +115,7 @@ def test_triangle_matches_dop853_on_independent_equations():
     # the middle bead of the bottom row (six beads: the one just left of the middle)
     target = int(np.argmin(np.abs(x[:n, 0] + R)))
     v_ref = reference_velocities(x, [STEEL] * len(x), walls, target, (0.0, 1.0), v0, times)
-    assert worst_error(system, sol, x, v_ref) <= 1e-4
+    assert worst_error(system, sol, x, v_ref) <= 1e-5  # measured 7.7e-7
 
 
 def test_overlapping_regions_are_refused():

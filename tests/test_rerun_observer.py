@@ -338,3 +338,51 @@ def test_moving_walls_logged_as_segments(interior):
     np.testing.assert_array_equal(info["Transform3D:scale"], [[1, -1, 1]])
     assert info["LineStrips2D:colors"] != static(path, "/crystal/walls")["LineStrips2D:colors"]
     assert not RrdReader(path).stream().filter(content="/crystal/strikers").to_chunks()
+
+
+def test_v_max_and_arrow_set_the_scales(tmp_path):
+    res = scenario(t_end=2e-5, v_max=0.05, arrow=3.0).run(out=tmp_path, progress=False)
+    path = tmp_path / "run.rrd"
+    sol, system = res.solution, res.system
+    radius = system.geometry.radius
+    scale = static(path, "/crystal/velocity")["arrow_scale_s"][0]
+    assert scale == pytest.approx(3.0 * radius / 0.05, rel=1e-15)  # 3 radii at 0.05 m/s
+    arrows = temporal(path, "/crystal/velocity")["Arrows2D:vectors"]
+    np.testing.assert_allclose(arrows, system.velocity(sol.u) * scale, rtol=1e-6, atol=1e-7)
+    assert static(path, "/crystal/beads")["color_speed_max_m_s"] == [0.05]
+    # beads faster than v_max get the top colour; the struck bead reaches 0.064 m/s
+    colours = temporal(path, "/crystal/beads")["Points2D:colors"].astype(np.uint32)
+    fast = system.speed(sol.u) > 0.05 * (1 + 1e-6)
+    assert fast.any()
+    assert np.all(colours[fast] == speed_colors()[-1])
+
+
+@pytest.mark.parametrize(
+    ("opts", "call"),
+    [
+        ({"mode": "spawn"}, ("spawn",)),
+        ({"mode": "connect"}, ("connect_grpc", None)),
+        (
+            {"mode": "connect", "url": "rerun+http://10.0.0.7:9876/proxy"},
+            ("connect_grpc", "rerun+http://10.0.0.7:9876/proxy"),
+        ),
+    ],
+)
+def test_spawn_and_connect_modes_call_rerun_and_write_no_file(tmp_path, monkeypatch, opts, call):
+    """The viewer calls are replaced by recorders: nothing is spawned or connected to."""
+    import rerun as rr
+
+    calls = []
+    monkeypatch.setattr(
+        rr.RecordingStream, "spawn", lambda self, **kw: calls.append(("spawn",)), raising=True
+    )
+    monkeypatch.setattr(
+        rr.RecordingStream,
+        "connect_grpc",
+        lambda self, url=None, **kw: calls.append(("connect_grpc", url)),
+        raising=True,
+    )
+    res = scenario(t_end=5e-6, **opts).run(out=tmp_path, progress=False)
+    assert res.solution.retcode == "Success"
+    assert calls == [call]
+    assert not (tmp_path / "run.rrd").exists()

@@ -12,7 +12,7 @@ from matplotlib.figure import Figure
 from matplotlib.image import imread
 
 from granplug import ScenarioError, pictures
-from granplug.measures import row_maxima
+from granplug.measures import first_peak_time, row_maxima
 from granplug.plugins import get_plugins
 from granplug.scenario import scenario_from_dict
 
@@ -213,18 +213,32 @@ def test_time_labels_follow_the_paper():
     assert pictures.time_label(0.0) == "t = 0 ms"
 
 
-def test_energy_plot(tmp_path):
+def _saved_figures(monkeypatch) -> list:
+    saved = []
+    real = pictures._save
+    monkeypatch.setattr(pictures, "_save", lambda fig, path: saved.append(fig) or real(fig, path))
+    return saved
+
+
+def test_energy_plot(tmp_path, monkeypatch):
+    saved = _saved_figures(monkeypatch)
     t = np.linspace(0.0, 1e-3, 50)
-    path = pictures.energy_plot(
-        t,
-        {"kinetic": 1e-3 * np.sin(t * 1e3) ** 2, "total": np.full(50, 2e-3)},
-        tmp_path / "e.png",
-        title="E",
-    )
+    series = {"kinetic": 1e-3 * np.sin(t * 1e3) ** 2, "total": np.full(50, 2e-3)}
+    path = pictures.energy_plot(t, series, tmp_path / "e.png", title="E")
     assert _png(path).shape[:2] == _pixels(pictures.LINE_FIGSIZE)
+    (fig,) = saved
+    (ax,) = fig.axes
+    # one line per series, time in ms, energies in J as given
+    assert [ln.get_label() for ln in ax.lines] == ["kinetic", "total"]
+    for line, e in zip(ax.lines, series.values(), strict=True):
+        np.testing.assert_allclose(line.get_xdata(), t * 1e3, rtol=1e-15)
+        np.testing.assert_array_equal(line.get_ydata(), e)
+    assert ax.get_xlim() == (0.0, 1.0) and ax.get_ylim()[0] == 0.0
+    assert (ax.get_xlabel(), ax.get_ylabel(), ax.get_title()) == ("t (ms)", "energy (J)", "E")
 
 
-def test_front_plot_from_a_run(run, tmp_path):
+def test_front_plot_from_a_run(run, tmp_path, monkeypatch):
+    saved = _saved_figures(monkeypatch)
     sol, system = run.res.solution, run.res.system
     s = system.strikers[0]
     m = row_maxima(system.speed(sol.u), system.rows_from(s.target, s.direction))
@@ -232,3 +246,20 @@ def test_front_plot_from_a_run(run, tmp_path):
     for name, kw in (("given.png", {"peak_times": peaks}), ("computed.png", {})):
         path = pictures.front_plot(sol.t, m, tmp_path / name, **kw)
         assert _png(path).shape[:2] == _pixels(pictures.LINE_FIGSIZE)
+    given, computed = saved
+    # one line per row (t in ms, m_k as given), and one dot per finite peak time, on its line
+    rows = [ln for ln in given.axes[0].lines if ln.get_label().startswith("row ")]
+    assert [ln.get_label() for ln in rows] == [f"row {k}" for k in range(1, m.shape[1] + 1)]
+    for k, line in enumerate(rows):
+        np.testing.assert_allclose(line.get_xdata(), sol.t * 1e3, rtol=1e-15)
+        np.testing.assert_array_equal(line.get_ydata(), m[:, k])
+    dots = [ln for ln in given.axes[0].lines if ln.get_marker() == "o"]
+    assert len(dots) == 1
+    np.testing.assert_allclose(dots[0].get_xdata(), [5e-2], rtol=1e-15)
+    np.testing.assert_allclose(dots[0].get_ydata(), [np.interp(5e-5, sol.t, m[:, 0])])
+    # computed: the first-peak time of every row the front reached in 0.16 ms
+    want = [first_peak_time(sol.t, m[:, k]) for k in range(m.shape[1])]
+    dots = [ln for ln in computed.axes[0].lines if ln.get_marker() == "o"]
+    reached = [tk for tk in want if np.isfinite(tk)]
+    assert len(reached) >= 3
+    np.testing.assert_allclose([d.get_xdata()[0] for d in dots], np.array(reached) * 1e3)

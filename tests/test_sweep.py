@@ -20,6 +20,7 @@ from granplug.cli import main
 from granplug.ensemble import EnsembleDask, EnsembleSerial, ScenarioProblem
 from granplug.errors import ScenarioError
 from granplug.pictures import power_law_fit
+from granplug.scenario import scenario_from_dict
 from granplug.sweep import expand, load_sweep, read_table, run_sweep, sweep_from_dict
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -113,7 +114,13 @@ def test_impossible_values_are_recorded_and_the_others_finish(tmp_path, capsys):
     assert "[strikers.0.v0] -1.0 is not allowed" in by[("-1.0", "top")]["error"]
     assert "no edge 'nowhere'" in by[("0.4", "nowhere")]["error"]
     ok = by[("0.4", "top")]
-    assert float(ok["max_kinetic_energy"]) > 0 and int(ok["nfev"]) > 0
+    # the row holds what the same scenario run directly gives (the table's repr of floats
+    # round-trips, so bit for bit)
+    base = load_sweep(path).base
+    direct = scenario_from_dict(base).run(progress=False).metrics
+    assert float(ok["max_kinetic_energy"]) == direct["max_kinetic_energy"]
+    assert int(ok["nfev"]) == direct["solver"]["nfev"]
+    assert float(ok["energy_drift"]) == direct["energy_drift"]
     assert float(ok["wall_time"]) > 0 and ok["error"] == ""
     assert "2 ok, 4 failed" in capsys.readouterr().out
     # the table is never overwritten; --resume reruns the failed runs only, one row each
@@ -168,13 +175,17 @@ def test_paper_sweep_files_are_valid(name):
     assert len(sweep) >= 9 and validate_sweep(sweep) == {}
 
 
+N_KILLED = 8
+"""Runs of the killed-worker sweep: enough that the client is still running after two rows."""
+
+
 def test_killed_worker_then_killed_client_then_resume(tmp_path):
     """A sweep on a 2-worker LocalCluster: one worker process is killed while it runs, then
     the client (a ``granplug sweep`` process) is killed part way; ``--resume`` then runs only
     the missing runs and the table ends with every run exactly once."""
     path = write(
         tmp_path,
-        '"strikers.0.v0" = {start = 0.1, stop = 1.6, num = 16}\n',
+        f'"strikers.0.v0" = {{start = 0.1, stop = 1.6, num = {N_KILLED}}}\n',
         size=11,
         t_end=1e-3,
         save_every=2.5e-7,
@@ -222,7 +233,7 @@ def test_killed_worker_then_killed_client_then_resume(tmp_path):
             proc.kill()
             proc.wait(timeout=30)
             partial = read_table(out / "results.csv")
-            assert 2 <= len(partial) < 16
+            assert 2 <= len(partial) < N_KILLED
             res = run_sweep(
                 load_sweep(path), out, ensemble_alg=alg, resume=True, progress=False, pictures=False
             )
@@ -235,7 +246,7 @@ def test_killed_worker_then_killed_client_then_resume(tmp_path):
     rows = rows_of(out)
     assert sorted(r["run_id"] for r in rows) == sorted(r.id for r in sweep.runs())
     assert all(r["status"] == "ok" for r in rows)
-    assert res.skipped == len(partial) and res.ran == 16 - len(partial)
+    assert res.skipped == len(partial) and res.ran == N_KILLED - len(partial)
     # the rows from before the kill are kept as they were
     before = {r["run_id"]: r for r in partial}
     assert all(before[r["run_id"]] == r for r in rows if r["run_id"] in before)

@@ -27,6 +27,13 @@ def pytest_configure(config):
         )
 
 
+def exact(message: str) -> str:
+    """A ``pytest.raises(match=...)`` pattern that matches ``message`` whole and nothing else."""
+    import re
+
+    return "^" + re.escape(message) + "$"
+
+
 def rerun_cli() -> Path:
     """The ``rerun`` console script next to the interpreter, else the binary it wraps."""
     import rerun_cli as package

@@ -8,6 +8,7 @@ import math
 
 import numpy as np
 import pytest
+from conftest import exact
 from scipy.spatial import cKDTree
 
 from granplug.errors import ScenarioError
@@ -255,9 +256,11 @@ def test_circle_43_each_rule_explicitly():
 
 
 def test_circle_size_must_be_odd():
-    with pytest.raises(ScenarioError, match="odd"):
+    msg = "[basin.size] 42 is not allowed: expected an odd integer ≥ 3"
+    with pytest.raises(ScenarioError, match=exact(msg)):
         scenario_from_dict({"basin": {"shape": "circle", "size": 42}})
-    with pytest.raises(ValueError, match="odd"):
+    msg = "[circle.size] 42 is not allowed: expected an odd integer ≥ 3"
+    with pytest.raises(ValueError, match=exact(msg)):
         geometry("circle", 42)
     assert get_plugins().get("basin", "circle")().size == 43
 

@@ -7,6 +7,7 @@ import math
 
 import numpy as np
 import pytest
+from conftest import exact
 
 from granplug.scenario import scenario_from_dict
 
@@ -95,7 +96,15 @@ def test_bad_interior_sites_are_named():
         ).build_system()
 
     top_middle = [0.0, 4 * math.sqrt(3) * 9.025e-3]
-    with pytest.raises(ScenarioError, match=r"\[strikers.0.site\].*neighbours, not 6"):
+    msg = (
+        f"[strikers.0.site] the bead nearest {top_middle} has 4 neighbours, not 6: an interior "
+        "striker needs a site inside the crystal, off the boundary"
+    )
+    with pytest.raises(ScenarioError, match=exact(msg)):
         build(top_middle)
-    with pytest.raises(ScenarioError, match=r"\[strikers.0.site\].*outside the basin"):
+    msg = (
+        "[strikers.0.site] no bead within one radius of [1.0, 1.0] (m): the site is outside the "
+        "basin"
+    )
+    with pytest.raises(ScenarioError, match=exact(msg)):
         build([1.0, 1.0])

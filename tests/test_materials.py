@@ -7,6 +7,7 @@ import math
 
 import numpy as np
 import pytest
+from conftest import exact
 from independent import (
     POLYCARBONATE,
     STEEL,
@@ -131,7 +132,12 @@ def test_overlapping_regions_are_refused():
             "run": {"t_end": 1e-4},
         }
     )
-    with pytest.raises(granplug.ScenarioError, match=r"\[materials.regions.1\].*overlap"):
+    # the region y < 0 (the three bottom rows, 15 beads) and x > 0 share 7 beads
+    msg = (
+        "[materials.regions.1] regions 0 and 1 overlap: 7 beads would have two materials (e.g. "
+        "the bead at [ 0.009025   -0.04689528] m)"
+    )
+    with pytest.raises(granplug.ScenarioError, match=exact(msg)):
         sc.build_system()
 
 

@@ -7,6 +7,7 @@ from types import SimpleNamespace
 
 import numpy as np
 import pytest
+from conftest import exact
 from matplotlib.collections import EllipseCollection, LineCollection
 from matplotlib.figure import Figure
 from matplotlib.image import imread
@@ -127,7 +128,8 @@ def test_nothing_written_when_no_panel_time_is_reached(tmp_path):
 
 @pytest.mark.parametrize("times", [[-1e-3], [1e-3, "soon"], [True]])
 def test_bad_panel_times_are_rejected(times):
-    with pytest.raises(ScenarioError, match="times"):
+    msg = f"[observers.0.times] {times!r} is not allowed: expected a list of times ≥ 0 (s)"
+    with pytest.raises(ScenarioError, match=exact(msg)):
         _scenario(times)
 
 

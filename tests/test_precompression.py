@@ -7,6 +7,7 @@ import math
 
 import numpy as np
 import pytest
+from conftest import exact
 from independent import STEEL, R, a_coefficient, b_coefficient, balancing_wall_overlap
 
 import granplug
@@ -118,10 +119,12 @@ def test_delayed_strike_on_a_precompressed_crystal():
 
 
 def test_strike_after_the_end_is_refused():
-    with pytest.raises(granplug.ScenarioError, match=r"\[strikers.0.at\]"):
+    msg = "[strikers.0.at] the strike would start at 0.002 s, not before run.t_end = 0.001 s"
+    with pytest.raises(granplug.ScenarioError, match=exact(msg)):
         _hexagon(strikers=[{"kind": "single", "at": 2e-3}], t_end=1e-3)
 
 
 def test_negative_precompression_is_refused():
-    with pytest.raises(granplug.ScenarioError, match=r"\[contact.precompression\]"):
+    msg = "[contact.precompression] -0.0001 is not allowed: expected a number ≥ 0"
+    with pytest.raises(granplug.ScenarioError, match=exact(msg)):
         _hexagon(precompression=-1e-4)

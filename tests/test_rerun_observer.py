@@ -12,7 +12,7 @@ from pathlib import Path
 import numpy as np
 import pyarrow as pa
 import pytest
-from conftest import rrd_verify
+from conftest import exact, rrd_verify
 from granplug_plugins.observers.rerun import speed_colors
 from rerun.chunk import RrdReader
 
@@ -246,9 +246,11 @@ def test_a_batch_rerun_refuses_fails_the_run(tmp_path, monkeypatch):
 
 
 def test_bad_options_are_rejected():
-    with pytest.raises(ScenarioError, match="mode"):
+    msg = "[observers.0.mode] 'stream' is not allowed: expected one of save, spawn, connect"
+    with pytest.raises(ScenarioError, match=exact(msg)):
         scenario(mode="stream")
-    with pytest.raises(ScenarioError, match="every"):
+    msg = "[observers.0.every] 0 is not allowed: expected an integer ≥ 1"
+    with pytest.raises(ScenarioError, match=exact(msg)):
         scenario(every=0)
 
 

@@ -23,7 +23,18 @@ V0 = 0.4
 SHORT_RUN = {"t_end": 5e-4, "save_every": 1e-6}
 HEXAGON_CORNERS = "left, right, upper-left, upper-right, lower-left, lower-right"
 HEXAGON_EDGES = "top, bottom, upper-left, upper-right, lower-left, lower-right"
-PAPER_LATTICE_CONTACTS = 930  # bead-bead contacts of the 331-bead hexagon, strikers excluded
+
+
+def _lattice_contacts(n: int) -> int:
+    """Bead-bead contacts of the n-per-edge hexagon: in-row pairs plus two per bead of the
+    shorter of two neighbouring rows."""
+    counts = [2 * n - 1 - abs(k) for k in range(-(n - 1), n)]
+    return sum(c - 1 for c in counts) + sum(
+        2 * min(a, b) for a, b in zip(counts, counts[1:], strict=False)
+    )
+
+
+PAPER_LATTICE_CONTACTS = _lattice_contacts(11)  # 930, strikers excluded
 
 
 def _scenario(*strikers: dict, size: int = 11, **extra):

@@ -9,14 +9,16 @@ pass, or no verdict means anything.
 
     .venv/bin/python benchmarks/mutation.py            # every mutant
     .venv/bin/python benchmarks/mutation.py hertz cli  # mutants whose name contains a word
+    .venv/bin/python benchmarks/mutation.py --extra    # and the further ones
 
-Prints a table (mutant, file, tests run, verdict, failing tests) and exits 1 if a mutant
-survives.
+Prints a table (mutant, file, test files, how many of their tests fail, one of them) and
+exits 1 if a mutant survives.
 """
 
 from __future__ import annotations
 
 import os
+import re
 import shutil
 import subprocess
 import sys
@@ -88,6 +90,53 @@ MUTANTS = [
         ("tests/test_cli.py",),
     ),
 ]
+"""The seven of issue 16."""
+
+EXTRA = [
+    Mutant(
+        "moving wall feels no reaction",
+        "granplug/_kernel_source.py",
+        "            out[w] -= f\n",
+        "            out[w] -= 0.0 * f\n",
+        ("tests/test_contact_forces.py", "tests/test_configurations.py"),
+    ),
+    Mutant(
+        "delayed striker placed without its parking offset",
+        "granplug/system.py",
+        "integ.u[a : a + 2] = integ.u[b : b + 2] + park * eta",
+        "integ.u[a : a + 2] = integ.u[b : b + 2]",
+        ("tests/test_precompression.py", "tests/test_configurations.py"),
+    ),
+    Mutant(
+        "precompression balance with √2 for √3",
+        "granplug/system.py",
+        "target = np.sqrt(3.0) * self.pair_law.force(delta0, a)",
+        "target = np.sqrt(2.0) * self.pair_law.force(delta0, a)",
+        ("tests/test_precompression.py", "tests/test_configurations.py"),
+    ),
+    Mutant(
+        "energy drift not restarted at events",
+        "granplug/measures.py",
+        "    if t is None or not len(event_times):",
+        "    if True:",
+        ("tests/test_measures.py",),
+    ),
+    Mutant(
+        "rows counted from 2 at the struck row",
+        "granplug/system.py",
+        "return np.rint(rel / h).astype(_INT) + 1",
+        "return np.rint(rel / h).astype(_INT) + 2",
+        ("tests/test_measures.py", "tests/test_probes.py"),
+    ),
+    Mutant(
+        "CLI --v0 ignored",
+        "granplug/cli.py",
+        '        overrides.update({f"strikers.{k}.v0": args.v0 for k in range(n)})\n',
+        "        pass\n",
+        ("tests/test_cli.py",),
+    ),
+]
+"""Further one-line bugs in what the new tests guard (``--extra``)."""
 
 
 def copy_tree(dest: Path) -> None:
@@ -116,8 +165,8 @@ def apply(tree: Path, m: Mutant) -> None:
     path.write_text(text.replace(m.old, m.new))
 
 
-def run_tests(tree: Path, tests: tuple[str, ...]) -> tuple[bool, list[str], float]:
-    """(passed, failing test ids, seconds) of ``tests`` run in ``tree``."""
+def run_tests(tree: Path, tests: tuple[str, ...]) -> tuple[bool, list[str], int, float]:
+    """(passed, failing test ids, tests run, seconds) of ``tests`` run in ``tree``."""
     env = {
         **os.environ,
         "PYTHONPATH": str(tree / "_imports"),
@@ -127,7 +176,7 @@ def run_tests(tree: Path, tests: tuple[str, ...]) -> tuple[bool, list[str], floa
     }
     t0 = time.perf_counter()
     proc = subprocess.run(
-        [sys.executable, "-m", "pytest", "-q", "-x", "-p", "no:cacheprovider", "-rf", *tests],
+        [sys.executable, "-m", "pytest", "-q", "-p", "no:cacheprovider", "-rfE", *tests],
         cwd=tree,
         env=env,
         capture_output=True,
@@ -138,7 +187,9 @@ def run_tests(tree: Path, tests: tuple[str, ...]) -> tuple[bool, list[str], floa
     ] + [line.split()[1] for line in proc.stdout.splitlines() if line.startswith("ERROR ")]
     if proc.returncode not in (0, 1):
         failed.append(f"(pytest exit {proc.returncode}: {proc.stdout.strip().splitlines()[-1:]})")
-    return proc.returncode == 0, failed, time.perf_counter() - t0
+    last = proc.stdout.strip().splitlines()[-1] if proc.stdout.strip() else ""
+    ran = sum(int(n) for n, word in re.findall(r"(\d+) (passed|failed|error)", last))
+    return proc.returncode == 0, failed, ran, time.perf_counter() - t0
 
 
 def check_imports(tree: Path) -> None:
@@ -162,35 +213,38 @@ def check_imports(tree: Path) -> None:
 
 
 def main(words: list[str]) -> int:
-    chosen = [m for m in MUTANTS if not words or any(w.lower() in m.name.lower() for w in words)]
+    pool = MUTANTS + EXTRA if "--extra" in words else MUTANTS
+    words = [w for w in words if w != "--extra"]
+    chosen = [m for m in pool if not words or any(w.lower() in m.name.lower() for w in words)]
     rows = []
     with tempfile.TemporaryDirectory(prefix="granplug-mutation-") as tmp:
         base = Path(tmp) / "base"
         copy_tree(base)
         check_imports(base)
         all_tests = tuple(sorted({t for m in chosen for t in m.tests}))
-        ok, failed, secs = run_tests(base, all_tests)
-        print(f"unmutated copy: {'pass' if ok else 'FAIL'} ({secs:.0f} s) {' '.join(failed)}")
+        ok, failed, ran, secs = run_tests(base, all_tests)
+        print(f"unmutated copy: {ran} tests, {'pass' if ok else 'FAIL'} ({secs:.0f} s) {failed}")
         if not ok:
             return 2
         for n, m in enumerate(chosen):
             tree = Path(tmp) / f"m{n}"
             copy_tree(tree)
             apply(tree, m)
-            ok, failed, secs = run_tests(tree, m.tests)
-            rows.append((m, not ok, failed, secs))
-            print(f"  {m.name}: {'caught' if not ok else 'SURVIVED'} ({secs:.0f} s)", flush=True)
+            ok, failed, ran, secs = run_tests(tree, m.tests)
+            rows.append((m, not ok, failed, ran, secs))
+            verdict = f"caught by {len(failed)} of {ran}" if not ok else "SURVIVED"
+            print(f"  {m.name}: {verdict} ({secs:.0f} s)", flush=True)
             shutil.rmtree(tree)
     print()
-    print("| mutant | file | tests run | caught | first failing test | s |")
+    print("| mutant | file | tests run | caught by | a failing test | s |")
     print("|---|---|---|---|---|---|")
-    for m, caught, failed, secs in rows:
+    for m, caught, failed, ran, secs in rows:
         first = failed[0] if failed else ""
         print(
             f"| {m.name} | {m.path} | {', '.join(Path(t).name for t in m.tests)} | "
-            f"{'yes' if caught else '**no**'} | {first} | {secs:.0f} |"
+            f"{f'{len(failed)} of {ran}' if caught else '**not caught**'} | {first} | {secs:.0f} |"
         )
-    return 0 if all(caught for _, caught, _, _ in rows) else 1
+    return 0 if all(caught for _, caught, *_ in rows) else 1
 
 
 if __name__ == "__main__":

@@ -120,7 +120,24 @@ def test_the_examples_are_found():
     assert len(PAPER_FILES) >= 19
 
 
-@pytest.mark.parametrize("path", FILES, ids=_id)
+def _build_param(path: Path):
+    """A huge crystal is built only by the slow tests; the quick check counts it by formula."""
+    return pytest.param(path, id=_id(path), marks=[pytest.mark.slow] if _is_huge(path) else [])
+
+
+@pytest.mark.parametrize("path", [p for p in FILES if _is_huge(p)], ids=_id)
+def test_huge_example_promises_its_formula_count(path):
+    """The bead count in a huge example's title is the basin formula's, checked without
+    building it; the formula itself is checked against built basins above and below."""
+    import re
+
+    raw = _raw(path)
+    basin = raw["basin"]
+    stated = int(re.search(r"([\d,]{7,}) beads", raw["title"]).group(1).replace(",", ""))
+    assert expected_beads(basin["shape"], basin["size"]) == stated
+
+
+@pytest.mark.parametrize("path", [_build_param(p) for p in FILES])
 def test_example_builds_the_promised_crystal(path):
     scenario = granplug.load_scenario(path)
     system = scenario.build_system()

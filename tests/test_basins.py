@@ -510,5 +510,5 @@ def test_triangle_strike_is_mirror_symmetric():
     mirrored = v[:, mirror, :] * np.array([-1.0, 1.0])
     scale = np.max(np.abs(v))
     assert scale > 0.01
-    assert np.max(np.abs(v - mirrored)) / scale <= 1e-8
-    assert res.metrics["energy_drift"] <= 1e-4
+    assert np.max(np.abs(v - mirrored)) / scale <= 2e-12  # measured 6.8e-14
+    assert res.metrics["energy_drift"] <= 1e-4  # measured 3.2e-5

@@ -52,7 +52,7 @@ def test_velocity_field_is_mirror_symmetric(strike_2ms):
     v = system.velocity(sol.u)
     mirrored = v[:, mirror, :] * np.array([-1.0, 1.0])
     scale = np.max(np.abs(v))
-    assert np.max(np.abs(v - mirrored)) / scale <= 1e-8
+    assert np.max(np.abs(v - mirrored)) / scale <= 2e-10  # measured 6.5e-12
 
 
 def test_small_hexagon_matches_dop853_on_independent_equations():

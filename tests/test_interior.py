@@ -42,8 +42,15 @@ def test_exactly_six_freeze_events_and_walls_stay_frozen(burst):
     assert len(freezes) == 6
     assert sorted(e.info["wall"] for e in freezes) == list(range(6))
     nq = system.nq
+    # pinned to the root: the affect zeroes the displacement, so u_after says nothing; the
+    # state handed to it is at the crossing (measured |u| ≤ 2.2e-19 m, against ~1e-8 m for a
+    # freeze a step late), and by symmetry the six walls return together (measured spread
+    # 1.8e-16 s at 285.33 µs)
+    times = [e.t for e in freezes]
+    assert max(times) - min(times) <= 5e-15
     for e in freezes:
         w = system.moving_walls[e.info["wall"]]
+        assert abs(e.u_before[w.dof]) <= 5e-18
         assert e.info["velocity"] < 0  # it came back moving inwards
         assert e.u_after[w.dof] == 0.0 and e.u_after[nq + w.dof] == 0.0
         later = sol.t > e.t
@@ -56,7 +63,7 @@ def test_energy_drops_by_the_frozen_walls_kinetic_energy(burst):
     system, sol = burst
     for e in sol.events:
         drop = system.total_energy(e.u_before) - system.total_energy(e.u_after)
-        assert drop == pytest.approx(e.info["kinetic_energy"], rel=1e-9)
+        assert drop == pytest.approx(e.info["kinetic_energy"], rel=5e-13)  # measured ≤ 2.0e-14
     # between events the total energy is conserved
     te = system.total_energy(sol.u)
     t_last = max(e.t for e in sol.events)
@@ -80,7 +87,7 @@ def test_velocity_field_keeps_six_fold_symmetry(burst):
     # the velocity of bead i, turned by 60°, is the velocity of bead image[i]
     v_rot = v @ rot.T
     scale = np.max(np.abs(v))
-    assert np.max(np.abs(v[:, image, :] - v_rot)) / scale <= 1e-8
+    assert np.max(np.abs(v[:, image, :] - v_rot)) / scale <= 3e-9  # measured 1.2e-10
 
 
 def test_bad_interior_sites_are_named():

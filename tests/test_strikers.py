@@ -153,7 +153,8 @@ def test_corner_strike_is_mirror_symmetric_about_its_bisector(corner):
     site = g.sites[s.target]
     np.testing.assert_allclose(s.direction, -site / np.hypot(*site), atol=1e-15)
     assert _far_beads_moved(res, s.target)
-    assert _asymmetry(res, _reflection(s.direction)) <= 1e-8
+    # measured 4.7e-14 (left), 1.1e-12 (upper-left: its bisector is no lattice axis)
+    assert _asymmetry(res, _reflection(s.direction)) <= 3e-11
 
 
 # --- array ---------------------------------------------------------------------------------
@@ -181,7 +182,7 @@ def test_array_total_energy_at_start_is_the_strikers_kinetic_energy(array_run):
 
 def test_array_strike_is_mirror_symmetric_about_x0(array_run):
     assert _far_beads_moved(array_run, array_run.system.geometry.edges["top"].middle)
-    assert _asymmetry(array_run, np.diag([-1.0, 1.0])) <= 1e-8
+    assert _asymmetry(array_run, np.diag([-1.0, 1.0])) <= 5e-12  # measured 2.3e-13
 
 
 # --- unknown names -------------------------------------------------------------------------

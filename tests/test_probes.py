@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+from conftest import exact
 from granplug_plugins.observers import probes as probes_module
 from matplotlib.image import imread
 
@@ -219,11 +220,16 @@ def test_no_striker_needs_a_direction(plugins, tmp_path):
     sc = scenario(plugins, {"beads": [3]}, size=4, strikers=[])
     obs = sc.observers()[0]
     system = sc.build_system()
-    with pytest.raises(ScenarioError, match="direction") as info:
+    msg = (
+        "[direction] probes: the run has no striker, so the acceleration needs an explicit "
+        "direction [x, y]"
+    )
+    with pytest.raises(ScenarioError, match=exact(msg)) as info:
         obs.select(system)
     assert info.value.key == "direction"
     row = scenario(plugins, {"row": 2, "direction": [0, -1]}, size=4, strikers=[]).observers()[0]
-    with pytest.raises(ScenarioError) as info:
+    msg = "[row] probes: the run has no striker to count rows or a strike line from"
+    with pytest.raises(ScenarioError, match=exact(msg)) as info:
         row.select(system)
     assert info.value.key == "row"
     ok = scenario(plugins, {"beads": [3], "direction": [0.0, -2.0]}, size=4, strikers=[])

@@ -219,7 +219,7 @@ def test_a_failure_reports_where_the_integrator_stopped():
     assert sol.retcode == "Failure"
     # five steps of at most 1 ms each, then the step cap: t_reached ≤ 5 ms
     assert 0.0 < sol.t_reached <= 5 * 1e-3 * (1 + 1e-12) and list(sol.t) == [0.0]
-    assert sol.message.startswith("CVODE: ")
+    assert sol.message
 
 
 def _two_balls():

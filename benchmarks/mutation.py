@@ -135,6 +135,27 @@ EXTRA = [
         "        pass\n",
         ("tests/test_cli.py",),
     ),
+    Mutant(
+        "scipy event placed at the end of its step",
+        "plugins/solvers/scipy_ivp.py",
+        "t_r = brentq(gk, self.t_prev, self.t_cur, xtol=1e-15, rtol=1e-14)",
+        "t_r = self.t_cur",
+        ("tests/test_solvers.py", "tests/test_ode.py"),
+    ),
+    Mutant(
+        "striker of the target's material made steel",
+        "granplug/system.py",
+        "material=material or self.bead_materials[target],",
+        "material=material or self.bead_materials[0],",
+        ("tests/test_configurations.py", "tests/test_materials.py"),
+    ),
+    Mutant(
+        "walls of the beads' material, not the walls'",
+        "granplug/system.py",
+        "self.wall_law.coefficient(mats[b], g.radius, self.wall_material) for b in wall_bead",
+        "self.wall_law.coefficient(mats[b], g.radius, mats[b]) for b in wall_bead",
+        ("tests/test_configurations.py", "tests/test_materials.py"),
+    ),
 ]
 """Further one-line bugs in what the new tests guard (``--extra``)."""
 

@@ -129,8 +129,9 @@ def test_set_without_equals_is_refused(tmp_path, capsys):
 def test_progress_shows_the_bar_at_once(tmp_path, capsys):
     f = tmp_path / "s.toml"
     f.write_text(GOOD)
-    # "auto" shows the bar only after 2 s, so this 40 ms run shows none; --progress shows it
-    assert main(["run", str(f), "--out", str(tmp_path / "a")]) == 0
+    # --no-progress shows nothing; --progress shows the bar from the start (the default,
+    # "auto", waits 2 s: not tested here, a loaded machine may take that long)
+    assert main(["run", str(f), "--out", str(tmp_path / "a"), "--no-progress"]) == 0
     assert capsys.readouterr().err == ""
     assert main(["run", str(f), "--out", str(tmp_path / "b"), "--progress"]) == 0
     assert capsys.readouterr().err.startswith("\rsimulated:   0%|")

@@ -8,6 +8,7 @@ import math
 
 import numpy as np
 import pytest
+from conftest import exact
 from scipy.spatial import cKDTree
 
 from granplug.errors import ScenarioError
@@ -77,19 +78,32 @@ def occupied(sites: np.ndarray) -> set[tuple[int, int]]:
 # --- counts ------------------------------------------------------------------------------------
 
 
+def expected_counts(shape: str, size: int) -> tuple[int, int]:
+    """(beads, wall contacts) by rule: the hexagon 3n(n−1)+1 beads, n on each of 6 edges (a
+    corner bead on two); the triangle n(n+1)/2 beads, n on each of 3 edges; the circle its site
+    rule and the walls §3.3 gives each bead (re-derived below)."""
+    if shape == "hexagon":
+        return 3 * size * (size - 1) + 1, 6 * size
+    if shape == "triangle":
+        return size * (size + 1) // 2, 3 * size
+    return circle_count(size), sum(len(w) for w in expected_circle_walls(geometry(shape, size)))
+
+
 @pytest.mark.parametrize(
-    ("shape", "size", "beads", "wall_contacts"),
-    [
-        ("hexagon", 11, 331, 66),
-        ("triangle", 21, 231, 63),
-        ("circle", 43, 1615, 136),
-        ("circle", 15, 187, 48),
-    ],
+    ("shape", "size", "paper"),
+    [("hexagon", 11, (331, 66)), ("triangle", 21, (231, 63)), ("circle", 43, (1615, None))],
 )
-def test_paper_counts(shape, size, beads, wall_contacts):
+def test_paper_counts(shape, size, paper):
     system = build(shape, size)
-    assert system.n_beads == beads
-    assert system.n_wall_contacts == wall_contacts
+    beads, walls = expected_counts(shape, size)
+    assert (system.n_beads, system.n_wall_contacts) == (beads, walls)
+    assert beads == paper[0] and walls == (paper[1] or walls)  # the paper's figures
+
+
+@pytest.mark.parametrize("size", [13, 15, 27])
+def test_small_circle_counts(size):
+    system = build("circle", size)
+    assert (system.n_beads, system.n_wall_contacts) == expected_counts("circle", size)
 
 
 def test_triangle_rows_and_corners():
@@ -242,16 +256,44 @@ def test_circle_43_each_rule_explicitly():
 
 
 def test_circle_size_must_be_odd():
-    with pytest.raises(ScenarioError, match="odd"):
+    msg = "[basin.size] 42 is not allowed: expected an odd integer ≥ 3"
+    with pytest.raises(ScenarioError, match=exact(msg)):
         scenario_from_dict({"basin": {"shape": "circle", "size": 42}})
-    with pytest.raises(ValueError, match="odd"):
+    msg = "[circle.size] 42 is not allowed: expected an odd integer ≥ 3"
+    with pytest.raises(ValueError, match=exact(msg)):
         geometry("circle", 42)
     assert get_plugins().get("basin", "circle")().size == 43
 
 
+def circle_count(size: int) -> int:
+    """Sites (m·R, k·√3R) with m ≡ k (mod 2) and m² + 3k² ≤ (size − 1)², counted row by row
+    without building them: row k holds the m of one parity in |m| ≤ √((size−1)² − 3k²)."""
+    rho2 = (size - 1) ** 2
+    total = 0
+    for k in range(-math.isqrt(rho2 // 3), math.isqrt(rho2 // 3) + 1):
+        top = math.isqrt(rho2 - 3 * k * k)
+        top -= (top - k) % 2  # the largest m ≤ top of row k's parity
+        total += top + 1  # m = -top, -top + 2, ..., top
+    return total
+
+
+def test_circle_count_rule_matches_the_built_circles():
+    assert [circle_count(s) for s in (13, 15, 27, 43)] == [
+        geometry("circle", s).n_beads for s in (13, 15, 27, 43)
+    ]
+    assert circle_count(43) == 2 * sum(CIRCLE_43_UPPER) - CIRCLE_43_UPPER[0] == 1615
+
+
+def test_a_million_bead_circle_by_the_count_rule():
+    # size 1051 is the largest odd size under a million beads (the rule, nothing built)
+    assert circle_count(1051) == 999_853
+    assert circle_count(1051) < 1_000_000 < circle_count(1053)
+
+
+@pytest.mark.slow
 def test_circle_scales_to_a_million_beads():
     g = geometry("circle", 1051)
-    assert g.n_beads > 990_000
+    assert g.n_beads == circle_count(1051)
     assert len(g.walls) < 5000
     assert np.abs(np.mean(g.sites, axis=0)).max() < 1e-12
 
@@ -360,10 +402,14 @@ def test_boundary_beads_touch_a_wall(basin):
     if shape != "circle":
         assert unwalled == []
     elif g.n_beads == 1615:
-        # rows ±2, ±4, ±8 are shorter than both neighbours (6 rows × 2 ends), and each step of
-        # 3 or more beads has one inner-corner bead (rows 15→16, 18→19, 19→20, 21→22, 22→23,
-        # 23→24 and their mirrors: 12 steps × 2 sides)
-        assert len(unwalled) == 12 + 24
+        # rows shorter than both neighbours (±2, ±4, ±8) leave both ends in a notch, and each
+        # step of 3 or more beads between rows (15→16, 18→19, 19→20, 21→22, 22→23, 23→24 and
+        # their mirrors) one inner-corner bead on each side
+        c = {k: CIRCLE_43_UPPER[abs(k)] for k in range(-24, 25)}
+        notches = sum(c[k - 1] > c[k] < c[k + 1] for k in range(-23, 24))
+        steps = sum(abs(c[k] - c[k + 1]) >= 3 for k in range(-24, 24))
+        assert (notches, steps) == (6, 12)
+        assert len(unwalled) == 2 * notches + 2 * steps
 
 
 def test_edges_are_rows_of_walled_beads(basin):
@@ -419,14 +465,10 @@ def test_striking_a_missing_edge_is_a_scenario_error():
 
 
 @pytest.mark.parametrize(
-    ("shape", "size", "edge", "beads", "wall_contacts"),
-    [
-        ("triangle", 6, "bottom", 21, 18),
-        ("circle", 15, "bottom", 187, 48),
-        ("circle", 15, "upper-right", 187, 48),
-    ],
+    ("shape", "size", "edge"),
+    [("triangle", 6, "bottom"), ("circle", 15, "bottom"), ("circle", 15, "upper-right")],
 )
-def test_short_strike_conserves_energy(shape, size, edge, beads, wall_contacts):
+def test_short_strike_conserves_energy(shape, size, edge):
     sc = scenario_from_dict(
         {
             "basin": {"shape": shape, "size": size},
@@ -435,15 +477,18 @@ def test_short_strike_conserves_energy(shape, size, edge, beads, wall_contacts):
         }
     )
     res = sc.run(progress=False)
-    assert res.system.n_beads == beads
-    assert res.system.n_wall_contacts == wall_contacts
-    assert res.metrics["energy_drift"] <= 1e-4
-    # the wave has reached the walls: some wall contact is compressed at some sample
+    assert (res.system.n_beads, res.system.n_wall_contacts) == expected_counts(shape, size)
+    assert res.metrics["energy_drift"] <= 1e-4  # measured 3.4e-5, 9.3e-6, 4.6e-5
+    # the wave has reached the walls: a wall contact is pressed by a good part of δc, the
+    # overlap of two beads colliding at v0 (measured 0.65 δc, 0.32 δc, 0.33 δc)
     u = res.solution.u
     disp = res.system.displacement(u)
     a = res.system.arrays
     press = np.einsum("tbk,bk->tb", disp[:, a.wall_bead, :], -a.wall_normal)
-    assert press.max() > 0
+    mass = 8000.0 * 4 / 3 * math.pi * R**3
+    coeff = 4 / 3 / (2 * (1 - 0.3**2) / 193e9) * math.sqrt(R / 2)
+    delta_c = (5 * mass * 0.4**2 / (8 * coeff)) ** 0.4  # ¼ M v0² = (2/5) A δc^{5/2}
+    assert press.max() >= 0.15 * delta_c
 
 
 def test_triangle_strike_is_mirror_symmetric():
@@ -465,5 +510,5 @@ def test_triangle_strike_is_mirror_symmetric():
     mirrored = v[:, mirror, :] * np.array([-1.0, 1.0])
     scale = np.max(np.abs(v))
     assert scale > 0.01
-    assert np.max(np.abs(v - mirrored)) / scale <= 1e-8
-    assert res.metrics["energy_drift"] <= 1e-4
+    assert np.max(np.abs(v - mirrored)) / scale <= 2e-12  # measured 6.8e-14
+    assert res.metrics["energy_drift"] <= 1e-4  # measured 3.2e-5

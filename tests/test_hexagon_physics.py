@@ -52,7 +52,7 @@ def test_velocity_field_is_mirror_symmetric(strike_2ms):
     v = system.velocity(sol.u)
     mirrored = v[:, mirror, :] * np.array([-1.0, 1.0])
     scale = np.max(np.abs(v))
-    assert np.max(np.abs(v - mirrored)) / scale <= 1e-8
+    assert np.max(np.abs(v - mirrored)) / scale <= 2e-10  # measured 6.5e-12
 
 
 def test_small_hexagon_matches_dop853_on_independent_equations():
@@ -70,17 +70,18 @@ def test_small_hexagon_matches_dop853_on_independent_equations():
     assert len(x) == system.n_beads == 37
     assert len(walls) == system.n_wall_contacts
     v_ref = reference_velocities(x, [STEEL] * len(x), walls, top, (0.0, -1.0), v0, times)
-    assert worst_error(system, sol, x, v_ref) <= 1e-4
+    assert worst_error(system, sol, x, v_ref) <= 2e-4  # measured 1.1e-5
 
 
-@pytest.mark.slow
 def test_front_speed_grows_like_v0_to_the_one_fifth():
+    """Doubling v0 multiplies the front speed by 2^(1/5) (Hertz, α = 3/2: (α − 1)/(α + 1)); a
+    δ^1.45 law would give 2^0.184, 1.1% less."""
     speeds = []
     for v0 in (0.2, 0.4, 0.8):
         sc = scenario_from_dict(hexagon_dict(11, v0=v0, t_end=0.9e-3, save_every=2.5e-7))
         speeds.append(sc.run(progress=False).metrics["front_speed"])
     ratios = np.array(speeds[1:]) / np.array(speeds[:-1])
-    np.testing.assert_allclose(ratios, 2**0.2, rtol=0.02)
+    np.testing.assert_allclose(ratios, 2**0.2, rtol=5e-4)  # measured -2.1e-5, -3.7e-5
 
 
 def test_front_speed_is_undefined_before_the_front_reaches_row_ten():

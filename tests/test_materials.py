@@ -7,6 +7,7 @@ import math
 
 import numpy as np
 import pytest
+from conftest import exact
 from independent import (
     POLYCARBONATE,
     STEEL,
@@ -84,7 +85,7 @@ def test_two_material_hexagon_matches_dop853_on_independent_equations():
     mats = [POLYCARBONATE if p[1] < -1e-12 else STEEL for p in x]
     assert sum(m is POLYCARBONATE for m in mats) == 15
     v_ref = reference_velocities(x, mats, walls, top, (0.0, -1.0), v0, times)
-    assert worst_error(system, sol, x, v_ref) <= 1e-4
+    assert worst_error(system, sol, x, v_ref) <= 1e-5  # measured 7.1e-7
 
 
 def test_triangle_matches_dop853_on_independent_equations():
@@ -115,7 +116,7 @@ def test_triangle_matches_dop853_on_independent_equations():
     # the middle bead of the bottom row (six beads: the one just left of the middle)
     target = int(np.argmin(np.abs(x[:n, 0] + R)))
     v_ref = reference_velocities(x, [STEEL] * len(x), walls, target, (0.0, 1.0), v0, times)
-    assert worst_error(system, sol, x, v_ref) <= 1e-4
+    assert worst_error(system, sol, x, v_ref) <= 1e-5  # measured 7.7e-7
 
 
 def test_overlapping_regions_are_refused():
@@ -131,5 +132,35 @@ def test_overlapping_regions_are_refused():
             "run": {"t_end": 1e-4},
         }
     )
-    with pytest.raises(granplug.ScenarioError, match=r"\[materials.regions.1\].*overlap"):
+    # the region y < 0 (the three bottom rows, 15 beads) and x > 0 share 7 beads
+    msg = (
+        "[materials.regions.1] regions 0 and 1 overlap: 7 beads would have two materials (e.g. "
+        "the bead at [ 0.009025   -0.04689528] m)"
+    )
+    with pytest.raises(granplug.ScenarioError, match=exact(msg)):
         sc.build_system()
+
+
+def test_solution_npz_names_each_beads_material(tmp_path):
+    """The npz ``material`` array follows the region rule dot(centre, n/|n|) > offset."""
+    off = 2.5 * R
+    sc = scenario_from_dict(
+        {
+            "basin": {"shape": "hexagon", "size": 5},
+            "materials": {
+                "regions": [{"material": "polycarbonate", "normal": [2.0, 2.0], "offset": off}]
+            },
+            "strikers": [{"kind": "single", "edge": "top", "v0": 0.4}],
+            "run": {"t_end": 2e-6, "save_every": 1e-6},
+        }
+    )
+    res = sc.run(tmp_path, progress=False)
+    data = np.load(tmp_path / "solution.npz")
+    x = data["position"]
+    inside = (x[:, 0] + x[:, 1]) / math.sqrt(2) > off
+    assert 0 < inside.sum() < len(x)
+    np.testing.assert_array_equal(data["material"], np.where(inside, "polycarbonate", "steel"))
+    # and the masses follow: ρ 4/3 π R³ with each bead's density
+    vol = 4 / 3 * math.pi * R**3
+    masses = res.system.masses[0 : 2 * res.system.n_beads : 2]
+    np.testing.assert_allclose(masses, np.where(inside, PC[0], STEEL[0]) * vol, rtol=1e-14)

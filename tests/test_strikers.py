@@ -23,7 +23,18 @@ V0 = 0.4
 SHORT_RUN = {"t_end": 5e-4, "save_every": 1e-6}
 HEXAGON_CORNERS = "left, right, upper-left, upper-right, lower-left, lower-right"
 HEXAGON_EDGES = "top, bottom, upper-left, upper-right, lower-left, lower-right"
-PAPER_LATTICE_CONTACTS = 930  # bead-bead contacts of the 331-bead hexagon, strikers excluded
+
+
+def _lattice_contacts(n: int) -> int:
+    """Bead-bead contacts of the n-per-edge hexagon: in-row pairs plus two per bead of the
+    shorter of two neighbouring rows."""
+    counts = [2 * n - 1 - abs(k) for k in range(-(n - 1), n)]
+    return sum(c - 1 for c in counts) + sum(
+        2 * min(a, b) for a, b in zip(counts, counts[1:], strict=False)
+    )
+
+
+PAPER_LATTICE_CONTACTS = _lattice_contacts(11)  # 930, strikers excluded
 
 
 def _scenario(*strikers: dict, size: int = 11, **extra):
@@ -142,7 +153,8 @@ def test_corner_strike_is_mirror_symmetric_about_its_bisector(corner):
     site = g.sites[s.target]
     np.testing.assert_allclose(s.direction, -site / np.hypot(*site), atol=1e-15)
     assert _far_beads_moved(res, s.target)
-    assert _asymmetry(res, _reflection(s.direction)) <= 1e-8
+    # measured 4.7e-14 (left), 1.1e-12 (upper-left: its bisector is no lattice axis)
+    assert _asymmetry(res, _reflection(s.direction)) <= 3e-11
 
 
 # --- array ---------------------------------------------------------------------------------
@@ -170,7 +182,7 @@ def test_array_total_energy_at_start_is_the_strikers_kinetic_energy(array_run):
 
 def test_array_strike_is_mirror_symmetric_about_x0(array_run):
     assert _far_beads_moved(array_run, array_run.system.geometry.edges["top"].middle)
-    assert _asymmetry(array_run, np.diag([-1.0, 1.0])) <= 1e-8
+    assert _asymmetry(array_run, np.diag([-1.0, 1.0])) <= 5e-12  # measured 2.3e-13
 
 
 # --- unknown names -------------------------------------------------------------------------
@@ -292,10 +304,6 @@ def test_setup_draws_removed_sites_when_the_system_has_them(tmp_path):
 
 
 def test_show_of_an_interior_strike_counts_and_draws_its_moving_walls(tmp_path, capsys):
-    from granplug.plugins import get_plugins
-
-    if "interior" not in get_plugins().registries["striker"]:
-        pytest.skip("no interior striker registered")
     f = tmp_path / "s.toml"
     f.write_text(
         '[basin]\nshape = "hexagon"\nsize = 5\n[[strikers]]\nkind = "interior"\nsite = [0.0, 0.0]\n'
@@ -303,6 +311,10 @@ def test_show_of_an_interior_strike_counts_and_draws_its_moving_walls(tmp_path, 
     png = tmp_path / "interior.png"
     assert main(["show", str(f), "-o", str(png)]) == 0
     out = capsys.readouterr().out
-    # 61 beads less the removed centre, whose six contacts are now the six moving walls
-    assert "60 beads" in out and "0 strikers, 6 moving walls" in out
+    # 61 beads less the removed centre, whose six contacts are now the six moving walls: the
+    # hexagon's 156 bead-bead contacts less those six, its 30 wall contacts
+    assert (
+        out
+        == f"{f}: 60 beads, 150 contacts, 30 wall contacts, 0 strikers, 6 moving walls -> {png}\n"
+    )
     assert _has_colour(imread(png), pictures.STRIKER_COLOR)

@@ -134,11 +134,18 @@ def test_angled_site_picks_an_edge_bead():
         _scenario({"kind": "angled", "edge": "top", "site": [0.0, -1.0]}, size=5).build_system()
 
 
-@pytest.mark.parametrize("angle", [90.0, -90.0, 120.0, float("inf"), float("nan")])
+@pytest.mark.parametrize("angle", [90.0, -90.0, 120.0])
 def test_angle_of_90_degrees_or_more_names_the_key(angle):
     with pytest.raises(ScenarioError, match=r"\[strikers\.0\.angle\].*\|angle\| < 90") as err:
         _scenario({"kind": "angled", "angle": angle})
     assert err.value.key == "strikers.0.angle"
+
+
+@pytest.mark.parametrize("angle", [float("inf"), float("nan")])
+def test_a_non_finite_angle_is_refused_before_any_check(angle):
+    with pytest.raises(ScenarioError) as err:
+        _scenario({"kind": "angled", "angle": angle})
+    assert str(err.value) == f"[strikers.0.angle] {angle} is not a finite number"
 
 
 # --- corner --------------------------------------------------------------------------------

@@ -5,11 +5,15 @@ takes the text below the ``# --- kernels ---`` line and compiles it either as a 
 module (whose header imports the laws' functions under the six names used here, so that numba
 caches the kernels on disk) or in a namespace holding the laws' functions (laws whose functions
 are closures). The placeholders above the line only keep linters and readers oriented; the
-contact geometry comes from :mod:`granplug.overlaps` in both cases.
+contact geometry comes from :mod:`granplug.overlaps` in both cases. The last three functions
+are CVODE's callbacks over these kernels (:mod:`granplug.ode.native`), reading the kernel data
+from CVODE's user data.
 """
 
 import numba as nb
 
+from granplug.kernels import DATA_TYPE
+from granplug.ode.native import JTIMES_SIG, RHS_SIG, ROOT_SIG, nvector_array, params_at
 from granplug.overlaps import moving_wall_overlap, pair_overlap, wall_overlap
 
 CACHE = False  # the generated header sets True
@@ -199,3 +203,33 @@ def potentials(states, nq, out, p):
     """Elastic energy (J) of each row of ``states`` (T, ≥ nq) into ``out`` (T,)."""
     for r in range(states.shape[0]):
         out[r] = potential(states[r, :nq], p)
+
+
+# CVODE's callbacks (granplug.ode.native): the kernel data come through CVODE's user data, so
+# these serve every system of this pair of laws. Compiled (or loaded from the disk cache) when
+# this module is imported.
+@nb.cfunc(RHS_SIG, cache=CACHE)
+def cvode_rhs(t, y, ydot, ud):
+    rhs(t, nvector_array(y), nvector_array(ydot), params_at(ud, DATA_TYPE))
+    return 0
+
+
+@nb.cfunc(JTIMES_SIG, cache=CACHE)
+def cvode_jtimes(v, jv, t, y, fy, ud, tmp):
+    p = params_at(ud, DATA_TYPE)
+    jvp(t, nvector_array(y), nvector_array(fy), nvector_array(v), nvector_array(jv), p)
+    return 0
+
+
+@nb.cfunc(ROOT_SIG, cache=CACHE)
+def cvode_freeze(t, y, gout, ud):
+    """The moving walls' freeze conditions (granplug.system._freeze_walls): each wall's
+    displacement, or 1 once it is frozen (zero inverse mass)."""
+    p = params_at(ud, DATA_TYPE)
+    u = nvector_array(y)
+    m = p.mwall_dof.shape[0]
+    g = nb.carray(gout, m)
+    for k in range(m):
+        dof = p.mwall_dof[k]
+        g[k] = u[dof] if p.inv_mass[dof] > 0.0 else 1.0
+    return 0

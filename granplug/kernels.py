@@ -104,6 +104,7 @@ class KernelData(structref.StructRefProxy):
 
 structref.define_proxy(KernelData, KernelDataType, list(_FIELD_TYPES))
 _DATA_TYPE = KernelDataType(list(_FIELD_TYPES.items()))
+DATA_TYPE = _DATA_TYPE  # numba's type of every KernelData (what CVODE's callbacks read)
 
 
 @nb.njit(cache=True)
@@ -200,7 +201,12 @@ class Kernels(NamedTuple):
     ``rhs_parallel`` and ``forces_parallel`` are the same on every numba thread, over the
     chunks in ``d.pair_chunks`` (serially if it has none); they are compiled in memory on
     first use, never cached on disk. :meth:`parallel` is this set with them as ``rhs`` and
-    ``forces``."""
+    ``forces``.
+
+    ``cvode`` holds ``rhs`` and ``jvp`` as CVODE callbacks and the moving walls' freeze
+    conditions as a CVODE root function (:class:`granplug.ode.native.Callbacks`), cached on
+    disk with the kernels; None in the parallel set (the native CVODE then compiles its
+    callbacks over ``rhs_parallel`` in memory)."""
 
     rhs: Any
     jvp: Any
@@ -209,10 +215,11 @@ class Kernels(NamedTuple):
     forces: Any
     rhs_parallel: Any
     forces_parallel: Any
+    cvode: Any = None
 
     def parallel(self) -> Kernels:
         """These kernels with ``rhs`` and ``forces`` running in parallel."""
-        return self._replace(rhs=self.rhs_parallel, forces=self.forces_parallel)
+        return self._replace(rhs=self.rhs_parallel, forces=self.forces_parallel, cvode=None)
 
 
 _CACHE: dict[tuple, Kernels] = {}
@@ -277,7 +284,10 @@ def _build(fns: tuple, folder: Path | None) -> Kernels:
         exec(compile(head, str(_SOURCE), "exec"), ns)  # noqa: S102
         ns.update(zip(_LAW_NAMES, fns, strict=True))
         exec(compile("\n" * (head.count("\n") + 1) + body, str(_SOURCE), "exec"), ns)  # noqa: S102
-    return Kernels(*(ns[name] for name in Kernels._fields))
+    from .ode.native import Callbacks
+
+    cvode = Callbacks(ns["cvode_rhs"], ns["cvode_jtimes"], ns["cvode_freeze"], _DATA_TYPE)
+    return Kernels(*(ns[name] for name in Kernels._fields[:-1]), cvode)
 
 
 def _import_path(fn: Any) -> tuple[str, str] | None:
@@ -308,6 +318,9 @@ def _generated_module(refs: list[tuple[str, str]], head: str, body: str, folder:
     digest.update(nb.__version__.encode())
     digest.update(Path(__file__).read_bytes())  # KernelData's layout
     digest.update(Path(__file__).with_name("overlaps.py").read_bytes())  # inlined geometry
+    # CVODE's callbacks: the N_Vector offsets and user-data conventions they inline
+    for part in ("native.py", "sundials.py"):
+        digest.update((Path(__file__).parent / "ode" / part).read_bytes())
     for module in sorted({m for m, _ in refs}):
         digest.update(_module_source(module).encode())
     name = f"granplug_kernels_{digest.hexdigest()[:20]}"

@@ -39,6 +39,7 @@ DEFAULT_PLUGINS = (
     "granplug_plugins.strikers.corner",
     "granplug_plugins.strikers.array",
     "granplug_plugins.strikers.interior",
+    "granplug_plugins.solvers.native_cvode",
     "granplug_plugins.solvers.cvode",
     "granplug_plugins.solvers.scipy_ivp",
     "granplug_plugins.observers.energy",

@@ -20,6 +20,7 @@ from .laws import PairLaw, WallLaw
 from .materials import Material
 from .ode import ODEFunction, ODEProblem, PresetTimeCallback, VectorContinuousCallback
 from .ode.callbacks import CallbackSet
+from .ode.native import Condition
 
 _INT = np.int64
 DEFAULT_ATOL_SCALE = 0.1
@@ -291,12 +292,12 @@ class SystemBuilder:
         callbacks = [
             _start_striker(s, nq, d) for s, d in zip(strikers, park, strict=True) if s.at > 0
         ]
-        if walls:
-            callbacks.append(_freeze_walls(walls, nq))
         if kernels is None:
             kernels = compile_kernels(self.pair_law.functions(), self.wall_law.functions())
         if len(arrays.pair_chunks) > 2:
             kernels = kernels.parallel()
+        if walls:
+            callbacks.append(_freeze_walls(walls, nq, kernels))
         return System(
             geometry=g,
             bead_materials=mats,
@@ -395,8 +396,10 @@ def _start_striker(s: StrikerBody, nq: int, park: float) -> PresetTimeCallback:
     return PresetTimeCallback((s.at,), start, name="strike")
 
 
-def _freeze_walls(walls: tuple | list, nq: int) -> VectorContinuousCallback:
-    """Each moving wall freezes where its displacement comes back to 0 moving inwards."""
+def _freeze_walls(walls: tuple | list, nq: int, kernels: Kernels) -> VectorContinuousCallback:
+    """Each moving wall freezes where its displacement comes back to 0 moving inwards. The
+    conditions are also compiled (``kernels.cvode.roots``, over the kernel data's moving-wall
+    coordinates, which are these walls' in this order), for CVODE's root finding."""
     dofs = np.array([w.dof for w in walls], dtype=_INT)
 
     def condition(out, t, u, p) -> None:
@@ -411,7 +414,11 @@ def _freeze_walls(walls: tuple | list, nq: int) -> VectorContinuousCallback:
         integ.u[nq + w.dof] = 0.0
         integ.p.inv_mass[w.dof] = 0.0
 
-    return VectorContinuousCallback(condition, freeze, len(walls), direction=-1, name="freeze")
+    cv = kernels.cvode
+    compiled = Condition(cv.roots, cv.params_type) if cv is not None else None
+    return VectorContinuousCallback(
+        condition, freeze, len(walls), direction=-1, name="freeze", native=compiled
+    )
 
 
 def _wall_contacts(g: Geometry, tree: cKDTree | None = None) -> tuple[np.ndarray, ...]:
@@ -606,7 +613,7 @@ class System:
         callbacks = [*self.callbacks, *([callback] if callback is not None else [])]
         factor = np.sqrt(self.wave_fraction(tspan[1] - tspan[0])) if local_error else 1.0
         return ODEProblem(
-            ODEFunction(self.kernels.rhs, self.kernels.jvp, pack=pack),
+            ODEFunction(self.kernels.rhs, self.kernels.jvp, pack=pack, native=self.kernels.cvode),
             self.u0.copy(),
             tspan,
             p,

@@ -84,7 +84,7 @@ def test_sparse_direct_solver_agrees_with_the_default():
     ref = granplug.solve(prob, saveat=[1e-4], progress=False)
     sol = granplug.solve(
         with_sparse_jacobian(prob, system),
-        granplug.plugins.get_solver("cvode-adams")(linear_solver="sparse"),
+        granplug.plugins.get_solver("sksundae-adams")(linear_solver="sparse"),
         saveat=[1e-4],
         progress=False,
     )
@@ -97,7 +97,7 @@ def test_sparse_solver_without_a_jacobian_is_refused():
     system = _system()
     prob = system.ode_problem((0.0, 1e-5))
     with pytest.raises(ValueError, match="sparse Jacobian"):
-        granplug.solve(prob, granplug.plugins.get_solver("cvode-adams")(linear_solver="sparse"))
+        granplug.solve(prob, granplug.plugins.get_solver("sksundae-adams")(linear_solver="sparse"))
 
 
 def test_a_scenario_asking_for_the_sparse_solver_gets_the_jacobian():
@@ -107,7 +107,11 @@ def test_a_scenario_asking_for_the_sparse_solver_gets_the_jacobian():
         {
             "basin": {"shape": "hexagon", "size": 3},
             "strikers": [{"kind": "single", "edge": "top", "v0": 0.4}],
-            "run": {"t_end": 5e-5, "solver_options": {"linear_solver": "sparse"}},
+            "run": {
+                "t_end": 5e-5,
+                "solver": "sksundae-adams",  # the sparse direct solver is scikit-sundae's
+                "solver_options": {"linear_solver": "sparse"},
+            },
         }
     )
     prob = sc.problem()

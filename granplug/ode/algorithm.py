@@ -28,10 +28,13 @@ class StepResult:
 
 @dataclass(frozen=True)
 class EventFunction:
-    """All continuous conditions as one function ``g(t, u, out, p)`` with a direction each."""
+    """All continuous conditions as one function ``g(t, u, out, p)`` with a direction each;
+    ``native``, when every condition has a compiled form, is that form for CVODE."""
 
     g: Callable[[float, np.ndarray, np.ndarray, Any], None]
     directions: tuple[int, ...]
+    # the same conditions compiled (granplug.ode.native.Condition), or None
+    native: Any = None
 
     @property
     def n(self) -> int:

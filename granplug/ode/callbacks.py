@@ -29,12 +29,17 @@ class Integrator:
 @dataclass(frozen=True)
 class ContinuousCallback:
     """Fires where ``condition(t, u, p)`` crosses zero: ``direction`` −1 only when it falls,
-    +1 only when it rises, 0 both. The crossing time is located by the integrator."""
+    +1 only when it rises, 0 both. The crossing time is located by the integrator.
+
+    ``native`` optionally gives the same condition as a compiled CVODE root function (a
+    :class:`granplug.ode.native.Condition`): the native CVODE then locates the crossing with
+    no Python per evaluation. It must compute exactly what ``condition`` does."""
 
     condition: Callable[[float, np.ndarray, Any], float]
     affect: Callable[[Integrator], None]
     direction: int = 0
     name: str = "event"
+    native: Any = None  # the condition compiled (granplug.ode.native.Condition), optional
 
     def __post_init__(self) -> None:
         if self.direction not in (-1, 0, 1):
@@ -44,13 +49,15 @@ class ContinuousCallback:
 @dataclass(frozen=True)
 class VectorContinuousCallback:
     """``n`` conditions at once: ``condition(out, t, u, p)`` fills ``out`` (n,); when component
-    ``k`` crosses zero, ``affect(integrator, k)`` runs. ``direction`` is one int or n ints."""
+    ``k`` crosses zero, ``affect(integrator, k)`` runs. ``direction`` is one int or n ints.
+    ``native``: as for :class:`ContinuousCallback`, the n conditions compiled."""
 
     condition: Callable[[np.ndarray, float, np.ndarray, Any], None]
     affect: Callable[[Integrator, int], None]
     n: int
     direction: int | tuple[int, ...] = 0
     name: str = "event"
+    native: Any = None  # the condition compiled (granplug.ode.native.Condition), optional
 
     def directions(self) -> list[int]:
         d = self.direction

@@ -22,6 +22,10 @@ class ODEFunction:
 
     ``jac(t, u, du, values, p)``, if given, fills the nonzero values of ∂f/∂u in the order of
     ``jac_prototype``, a scipy CSC sparsity pattern (for sparse direct linear solvers).
+
+    ``native``, if given, is ``f`` and ``jvp`` as compiled CVODE callbacks
+    (:class:`granplug.ode.native.Callbacks`, e.g. cached on disk with the kernels); the native
+    CVODE otherwise compiles them itself from ``f`` and ``jvp`` when they are numba functions.
     """
 
     f: Callable
@@ -29,6 +33,7 @@ class ODEFunction:
     pack: Callable | None = None
     jac: Callable | None = None
     jac_prototype: Any = None
+    native: Any = None
 
     def packed(self, p: Any) -> Any:
         """What ``f`` and ``jvp`` take for parameters ``p``."""

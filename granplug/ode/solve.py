@@ -198,12 +198,14 @@ def solve(
                 sol.segments.append((t, copy.deepcopy(p)))
     except ObserverError as err:
         _finish(sol, record, stepper, wall0, "Failure", str(err), t)
+        _close(stepper)
         err.solution = sol
         raise
     finally:
         if bar is not None:
             bar.close()
     _finish(sol, record, stepper, wall0, retcode, message, t)
+    _close(stepper)
     for obs in observers:
         _call(obs, "on_finish", sol, sol=sol)
     return sol
@@ -246,6 +248,13 @@ def _finish(sol, record, stepper, wall0, retcode, message, t) -> None:
         "events": len(sol.events),
         "wall_time": time.perf_counter() - wall0,
     }
+
+
+def _close(stepper) -> None:
+    # a stepper holding foreign memory (the native CVODE) frees it now, not at collection
+    close = getattr(stepper, "close", None)
+    if close is not None:
+        close()
 
 
 def _notify(observers, t, u, record, sol) -> None:
@@ -306,6 +315,9 @@ def _event_function(callbacks: list) -> tuple[list, EventFunction | None]:
             dirs.extend(cb.directions())
     if not slots:
         return slots, None
+    # one compiled condition can serve CVODE directly; several would need a compiled
+    # dispatcher over them, and then the Python g below is used
+    native = parts[0][0].native if len(parts) == 1 else None
 
     def g(t, u, out, p):
         for cb, start, width in parts:
@@ -314,7 +326,7 @@ def _event_function(callbacks: list) -> tuple[list, EventFunction | None]:
             else:
                 cb.condition(out[start : start + width], t, u, p)
 
-    return slots, EventFunction(g, tuple(dirs))
+    return slots, EventFunction(g, tuple(dirs), native)
 
 
 class _Bar:

@@ -1,4 +1,9 @@
-"""SUNDIALS CVODE through scikit-sundae (the default algorithm).
+"""SUNDIALS CVODE through scikit-sundae's Python interface: ``sksundae-adams`` and
+``sksundae-bdf``, kept for cross-checks and for what only scikit-sundae offers (sparse direct
+and other linear solvers, the identity preconditioner). The default ``cvode-adams`` and
+``cvode-bdf`` drive the same SUNDIALS libraries natively
+(``granplug_plugins.solvers.native_cvode``); scikit-sundae calls Python at every RHS, J·v and
+event evaluation.
 
 scikit-sundae always solves CVODE's implicit stage with Newton's method and a linear solver,
 and its default is a dense, finite-difference Jacobian: O(n²) memory and n RHS calls per
@@ -73,9 +78,10 @@ def _identity_precond(direct: bool) -> CVODEPrecond:
 
 
 class CVODEAdams(Algorithm):
-    """CVODE's variable-order Adams–Moulton method (orders 1–12), for non-stiff problems."""
+    """CVODE's variable-order Adams–Moulton method (orders 1–12), for non-stiff problems,
+    through scikit-sundae (Newton's method with a linear solver, always)."""
 
-    name = "cvode-adams"
+    name = "sksundae-adams"
     method = "Adams"
     options = {
         "linear_solver": Option(
@@ -157,7 +163,7 @@ class CVODEBDF(CVODEAdams):
     Jacobian there, so ``jacobian`` defaults to ``"auto"`` (analytic where the problem has a
     Jacobian–vector product)."""
 
-    name = "cvode-bdf"
+    name = "sksundae-bdf"
     method = "BDF"
     options = {
         **CVODEAdams.options,

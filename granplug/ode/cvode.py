@@ -1,0 +1,384 @@
+"""A :class:`~granplug.ode.Stepper` driving SUNDIALS CVODE directly through
+:mod:`granplug.ode.sundials`, with compiled callbacks from :mod:`granplug.ode.native`.
+
+When the problem's ``f`` (and ``jvp``) are numba functions and its packed parameters are a
+numba StructRef, CVODE calls compiled code for every RHS, J·v and event evaluation: no Python
+per call. Otherwise (plain Python functions, other parameter objects, event conditions without
+a compiled form) the callbacks are ctypes functions calling Python, counted in
+``stats()["python_callbacks"]``.
+
+Memory: CVODE's memory block, its solvers, vectors and SUNDIALS context are freed by
+:meth:`CVodeStepper.close`, by leaving a ``with`` block, or when the stepper is garbage
+collected (``weakref.finalize``), whichever comes first.
+"""
+
+from __future__ import annotations
+
+import weakref
+from ctypes import POINTER, byref, c_double, c_int, c_void_p
+from typing import Any
+
+import numba as nb
+import numpy as np
+
+from . import native, sundials
+from .algorithm import EventFunction, StepResult
+
+METHODS = {"adams": sundials.CV_ADAMS, "bdf": sundials.CV_BDF}
+NONLINEAR_SOLVERS = ("fixedpoint", "newton")
+JACOBIANS = ("analytic", "difference", "auto")
+
+
+def _as_array(lib, nv, n: int) -> np.ndarray:
+    return np.ctypeslib.as_array(lib.N_VGetArrayPointer(nv), (n,))
+
+
+def _free(lib, mem, nls, ls, vectors, ctx) -> None:
+    # CVODE first (it holds the solvers and clones of the vectors), the context last
+    if mem.value:
+        lib.CVodeFree(byref(mem))
+    if nls.value:
+        lib.SUNNonlinSolFree(nls)
+        nls.value = None
+    if ls.value:
+        lib.SUNLinSolFree(ls)
+        ls.value = None
+    for v in vectors:
+        if v.value:
+            lib.N_VDestroy(v)
+            v.value = None
+    if ctx.value:
+        lib.SUNContext_Free(byref(ctx))
+
+
+class CVodeStepper:
+    """CVODE on ``prob`` from :meth:`reset` on.
+
+    ``method`` "adams" or "bdf"; ``nonlinear_solver`` "fixedpoint" (functional iteration, with
+    ``anderson`` Anderson-acceleration vectors) or "newton" (with matrix-free SPGMR of Krylov
+    dimension ``krylov_dim`` multiplying by the problem's ``jvp`` when ``jacobian`` is
+    "analytic", CVODE's difference quotient when "difference"; "auto" picks analytic when the
+    problem has a jvp). ``max_order`` 0 keeps the method's own maximum; ``max_step`` 0 is
+    unbounded (s); ``nonlinear_conv_coef`` is CVODE's safety factor on the nonlinear
+    iteration's convergence test (its default 0.1).
+    """
+
+    def __init__(
+        self,
+        prob: Any,
+        *,
+        rtol: float,
+        atol: float | np.ndarray,
+        events: EventFunction | None,
+        method: str = "adams",
+        nonlinear_solver: str = "fixedpoint",
+        jacobian: str = "auto",
+        krylov_dim: int = 5,
+        anderson: int = 0,
+        max_order: int = 0,
+        max_step: float = 0.0,
+        max_num_steps: int = 1_000_000,
+        max_nonlinear_iters: int = 3,
+        nonlinear_conv_coef: float = 0.1,
+    ):
+        if method not in METHODS:
+            raise ValueError(f"method must be one of {sorted(METHODS)}, got {method!r}")
+        if nonlinear_solver not in NONLINEAR_SOLVERS:
+            raise ValueError(f"nonlinear_solver must be one of {NONLINEAR_SOLVERS}")
+        if jacobian not in JACOBIANS:
+            raise ValueError(f"jacobian must be one of {JACOBIANS}")
+        lib = self.lib = sundials.load()
+        n = prob.u0.size
+        self.n = n
+        self.y = np.array(prob.u0, dtype=float)  # CVODE's state vector views this
+        self._error: list[BaseException] = []  # an exception raised in a Python callback
+        self._python_calls = np.zeros(1, dtype=np.int64)
+        self._totals = dict.fromkeys(_COUNTERS, 0)
+        self._restarts = -1
+        self._tstop: float | None = None
+        self._initialised = False
+
+        # handles, freed by _free (also from the finalizer: no reference to self there)
+        self._ctx, self._mem = c_void_p(), c_void_p()
+        self._nls, self._ls = c_void_p(), c_void_p()
+        self._yv, self._atolv = c_void_p(), c_void_p()
+        self._finalizer = weakref.finalize(
+            self,
+            _free,
+            lib,
+            self._mem,
+            self._nls,
+            self._ls,
+            (self._yv, self._atolv),
+            self._ctx,
+        )
+        lib.check(lib.SUNContext_Create(0, byref(self._ctx)), "SUNContext_Create")
+        self._yv.value = lib.N_VMake_Serial(n, self._ptr(self.y), self._ctx)
+        self._mem.value = lib.CVodeCreate(METHODS[method], self._ctx)
+        if not self._yv.value or not self._mem.value:
+            raise sundials.SundialsError("SUNDIALS could not allocate CVODE's memory")
+
+        self._setup_callbacks(prob, events, jacobian, nonlinear_solver)
+        self._settings = dict(
+            rtol=float(rtol),
+            atol=atol,
+            nonlinear_solver=nonlinear_solver,
+            krylov_dim=int(krylov_dim),
+            anderson=int(anderson),
+            max_order=int(max_order),
+            max_step=float(max_step),
+            max_num_steps=int(max_num_steps),
+            max_nonlinear_iters=int(max_nonlinear_iters),
+            nonlinear_conv_coef=float(nonlinear_conv_coef),
+        )
+
+    @staticmethod
+    def _ptr(a: np.ndarray):
+        return a.ctypes.data_as(POINTER(c_double))
+
+    # --- callbacks -----------------------------------------------------------------------
+    def _setup_callbacks(self, prob, events, jacobian, nonlinear_solver) -> None:
+        lib, n = self.lib, self.n
+        f, jvp = prob.f.f, prob.f.jvp
+        packed = prob.f.packed(prob.p)
+        ptype = nb.typeof(packed) if _is_structref(packed) else None
+        compiled = ptype is not None and _is_dispatcher(f)
+        if jacobian == "auto":
+            jacobian = "analytic" if jvp is not None else "difference"
+        if jacobian == "analytic" and jvp is None and nonlinear_solver == "newton":
+            raise ValueError("jacobian = 'analytic' needs a problem with a jvp")
+        self.jacobian = jacobian if nonlinear_solver == "newton" else None
+        self._keep: list[Any] = [packed]  # what CVODE's callbacks read: alive until freed
+        self.compiled_rhs = compiled
+        errors, count = self._error, self._python_calls
+
+        if compiled:
+            given = getattr(prob.f, "native", None)
+            use_jvp = jvp if (jvp is not None and _is_dispatcher(jvp)) else None
+            if given is not None and given.params_type == ptype:
+                cbs = given
+            else:
+                cbs = native.make_callbacks(f, use_jvp, ptype)
+            self.user_data = c_void_p(int(native.structref_address(packed)))
+            self._rhs = sundials.RHS_FN(cbs.rhs.address)
+            self._jtimes = (
+                sundials.JTIMES_FN(cbs.jtimes.address) if cbs.jtimes is not None else None
+            )
+        else:
+            self.user_data = c_void_p()
+
+            def rhs(t, y, ydot, ud):
+                count[0] += 1
+                try:
+                    f(t, _as_array(lib, y, n), _as_array(lib, ydot, n), packed)
+                except BaseException as exc:  # noqa: BLE001 - re-raised after CVode returns
+                    errors.append(exc)
+                    return -1
+                return 0
+
+            def jtimes(v, jv, t, y, fy, ud, tmp):
+                count[0] += 1
+                try:
+                    jvp(
+                        t,
+                        _as_array(lib, y, n),
+                        _as_array(lib, fy, n),
+                        _as_array(lib, v, n),
+                        _as_array(lib, jv, n),
+                        packed,
+                    )
+                except BaseException as exc:  # noqa: BLE001
+                    errors.append(exc)
+                    return -1
+                return 0
+
+            self._rhs = sundials.RHS_FN(rhs)
+            self._jtimes = sundials.JTIMES_FN(jtimes) if jvp is not None else None
+        if self.jacobian == "analytic" and self._jtimes is None:
+            raise ValueError("jacobian = 'analytic' needs a compiled jvp for compiled RHS")
+
+        self.events = events
+        self._roots = None
+        self.compiled_roots = False
+        if events is not None:
+            cond = events.native
+            if compiled and cond is not None and cond.params_type == ptype:
+                self._roots = sundials.ROOT_FN(cond.cfunc.address)
+                self.compiled_roots = True
+            else:
+                g, p_user, m = events.g, prob.p, events.n
+
+                def roots(t, y, gout, ud):
+                    count[0] += 1
+                    try:
+                        g(t, _as_array(lib, y, n), np.ctypeslib.as_array(gout, (m,)), p_user)
+                    except BaseException as exc:  # noqa: BLE001
+                        errors.append(exc)
+                        return -1
+                    return 0
+
+                self._roots = sundials.ROOT_FN(roots)
+            self._rootdir = np.ascontiguousarray(events.directions, dtype=np.intc)
+            self._rootinfo = np.zeros(events.n, dtype=np.intc)
+
+    # --- CVODE's set-up, at the first reset ----------------------------------------------
+    def _initialise(self, t: float) -> None:
+        lib, mem, s = self.lib, self._mem, self._settings
+        lib.check(lib.CVodeInit(mem, self._rhs, t, self._yv), "CVodeInit")
+        atol = s["atol"]
+        if np.ndim(atol) == 0:
+            lib.check(lib.CVodeSStolerances(mem, s["rtol"], float(atol)), "CVodeSStolerances")
+        else:
+            self._atol = np.ascontiguousarray(atol, dtype=float)
+            if self._atol.shape != (self.n,):
+                raise ValueError(f"atol must be a scalar or have {self.n} values")
+            self._atolv.value = lib.N_VMake_Serial(self.n, self._ptr(self._atol), self._ctx)
+            lib.check(lib.CVodeSVtolerances(mem, s["rtol"], self._atolv), "CVodeSVtolerances")
+        lib.check(lib.CVodeSetUserData(mem, self.user_data), "CVodeSetUserData")
+        if s["nonlinear_solver"] == "fixedpoint":
+            self._nls.value = lib.SUNNonlinSol_FixedPoint(self._yv, s["anderson"], self._ctx)
+        else:
+            self._nls.value = lib.SUNNonlinSol_Newton(self._yv, self._ctx)
+            self._ls.value = lib.SUNLinSol_SPGMR(
+                self._yv, sundials.SUN_PREC_NONE, s["krylov_dim"], self._ctx
+            )
+            lib.check(lib.CVodeSetLinearSolver(mem, self._ls, None), "CVodeSetLinearSolver")
+            if self.jacobian == "analytic":
+                lib.check(lib.CVodeSetJacTimes(mem, None, self._jtimes), "CVodeSetJacTimes")
+        if not self._nls.value:
+            raise sundials.SundialsError("SUNDIALS could not make the nonlinear solver")
+        lib.check(lib.CVodeSetNonlinearSolver(mem, self._nls), "CVodeSetNonlinearSolver")
+        lib.check(lib.CVodeSetMaxNumSteps(mem, s["max_num_steps"]), "CVodeSetMaxNumSteps")
+        lib.check(lib.CVodeSetMaxNonlinIters(mem, s["max_nonlinear_iters"]), "MaxNonlinIters")
+        lib.check(lib.CVodeSetNonlinConvCoef(mem, s["nonlinear_conv_coef"]), "NonlinConvCoef")
+        if s["max_step"] > 0:
+            lib.check(lib.CVodeSetMaxStep(mem, s["max_step"]), "CVodeSetMaxStep")
+        if s["max_order"] > 0:
+            lib.check(lib.CVodeSetMaxOrd(mem, s["max_order"]), "CVodeSetMaxOrd")
+        if self._roots is not None:
+            lib.check(lib.CVodeRootInit(mem, self.events.n, self._roots), "CVodeRootInit")
+            lib.check(
+                lib.CVodeSetRootDirection(mem, self._rootdir.ctypes.data_as(POINTER(c_int))),
+                "CVodeSetRootDirection",
+            )
+            # a frozen wall's condition is a constant: not a reason to warn at each restart
+            lib.check(lib.CVodeSetNoInactiveRootWarn(mem), "CVodeSetNoInactiveRootWarn")
+        self._initialised = True
+
+    # --- the Stepper protocol ------------------------------------------------------------
+    def reset(self, t: float, u: np.ndarray) -> None:
+        """(Re)start at ``(t, u)`` (s, state): CVodeInit the first time, else CVodeReInit
+        (whose counters restart from zero: they are banked first)."""
+        self.y[:] = u
+        self._restarts += 1
+        if not self._initialised:
+            self._initialise(float(t))
+        else:
+            self._bank()
+            self.lib.check(self.lib.CVodeReInit(self._mem, float(t), self._yv), "CVodeReInit")
+        self._tstop = None
+        self.t = float(t)
+
+    def advance(self, tout: float, tstop: float) -> StepResult:
+        """CVode in normal mode towards ``tout`` (s) with stop time ``tstop`` (s)."""
+        lib = self.lib
+        if tstop != self._tstop:
+            lib.check(lib.CVodeSetStopTime(self._mem, float(tstop)), "CVodeSetStopTime")
+            self._tstop = tstop
+        tret = c_double(self.t)
+        flag = lib.CVode(self._mem, float(tout), self._yv, byref(tret), sundials.CV_NORMAL)
+        if self._error:
+            raise self._error.pop()
+        t = float(tret.value)
+        self.t = t
+        if flag == sundials.CV_TSTOP_RETURN:
+            self._tstop = None  # CVODE forgets a stop time once reached
+        if flag < 0:
+            name = lib.CVodeGetReturnFlagName(flag)
+            return StepResult(t, self.y, "fail", message=f"CVODE: {name.decode()} ({flag})")
+        if flag == sundials.CV_ROOT_RETURN:
+            lib.check(
+                lib.CVodeGetRootInfo(self._mem, self._rootinfo.ctypes.data_as(POINTER(c_int))),
+                "CVodeGetRootInfo",
+            )
+            roots = tuple(int(k) for k in np.flatnonzero(self._rootinfo))
+            return StepResult(t, self.y, "root", roots)
+        return StepResult(t, self.y, "ok")
+
+    def dky(self, t: float, k: int = 0, out: np.ndarray | None = None) -> np.ndarray:
+        """The k-th derivative of CVODE's interpolating polynomial at ``t`` (s), within the
+        last step taken (CVodeGetDky)."""
+        out = np.empty(self.n) if out is None else out
+        v = self.lib.N_VMake_Serial(self.n, self._ptr(out), self._ctx)
+        try:
+            self.lib.check(self.lib.CVodeGetDky(self._mem, float(t), int(k), v), "CVodeGetDky")
+        finally:
+            self.lib.N_VDestroy(v)
+        return out
+
+    def _counts(self) -> dict:
+        lib, mem = self.lib, self._mem
+        out = {key: sundials.counter(lib, name, mem) for key, name in _COUNTERS.items()}
+        if self._ls.value:  # linear-solver counters exist only with a linear solver
+            out["njev"] = sundials.counter(lib, "CVodeGetNumJtimesEvals", mem)
+            out["nliters"] = sundials.counter(lib, "CVodeGetNumLinIters", mem)
+            out["nfev_ls"] = sundials.counter(lib, "CVodeGetNumLinRhsEvals", mem)
+        if self._roots is None:
+            out["ngev"] = 0
+        return out
+
+    def _bank(self) -> None:
+        if self._initialised and self._mem.value:
+            for key, value in self._counts().items():
+                self._totals[key] = self._totals.get(key, 0) + value
+
+    def stats(self) -> dict:
+        """CVODE's counters summed over restarts: ``nfev`` RHS evaluations (those of the
+        difference-quotient J·v included), ``njev`` J·v products, ``steps``, ``ngev`` event
+        function evaluations, ``nniters`` nonlinear iterations, ``netf`` error-test
+        failures, ``restarts``, ``python_callbacks`` (calls of Python code made by CVODE)."""
+        out = dict(self._totals)
+        if self._initialised and self._mem.value:
+            for key, value in self._counts().items():
+                out[key] = out.get(key, 0) + value
+        out.setdefault("njev", 0)
+        out["nfev"] = out.get("nfev", 0) + out.pop("nfev_ls", 0)
+        out["restarts"] = max(self._restarts, 0)
+        out["python_callbacks"] = int(self._python_calls[0])
+        return out
+
+    def close(self) -> None:
+        """Free CVODE's memory now (also done when the stepper is collected)."""
+        self._finalizer()
+
+    @property
+    def closed(self) -> bool:
+        return not self._finalizer.alive
+
+    def __enter__(self) -> CVodeStepper:
+        return self
+
+    def __exit__(self, *exc) -> None:
+        self.close()
+
+
+_COUNTERS = {
+    "nfev": "CVodeGetNumRhsEvals",
+    "steps": "CVodeGetNumSteps",
+    "ngev": "CVodeGetNumGEvals",
+    "nniters": "CVodeGetNumNonlinSolvIters",
+    "nncfails": "CVodeGetNumNonlinSolvConvFails",
+    "netf": "CVodeGetNumErrTestFails",
+}
+
+
+def _is_structref(x: Any) -> bool:
+    from numba.experimental.structref import StructRefProxy
+
+    return isinstance(x, StructRefProxy)
+
+
+def _is_dispatcher(f: Any) -> bool:
+    from numba.core.registry import CPUDispatcher
+
+    return isinstance(f, CPUDispatcher)

@@ -26,7 +26,7 @@ from .algorithm import EventFunction, StepResult
 
 METHODS = {"adams": sundials.CV_ADAMS, "bdf": sundials.CV_BDF}
 NONLINEAR_SOLVERS = ("fixedpoint", "newton")
-JACOBIANS = ("analytic", "difference", "auto")
+JACOBIANS = ("analytic", "difference", "auto", "none")
 
 
 def _as_array(lib, nv, n: int) -> np.ndarray:
@@ -58,9 +58,9 @@ class CVodeStepper:
     ``anderson`` Anderson-acceleration vectors) or "newton" (with matrix-free SPGMR of Krylov
     dimension ``krylov_dim`` multiplying by the problem's ``jvp`` when ``jacobian`` is
     "analytic", CVODE's difference quotient when "difference"; "auto" picks analytic when the
-    problem has a jvp). ``max_order`` 0 keeps the method's own maximum; ``max_step`` 0 is
-    unbounded (s); ``nonlinear_conv_coef`` is CVODE's safety factor on the nonlinear
-    iteration's convergence test (its default 0.1).
+    problem has a jvp; "none": J·v = 0). ``max_order`` 0 keeps the method's own maximum;
+    ``max_step`` 0 is unbounded (s); ``nonlinear_conv_coef`` is CVODE's safety factor on the
+    nonlinear iteration's convergence test (its default 0.1).
     """
 
     def __init__(
@@ -196,6 +196,8 @@ class CVodeStepper:
             self._jtimes = sundials.JTIMES_FN(jtimes) if jvp is not None else None
         if self.jacobian == "analytic" and self._jtimes is None:
             raise ValueError("jacobian = 'analytic' needs a compiled jvp for compiled RHS")
+        if self.jacobian == "none":
+            self._jtimes = sundials.JTIMES_FN(native.zero_jtimes.address)
 
         self.events = events
         self._roots = None
@@ -243,7 +245,7 @@ class CVodeStepper:
                 self._yv, sundials.SUN_PREC_NONE, s["krylov_dim"], self._ctx
             )
             lib.check(lib.CVodeSetLinearSolver(mem, self._ls, None), "CVodeSetLinearSolver")
-            if self.jacobian == "analytic":
+            if self.jacobian in ("analytic", "none"):
                 lib.check(lib.CVodeSetJacTimes(mem, None, self._jtimes), "CVodeSetJacTimes")
         if not self._nls.value:
             raise sundials.SundialsError("SUNDIALS could not make the nonlinear solver")

@@ -120,6 +120,17 @@ class Callbacks(NamedTuple):
     params_type: Any = None
 
 
+@nb.cfunc(JTIMES_SIG, nopython=True, cache=True)
+def zero_jtimes(v, jv, t, y, fy, ud, tmp):
+    """J·v = 0: Newton's method with this product is the functional iteration, but CVODE then
+    re-estimates the convergence rate at every step (no linear-solver setup), iterating about
+    twice per step where the fixed-point solver often stops after one."""
+    out = nvector_array(jv)
+    for a in range(out.shape[0]):
+        out[a] = 0.0
+    return 0
+
+
 class Condition(NamedTuple):
     """The compiled form of an event condition: ``cfunc`` with CVODE's root signature
     (CVRootFn) filling the same values as the callback's Python ``condition``, from

@@ -4,9 +4,15 @@ A thin registration over :class:`granplug.ode.cvode.CVodeStepper`, which calls t
 libraries of scikit-sundae's wheel through ctypes with compiled RHS, J·v and event callbacks
 (no Python per evaluation on granplug's systems).
 
-- ``cvode-adams``: Adams–Moulton with the fixed-point (functional) iteration, the iteration
-  Adams methods are meant to use on non-stiff problems: one RHS call per iteration and no
-  linear algebra. ``nonlinear_solver = "newton"`` switches to Newton + matrix-free SPGMR.
+- ``cvode-adams``: Adams–Moulton. By default Newton's method with matrix-free SPGMR
+  multiplying by J·v = 0 (``jacobian = "none"``), which is the functional iteration with
+  CVODE re-estimating its convergence rate at every step: the same numerics as the former
+  scikit-sundae default (same energy drift to three digits), without its Python callbacks.
+  ``nonlinear_solver = "fixedpoint"`` is CVODE's own fixed-point iteration: fewer RHS calls
+  per step (it keeps its convergence-rate estimate and often stops after one iteration) and
+  faster at a given tolerance, but less accurate at it (on the paper's hexagon the energy
+  drift at rtol 1e-6 rises from 3e-5 to 1.2e-4); it should become the default together with
+  a default tolerance chosen for it (issue 13, item 4).
 - ``cvode-bdf``: BDF with Newton's method and matrix-free SPGMR multiplying by the system's
   analytic Jacobian–vector product (``jacobian = "auto"``).
 
@@ -25,24 +31,24 @@ def _positive_int(doc: str, default: int, low: int = 1) -> Option:
 
 
 class NativeCVODEAdams(Algorithm):
-    """CVODE's variable-order Adams–Moulton method (orders 1–12), for non-stiff problems,
-    with the fixed-point iteration by default."""
+    """CVODE's variable-order Adams–Moulton method (orders 1–12), for non-stiff problems."""
 
     name = "cvode-adams"
     method = "adams"
     options = {
         "nonlinear_solver": Option(
             str,
-            "fixedpoint",
-            "fixedpoint (functional iteration) or newton (Newton + matrix-free SPGMR)",
+            "newton",
+            "newton (Newton + matrix-free SPGMR) or fixedpoint (CVODE's functional iteration)",
             check=lambda s: s in NONLINEAR_SOLVERS,
             expect=" | ".join(NONLINEAR_SOLVERS),
         ),
         "jacobian": Option(
             str,
-            "auto",
-            "what Newton's SPGMR multiplies by: analytic (the problem's jvp), difference "
-            "(CVODE's difference quotient), auto (analytic if the problem has a jvp)",
+            "none",
+            "what Newton's SPGMR multiplies by: none (J·v = 0, the functional iteration), "
+            "analytic (the problem's jvp), difference (CVODE's difference quotient), auto "
+            "(analytic if the problem has a jvp, else difference)",
             check=lambda s: s in JACOBIANS,
             expect=" | ".join(JACOBIANS),
         ),
@@ -79,12 +85,12 @@ class NativeCVODEBDF(NativeCVODEAdams):
     method = "bdf"
     options = {
         **NativeCVODEAdams.options,
-        "nonlinear_solver": Option(
+        "jacobian": Option(
             str,
-            "newton",
-            NativeCVODEAdams.options["nonlinear_solver"].doc,
-            check=lambda s: s in NONLINEAR_SOLVERS,
-            expect=" | ".join(NONLINEAR_SOLVERS),
+            "auto",
+            NativeCVODEAdams.options["jacobian"].doc,
+            check=lambda s: s in JACOBIANS,
+            expect=" | ".join(JACOBIANS),
         ),
     }
 

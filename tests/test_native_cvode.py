@@ -233,3 +233,101 @@ def test_a_thousand_small_solves_leave_memory_flat(small_hexagon):
     gc.collect()
     grown = _rss_bytes() - before
     assert grown < 4 * 2**20, f"RSS grew by {grown / 2**20:.1f} MB over 1,000 solves"
+
+
+class _PerSample:
+    def __init__(self):
+        self.t, self.u = [], []
+
+    def on_sample(self, t, u):
+        self.t.append(t)
+        self.u.append(u.copy())
+
+
+class _Batched:
+    def __init__(self):
+        self.t, self.u, self.calls = [], [], 0
+
+    def on_samples(self, ts, us):
+        self.calls += 1
+        self.t.extend(ts.tolist())
+        self.u.extend(us.copy())
+
+
+class _CountingBatches:
+    """The native CVODE with its calls counted: Python runs once per batch, not per sample."""
+
+    name = "counting"
+
+    def __init__(self):
+        from granplug_plugins.solvers.native_cvode import NativeCVODEAdams
+
+        self.alg, self.opts = NativeCVODEAdams(), {}
+        self.batches = self.singles = 0
+
+    def stepper(self, prob, **kw):
+        st = self.alg.stepper(prob, **kw)
+        batch, single = st.advance_batch, st.advance
+
+        def advance_batch(*args):
+            self.batches += 1
+            return batch(*args)
+
+        def advance(*args):
+            self.singles += 1
+            return single(*args)
+
+        st.advance_batch, st.advance = advance_batch, advance
+        return st
+
+
+def test_samples_are_saved_in_compiled_batches_and_observers_see_each_in_order():
+    system, prob = interior_problem(5, 1.5e-3, rtol=1e-9)
+    alg = _CountingBatches()
+    per, bat = _PerSample(), _Batched()
+    sol = solve(prob, alg, saveat=1e-6, observers=[per, bat], progress=False)
+    assert sol.retcode == "Success" and len(sol.t) == 1501
+    n_events = len(sol.events)
+    assert n_events == 6
+    # Python once per batch of up to 256 samples, plus once per event restart, not per sample
+    assert alg.batches <= 1500 // 256 + 1 + 2 * n_events and alg.singles == 0
+    # both kinds of observer got every saved sample, in order, equal to the solution's
+    np.testing.assert_array_equal(per.t, sol.t)
+    np.testing.assert_array_equal(bat.t, sol.t)
+    np.testing.assert_array_equal(np.array(per.u), sol.u)
+    np.testing.assert_array_equal(np.array(bat.u), sol.u)
+    assert bat.calls < len(sol.t) / 50
+    # scikit-sundae's per-sample driver of the same CVODE configuration: same samples
+    sk = solve(prob, "sksundae-adams", saveat=1e-6, progress=False)
+    np.testing.assert_array_equal(sk.t, sol.t)
+    v, vs = system.velocity(sol.u), system.velocity(sk.u)
+    assert np.abs(v - vs).max() <= 1e-7 * np.abs(vs).max()
+
+
+def test_a_run_that_keeps_only_the_last_sample_ends_where_a_full_one_does(small_hexagon):
+    prob = small_hexagon.ode_problem((0.0, 2e-4))
+    full = solve(prob, saveat=1e-6, progress=False)
+    last = _Batched()
+    lean = solve(prob, saveat=1e-6, save_samples=False, observers=[last], progress=False)
+    assert list(lean.t) == [2e-4] and lean.stats["samples"] == len(full.t) == 201
+    np.testing.assert_array_equal(lean.u[-1], full.u[-1])
+    np.testing.assert_array_equal(np.array(last.u), full.u)
+
+
+def test_an_observer_failing_inside_a_batch_keeps_the_samples_up_to_its_failure(small_hexagon):
+    from granplug.errors import ObserverError
+
+    class Broken:
+        name = "broken-observer"
+
+        def on_sample(self, t, u):
+            if t > 1.0e-4 + 1e-12:
+                raise RuntimeError("disk full")
+
+    prob = small_hexagon.ode_problem((0.0, 2e-4))
+    with pytest.raises(ObserverError, match="broken-observer") as err:
+        solve(prob, saveat=1e-6, observers=[Broken()], progress=False)
+    kept = err.value.solution
+    assert len(kept.t) == 102 and kept.t[-1] == pytest.approx(1.01e-4, rel=1e-12)
+    full = solve(prob, saveat=1e-6, progress=False)
+    np.testing.assert_array_equal(kept.u, full.u[:102])

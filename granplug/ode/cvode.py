@@ -97,6 +97,8 @@ class CVodeStepper:
         self._restarts = -1
         self._tstop: float | None = None
         self._initialised = False
+        self._tret = np.zeros(1)  # where the compiled sample loop's CVode calls put t
+        self._cvode_address = lib.address("CVode")
 
         # handles, freed by _free (also from the finalizer: no reference to self there)
         self._ctx, self._mem = c_void_p(), c_void_p()
@@ -295,6 +297,46 @@ class CVodeStepper:
         self.t = t
         if flag == sundials.CV_TSTOP_RETURN:
             self._tstop = None  # CVODE forgets a stop time once reached
+        return self._result(t, flag)
+
+    @property
+    def batches(self) -> bool:
+        """Whether :meth:`advance_batch` runs with no Python at all (compiled callbacks)."""
+        return self.compiled_rhs and (self._roots is None or self.compiled_roots)
+
+    def advance_batch(
+        self, times: np.ndarray, start: int, stop: int, tstop: float, out_t, out_u
+    ) -> tuple[int, StepResult]:
+        """Samples at ``times[start:stop]`` (s, none past ``tstop``) into ``out_t`` and the
+        rows of ``out_u``, in one compiled loop over CVode (:func:`native.sample_batch`): no
+        Python per sample. Returns the number of samples written and where the batch ended:
+        "ok" at the last sample, or "root" / "fail" as :meth:`advance`."""
+        if tstop != self._tstop:
+            self.lib.check(self.lib.CVodeSetStopTime(self._mem, float(tstop)), "CVodeSetStopTime")
+            self._tstop = tstop
+        self._tret[0] = self.t
+        k, flag = native.sample_batch(
+            self._cvode_address,
+            self._mem.value,
+            self._yv.value,
+            self.y,
+            times,
+            start,
+            stop,
+            self._tret,
+            out_t,
+            out_u,
+        )
+        if self._error:
+            raise self._error.pop()
+        t = float(self._tret[0])
+        self.t = t
+        if flag == sundials.CV_TSTOP_RETURN:
+            self._tstop = None
+        return k, self._result(t, flag)
+
+    def _result(self, t: float, flag: int) -> StepResult:
+        lib = self.lib
         if flag < 0:
             name = lib.CVodeGetReturnFlagName(flag)
             return StepResult(t, self.y, "fail", message=f"CVODE: {name.decode()} ({flag})")

@@ -108,6 +108,55 @@ def structref_address(s):
     return _meminfo_address(s)
 
 
+@intrinsic
+def _call_cvode(typingctx, fn, mem, tout, yout, tret, itask):
+    """``CVode(mem, tout, yout, tret, itask)`` through the function pointer ``fn``, every
+    pointer passed as an integer address: nothing is frozen into the compiled code, so a
+    function calling this can be cached on disk."""
+    if not all(isinstance(a, types.Integer) for a in (fn, mem, yout, tret, itask)):
+        return None
+    sig = types.int32(fn, mem, tout, yout, tret, itask)
+
+    def codegen(context, builder, signature, args):
+        i8p, f64 = ir.IntType(8).as_pointer(), ir.DoubleType()
+        fnty = ir.FunctionType(ir.IntType(32), [i8p, f64, i8p, f64.as_pointer(), ir.IntType(32)])
+        call = builder.inttoptr(args[0], fnty.as_pointer())
+        t = context.cast(builder, args[2], signature.args[2], types.float64)
+        return builder.call(
+            call,
+            [
+                builder.inttoptr(args[1], i8p),
+                t,
+                builder.inttoptr(args[3], i8p),
+                builder.inttoptr(args[4], f64.as_pointer()),
+                builder.trunc(args[5], ir.IntType(32)),
+            ],
+        )
+
+    return sig, codegen
+
+
+@nb.njit(cache=True, nogil=True)
+def sample_batch(cvode, mem, yv, y, times, start, stop, tret, out_t, out_u):
+    """Call CVode (at address ``cvode``, on CVODE memory ``mem`` whose output vector ``yv``
+    views ``y``) for each output time ``times[start:stop]`` (s), writing each sample's time
+    into ``out_t`` and state into the rows of ``out_u`` from row 0. Returns ``(k, flag)``:
+    the samples written and CVODE's last return flag (1 if the last sample was at the stop
+    time); the batch ends early at an event (CV_ROOT_RETURN, 2) or a failure (< 0),
+    ``tret[0]`` then holding the time reached."""
+    k = 0
+    last = 0
+    addr = tret.ctypes.data
+    for i in range(start, stop):
+        last = _call_cvode(cvode, mem, times[i], yv, addr, 1)  # CV_NORMAL
+        if last < 0 or last == 2:
+            return k, last
+        out_t[k] = tret[0]
+        out_u[k, :] = y
+        k += 1
+    return k, last
+
+
 class Callbacks(NamedTuple):
     """Compiled CVODE callbacks of one kind of problem: ``rhs`` (CVRhsFn), ``jtimes``
     (CVLsJacTimesVecFn) or None, ``roots`` (CVRootFn) or None; each a numba cfunc (its C

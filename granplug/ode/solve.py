@@ -50,8 +50,12 @@ def solve(
     - ``rtol``, ``atol``: tolerances; ``atol`` may be one value per component. They default to
       the problem's ``kwargs`` and then to 1e-6 and 1e-9.
     - ``observers``: objects with any of ``on_start(prob)``, ``on_sample(t, u)``,
-      ``on_event(event)``, ``on_finish(solution)``, called during the run; ``u`` is only valid
-      during the call (copy it to keep it).
+      ``on_samples(ts, us)``, ``on_event(event)``, ``on_finish(solution)``, called during the
+      run; ``u`` and ``us`` are only valid during the call (copy them to keep them). An
+      observer with ``on_samples`` gets every sample through it, in batches (times ``ts`` (k,)
+      in s, states ``us`` (k, n)): a whole batch when the stepper saves samples in compiled
+      batches (the native CVODE), else one sample at a time. One without it gets
+      ``on_sample`` once per sample, in order: simple observers need only that.
     - ``save_samples``: False keeps only the last sample in the solution (observers still see
       every one), so memory does not grow with the run's length.
     - ``progress``: a progress bar over simulated time; "auto" shows it when a run lasts over
@@ -123,6 +127,7 @@ def solve(
         _call(obs, "on_start", prob, sol=sol)
     stepper = alg.stepper(run_prob, rtol=rtol_v, atol=atol_v, events=events)
     stepper.reset(t0, prob.u0)
+    batch = _Batch.make(stepper, n)
     bar = _progress_bar(progress, t0, t1)
 
     t = t0
@@ -138,8 +143,20 @@ def solve(
     try:
         while t < t1:
             tstop = presets[j][0] if j < len(presets) else t1
-            tout = min(times[i], tstop) if i < len(times) else tstop
-            res = stepper.advance(tout, tstop)
+            if batch is not None and i < len(times) and times[i] <= tstop:
+                # the samples up to the next stop, in one compiled loop (no Python per sample)
+                stop = min(int(np.searchsorted(times, tstop, side="right")), i + batch.rows)
+                out = record.block(stop - i, batch)
+                k, res = stepper.advance_batch(times, i, stop, tstop, batch.t, out)
+                if k:
+                    record.save_block(batch.t[:k], out[:k])
+                    _notify_batch(observers, batch.t[:k], out[:k], record, sol)
+                    i += k
+                    if bar is not None:
+                        bar.update(float(batch.t[k - 1]))
+            else:
+                tout = min(times[i], tstop) if i < len(times) else tstop
+                res = stepper.advance(tout, tstop)
             if res.status == "fail":
                 retcode, message = "Failure", res.message
                 t = max(t, float(res.t))  # where the integrator gave up
@@ -234,6 +251,35 @@ class _Recorder:
             self.saved_t[:] = [t]
         self.count += 1
 
+    def block(self, rows: int, batch: _Batch) -> np.ndarray:
+        """Where the next ``rows`` samples go: straight into the store when it keeps them."""
+        if self.keep and self.count + rows <= len(self.store):
+            return self.store[self.count : self.count + rows]
+        return batch.u[:rows]
+
+    def save_block(self, ts: np.ndarray, us: np.ndarray) -> None:
+        """Record samples ``us`` at times ``ts`` written by :meth:`block`'s array."""
+        if self.keep:
+            if not np.shares_memory(us, self.store):
+                for t, u in zip(ts, us, strict=True):
+                    self.save(float(t), u)
+                return
+            self.saved_t.extend(ts.tolist())
+        else:
+            self.store[0] = us[-1]
+            self.saved_t[:] = [float(ts[-1])]
+        self.count += len(ts)
+
+    def truncate(self, drop: int, t: float, u: np.ndarray) -> None:
+        """Forget the last ``drop`` samples; ``(t, u)`` is then the last one kept."""
+        if drop:
+            self.count -= drop
+            if self.keep:
+                del self.saved_t[-drop:]
+            else:
+                self.store[0] = u
+                self.saved_t[:] = [t]
+
     def arrays(self) -> tuple[np.ndarray, np.ndarray]:
         k = len(self.saved_t)
         return np.asarray(self.saved_t), self.store[:k]
@@ -250,6 +296,56 @@ def _finish(sol, record, stepper, wall0, retcode, message, t) -> None:
     }
 
 
+class _Batch:
+    """Scratch rows for a stepper that saves samples in compiled batches
+    (``advance_batch``): at most 256 samples, and at most 64 MB, per batch."""
+
+    ROWS, BYTES = 256, 64 * 2**20
+
+    def __init__(self, rows: int, n: int):
+        self.rows = rows
+        self.t = np.empty(rows)
+        self._n = n
+        self._u: np.ndarray | None = None
+
+    @property
+    def u(self) -> np.ndarray:
+        if self._u is None:  # only used when the samples are not all kept
+            self._u = np.empty((self.rows, self._n))
+        return self._u
+
+    @classmethod
+    def make(cls, stepper, n: int) -> _Batch | None:
+        # only where the stepper's callbacks are compiled: with Python ones, batching saves
+        # nothing and would deliver samples later than they are computed
+        if not callable(getattr(stepper, "advance_batch", None)) or not stepper.batches:
+            return None
+        return cls(max(1, min(cls.ROWS, cls.BYTES // (8 * n))), n)
+
+
+def _notify_batch(observers, ts, us, record, sol) -> None:
+    """Samples ``us`` (k, n) at times ``ts`` (k,) to the observers: the whole batch to each
+    one with ``on_samples(ts, us)``, then sample by sample to those with only
+    ``on_sample(t, u)``, each sample to all of them in turn, as without batches."""
+    single = []
+    for obs in observers:
+        if getattr(obs, "on_samples", None) is not None:
+            _call(obs, "on_samples", ts, us, sol=sol, record=record)
+        elif getattr(obs, "on_sample", None) is not None:
+            single.append(obs)
+    if not single:
+        return
+    for m, (t, u) in enumerate(zip(ts, us, strict=True)):
+        for obs in single:
+            try:
+                _call(obs, "on_sample", float(t), u, sol=sol, record=record)
+            except ObserverError as err:
+                # as if sampled one by one: the solution ends at the sample that failed
+                record.truncate(len(ts) - m - 1, float(t), u)
+                err.solution.t, err.solution.u = record.arrays()
+                raise
+
+
 def _close(stepper) -> None:
     # a stepper holding foreign memory (the native CVODE) frees it now, not at collection
     close = getattr(stepper, "close", None)
@@ -259,7 +355,10 @@ def _close(stepper) -> None:
 
 def _notify(observers, t, u, record, sol) -> None:
     for obs in observers:
-        _call(obs, "on_sample", t, u, sol=sol, record=record)
+        if getattr(obs, "on_samples", None) is not None:  # a batch of one
+            _call(obs, "on_samples", np.array([t]), u[None, :], sol=sol, record=record)
+        else:
+            _call(obs, "on_sample", t, u, sol=sol, record=record)
 
 
 def _event(sol, observers, event, record) -> None:

@@ -44,7 +44,7 @@ CASES = {
     "circle": ({"shape": "circle", "size": 43}, [0.25e-3, 0.5e-3, 1.0e-3]),
 }
 TARGETS = (1e-2, 1e-3, 1e-4)
-DEFAULT = "cvode Adams, GMRES J·v = 0 (default)"
+DEFAULT = "cvode Adams native, Newton J·v = 0 (default)"
 GRANPLUG_RK45 = "granplug scipy-rk45 (compiled RHS, granplug's driver)"
 
 
@@ -250,17 +250,31 @@ class ScipyEntry:
 
 ENTRIES = [
     GranplugEntry(DEFAULT),
+    GranplugEntry("cvode Adams native, fixed point", options={"nonlinear_solver": "fixedpoint"}),
     GranplugEntry(
-        "cvode Adams, J·v = 0, identity preconditioner", options={"preconditioner": "identity"}
+        "cvode Adams native, fixed point, convergence coefficient 1",
+        options={"nonlinear_solver": "fixedpoint", "nonlinear_conv_coef": 1.0},
     ),
-    GranplugEntry("cvode Adams, GMRES analytic J·v", options={"jacobian": "analytic"}),
+    GranplugEntry("cvode BDF native, SPGMR analytic J·v", solver="cvode-bdf"),
+    GranplugEntry("sksundae Adams, GMRES J·v = 0 (former default)", solver="sksundae-adams"),
     GranplugEntry(
-        "cvode Adams, sparse direct, analytic J",
+        "sksundae Adams, J·v = 0, identity preconditioner",
+        solver="sksundae-adams",
+        options={"preconditioner": "identity"},
+    ),
+    GranplugEntry(
+        "sksundae Adams, GMRES analytic J·v",
+        solver="sksundae-adams",
+        options={"jacobian": "analytic"},
+    ),
+    GranplugEntry(
+        "sksundae Adams, sparse direct, analytic J",
+        solver="sksundae-adams",
         options={"linear_solver": "sparse"},
         sparse=True,
         min_rtol=1e-7,  # about 1 s a run at 1e-7 already
     ),
-    GranplugEntry("cvode BDF, GMRES analytic J·v", solver="cvode-bdf"),
+    GranplugEntry("sksundae BDF, GMRES analytic J·v", solver="sksundae-bdf"),
     GranplugEntry("cvode Adams, max order 3", options={"max_order": 3}),
     GranplugEntry("cvode Adams, max order 4", options={"max_order": 4}),
     GranplugEntry("cvode Adams, max order 5", options={"max_order": 5}),

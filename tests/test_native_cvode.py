@@ -9,6 +9,7 @@ import ctypes
 import dataclasses
 import gc
 import os
+import warnings
 
 import numpy as np
 import pytest
@@ -18,6 +19,7 @@ from independent import STEEL, hexagon, reference_velocities, worst_error
 import granplug
 from granplug.ode import CallbackSet, ODEProblem, solve, sundials
 from granplug.ode.cvode import CVodeStepper
+from granplug.ode.solution import InterpolationWarning
 from granplug.scenario import scenario_from_dict
 
 
@@ -331,3 +333,25 @@ def test_an_observer_failing_inside_a_batch_keeps_the_samples_up_to_its_failure(
     assert len(kept.t) == 102 and kept.t[-1] == pytest.approx(1.01e-4, rel=1e-12)
     full = solve(prob, saveat=1e-6, progress=False)
     np.testing.assert_array_equal(kept.u, full.u[:102])
+
+
+@pytest.mark.parametrize("alg", ["cvode-adams", "cvode-bdf", "sksundae-adams", "scipy-rk45"])
+def test_sol_between_dense_samples_matches_a_solve_saved_there(small_hexagon, alg):
+    system = small_hexagon
+    prob = system.ode_problem((0.0, 2e-4), rtol=1e-8)
+    dense = solve(prob, alg, saveat=1e-7, progress=False)
+    at = np.sort(np.random.default_rng(7).uniform(1e-6, 2e-4, 12))
+    direct = solve(prob, alg, saveat=at, progress=False)
+    peak = np.abs(system.velocity(dense.u)).max()
+    with warnings.catch_warnings():
+        warnings.simplefilter("error", InterpolationWarning)  # dense enough: no warning
+        got = dense(at)
+    assert np.abs(system.velocity(got) - system.velocity(direct.u)).max() <= 1e-6 * peak
+
+
+def test_sol_warns_when_the_samples_are_too_sparse_for_it(small_hexagon):
+    # without saveat only t0 and t1 are kept: the cubic between them is not the solution
+    sol = solve(small_hexagon.ode_problem((0.0, 2e-4)), progress=False)
+    assert list(sol.t) == [0.0, 2e-4]
+    with pytest.warns(InterpolationWarning, match="integrator steps"):
+        sol(1e-4)

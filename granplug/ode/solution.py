@@ -3,10 +3,16 @@ interpolation between saved points."""
 
 from __future__ import annotations
 
+import warnings
 from dataclasses import dataclass, field
 from typing import Any
 
 import numpy as np
+
+
+class InterpolationWarning(UserWarning):
+    """``sol(t)`` interpolates across samples saved further apart than the integrator's steps:
+    the cubic between them does not follow the solution there."""
 
 
 @dataclass(frozen=True)
@@ -55,12 +61,18 @@ class Solution:
     def __call__(self, t: float | np.ndarray) -> np.ndarray:
         """The state at time(s) ``t``: cubic Hermite interpolation between the bracketing saved
         samples, with derivatives from the problem's right-hand side (the parameters in force
-        at each sample). Accurate to O(Δt⁴) in the sample spacing Δt."""
+        at each sample). Accurate to O(Δt⁴) in the sample spacing Δt.
+
+        Warns (:class:`InterpolationWarning`) when a bracket is wider than twice the
+        integrator's mean step (``stats["steps"]`` over the time reached): the samples are
+        then too sparse for the cubic, e.g. a solve without ``saveat`` that kept t0 and t1
+        only; save at the times wanted, or on a finer grid, instead."""
         ts = np.atleast_1d(np.asarray(t, dtype=float))
         if len(self.t) < 2:
             raise ValueError("interpolation needs at least two saved samples")
         if ts.min() < self.t[0] or ts.max() > self.t[-1]:
             raise ValueError(f"t outside the saved range [{self.t[0]:.6g}, {self.t[-1]:.6g}] s")
+        self._check_spacing(ts)
         out = np.empty((len(ts), self.u.shape[1]))
         for m, tm in enumerate(ts):
             k = int(np.clip(np.searchsorted(self.t, tm, side="right") - 1, 0, len(self.t) - 2))
@@ -76,6 +88,22 @@ class Solution:
             h11 = s * s * (s - 1)
             out[m] = h00 * u0 + h10 * h * f0 + h01 * u1 + h11 * h * f1
         return out[0] if np.ndim(t) == 0 else out
+
+    def _check_spacing(self, ts: np.ndarray) -> None:
+        steps = self.stats.get("steps")
+        if not steps:
+            return
+        mean_step = (self.t[-1] - self.t[0]) / steps
+        k = np.clip(np.searchsorted(self.t, ts, side="right") - 1, 0, len(self.t) - 2)
+        widest = float(np.max(self.t[k + 1] - self.t[k]))
+        if widest > 2.0 * mean_step:
+            warnings.warn(
+                f"sol(t) interpolates between samples {widest:.3g} s apart, "
+                f"{widest / mean_step:.0f} integrator steps: the cubic between them does not "
+                "follow the solution; save at these times (saveat) instead",
+                InterpolationWarning,
+                stacklevel=3,
+            )
 
     def _derivative(self, t: float, u: np.ndarray) -> np.ndarray:
         p = self.segments[0][1] if self.segments else self.prob.p

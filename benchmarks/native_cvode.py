@@ -1,0 +1,180 @@
+"""The native CVODE against the scikit-sundae path and scipy on the paper's strikes, and the
+demo's 10 ms run with and without its observers.
+
+Work–precision on the hexagon (331 beads, 2 ms) and the circle (1615 beads, 1 ms) of
+``benchmarks/work_precision.py`` (same problems, error measure and reference): each entry's
+wall time is the median of ``--repeats`` solves (one solve where one takes over a second); the
+table gives the time fitted at each target error and its ratio to the native default. The
+Python share of the default is granplug's driver time outside CVODE's calls (there is no
+Python inside them: ``python_callbacks`` is 0) over the wall time.
+
+    python benchmarks/native_cvode.py [--repeats 5] [--cases hexagon circle] [--demo]
+"""
+
+from __future__ import annotations
+
+import argparse
+import statistics
+import tempfile
+import time
+from pathlib import Path
+
+import numpy as np
+from scipy.integrate import solve_ivp
+from work_precision import (
+    GranplugEntry,
+    ScipyEntry,
+    compiled_fun,
+    make_case,
+    time_at_error,
+    velocity_error,
+)
+
+from granplug.scenario import load_scenario
+
+TARGETS = (1e-2, 1e-3, 1e-4)
+DEFAULT = "native cvode-adams (default: Newton, J·v = 0)"
+ENTRIES = [
+    GranplugEntry(DEFAULT),
+    GranplugEntry("native cvode-adams, fixed point", options={"nonlinear_solver": "fixedpoint"}),
+    GranplugEntry(
+        "native cvode-adams, fixed point, conv. coef. 1",
+        options={"nonlinear_solver": "fixedpoint", "nonlinear_conv_coef": 1.0},
+    ),
+    GranplugEntry("native cvode-bdf (Newton, SPGMR, analytic J·v)", solver="cvode-bdf"),
+    GranplugEntry("sksundae-adams (former default)", solver="sksundae-adams"),
+    GranplugEntry("sksundae-bdf", solver="sksundae-bdf"),
+    GranplugEntry("granplug scipy-rk45 (compiled RHS)", solver="scipy-rk45"),
+    ScipyEntry("scipy RK45, compiled RHS", "RK45", False),
+    ScipyEntry("scipy DOP853, compiled RHS", "DOP853", False),
+    ScipyEntry("scipy RK45, numpy RHS", "RK45", True, min_rtol=1e-7),
+]
+RTOLS = [1e-5, 3e-6, 1e-6, 3e-7, 1e-7, 3e-8, 1e-8]
+
+
+def reference(case, rtol: float = 1e-12) -> np.ndarray:
+    s = case.system
+    res = solve_ivp(
+        compiled_fun(s),
+        (0.0, case.t_end),
+        s.u0,
+        method="DOP853",
+        rtol=rtol,
+        atol=s.default_atol(rtol),
+        t_eval=case.times,
+    )
+    assert res.success
+    return res.y.T
+
+
+def measure(case, repeats: int) -> dict:
+    table = {}
+    for entry in ENTRIES:
+        rows = []
+        for rtol in [r for r in RTOLS if r >= entry.min_rtol]:
+            first = entry.run(case, rtol)
+            more = repeats - 1 if first["time"] < 1.0 else 0
+            runs = [first] + [entry.run(case, rtol) for _ in range(more)]
+            row = {
+                "rtol": rtol,
+                "error": velocity_error(case, first["u"]),
+                "time": statistics.median(r["time"] for r in runs),
+                "nfev": first["nfev"],
+            }
+            if "driver" in first:
+                row["driver"] = statistics.median(r["driver"] for r in runs)
+            rows.append(row)
+        table[entry.label] = rows
+        print(f"  {case.name}: {entry.label} done", flush=True)
+    return table
+
+
+def report(case, table: dict) -> list[str]:
+    out = [
+        f"### {case.name}: {case.system.n_beads} beads, {case.t_end * 1e3:g} ms",
+        "",
+        "| method | rtol | error | wall time (s) | RHS evals | driver Python |",
+        "|---|---|---|---|---|---|",
+    ]
+    for name, rows in table.items():
+        for r in rows:
+            py = f"{100 * r['driver'] / r['time']:.1f}%" if "driver" in r else "–"
+            out.append(
+                f"| {name} | {r['rtol']:.0e} | {r['error']:.2e} | {r['time']:.4f} | "
+                f"{r['nfev']} | {py} |"
+            )
+    t_at = {name: [time_at_error(rows, e) for e in TARGETS] for name, rows in table.items()}
+    ours = t_at[DEFAULT]
+    head = " | ".join(f"error {e:g}" for e in TARGETS)
+    out += [
+        "",
+        "Wall time (s, fitted) at each error; in brackets its ratio to the native default "
+        "(above 1: the default is faster):",
+        "",
+        f"| method | {head} |",
+        "|---|" + "---|" * len(TARGETS),
+    ]
+    for name, ts in t_at.items():
+        cells = " | ".join(
+            "–" if np.isnan(t) else f"{t:.4f} ({t / o:.2f})" for t, o in zip(ts, ours, strict=True)
+        )
+        out.append(f"| {name} | {cells} |")
+    return out + [""]
+
+
+def demo(repeats: int) -> list[str]:
+    """The demo scenario's 10 ms, 10,001-sample run: with its four observers, and without."""
+    path = Path(__file__).resolve().parents[1] / "examples" / "hexagon_edge_strike.toml"
+    sc = load_scenario(path)
+
+    def run(out):
+        t0 = time.perf_counter()
+        res = sc.run(out, progress=False)
+        assert res.solution.retcode == "Success"
+        return time.perf_counter() - t0, res.solution.stats["wall_time"]
+
+    def full():
+        with tempfile.TemporaryDirectory() as tmp:
+            return run(tmp)
+
+    run(None)  # compile or load the kernels
+    bare = [run(None) for _ in range(repeats)]
+    obs = [full() for _ in range(max(1, repeats // 2))]
+    b_total, b_solve = (statistics.median(x[i] for x in bare) for i in (0, 1))
+    o_total, o_solve = (statistics.median(x[i] for x in obs) for i in (0, 1))
+    return [
+        "### demo: examples/hexagon_edge_strike.toml (10 ms, 10,001 samples)",
+        "",
+        "| run | solve (s) | whole run (s) |",
+        "|---|---|---|",
+        f"| no observers (Scenario.run without an output folder) | {b_solve:.3f} | {b_total:.3f} |",
+        f"| its four observers and outputs | {o_solve:.3f} | {o_total:.3f} |",
+        f"| ratio | {o_solve / b_solve:.2f} | {o_total / b_total:.2f} |",
+        "",
+    ]
+
+
+def main(argv=None):
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--repeats", type=int, default=5)
+    ap.add_argument("--cases", nargs="+", default=["hexagon", "circle"])
+    ap.add_argument("--demo", action="store_true", help="also time the demo's 10 ms run")
+    ap.add_argument("--markdown", help="also write the tables to this Markdown file")
+    args = ap.parse_args(argv)
+    with open("/proc/loadavg") as fh:
+        lines = [f"Load average at the start: {' '.join(fh.read().split()[:3])}.", ""]
+    for name in args.cases:
+        case = make_case(name)
+        print(f"{name}: reference ...", flush=True)
+        case.ref = reference(case)
+        lines += report(case, measure(case, args.repeats))
+    if args.demo:
+        lines += demo(args.repeats)
+    text = "\n".join(lines)
+    print(text)
+    if args.markdown:
+        Path(args.markdown).write_text(text + "\n", encoding="utf-8")
+
+
+if __name__ == "__main__":
+    main()

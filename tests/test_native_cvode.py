@@ -9,6 +9,7 @@ import ctypes
 import dataclasses
 import gc
 import os
+import pickle
 import warnings
 
 import numpy as np
@@ -355,3 +356,18 @@ def test_sol_warns_when_the_samples_are_too_sparse_for_it(small_hexagon):
     assert list(sol.t) == [0.0, 2e-4]
     with pytest.warns(InterpolationWarning, match="integrator steps"):
         sol(1e-4)
+
+
+def test_a_pickled_problem_solves_the_same_without_the_compiled_callbacks():
+    # a problem sent to another process (a Dask worker) leaves its compiled CVODE callbacks
+    # behind; there the stepper compiles its own RHS and calls the Python freeze condition
+    import cloudpickle
+
+    system, prob = interior_problem(5, 1.5e-3, rtol=1e-8)
+    copy = pickle.loads(cloudpickle.dumps(prob))
+    assert copy.f.native is None
+    here = solve(prob, saveat=[1.5e-3], progress=False)
+    there = solve(copy, saveat=[1.5e-3], progress=False)
+    assert len(here.events) == len(there.events) == 6
+    np.testing.assert_allclose([e.t for e in there.events], [e.t for e in here.events], atol=1e-12)
+    np.testing.assert_allclose(there.u, here.u, rtol=0, atol=1e-12)

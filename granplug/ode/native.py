@@ -168,6 +168,11 @@ class Callbacks(NamedTuple):
     roots: Any = None
     params_type: Any = None
 
+    def __reduce__(self):
+        # compiled callbacks do not travel to another process (a Dask worker): they unpickle
+        # as None, and the stepper there compiles its own from the problem's numba functions
+        return _nothing, ()
+
 
 @nb.cfunc(JTIMES_SIG, nopython=True, cache=True)
 def zero_jtimes(v, jv, t, y, fy, ud, tmp):
@@ -187,6 +192,13 @@ class Condition(NamedTuple):
 
     cfunc: Any
     params_type: Any
+
+    def __reduce__(self):
+        return _nothing, ()  # as Callbacks: the Python condition serves after unpickling
+
+
+def _nothing() -> None:
+    return None
 
 
 _MADE: dict[tuple, Callbacks] = {}

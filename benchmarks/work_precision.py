@@ -133,8 +133,10 @@ class _Timed:
 
     def stepper(self, prob, **kw):
         st = self.alg.stepper(prob, **kw)
-        for method in ("advance", "reset"):
-            inner = getattr(st, method)
+        for method in ("advance", "reset", "advance_batch"):
+            inner = getattr(st, method, None)
+            if inner is None:
+                continue
 
             def timed(*args, inner=inner, **kw):
                 t0 = time.perf_counter()

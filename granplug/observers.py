@@ -4,6 +4,12 @@ The runner calls, in order: ``on_start(system, problem)`` once, ``on_sample(t, s
 saved time while the integrator runs, ``on_event(event)`` when a callback fires, and
 ``on_finish(solution)`` once. An observer keeps only what it needs: a :class:`State` is a view
 valid during the call.
+
+An observer may also define ``on_samples(ts, us)``: it then gets every sample through it
+instead of ``on_sample``, several at a time (``ts`` (k,) in s, ``us`` (k, n) states, a view
+valid during the call) when the solver saves samples in compiled batches (the native CVODE).
+The built-in energy, front and rerun observers do, so that their per-sample work runs over
+whole batches in compiled or vectorised code; a simple observer needs only ``on_sample``.
 """
 
 from __future__ import annotations

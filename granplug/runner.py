@@ -51,9 +51,19 @@ class _Adapter:
         self.observer.on_finish(solution)
 
 
+class _BatchAdapter(_Adapter):
+    """An :class:`_Adapter` for an observer with ``on_samples(ts, us)``: batches go to it."""
+
+    def on_samples(self, ts, us) -> None:
+        self.observer.on_samples(ts, us)
+
+
 def observe(system, observers: list[Observer]) -> list[_Adapter]:
     """Wrap system-level observers for :func:`granplug.ode.solve`'s ``observers=``."""
-    return [_Adapter(system, o) for o in observers]
+    return [
+        (_BatchAdapter if callable(getattr(o, "on_samples", None)) else _Adapter)(system, o)
+        for o in observers
+    ]
 
 
 def sample_times(scenario, observers: list[Observer]) -> np.ndarray:

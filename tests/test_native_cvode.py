@@ -371,3 +371,22 @@ def test_a_pickled_problem_solves_the_same_without_the_compiled_callbacks():
     assert len(here.events) == len(there.events) == 6
     np.testing.assert_allclose([e.t for e in there.events], [e.t for e in here.events], atol=1e-12)
     np.testing.assert_allclose(there.u, here.u, rtol=0, atol=1e-12)
+
+
+def test_the_built_in_observers_measure_the_same_from_batches_as_sample_by_sample(tmp_path):
+    # energy and front from the native CVODE's batches against the same observers fed one
+    # sample at a time by scikit-sundae's driver of the same CVODE configuration
+    d = hexagon_dict(6, t_end=6e-4, save_every=1e-6)
+    d["observers"] = [{"kind": "energy", "plot": ""}, {"kind": "front"}]
+    runs = {}
+    for solver in ("cvode-adams", "sksundae-adams"):
+        d["run"]["solver"] = solver
+        runs[solver] = scenario_from_dict(d).run(tmp_path / solver, progress=False)
+    a, b = runs["cvode-adams"].metrics, runs["sksundae-adams"].metrics
+    assert a["front_speed"] == pytest.approx(b["front_speed"], rel=1e-9)
+    assert a["max_kinetic_energy"] == pytest.approx(b["max_kinetic_energy"], rel=1e-9)
+    ea = np.loadtxt(tmp_path / "cvode-adams" / "energy.csv", delimiter=",", skiprows=1)
+    eb = np.loadtxt(tmp_path / "sksundae-adams" / "energy.csv", delimiter=",", skiprows=1)
+    assert ea.shape == eb.shape == (601, 3)
+    np.testing.assert_array_equal(ea[:, 0], eb[:, 0])
+    np.testing.assert_allclose(ea[:, 1:], eb[:, 1:], rtol=1e-8, atol=1e-20)

@@ -240,8 +240,10 @@ def test_a_batch_rerun_refuses_fails_the_run(tmp_path, monkeypatch):
 
     monkeypatch.setattr(rr.RecordingStream, "send_columns", refuse_the_second_batch)
     with pytest.raises(ObserverError, match="'rerun' failed: OSError: disk full") as err:
-        scenario(t_end=3e-5, batch=4).run(out=tmp_path, progress=False)
-    assert 8 <= len(err.value.solution.t) < 31  # refused at the second batch of 4
+        scenario(t_end=1e-3, batch=4).run(out=tmp_path, progress=False)
+    # refused at the second batch of 4: the run stops at the end of the solver's batch of
+    # samples (up to 256, handed to the observer at once) that held it, long before t_end
+    assert 8 <= len(err.value.solution.t) <= 1 + 256 < 1001
     assert (tmp_path / "solution.npz").is_file()
 
 

@@ -20,6 +20,7 @@ class Energy(Observer):
     }
 
     def on_start(self, system, problem):
+        self.system = system
         self.t: list[float] = []
         self.ke: list[float] = []
         self.te: list[float] = []
@@ -29,6 +30,13 @@ class Energy(Observer):
         self.t.append(t)
         self.ke.append(state.kinetic_energy)
         self.te.append(state.total_energy)
+
+    def on_samples(self, ts, us):
+        # a batch at once: kinetic energy as one product, the potential energy of every row
+        # in one compiled loop (System.total_energy over a stack)
+        self.t.extend(ts.tolist())
+        self.ke.extend(np.atleast_1d(self.system.kinetic_energy(us)).tolist())
+        self.te.extend(np.atleast_1d(self.system.total_energy(us)).tolist())
 
     def on_event(self, event):
         self.event_times.append(event.t)

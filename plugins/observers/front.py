@@ -21,6 +21,7 @@ class Front(Observer):
     }
 
     def on_start(self, system, problem):
+        self.system = system
         self.radius = system.geometry.radius
         self.rows = None
         directions = {tuple(np.round(s.direction, 12)) for s in system.strikers}
@@ -34,6 +35,11 @@ class Front(Observer):
         if self.rows is not None:
             self.t.append(t)
             self.m.append(row_maxima(state.speed, self.rows))
+
+    def on_samples(self, ts, us):
+        if self.rows is not None:  # the row maxima of a whole batch, vectorised
+            self.t.extend(ts.tolist())
+            self.m.extend(row_maxima(self.system.speed(us), self.rows))
 
     def speed(self) -> float:
         if self.rows is None or len(self.t) < 3:

@@ -287,6 +287,24 @@ class Rerun(Observer):
         if self.fill == self.opts["batch"]:
             self._flush()
 
+    def on_samples(self, ts: np.ndarray, us: np.ndarray) -> None:
+        """A batch of samples: every ``every``-th is copied into the send buffer, block by
+        block (same samples, same order as :meth:`on_sample`)."""
+        every = self.opts["every"]
+        first = (-self.samples) % every  # index in this batch of the next kept sample
+        self.samples += len(ts)
+        keep = np.arange(first, len(ts), every)
+        while len(keep):
+            i = self.fill
+            m = min(len(keep), self.opts["batch"] - i)
+            rows = keep[:m]
+            self.t[i : i + m] = ts[rows]
+            self.u[i : i + m] = us[rows]
+            self.fill += m
+            keep = keep[m:]
+            if self.fill == self.opts["batch"]:
+                self._flush()
+
     def on_event(self, event: Event) -> None:
         import rerun as rr
 

@@ -63,7 +63,7 @@ class Solution:
         samples, with derivatives from the problem's right-hand side (the parameters in force
         at each sample). Accurate to O(Δt⁴) in the sample spacing Δt.
 
-        Warns (:class:`InterpolationWarning`) when a bracket is wider than twice the
+        Warns (:class:`InterpolationWarning`) when a bracket is wider than ten times the
         integrator's mean step (``stats["steps"]`` over the time reached): the samples are
         then too sparse for the cubic, e.g. a solve without ``saveat`` that kept t0 and t1
         only; save at the times wanted, or on a finer grid, instead."""
@@ -96,7 +96,7 @@ class Solution:
         mean_step = (self.t[-1] - self.t[0]) / steps
         k = np.clip(np.searchsorted(self.t, ts, side="right") - 1, 0, len(self.t) - 2)
         widest = float(np.max(self.t[k + 1] - self.t[k]))
-        if widest > 2.0 * mean_step:
+        if widest > 10.0 * mean_step:
             warnings.warn(
                 f"sol(t) interpolates between samples {widest:.3g} s apart, "
                 f"{widest / mean_step:.0f} integrator steps: the cubic between them does not "

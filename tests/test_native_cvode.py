@@ -390,3 +390,21 @@ def test_the_built_in_observers_measure_the_same_from_batches_as_sample_by_sampl
     assert ea.shape == eb.shape == (601, 3)
     np.testing.assert_array_equal(ea[:, 0], eb[:, 0])
     np.testing.assert_allclose(ea[:, 1:], eb[:, 1:], rtol=1e-8, atol=1e-20)
+
+
+def test_snapshot_panels_from_batches_are_the_samples_at_their_times(small_hexagon, tmp_path):
+    from granplug_plugins.observers.snapshots import Snapshots
+
+    from granplug.runner import observe
+
+    system = small_hexagon
+    panels = [1.0e-4, 2.75e-4]
+    times = np.union1d(np.arange(0, 301) * 1e-6, panels)
+    prob = system.ode_problem((0.0, 3e-4))
+    snap = Snapshots(out=tmp_path, times=panels)
+    sol = solve(prob, saveat=times, observers=observe(system, [snap]), progress=False)
+    got = snap.reached()
+    assert [t for t, _ in got] == panels
+    for t, speed in got:
+        row = int(np.flatnonzero(sol.t == t)[0])
+        np.testing.assert_array_equal(speed, system.speed(sol.u[row]))

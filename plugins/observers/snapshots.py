@@ -56,6 +56,7 @@ class Snapshots(Observer):
         return [t for t in self.times if t <= t_end]
 
     def on_start(self, system, problem):
+        self.system = system
         g = system.geometry
         self.sites, self.radius = g.sites, g.radius
         self.walls, self.strikers = list(g.walls), list(system.strikers)
@@ -71,6 +72,19 @@ class Snapshots(Observer):
             gap = abs(t - target)
             if k not in self.captured or gap < self.captured[k][0]:
                 self.captured[k] = (gap, np.array(state.speed, copy=True))
+
+    def on_samples(self, ts, us):
+        # only the rows near a panel time are looked at (_close over the whole batch at once)
+        near = np.zeros(len(ts), dtype=bool)
+        for target in self.targets:
+            near |= np.abs(ts - target) <= 1e-12 + 1e-9 * target
+        for m in np.flatnonzero(near):
+            t = float(ts[m])
+            for k, target in enumerate(self.targets):
+                if _close(t, target):
+                    gap = abs(t - target)
+                    if k not in self.captured or gap < self.captured[k][0]:
+                        self.captured[k] = (gap, np.array(self.system.speed(us[m]), copy=True))
 
     def reached(self) -> list[tuple[float, np.ndarray]]:
         """(panel time in s, |v| per bead in m/s) of every panel time the run reached."""

@@ -42,7 +42,10 @@ stats = {
     for name, fn in (("rhs", system.kernels.rhs), ("potential", system.kernels.potential))
 }
 module = sys.modules[system.kernels.rhs.py_func.__module__].__file__
-print(json.dumps({"dy": dy.tolist(), "energy": energy, "stats": stats, "module": module}))
+cv = system.kernels.cvode  # CVODE's callbacks: loaded (cache_hits 1) or compiled (0)
+cfuncs = {name: getattr(cv, name).cache_hits for name in ("rhs", "jtimes", "roots")}
+print(json.dumps({"dy": dy.tolist(), "energy": energy, "stats": stats, "module": module,
+                  "cfuncs": cfuncs}))
 """
 
 
@@ -72,6 +75,7 @@ def test_a_second_process_loads_the_kernels_from_disk(tmp_path):
     assert child["module"].startswith(str(tmp_path / "kernels"))
     for name, (hits, misses) in child["stats"].items():
         assert misses == 0 and hits >= 1, f"{name} was compiled again instead of loaded"
+    assert child["cfuncs"] == {"rhs": 1, "jtimes": 1, "roots": 1}
     np.testing.assert_array_equal(np.array(child["dy"]), dy)
     assert child["energy"] == energy
 

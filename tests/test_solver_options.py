@@ -18,11 +18,10 @@ from granplug.jacobian import system_jacobian, with_sparse_jacobian
 from granplug.plugins import get_solver
 from granplug.scenario import scenario_from_dict
 
-# scikit-sundae's CVODE: these become "sksundae-adams" and "sksundae-bdf" when the native
-# SUNDIALS binding takes the names cvode-adams/cvode-bdf (the options here stay
-# scikit-sundae's).
-SKSUNDAE_ADAMS = "cvode-adams"
-SKSUNDAE_BDF = "cvode-bdf"
+# scikit-sundae's CVODE (the options here are scikit-sundae's; cvode-adams/cvode-bdf are the
+# native SUNDIALS binding, tested in tests/test_native_cvode.py)
+SKSUNDAE_ADAMS = "sksundae-adams"
+SKSUNDAE_BDF = "sksundae-bdf"
 
 T_END = 3e-4
 V0 = 0.4

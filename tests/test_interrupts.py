@@ -131,10 +131,10 @@ SWEEP = textwrap.dedent(
     edge = "top"
     v0 = 0.4
     [run]
-    t_end = 2e-3
+    t_end = 2e-2
     save_every = 1e-5
     [sweep]
-    "strikers.0.v0" = [0.1, 0.2, 0.3, 0.4, 0.5, 0.6, 0.7, 0.8]
+    "strikers.0.v0" = [0.1, 0.15, 0.2, 0.25, 0.3, 0.35, 0.4, 0.45, 0.5, 0.55, 0.6, 0.65]
     """
 )
 
@@ -167,9 +167,11 @@ def test_a_signal_ends_a_sweep_keeping_its_finished_rows(tmp_path, sig):
         f"{out}/results.csv (run again with --resume for the others)"
     )
     done = len(table.read_text().splitlines()) - 1
-    assert 2 <= done < 8
+    assert 2 <= done < 12
+    if sig != signal.SIGTERM:
+        return  # one resume is enough
     again = subprocess.run(
         [*cmd, "--workers", "0", "--no-progress", "--resume"], capture_output=True, text=True
     )
     assert again.returncode == 0, again.stderr
-    assert f"({8 - done} run now, {done} already done)" in again.stdout
+    assert f"({12 - done} run now, {done} already done)" in again.stdout

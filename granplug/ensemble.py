@@ -23,7 +23,10 @@ again on another worker (a trajectory that kills every worker it lands on fails 
 from __future__ import annotations
 
 import contextlib
+import logging
 import os
+import signal
+import threading
 import time
 from collections.abc import Callable, Iterable, Iterator, Sequence
 from concurrent.futures import FIRST_COMPLETED, ThreadPoolExecutor, wait
@@ -329,6 +332,22 @@ _QUIET_WORKERS = {
 }
 
 
+@contextlib.contextmanager
+def _signals_ignored():
+    """SIGINT and SIGTERM ignored while worker processes start, which inherit that: a Ctrl-C
+    in the terminal reaches the whole process group, and the client alone should answer it
+    (closing the cluster), not every worker with a traceback."""
+    if threading.current_thread() is not threading.main_thread():
+        yield
+        return
+    previous = {s: signal.signal(s, signal.SIG_IGN) for s in (signal.SIGINT, signal.SIGTERM)}
+    try:
+        yield
+    finally:
+        for s, handler in previous.items():
+            signal.signal(s, handler)
+
+
 class EnsembleDask(EnsembleAlgorithm):
     """Trajectories as tasks on a Dask cluster (``dask.distributed``).
 
@@ -372,13 +391,16 @@ class EnsembleDask(EnsembleAlgorithm):
         if self.address is not None:
             self._client = Client(self.address, set_as_default=False)
             return
-        with dask.config.set(_QUIET_WORKERS):
+        with dask.config.set(_QUIET_WORKERS), _signals_ignored():
             self._cluster = LocalCluster(
                 n_workers=self.n_workers or os.cpu_count() or 1,
                 threads_per_worker=1,
                 processes=True,
                 host="127.0.0.1",
                 dashboard_address=None,
+                # the workers' warnings (a task cancelled as an interrupted sweep closes them)
+                # are not the user's business; their errors still show
+                silence_logs=logging.ERROR,
             )
         self._client = Client(self._cluster, set_as_default=False)
 

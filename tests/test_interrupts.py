@@ -175,3 +175,33 @@ def test_a_signal_ends_a_sweep_keeping_its_finished_rows(tmp_path, sig):
     )
     assert again.returncode == 0, again.stderr
     assert f"({12 - done} run now, {done} already done)" in again.stdout
+
+
+@pytest.mark.slow
+def test_ctrl_c_to_a_dask_sweep_leaves_its_workers_quiet(tmp_path):
+    """A terminal's Ctrl-C reaches the whole process group, workers included: only the client
+    answers (one line), the workers started with the signal ignored say nothing."""
+    path = tmp_path / "sweep.toml"
+    path.write_text(SWEEP.replace("t_end = 2e-2", "t_end = 0.3"))
+    out = tmp_path / "out"
+    proc = subprocess.Popen(
+        [sys.executable, "-m", "granplug.cli", "sweep", str(path), "--out", str(out)]
+        + ["--workers", "2", "--no-progress"],
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+        start_new_session=True,  # its own process group, as a terminal gives it
+    )
+    table = out / "results.csv"
+    deadline = time.monotonic() + 180
+    while not (table.exists() and len(table.read_text().splitlines()) >= 2):
+        assert proc.poll() is None, proc.communicate()
+        assert time.monotonic() < deadline
+        time.sleep(0.1)
+    os.killpg(proc.pid, signal.SIGINT)
+    _, err = proc.communicate(timeout=120)
+    assert proc.returncode == 130
+    assert err.splitlines() == [
+        f"granplug: sweep interrupted by SIGINT; the finished runs are in {out}/results.csv "
+        "(run again with --resume for the others)"
+    ]

@@ -130,18 +130,23 @@ def test_out_naming_a_file_or_nothing(tmp_path, capsys):
     )
 
 
+def tmpfs(folder: Path, options: str):
+    """Mount a tmpfs at ``folder`` for a test (root can mount one here; else skip, saying why),
+    and unmount it afterwards."""
+    folder.mkdir()
+    done = subprocess.run(
+        ["mount", "-t", "tmpfs", "-o", options, "tmpfs", str(folder)], capture_output=True
+    )
+    if done.returncode != 0:
+        pytest.skip(f"cannot mount a tmpfs here: {done.stderr.decode().strip()}")
+    yield folder
+    subprocess.run(["umount", str(folder)], check=True)
+
+
 @pytest.fixture
 def read_only(tmp_path):
     """A read-only file system (a tmpfs mounted ro): denied even to root."""
-    folder = tmp_path / "ro"
-    folder.mkdir()
-    done = subprocess.run(
-        ["mount", "-t", "tmpfs", "-o", "size=1m,ro", "tmpfs", str(folder)], capture_output=True
-    )
-    if done.returncode != 0:
-        pytest.skip(f"cannot mount a read-only tmpfs here: {done.stderr.decode().strip()}")
-    yield folder
-    subprocess.run(["umount", str(folder)], check=True)
+    yield from tmpfs(tmp_path / "ro", "size=1m,ro")
 
 
 def test_a_read_only_output_folder_is_refused_up_front(read_only):
@@ -178,15 +183,7 @@ def test_an_observer_path_in_a_read_only_folder_is_refused_up_front(tmp_path, re
 @pytest.fixture
 def tiny_disk(tmp_path):
     """A 2 MB file system (tmpfs): the demo's outputs need ~180 MB."""
-    folder = tmp_path / "tiny"
-    folder.mkdir()
-    done = subprocess.run(
-        ["mount", "-t", "tmpfs", "-o", "size=2m", "tmpfs", str(folder)], capture_output=True
-    )
-    if done.returncode != 0:
-        pytest.skip(f"cannot mount a tmpfs here: {done.stderr.decode().strip()}")
-    yield folder
-    subprocess.run(["umount", str(folder)], check=True)
+    yield from tmpfs(tmp_path / "tiny", "size=2m")
 
 
 @pytest.mark.filterwarnings("ignore::granplug.recording.IncompleteRecordingWarning")

@@ -70,9 +70,12 @@ def cmd_run(args: argparse.Namespace) -> int:
     # While it integrates, the driver turns the first SIGINT/SIGTERM into a clean stop at the
     # next sample; at any other moment (set-up, writing the outputs) a signal ends the process
     # at once: there is nothing to save yet, or the files are being written atomically.
-    for s in (signal.SIGINT, signal.SIGTERM):
-        signal.signal(s, _abort)
-    result = scenario.run(args.out, progress=progress, overwrite=args.overwrite)
+    previous = {s: signal.signal(s, _abort) for s in (signal.SIGINT, signal.SIGTERM)}
+    try:
+        result = scenario.run(args.out, progress=progress, overwrite=args.overwrite)
+    finally:
+        for s, handler in previous.items():
+            signal.signal(s, handler)
     m = result.metrics
     fs = m["front_speed"]
     front = f"{fs:.4g} m/s" if fs is not None else "undefined for this run"
@@ -121,7 +124,7 @@ def cmd_sweep(args: argparse.Namespace) -> int:
         stopped[0] = signum
         raise KeyboardInterrupt
 
-    signal.signal(signal.SIGTERM, on_term)
+    previous = signal.signal(signal.SIGTERM, on_term)
     try:
         with alg:
             result = run_sweep(
@@ -135,6 +138,8 @@ def cmd_sweep(args: argparse.Namespace) -> int:
             file=sys.stderr,
         )
         return 128 + signum
+    finally:
+        signal.signal(signal.SIGTERM, previous)
     n_ok = len(result.rows) - len(result.failed)
     print(
         f"{sweep.base.get('title') or args.file}: {len(result.rows)} runs, {n_ok} ok, "
@@ -298,13 +303,24 @@ def parser() -> argparse.ArgumentParser:
     return p
 
 
-def _show_warning(message, category, filename, lineno, file=None, line=None) -> None:
-    print(f"granplug: warning: {message}", file=sys.stderr)
-
-
 def main(argv: list[str] | None = None) -> int:
     args = parser().parse_args(argv)
-    warnings.showwarning = _show_warning  # one line each, no source line
+    shown = warnings.showwarning
+
+    def show(message, category, filename, lineno, file=None, line=None) -> None:
+        if category.__module__.startswith("granplug"):  # ours: one line, no source line
+            print(f"granplug: warning: {message}", file=sys.stderr)
+        else:
+            shown(message, category, filename, lineno, file, line)
+
+    warnings.showwarning = show
+    try:
+        return _main(args)
+    finally:
+        warnings.showwarning = shown
+
+
+def _main(args: argparse.Namespace) -> int:
     try:
         return args.func(args)
     except ScenarioError as err:

@@ -193,7 +193,8 @@ def test_a_full_disk_stops_the_run_at_its_first_failed_write(tiny_disk, capsys):
     out = tiny_disk / "out"
     demo = Path(__file__).resolve().parents[1] / "examples" / "hexagon_edge_strike.toml"
     assert granplug(str(demo), "--out", str(out)) == 1
-    err = capsys.readouterr().err.splitlines()
+    # granplug's own lines (a library may add its deprecation warnings)
+    err = [line for line in capsys.readouterr().err.splitlines() if line.startswith("granplug:")]
     assert re.fullmatch(
         rf"granplug: run stopped: cannot write {re.escape(str(out))}/hexagon_edge_strike\.rrd: "
         r"No space left on device: [0-9.]+ MB free, the recording's next batch needs about "

@@ -104,6 +104,8 @@ class CVodeStepper:
         self._ctx, self._mem = c_void_p(), c_void_p()
         self._nls, self._ls = c_void_p(), c_void_p()
         self._yv, self._atolv = c_void_p(), c_void_p()
+        self._zv = c_void_p()  # scratch for the dense output's coefficients
+        self.history = None  # a NordsieckHistory once keep_dense() is called
         self._finalizer = weakref.finalize(
             self,
             _free,
@@ -111,7 +113,7 @@ class CVodeStepper:
             self._mem,
             self._nls,
             self._ls,
-            (self._yv, self._atolv),
+            (self._yv, self._atolv, self._zv),
             self._ctx,
         )
         lib.check(lib.SUNContext_Create(0, byref(self._ctx)), "SUNContext_Create")
@@ -282,6 +284,66 @@ class CVodeStepper:
             self.lib.check(self.lib.CVodeReInit(self._mem, float(t), self._yv), "CVodeReInit")
         self._tstop = None
         self.t = float(t)
+        if self.history is not None:
+            self.history.new_segment(t)
+            self._dense_state[:] = (t, 0.0, t)
+
+    # --- dense output --------------------------------------------------------------------
+    def keep_dense(self) -> None:
+        """Keep every step's interpolating polynomial from the next :meth:`reset` on (see
+        :class:`granplug.ode.dense.NordsieckHistory`): CVODE then steps one step at a time in
+        a compiled loop that copies each step's q + 1 coefficients; samples are the same."""
+        from .dense import NordsieckHistory
+
+        lib = self.lib
+        self.history = NordsieckHistory(self.n)
+        self._z = np.zeros(self.n)
+        self._zv.value = lib.N_VMake_Serial(self.n, self._ptr(self._z), self._ctx)
+        self._dense_state = np.zeros(3)
+        self._dense_fns = np.array(
+            [
+                lib.address(name)
+                for name in (
+                    "CVode",
+                    "CVodeGetDky",
+                    "CVodeGetLastStep",
+                    "CVodeGetLastOrder",
+                    "CVodeGetCurrentTime",
+                )
+            ],
+            dtype=np.int64,
+        )
+
+    def dense_output(self):
+        """The :class:`~granplug.ode.dense.NordsieckHistory` kept (None without
+        :meth:`keep_dense`), trimmed to what it holds."""
+        if self.history is not None:
+            self.history.trim()
+        return self.history
+
+    def _dense_batch(self, times, start, stop, out_t, out_u) -> tuple[int, int]:
+        done = 0
+        while True:
+            k, flag = native.dense_batch(
+                self._dense_fns,
+                self._mem.value,
+                self._yv.value,
+                self.y,
+                self._zv.value,
+                self._z,
+                times,
+                start + done,
+                stop,
+                self._tret,
+                out_t[done:],
+                out_u[done:],
+                self._dense_state,
+                self.history.arrays(),
+            )
+            done += k
+            if flag != native.GROW:
+                return done, flag
+            self.history.grow()
 
     def advance(self, tout: float, tstop: float) -> StepResult:
         """CVode in normal mode towards ``tout`` (s) with stop time ``tstop`` (s)."""
@@ -289,8 +351,14 @@ class CVodeStepper:
         if tstop != self._tstop:
             lib.check(lib.CVodeSetStopTime(self._mem, float(tstop)), "CVodeSetStopTime")
             self._tstop = tstop
-        tret = c_double(self.t)
-        flag = lib.CVode(self._mem, float(tout), self._yv, byref(tret), sundials.CV_NORMAL)
+        if self.history is not None:
+            self._tret[0] = self.t
+            times = np.array([float(tout)])
+            _, flag = self._dense_batch(times, 0, 1, np.empty(1), np.empty((1, self.n)))
+            tret = c_double(self._tret[0])
+        else:
+            tret = c_double(self.t)
+            flag = lib.CVode(self._mem, float(tout), self._yv, byref(tret), sundials.CV_NORMAL)
         if self._error:
             raise self._error.pop()
         t = float(tret.value)
@@ -315,18 +383,21 @@ class CVodeStepper:
             self.lib.check(self.lib.CVodeSetStopTime(self._mem, float(tstop)), "CVodeSetStopTime")
             self._tstop = tstop
         self._tret[0] = self.t
-        k, flag = native.sample_batch(
-            self._cvode_address,
-            self._mem.value,
-            self._yv.value,
-            self.y,
-            times,
-            start,
-            stop,
-            self._tret,
-            out_t,
-            out_u,
-        )
+        if self.history is not None:
+            k, flag = self._dense_batch(times, start, stop, out_t, out_u)
+        else:
+            k, flag = native.sample_batch(
+                self._cvode_address,
+                self._mem.value,
+                self._yv.value,
+                self.y,
+                times,
+                start,
+                stop,
+                self._tret,
+                out_t,
+                out_u,
+            )
         if self._error:
             raise self._error.pop()
         t = float(self._tret[0])

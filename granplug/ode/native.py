@@ -18,6 +18,7 @@ from __future__ import annotations
 from typing import Any, NamedTuple
 
 import numba as nb
+import numpy as np
 from llvmlite import ir
 from numba import types
 from numba.core import cgutils
@@ -155,6 +156,121 @@ def sample_batch(cvode, mem, yv, y, times, start, stop, tret, out_t, out_u):
         out_u[k, :] = y
         k += 1
     return k, last
+
+
+@intrinsic
+def _call_dky(typingctx, fn, mem, t, k, dky):
+    """``CVodeGetDky(mem, t, k, dky)`` through the function pointer ``fn`` (addresses as
+    integers, as :func:`_call_cvode`)."""
+    if not all(isinstance(a, types.Integer) for a in (fn, mem, k, dky)):
+        return None
+    sig = types.int32(fn, mem, t, k, dky)
+
+    def codegen(context, builder, signature, args):
+        i8p, f64, i32 = ir.IntType(8).as_pointer(), ir.DoubleType(), ir.IntType(32)
+        fnty = ir.FunctionType(i32, [i8p, f64, i32, i8p])
+        call = builder.inttoptr(args[0], fnty.as_pointer())
+        t = context.cast(builder, args[2], signature.args[2], types.float64)
+        return builder.call(
+            call,
+            [
+                builder.inttoptr(args[1], i8p),
+                t,
+                builder.trunc(args[3], i32),
+                builder.inttoptr(args[4], i8p),
+            ],
+        )
+
+    return sig, codegen
+
+
+@intrinsic
+def _call_get(typingctx, fn, mem, out):
+    """``fn(mem, out)`` for CVODE's getters of one number (``CVodeGetLastStep``,
+    ``CVodeGetLastOrder``, ``CVodeGetCurrentTime``), ``out`` the address written."""
+    if not all(isinstance(a, types.Integer) for a in (fn, mem, out)):
+        return None
+    sig = types.int32(fn, mem, out)
+
+    def codegen(context, builder, signature, args):
+        i8p = ir.IntType(8).as_pointer()
+        fnty = ir.FunctionType(ir.IntType(32), [i8p, i8p])
+        call = builder.inttoptr(args[0], fnty.as_pointer())
+        return builder.call(call, [builder.inttoptr(args[1], i8p), builder.inttoptr(args[2], i8p)])
+
+    return sig, codegen
+
+
+GROW = 100  # dense_batch's flag: the history is full, grow it and call again
+_MAX_ROWS = 13  # a step's polynomial has at most 13 coefficients (Adams order 12)
+
+
+@nb.njit(cache=True, nogil=True)
+def dense_batch(fns, mem, yv, y, zv, z, times, start, stop, tret, out_t, out_u, state, hist):
+    """As :func:`sample_batch`, but CVODE takes one step at a time (CV_ONE_STEP) and each
+    step's interpolating polynomial is kept: after a step to ``tn`` of size ``h`` and order
+    ``q``, its coefficients ``c_j = h^j / j! · y^(j)(tn)`` (j = 0..q, from CVodeGetDky at
+    ``tn``; ``zv`` is an N_Vector viewing the scratch ``z``) go into the history. A sample
+    at a time the last step covers is CVODE's interpolant there, as CV_NORMAL gives it, so
+    the steps and samples are those of :func:`sample_batch`.
+
+    ``fns`` holds the addresses of CVode, CVodeGetDky, CVodeGetLastStep, CVodeGetLastOrder
+    and CVodeGetCurrentTime. ``state`` is [the time up to which the last step may be
+    interpolated, whether there is one, the last step's tn]. ``hist`` is (t_end, h, q,
+    offset, coefficients, counts): counts = [steps kept, coefficient rows used]. Returns
+    ``(k, flag)`` as :func:`sample_batch`, flag :data:`GROW` when the history has no room for
+    another step (nothing is lost: grow it and call again)."""
+    cvode, dky, get_h, get_q, get_t = fns[0], fns[1], fns[2], fns[3], fns[4]
+    h_end, h_h, h_q, h_off, h_z, counts = hist
+    scratch = np.zeros(2)
+    order = np.zeros(1, dtype=np.int32)
+    k = 0
+    i = start
+    tstop_hit = False
+    addr = tret.ctypes.data
+    while i < stop:
+        if state[1] > 0 and times[i] <= state[0]:
+            flag = _call_dky(dky, mem, times[i], 0, yv)
+            if flag < 0:
+                return k, flag
+            out_t[k] = times[i]
+            out_u[k, :] = y
+            tret[0] = times[i]
+            k += 1
+            i += 1
+            continue
+        if counts[0] >= h_end.shape[0] or counts[1] + _MAX_ROWS > h_z.shape[0]:
+            return k, GROW
+        flag = _call_cvode(cvode, mem, times[i], yv, addr, 2)  # CV_ONE_STEP
+        if flag < 0:
+            return k, flag
+        _call_get(get_t, mem, scratch.ctypes.data)
+        tn = scratch[0]
+        if state[1] == 0 or tn > state[2]:  # a new step (not the rest of one after a root)
+            _call_get(get_h, mem, scratch.ctypes.data + 8)
+            _call_get(get_q, mem, order.ctypes.data)
+            h, q = scratch[1], order[0]
+            s, r = counts[0], counts[1]
+            h_end[s], h_h[s], h_q[s], h_off[s] = tn, h, q, r
+            scale = 1.0
+            for j in range(q + 1):
+                if j > 0:
+                    scale *= h / j
+                err = _call_dky(dky, mem, tn, j, zv)
+                if err < 0:
+                    return k, err
+                for a in range(z.shape[0]):
+                    h_z[r + j, a] = scale * z[a]
+            counts[0] = s + 1
+            counts[1] = r + q + 1
+            state[2] = tn
+        state[0] = tret[0]  # the step's end, or the root or stop time CVODE returned at
+        state[1] = 1.0
+        if flag == 1:  # CV_TSTOP_RETURN
+            tstop_hit = True
+        elif flag == 2:  # CV_ROOT_RETURN: y holds the state at the root
+            return k, flag
+    return k, 1 if tstop_hit else 0
 
 
 class Callbacks(NamedTuple):

@@ -52,6 +52,8 @@ class Solution:
     p: Any = None  # the parameters as the solve left them (callbacks may have changed them)
     # (t_start, p) for each stretch between events: the parameters in force there
     segments: list[tuple[float, Any]] = field(default_factory=list)
+    # the integrator's own interpolant over every step (solve(..., dense=True)), else None
+    dense: Any = field(default=None, repr=False)
 
     @property
     def success(self) -> bool:
@@ -61,15 +63,27 @@ class Solution:
         return len(self.t)
 
     def __call__(self, t: float | np.ndarray) -> np.ndarray:
-        """The state at time(s) ``t``: cubic Hermite interpolation between the bracketing saved
-        samples, with derivatives from the problem's right-hand side (the parameters in force
-        at each sample). Accurate to O(Δt⁴) in the sample spacing Δt.
+        """The state at time(s) ``t``.
 
-        Warns (:class:`InterpolationWarning`) when a bracket is wider than ten times the
-        integrator's mean step (``stats["steps"]`` over the time reached): the samples are
-        then too sparse for the cubic, e.g. a solve without ``saveat`` that kept t0 and t1
-        only; save at the times wanted, or on a finer grid, instead."""
+        With dense output (``solve(..., dense=True)``): the integrator's own interpolant of
+        the step holding ``t`` (CVODE's polynomial, scipy's Runge–Kutta interpolant), as
+        accurate as a sample saved there; at an event's time, the state before its affect.
+
+        Otherwise: cubic Hermite interpolation between the bracketing saved samples, with
+        derivatives from the problem's right-hand side (the parameters in force at each
+        sample). Accurate to O(Δt⁴) in the sample spacing Δt. Warns
+        (:class:`InterpolationWarning`) when a bracket is wider than ten times the
+        integrator's mean step (``stats["steps"]``, else ``stats["nfev"]``, over the time
+        reached): the samples are then too sparse for the cubic, e.g. a solve without
+        ``saveat`` that kept t0 and t1 only; solve with ``dense=True``, or save at the times
+        wanted, instead."""
         ts = np.atleast_1d(np.asarray(t, dtype=float))
+        if self.dense is not None:
+            lo, hi = self.dense.t0, self.dense.t_end
+            if ts.min() < lo or ts.max() > hi:
+                raise ValueError(f"t outside the solved range [{lo:.6g}, {hi:.6g}] s")
+            out = self.dense(ts)
+            return out[0] if np.ndim(t) == 0 else out
         if len(self.t) < 2:
             raise ValueError("interpolation needs at least two saved samples")
         if ts.min() < self.t[0] or ts.max() > self.t[-1]:
@@ -92,7 +106,9 @@ class Solution:
         return out[0] if np.ndim(t) == 0 else out
 
     def _check_spacing(self, ts: np.ndarray) -> None:
-        steps = self.stats.get("steps")
+        # a stepper that does not count its steps (scikit-sundae's) counts RHS calls, at
+        # least one per step: the estimate of the mean step is then on the small side
+        steps = self.stats.get("steps") or self.stats.get("nfev")
         if not steps:
             return
         mean_step = (self.t[-1] - self.t[0]) / steps
@@ -102,7 +118,8 @@ class Solution:
             warnings.warn(
                 f"sol(t) interpolates between samples {widest:.3g} s apart, "
                 f"{widest / mean_step:.0f} integrator steps: the cubic between them does not "
-                "follow the solution; save at these times (saveat) instead",
+                "follow the solution; solve with dense=True, or save at these times (saveat), "
+                "instead",
                 InterpolationWarning,
                 stacklevel=3,
             )

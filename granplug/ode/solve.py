@@ -41,6 +41,7 @@ def solve(
     observers: Iterable[Any] = (),
     save_samples: bool = True,
     progress: bool | str = "auto",
+    dense: bool = False,
     **alg_options: Any,
 ) -> Solution:
     """Integrate ``prob`` with ``alg`` (an :class:`Algorithm`, a registered solver's name, or
@@ -62,6 +63,11 @@ def solve(
       every one), so memory does not grow with the run's length.
     - ``progress``: a progress bar over simulated time; "auto" shows it when a run lasts over
       two seconds.
+    - ``dense``: keep the integrator's own interpolant of every step (``solution.dense``, a
+      :class:`~granplug.ode.dense.DenseOutput`), so that ``solution(t)`` is as accurate at
+      any time as a sample saved there. Memory grows with the number of steps (a few
+      state-sized rows per step: see :mod:`granplug.ode.dense`). Refused (ValueError) by an
+      algorithm that cannot give its interpolant (``sksundae-*``).
 
     A failure of the integrator returns a solution with ``retcode == "Failure"`` holding every
     sample saved so far; a failing observer raises :class:`~granplug.errors.ObserverError`
@@ -85,6 +91,7 @@ def solve(
             observers=observers,
             save_samples=save_samples,
             progress=progress,
+            **({"dense": True} if dense else {}),
             **alg_options,
         )
 
@@ -128,9 +135,17 @@ def solve(
     sol.segments.append((t0, copy.deepcopy(p) if callbacks else p))
 
     wall0 = time.perf_counter()
+    stepper = alg.stepper(run_prob, rtol=rtol_v, atol=atol_v, events=events)
+    if dense:
+        if not callable(getattr(stepper, "keep_dense", None)):
+            _close(stepper)
+            raise ValueError(
+                f"{alg.name} cannot keep its dense output: solve with dense=False and save "
+                "at the times wanted (saveat), or use cvode-adams, cvode-bdf or a scipy-* solver"
+            )
+        stepper.keep_dense()
     for obs in observers:
         _call(obs, "on_start", prob, sol=sol)
-    stepper = alg.stepper(run_prob, rtol=rtol_v, atol=atol_v, events=events)
     stepper.reset(t0, prob.u0)
     batch = _Batch.make(stepper, n)
     bar = _progress_bar(progress, t0, t1)
@@ -305,6 +320,10 @@ class _Recorder:
 def _finish(sol, record, stepper, wall0, retcode, message, t) -> None:
     sol.t, sol.u = record.arrays()
     sol.retcode, sol.message, sol.t_reached = retcode, message, float(t)
+    dense_output = getattr(stepper, "dense_output", None)
+    sol.dense = dense_output() if dense_output is not None else None
+    if sol.dense is not None:
+        sol.dense.t_end = float(t)
     sol.stats = {
         **stepper.stats(),
         "samples": record.count,

@@ -129,6 +129,7 @@ def _declarations(index):
         "CVodeGetNumNonlinSolvIters": (i, [vp, pl]),
         "CVodeGetNumNonlinSolvConvFails": (i, [vp, pl]),
         "CVodeGetLastStep": (i, [vp, pd]),
+        "CVodeGetLastOrder": (i, [vp, POINTER(c_int)]),
         "CVodeGetCurrentTime": (i, [vp, pd]),
         "CVodeGetReturnFlagName": (c_char_p, [c_long]),
         "CVodeFree": (None, [POINTER(vp)]),

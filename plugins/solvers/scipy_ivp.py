@@ -60,8 +60,25 @@ class _Stepper:
         self.nfev = 0
         self.steps = 0
         self.restarts = -1
+        self.history = None  # a StepHistory once keep_dense() is called
+        self.n = prob.u0.size
 
-    def reset(self, t, u, t_bound=None):
+    def keep_dense(self):
+        """Keep each step's own dense output (scipy's interpolant of the step)."""
+        from granplug.ode.dense import StepHistory
+
+        self.history = StepHistory(self.n)
+
+    def dense_output(self):
+        return self.history
+
+    def reset(self, t, u):
+        """(Re)start at ``(t, u)``: a new stretch of the dense output, if kept."""
+        if self.history is not None:
+            self.history.new_segment(t)
+        self._restart(t, u)
+
+    def _restart(self, t, u, t_bound=None):
         if self.solver is not None:
             self.nfev += self.solver.nfev
         self.restarts += 1
@@ -89,7 +106,7 @@ class _Stepper:
 
     def advance(self, tout, tstop):
         if tstop != self.t_bound:
-            self.reset(self.t_cur, self._y_at(self.t_cur), t_bound=tstop)
+            self._restart(self.t_cur, self._y_at(self.t_cur), t_bound=tstop)
         while True:
             if self.pending is not None and self.pending[0] <= tout:
                 t_root, roots = self.pending
@@ -107,6 +124,8 @@ class _Stepper:
                 )
             self.t_prev, self.t_cur = self.solver.t_old, self.solver.t
             self.dense = None  # built when a sample or an event needs it, not at every step
+            if self.history is not None:
+                self.history.add(self.t_cur, self._dense())
             if self.events:
                 self._find_roots()
 

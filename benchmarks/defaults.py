@@ -28,23 +28,23 @@ import numpy as np
 
 from granplug import solve
 from granplug.scenario import load_scenario
+from granplug.system import DEFAULT_RTOL
 
 PAPER = Path(__file__).resolve().parent.parent / "examples" / "paper"
 LIMIT = 3.0e-3
 TIGHT = 1e-10
+# the former default's numerics, stated in full (the default is now the fixed point)
+NEWTON = {"nonlinear_solver": "newton", "jacobian": "none", "nonlinear_conv_coef": 0.1}
 CANDIDATES = {
-    "newton, rtol 1e-6 (former default)": ("cvode-adams", 1e-6, {}),
+    "newton, rtol 1e-6 (former default)": ("cvode-adams", 1e-6, NEWTON),
     "fixed point, coef 1, rtol 3e-7": (
         "cvode-adams",
         3e-7,
         {"nonlinear_solver": "fixedpoint", "nonlinear_conv_coef": 1.0},
     ),
-    "fixed point, coef 1, rtol 1e-7": (
-        "cvode-adams",
-        1e-7,
-        {"nonlinear_solver": "fixedpoint", "nonlinear_conv_coef": 1.0},
-    ),
-    "newton, rtol 3e-7": ("cvode-adams", 3e-7, {}),
+    # the defaults themselves: no options, the default rtol
+    "default: fixed point, coef 1, rtol 1e-7": ("cvode-adams", DEFAULT_RTOL, {}),
+    "newton, rtol 3e-7": ("cvode-adams", 3e-7, NEWTON),
     "fixed point, coef 1, rtol 5e-8": (
         "cvode-adams",
         5e-8,
@@ -123,7 +123,7 @@ def measure(path: Path) -> dict:
             **dict(options),
         )
     ref, ref_wall, _ = run("scipy-dop853", TIGHT, {}, scenario, system, times)
-    check, _, _ = run("cvode-adams", TIGHT, {}, scenario, system, times)
+    check, _, _ = run("cvode-adams", TIGHT, NEWTON, scenario, system, times)
     row = {
         "scenario": path.stem,
         "beads": int(system.n_beads),

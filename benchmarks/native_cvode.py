@@ -33,19 +33,20 @@ from work_precision import (
 from granplug.scenario import load_scenario
 
 TARGETS = (1e-2, 1e-3, 1e-4)
-DEFAULT = "native cvode-adams (default: Newton, J·v = 0)"
+DEFAULT = "native cvode-adams (default: fixed point, conv. coef. 1)"
+RK45 = "scipy RK45, compiled RHS"
+NEWTON = {"nonlinear_solver": "newton", "jacobian": "none", "nonlinear_conv_coef": 0.1}
 ENTRIES = [
     GranplugEntry(DEFAULT),
-    GranplugEntry("native cvode-adams, fixed point", options={"nonlinear_solver": "fixedpoint"}),
     GranplugEntry(
-        "native cvode-adams, fixed point, conv. coef. 1",
-        options={"nonlinear_solver": "fixedpoint", "nonlinear_conv_coef": 1.0},
+        "native cvode-adams, fixed point, conv. coef. 0.1", options={"nonlinear_conv_coef": 0.1}
     ),
+    GranplugEntry("native cvode-adams, Newton J·v = 0 (former default)", options=NEWTON),
     GranplugEntry("native cvode-bdf (Newton, SPGMR, analytic J·v)", solver="cvode-bdf"),
     GranplugEntry("sksundae-adams (former default)", solver="sksundae-adams"),
     GranplugEntry("sksundae-bdf", solver="sksundae-bdf"),
     GranplugEntry("granplug scipy-rk45 (compiled RHS)", solver="scipy-rk45"),
-    ScipyEntry("scipy RK45, compiled RHS", "RK45", False),
+    ScipyEntry(RK45, "RK45", False),
     ScipyEntry("scipy DOP853, compiled RHS", "DOP853", False),
     ScipyEntry("scipy RK45, numpy RHS", "RK45", True, min_rtol=1e-7),
 ]
@@ -119,6 +120,16 @@ def report(case, table: dict) -> list[str]:
             "–" if np.isnan(t) else f"{t:.4f} ({t / o:.2f})" for t, o in zip(ts, ours, strict=True)
         )
         out.append(f"| {name} | {cells} |")
+    if RK45 in t_at:
+        gain = ", ".join(
+            f"{r / o:.2f}x at {e:g}"
+            for r, o, e in zip(t_at[RK45], ours, TARGETS, strict=True)
+            if not (np.isnan(r) or np.isnan(o))
+        )
+        out += [
+            "",
+            f"The default against scipy RK45 on the compiled RHS: {gain} (above 1: faster).",
+        ]
     return out + [""]
 
 

@@ -44,7 +44,8 @@ CASES = {
     "circle": ({"shape": "circle", "size": 43}, [0.25e-3, 0.5e-3, 1.0e-3]),
 }
 TARGETS = (1e-2, 1e-3, 1e-4)
-DEFAULT = "cvode Adams native, Newton J·v = 0 (default)"
+DEFAULT = "cvode Adams native, fixed point, convergence coefficient 1 (default)"
+NEWTON = {"nonlinear_solver": "newton", "jacobian": "none", "nonlinear_conv_coef": 0.1}
 GRANPLUG_RK45 = "granplug scipy-rk45 (compiled RHS, granplug's driver)"
 
 
@@ -252,11 +253,11 @@ class ScipyEntry:
 
 ENTRIES = [
     GranplugEntry(DEFAULT),
-    GranplugEntry("cvode Adams native, fixed point", options={"nonlinear_solver": "fixedpoint"}),
     GranplugEntry(
-        "cvode Adams native, fixed point, convergence coefficient 1",
-        options={"nonlinear_solver": "fixedpoint", "nonlinear_conv_coef": 1.0},
+        "cvode Adams native, fixed point, convergence coefficient 0.1",
+        options={"nonlinear_conv_coef": 0.1},
     ),
+    GranplugEntry("cvode Adams native, Newton J·v = 0 (former default)", options=NEWTON),
     GranplugEntry("cvode BDF native, SPGMR analytic J·v", solver="cvode-bdf"),
     GranplugEntry("sksundae Adams, GMRES J·v = 0 (former default)", solver="sksundae-adams"),
     GranplugEntry(

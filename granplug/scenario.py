@@ -20,7 +20,7 @@ from .errors import ScenarioError
 from .ode import ODEProblem
 from .options import Option, is_point, non_negative, positive, resolve_options
 from .plugins import Plugins, get_plugins
-from .system import DEFAULT_ATOL_SCALE
+from .system import DEFAULT_ATOL_SCALE, DEFAULT_RTOL
 from .validate import check_geometry, check_law
 
 TOP = {
@@ -70,7 +70,12 @@ RUN = {
         expect="a list of times ≥ 0 (s)",
     ),
     "rtol": Option(
-        float, 1e-6, "relative tolerance", check=lambda x: 0 < x < 1, expect="a number in (0, 1)"
+        float,
+        DEFAULT_RTOL,
+        "relative tolerance (the default keeps every paper scenario within 1e-2 of a tight run: "
+        "docs/performance.md)",
+        check=lambda x: 0 < x < 1,
+        expect="a number in (0, 1)",
     ),
     "atol_scale": Option(
         float,

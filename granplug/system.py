@@ -25,6 +25,10 @@ from .ode.native import Condition
 
 _INT = np.int64
 DEFAULT_ATOL_SCALE = 0.1
+# the default relative tolerance, chosen with the default solver (cvode-adams, fixed point,
+# convergence coefficient 1) by benchmarks/defaults.py: every paper scenario within 1e-2 of
+# a tight run at its snapshots up to 3 ms (docs/performance.md)
+DEFAULT_RTOL = 1e-7
 
 
 def _threads(parallel: bool) -> int:
@@ -610,7 +614,7 @@ class System:
         self,
         tspan: tuple[float, float],
         *,
-        rtol: float = 1e-6,
+        rtol: float = DEFAULT_RTOL,
         atol_scale: float = DEFAULT_ATOL_SCALE,
         callback=None,
         local_error: bool = True,

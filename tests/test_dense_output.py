@@ -10,7 +10,8 @@ import warnings
 
 import numpy as np
 import pytest
-from test_native_cvode import hexagon_dict, interior_problem
+from conftest import hexagon_dict
+from test_native_cvode import interior_problem
 
 from granplug import solve
 from granplug.ode.solution import InterpolationWarning

@@ -23,6 +23,10 @@ from granplug.ode.cvode import CVodeStepper
 from granplug.ode.solution import InterpolationWarning
 from granplug.scenario import scenario_from_dict
 
+# scikit-sundae's CVODE configuration (Adams, Newton with SPGMR on J·v = 0, CVODE's own
+# convergence coefficient), the native default's before the fixed point became the default
+NEWTON = {"nonlinear_solver": "newton", "jacobian": "none", "nonlinear_conv_coef": 0.1}
+
 
 @pytest.fixture(scope="module")
 def small_hexagon():
@@ -146,11 +150,11 @@ def test_energy_is_conserved_within_its_bound(paper_hexagon):
     assert np.max(np.abs(te - e0)) / e0 <= 1e-4
 
 
-def test_the_default_reproduces_scikit_sundaes_numerics(small_hexagon):
+def test_the_native_newton_setting_reproduces_scikit_sundaes_numerics(small_hexagon):
     # the same CVODE configuration (Adams, Newton, SPGMR on J·v = 0) driven two ways: the
     # trajectories agree far below the tolerance, and so do the counts of RHS evaluations
     prob = small_hexagon.ode_problem((0.0, 4e-4))
-    native = solve(prob, "cvode-adams", saveat=[4e-4], progress=False)
+    native = solve(prob, "cvode-adams", saveat=[4e-4], progress=False, **NEWTON)
     sk = solve(prob, "sksundae-adams", saveat=[4e-4], progress=False)
     v, vs = small_hexagon.velocity(native.u[-1]), small_hexagon.velocity(sk.u[-1])
     assert np.abs(v - vs).max() <= 1e-9 * np.abs(vs).max()
@@ -265,7 +269,7 @@ class _CountingBatches:
     def __init__(self):
         from granplug_plugins.solvers.native_cvode import NativeCVODEAdams
 
-        self.alg, self.opts = NativeCVODEAdams(), {}
+        self.alg, self.opts = NativeCVODEAdams(**NEWTON), {}
         self.batches = self.singles = 0
 
     def stepper(self, prob, **kw):
@@ -381,6 +385,7 @@ def test_the_built_in_observers_measure_the_same_from_batches_as_sample_by_sampl
     runs = {}
     for solver in ("cvode-adams", "sksundae-adams"):
         d["run"]["solver"] = solver
+        d["run"]["solver_options"] = NEWTON if solver == "cvode-adams" else {}
         runs[solver] = scenario_from_dict(d).run(tmp_path / solver, progress=False)
     a, b = runs["cvode-adams"].metrics, runs["sksundae-adams"].metrics
     assert a["front_speed"] == pytest.approx(b["front_speed"], rel=1e-9)

@@ -135,7 +135,7 @@ def test_observers_see_samples_while_the_solver_runs():
 
     w = Watch()
     prob = ODEProblem(f, [1.0, 0.0], (0.0, 5.0))
-    sol = solve(prob, saveat=0.1, observers=[w], rtol=1e-8, progress=False)
+    sol = solve(prob, saveat=0.1, observers=[w], rtol=1e-10, progress=False)
     counts = [c for _, c, _ in w.seen]
     # the RHS count grows between consecutive samples: they were delivered during the solve
     assert all(b > a for a, b in zip(counts[1:], counts[2:], strict=False))

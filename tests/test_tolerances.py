@@ -10,6 +10,7 @@ import pytest
 
 import granplug
 from granplug.scenario import scenario_from_dict
+from granplug.system import DEFAULT_RTOL
 
 
 def _hexagon(size):
@@ -47,7 +48,7 @@ def test_local_error_keeps_a_large_crystal_accurate():
     drifts = {}
     for local in (True, False):
         prob = system.ode_problem((0.0, 4e-4), local_error=local)
-        assert prob.kwargs["rtol"] == pytest.approx(1e-6 * (math.sqrt(f) if local else 1))
+        assert prob.kwargs["rtol"] == pytest.approx(DEFAULT_RTOL * (math.sqrt(f) if local else 1))
         sol = granplug.solve(prob, saveat=times, progress=False)
         te = system.total_energy(sol.u)
         drifts[local] = np.max(np.abs(te - te[0])) / te[0]

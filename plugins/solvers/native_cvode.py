@@ -4,15 +4,17 @@ A thin registration over :class:`granplug.ode.cvode.CVodeStepper`, which calls t
 libraries of scikit-sundae's wheel through ctypes with compiled RHS, J·v and event callbacks
 (no Python per evaluation on granplug's systems).
 
-- ``cvode-adams``: Adams–Moulton. By default Newton's method with matrix-free SPGMR
-  multiplying by J·v = 0 (``jacobian = "none"``), which is the functional iteration with
-  CVODE re-estimating its convergence rate at every step: the same numerics as the former
-  scikit-sundae default (same energy drift to three digits), without its Python callbacks.
-  ``nonlinear_solver = "fixedpoint"`` is CVODE's own fixed-point iteration: fewer RHS calls
-  per step (it keeps its convergence-rate estimate and often stops after one iteration) and
-  faster at a given tolerance, but less accurate at it (on the paper's hexagon the energy
-  drift at rtol 1e-6 rises from 3e-5 to 1.2e-4); it should become the default together with
-  a default tolerance chosen for it (issue 13, item 4).
+- ``cvode-adams``: Adams–Moulton with CVODE's fixed-point (functional) iteration, the
+  method Adams formulas are meant to be used with on a non-stiff problem, and a convergence
+  coefficient of 1 (``nonlinear_conv_coef``; CVODE's own is 0.1): it keeps its convergence
+  rate estimate from step to step and usually stops after one RHS call per step. Together
+  with the default rtol 1e-7 (``run.rtol``, ``System.ode_problem``) it keeps every paper
+  scenario within 1e-2 of a tight run at its snapshots up to 3 ms, faster than the former
+  default (Newton with J·v = 0 at rtol 1e-6, which missed that by up to 6x):
+  benchmarks/defaults.py, docs/performance.md. ``nonlinear_solver = "newton"`` (with
+  ``jacobian = "none"``: J·v = 0, the functional iteration with the convergence rate
+  re-estimated at every step; ``nonlinear_conv_coef = 0.1``) is the former default's
+  numerics, the same as the ``sksundae-adams`` path's.
 - ``cvode-bdf``: BDF with Newton's method and matrix-free SPGMR multiplying by the system's
   analytic Jacobian–vector product (``jacobian = "auto"``).
 
@@ -38,8 +40,8 @@ class NativeCVODEAdams(Algorithm):
     options = {
         "nonlinear_solver": Option(
             str,
-            "newton",
-            "newton (Newton + matrix-free SPGMR) or fixedpoint (CVODE's functional iteration)",
+            "fixedpoint",
+            "fixedpoint (CVODE's functional iteration) or newton (Newton + matrix-free SPGMR)",
             check=lambda s: s in NONLINEAR_SOLVERS,
             expect=" | ".join(NONLINEAR_SOLVERS),
         ),
@@ -59,8 +61,8 @@ class NativeCVODEAdams(Algorithm):
         "max_nonlinear_iters": _positive_int("nonlinear iterations allowed per step", 3),
         "nonlinear_conv_coef": Option(
             float,
-            0.1,
-            "safety factor of the nonlinear iteration's convergence test (CVODE's default 0.1)",
+            1.0,
+            "safety factor of the nonlinear iteration's convergence test (CVODE's own is 0.1)",
             check=lambda x: x > 0,
             expect="a number > 0",
         ),
@@ -85,6 +87,20 @@ class NativeCVODEBDF(NativeCVODEAdams):
     method = "bdf"
     options = {
         **NativeCVODEAdams.options,
+        "nonlinear_solver": Option(
+            str,
+            "newton",
+            "newton (Newton + matrix-free SPGMR) or fixedpoint (CVODE's functional iteration)",
+            check=lambda s: s in NONLINEAR_SOLVERS,
+            expect=" | ".join(NONLINEAR_SOLVERS),
+        ),
+        "nonlinear_conv_coef": Option(
+            float,
+            0.1,
+            "safety factor of the nonlinear iteration's convergence test (CVODE's own 0.1)",
+            check=lambda x: x > 0,
+            expect="a number > 0",
+        ),
         "jacobian": Option(
             str,
             "auto",

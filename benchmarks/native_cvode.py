@@ -43,7 +43,7 @@ ENTRIES = [
     ),
     GranplugEntry("native cvode-adams, Newton J·v = 0 (former default)", options=NEWTON),
     GranplugEntry("native cvode-bdf (Newton, SPGMR, analytic J·v)", solver="cvode-bdf"),
-    GranplugEntry("sksundae-adams (former default)", solver="sksundae-adams"),
+    GranplugEntry("sksundae-adams (the default before the native CVODE)", solver="sksundae-adams"),
     GranplugEntry("sksundae-bdf", solver="sksundae-bdf"),
     GranplugEntry("granplug scipy-rk45 (compiled RHS)", solver="scipy-rk45"),
     ScipyEntry(RK45, "RK45", False),

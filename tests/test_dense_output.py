@@ -98,3 +98,26 @@ def test_scikit_sundae_cannot_keep_dense_output_and_says_so(small_hexagon, alg):
     sol = solve(prob, alg, progress=False)
     with pytest.warns(InterpolationWarning, match="dense=True"):
         sol(5e-5)
+
+
+@pytest.mark.parametrize("alg", DENSE_ALGS)
+def test_dense_output_of_a_python_problem_follows_the_exact_solution(alg):
+    # plain Python RHS (CVODE calls it through ctypes callbacks from the compiled loop)
+    def f(t, u, du, p):
+        du[0] = u[1]
+        du[1] = -u[0]
+
+    from granplug import ODEProblem
+
+    sol = solve(
+        ODEProblem(f, [1.0, 0.0], (0.0, 10.0)),
+        alg,
+        dense=True,
+        rtol=1e-10,
+        atol=1e-12,
+        progress=False,
+    )
+    ts = np.linspace(0.0, 10.0, 501)
+    got = sol(ts)
+    np.testing.assert_allclose(got[:, 0], np.cos(ts), rtol=0, atol=1e-7)
+    np.testing.assert_allclose(got[:, 1], -np.sin(ts), rtol=0, atol=1e-7)

@@ -51,6 +51,10 @@ class Stepper(Protocol):
     def stats(self) -> dict:
         """Counts of work done so far."""
 
+    # Optional, for solve(..., dense=True): keep_dense() before the first reset, and
+    # dense_output() -> granplug.ode.dense.DenseOutput after the run (a new segment at each
+    # reset). A stepper without them refuses dense output.
+
 
 class Algorithm:
     """Base class of solver plugins: ``name``, ``options`` and :meth:`stepper`.

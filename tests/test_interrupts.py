@@ -131,7 +131,7 @@ SWEEP = textwrap.dedent(
     edge = "top"
     v0 = 0.4
     [run]
-    t_end = 2e-2
+    t_end = 0.1
     save_every = 1e-5
     [sweep]
     "strikers.0.v0" = [0.1, 0.15, 0.2, 0.25, 0.3, 0.35, 0.4, 0.45, 0.5, 0.55, 0.6, 0.65]
@@ -182,7 +182,7 @@ def test_ctrl_c_to_a_dask_sweep_leaves_its_workers_quiet(tmp_path):
     """A terminal's Ctrl-C reaches the whole process group, workers included: only the client
     answers (one line), the workers started with the signal ignored say nothing."""
     path = tmp_path / "sweep.toml"
-    path.write_text(SWEEP.replace("t_end = 2e-2", "t_end = 0.3"))
+    path.write_text(SWEEP.replace("t_end = 0.1", "t_end = 0.3"))
     out = tmp_path / "out"
     proc = subprocess.Popen(
         [sys.executable, "-m", "granplug.cli", "sweep", str(path), "--out", str(out)]

@@ -512,7 +512,6 @@ class Rerun(Observer):
         )
 
 
-@functools.cache
 def _check_space(path, need: int) -> None:
     """Raise ENOSPC when the file system of ``path`` has fewer than ``need`` bytes free."""
     import errno
@@ -529,6 +528,7 @@ def _check_space(path, need: int) -> None:
         )
 
 
+@functools.cache
 def _components() -> dict[str, tuple[rr.ComponentDescriptor, type, pa.DataType]]:
     """Descriptor, batch class and Arrow type of each component the samples log."""
     import rerun as rr

@@ -2,6 +2,9 @@
 
 from __future__ import annotations
 
+import math
+
+import numba as nb
 import numpy as np
 
 FRONT_FIRST_ROW = 1
@@ -62,6 +65,45 @@ def row_maxima(speed: np.ndarray, rows: np.ndarray, n_rows: int = FRONT_LAST_ROW
         if members.any():
             out[..., k - 1] = speed[..., members].max(axis=-1)
     return out
+
+
+def row_members(rows: np.ndarray, n_rows: int = FRONT_LAST_ROW) -> tuple[np.ndarray, np.ndarray]:
+    """The beads of rows 1..n_rows grouped by row, for :func:`batch_row_maxima`: bead indices
+    (sorted by row, then index) and where each row's start (n_rows + 1,)."""
+    rows = np.asarray(rows)
+    beads = np.concatenate([np.flatnonzero(rows == k) for k in range(1, n_rows + 1)])
+    counts = [int(np.count_nonzero(rows == k)) for k in range(1, n_rows + 1)]
+    return beads.astype(np.intp), np.concatenate([[0], np.cumsum(counts)]).astype(np.intp)
+
+
+def batch_row_maxima(us: np.ndarray, offset: int, members: tuple[np.ndarray, np.ndarray]):
+    """:func:`row_maxima` of a batch of states straight from ``us`` (T, n), whose bead i has
+    velocity ``us[:, offset + 2i : offset + 2i + 2]``: one compiled pass over only the beads
+    of the rows (``members`` from :func:`row_members`), with the same |v| (``hypot``) and
+    the same maxima, NaN included, as ``row_maxima(system.speed(us), rows)``."""
+    beads, starts = members
+    out = np.zeros((us.shape[0], len(starts) - 1))
+    _row_maxima(us, offset, beads, starts, out)
+    return out
+
+
+@nb.njit(cache=True, nogil=True)
+def _row_maxima(us, offset, beads, starts, out):  # pragma: no cover - compiled
+    for s in range(us.shape[0]):
+        for k in range(starts.shape[0] - 1):
+            lo, hi = starts[k], starts[k + 1]
+            if lo == hi:
+                continue  # an empty row stays 0, as in row_maxima
+            best = -math.inf
+            for c in range(lo, hi):
+                j = offset + 2 * beads[c]
+                v = math.hypot(us[s, j], us[s, j + 1])
+                if v != v:  # NaN wins, as in numpy's max
+                    best = v
+                    break
+                if v > best:
+                    best = v
+            out[s, k] = best
 
 
 def energy_drift(

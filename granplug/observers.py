@@ -10,10 +10,13 @@ instead of ``on_sample``, several at a time (``ts`` (k,) in s, ``us`` (k, n) sta
 valid during the call) when the solver saves samples in compiled batches (the native CVODE).
 The built-in energy, front and rerun observers do, so that their per-sample work runs over
 whole batches in compiled or vectorised code; a simple observer needs only ``on_sample``.
+Every observer of a run gets the same ``us`` array of a batch: :func:`batch_total_energy`
+computes the total energy of a batch once and gives it to each observer that asks.
 """
 
 from __future__ import annotations
 
+import weakref
 from functools import cached_property
 from pathlib import Path
 from typing import TYPE_CHECKING, Any, ClassVar
@@ -25,6 +28,26 @@ from .options import Option
 if TYPE_CHECKING:
     from .ode import Event, ODEProblem, Solution
     from .system import System
+
+
+_last_energy: tuple = (lambda: None, lambda: None, None)  # weak refs to system, us; energies
+
+
+def batch_total_energy(system: System, us: np.ndarray) -> np.ndarray:
+    """``system.total_energy(us)`` of a batch ``us`` (k, n), computed once per batch: the
+    observers of a run receive the same array object, so the second one to ask for the same
+    batch gets the first one's (read-only) result. Keyed by the identity of ``system`` and
+    ``us`` through weak references, so nothing of a finished run is kept alive and an array
+    that died cannot be mistaken for a new one with the same id."""
+    global _last_energy
+    system_, us_, energies = _last_energy
+    if system_() is system and us_() is us:
+        return energies
+    energies = np.atleast_1d(system.total_energy(us))
+    energies.flags.writeable = False
+    # one assignment: runs in threads may replace each other's entry, never mix them
+    _last_energy = (weakref.ref(system), weakref.ref(us), energies)
+    return energies
 
 
 class State:

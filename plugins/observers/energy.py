@@ -7,6 +7,7 @@ import numpy as np
 from granplug import Observer, Option, hookimpl
 from granplug.atomic import atomic_path
 from granplug.measures import energy_drift
+from granplug.observers import batch_total_energy
 
 
 class Energy(Observer):
@@ -34,10 +35,11 @@ class Energy(Observer):
 
     def on_samples(self, ts, us):
         # a batch at once: kinetic energy as one product, the potential energy of every row
-        # in one compiled loop (System.total_energy over a stack)
+        # in one compiled loop (System.total_energy over a stack), computed once per batch
+        # for every observer that asks (the rerun recording logs it too)
         self.t.extend(ts.tolist())
         self.ke.extend(np.atleast_1d(self.system.kinetic_energy(us)).tolist())
-        self.te.extend(np.atleast_1d(self.system.total_energy(us)).tolist())
+        self.te.extend(batch_total_energy(self.system, us).tolist())
 
     def on_event(self, event):
         self.event_times.append(event.t)

@@ -8,7 +8,14 @@ import numpy as np
 
 from granplug import Observer, Option, hookimpl
 from granplug.atomic import write_text
-from granplug.measures import FRONT_LAST_ROW, first_peak_time, front_speed, row_maxima
+from granplug.measures import (
+    FRONT_LAST_ROW,
+    batch_row_maxima,
+    first_peak_time,
+    front_speed,
+    row_maxima,
+    row_members,
+)
 
 
 class Front(Observer):
@@ -29,27 +36,36 @@ class Front(Observer):
         if len(directions) == 1:  # defined for strikes sharing one direction (docs/model.md)
             s = system.strikers[0]
             self.rows = system.rows_from(s.target, s.direction)
+            self.members = row_members(self.rows)
         self.t: list[float] = []
-        self.m: list[np.ndarray] = []
+        self.m: list[np.ndarray] = []  # blocks of (k, 10) row maxima
 
     def on_sample(self, t, state):
         if self.rows is not None:
             self.t.append(t)
-            self.m.append(row_maxima(state.speed, self.rows))
+            self.m.append(row_maxima(state.speed, self.rows)[None, :])
 
     def on_samples(self, ts, us):
-        if self.rows is not None:  # the row maxima of a whole batch, vectorised
+        if self.rows is not None:  # the row maxima of a whole batch, in one compiled pass
             self.t.extend(ts.tolist())
-            self.m.extend(row_maxima(self.system.speed(us), self.rows))
+            self.m.append(batch_row_maxima(us, self.system.nq, self.members))
+
+    def maxima(self) -> np.ndarray:
+        """(T, 10) m_k(t) of every sample so far, m/s."""
+        if not self.m:
+            return np.zeros((0, FRONT_LAST_ROW))
+        if len(self.m) > 1:
+            self.m = [np.concatenate(self.m)]
+        return self.m[0]
 
     def speed(self) -> float:
         if self.rows is None or len(self.t) < 3:
             return float("nan")
-        return front_speed(np.asarray(self.t), np.asarray(self.m), self.radius)
+        return front_speed(np.asarray(self.t), self.maxima(), self.radius)
 
     def on_finish(self, solution):
         t = np.asarray(self.t)
-        m = np.asarray(self.m).reshape(len(t), FRONT_LAST_ROW) if self.t else np.zeros((0, 10))
+        m = self.maxima()
         times = [first_peak_time(t, m[:, k]) for k in range(m.shape[1])] if len(t) else []
         speed = self.speed()
         self.out.mkdir(parents=True, exist_ok=True)

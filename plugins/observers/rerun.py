@@ -45,6 +45,7 @@ from typing import TYPE_CHECKING
 import numpy as np
 
 from granplug import Observer, Option, ScenarioError, hookimpl
+from granplug.observers import batch_total_energy
 from granplug.options import positive
 
 if TYPE_CHECKING:
@@ -297,32 +298,22 @@ class Rerun(Observer):
         self.samples += 1
         if k % self.opts["every"]:
             return
-        i = self.fill
-        self.t[i] = t
-        # Assignment copies: state.u is valid only during this call. Everything else,
-        # energies included, is derived from the copies per batch.
-        self.u[i] = state.u
-        self.fill += 1
-        if self.fill == self.opts["batch"]:
-            self._flush()
+        # state.u is valid only during this call: its columns are computed from it now
+        self._take(np.array([t]), state.u[None, :], None)
 
     def on_samples(self, ts: np.ndarray, us: np.ndarray) -> None:
-        """A batch of samples: every ``every``-th is copied into the send buffer, block by
-        block (same samples, same order as :meth:`on_sample`)."""
+        """A batch of samples: the columns of every ``every``-th are computed from it at once,
+        into the send blocks (same samples, same order as :meth:`on_sample`); the states
+        themselves are not copied."""
         every = self.opts["every"]
         first = (-self.samples) % every  # index in this batch of the next kept sample
         self.samples += len(ts)
-        keep = np.arange(first, len(ts), every)
-        while len(keep):
-            i = self.fill
-            m = min(len(keep), self.opts["batch"] - i)
-            rows = keep[:m]
-            self.t[i : i + m] = ts[rows]
-            self.u[i : i + m] = us[rows]
-            self.fill += m
-            keep = keep[m:]
-            if self.fill == self.opts["batch"]:
-                self._flush()
+        if first >= len(ts):
+            return
+        if every == 1:  # the batch the energy observer also gets: its energy is computed once
+            self._take(ts, us, batch_total_energy(self.system, us))
+        else:
+            self._take(ts[first::every], us[first::every], None)
 
     def on_event(self, event: Event) -> None:
         import rerun as rr
@@ -373,9 +364,10 @@ class Rerun(Observer):
 
         b = self.opts["batch"]
         self.fill = 0
-        # Reused from batch to batch, like the scratch arrays: Rerun only ever gets arrays
-        # computed from them.
-        self.t, self.u = np.empty(b), np.empty((b, 2 * self.nq))
+        self.block: dict[str, np.ndarray] | None = None  # the block being filled
+        self.arrays: dict[str, pa.Array] = {}  # its columns, the same memory as Arrow arrays
+        # Scratch reused from batch to batch: Rerun only ever gets arrays computed from them.
+        self.t = np.empty(b)
         self.v2 = np.empty((b, 2 * self.n_beads))
         self.level = np.empty((b, self.n_beads))
         # Sample k's instances are rows offsets[k] to offsets[k + 1] of a column; a batch of
@@ -386,92 +378,149 @@ class Rerun(Observer):
             each: pa.array(k * each)
             for each in {self.n_beads, len(self.striker_sphere), len(self.mwall_dof), 1}
         }
+        # values per sample of each column
+        self.per_sample = {
+            "centres": 2 * self.n_beads,
+            "arrows": 2 * self.n_beads,
+            "colors": self.n_beads,
+            "strikers": 2 * len(self.striker_sphere),
+            "segments": 4 * len(self.mwall_dof),
+        }
+
+    def _new_block(self) -> None:
+        """Fresh Arrow memory for the next ``batch`` samples' columns (Rerun's writer frees
+        each block once written, see _arrow_empty), as numpy arrays to compute into."""
+        b, n = self.opts["batch"], self.n_beads
+        shapes = {
+            "centres": ((b, 2 * n), np.float32),
+            "arrows": ((b, 2 * n), np.float32),
+            "colors": ((b, n), np.uint32),
+            "kinetic": ((b,), np.float64),
+            "total": ((b,), np.float64),
+        }
+        if s := len(self.striker_sphere):
+            shapes["strikers"] = ((b, s, 2), np.float32)
+        if w := len(self.mwall_dof):
+            shapes["segments"] = ((b * w, 2, 2), np.float32)
+        for bead in self.probes:
+            shapes[f"probe {bead}"] = ((b,), np.float64)
+        self.block, self.arrays = {}, {}
+        for name, (shape, dtype) in shapes.items():
+            self.block[name], self.arrays[name] = _arrow_empty(shape, dtype)
+
+    def _take(self, ts: np.ndarray, us: np.ndarray, total: np.ndarray | None) -> None:
+        """Samples ``us`` (k, n) at times ``ts`` (k,) s into the send blocks, each block sent
+        once full; ``total`` is their total energy (J), if already known."""
+        b = self.opts["batch"]
+        start = 0
+        while start < len(ts):
+            if self.block is None:
+                self._new_block()
+            i = self.fill
+            m = min(len(ts) - start, b - i)
+            rows = slice(start, start + m)
+            self._compute(i, ts[rows], us[rows], None if total is None else total[rows])
+            self.fill += m
+            start += m
+            if self.fill == b:
+                self._flush()
+
+    def _compute(self, i: int, t: np.ndarray, u: np.ndarray, total: np.ndarray | None) -> None:
+        """The columns of samples ``u`` (m, n) at times ``t`` (m,) s into rows i to i + m of
+        the block: positions, colours, arrows and energies of the m samples at once, computed
+        in float64 and rounded once into the block's float32 arrays."""
+        m, n, nq = len(t), self.n_beads, self.nq
+        blk = self.block
+        rows = slice(i, i + m)
+        self.t[rows] = t
+        v = u[:, nq : nq + 2 * n]  # (m, 2N) bead velocities, m/s
+        np.add(u[:, : 2 * n], self.site_flat, out=blk["centres"][rows], casting="same_kind")
+        np.multiply(v, self.arrow_scale, out=blk["arrows"][rows], casting="same_kind")
+        v2 = np.multiply(v, v, out=self.v2[rows])  # kept: the kinetic energy is the block's
+        level = np.add(v2[:, 0::2], v2[:, 1::2], out=self.level[rows])  # |v|², m²/s²
+        np.sqrt(level, out=level)  # np.hypot is 5x slower
+        level *= (_LUT_SIZE - 1) / self.v_max
+        np.minimum(level, _LUT_SIZE - 1, out=level)
+        np.take(self.lut, level.astype(np.intp), out=blk["colors"][rows])
+        blk["total"][rows] = self.system.total_energy(u) if total is None else total
+        if s := len(self.striker_sphere):
+            np.add(
+                self.striker_site,
+                u[:, self.striker_q].reshape(m, s, 2),
+                out=blk["strikers"][rows],
+                casting="same_kind",
+            )
+        if w := len(self.mwall_dof):
+            blk["segments"][i * w : (i + m) * w] = self._wall_segments(u[:, self.mwall_dof])
+        for bead in self.probes:
+            np.sqrt(v2[:, 2 * bead] + v2[:, 2 * bead + 1], out=blk[f"probe {bead}"][rows])
 
     def _flush(self) -> None:
-        """Send the buffered samples: one send_columns call per entity."""
+        """Send the block's samples: one send_columns call per entity."""
         if self.fill:
             m, self.fill = self.fill, 0
-            self._send(self.t[:m], self.u[:m])
+            # ½ Σ M v² of the block's samples in one product over their v² (J)
+            kinetic = self.block["kinetic"][:m]
+            np.matmul(self.v2[:m], self.bead_masses, out=kinetic)
+            kinetic *= 0.5
+            self._send(m)
+            self.block = None
             if self.opts["mode"] == "save":
                 # Rerun's writer thread only logs a full disk and drops the rest: stop the
                 # run instead, with the recording whole up to its last written batch.
                 _check_space(self.path("path"), m * (32 * self.n_beads + 64))
 
-    def _send(self, t: np.ndarray, u: np.ndarray) -> None:
-        """Send samples at times ``t`` (m,) s of states ``u`` (m, n)."""
-        m, n, nq = len(t), self.n_beads, self.nq
-        times = [_sim_time(t)]
+    def _send(self, m: int) -> None:
+        """Send the block's first ``m`` samples, every column already computed, as ready
+        Arrow arrays (see _column)."""
+        n = self.n_beads
+        times = [_sim_time(self.t[:m])]
         send = self.rec.send_columns
+        full = m == self.opts["batch"]
+
+        def values(name: str):
+            array = self.arrays[name]
+            return array if full else array.slice(0, m * self.per_sample.get(name, 1))
 
         def offsets(each: int):
             return self.offsets[each].slice(0, m + 1)
 
-        # Positions, colours, arrows and energies of the whole batch at once, computed in
-        # float64 and rounded once into fresh float32 arrays in Arrow's memory (see
-        # _arrow_empty), which Rerun takes as they are (see _column).
-        v = u[:, nq : nq + 2 * n]  # (m, 2N) bead velocities, m/s
-        centres, centres_a = _arrow_empty((m, 2 * n), np.float32)
-        np.add(u[:, : 2 * n], self.site_flat, out=centres, casting="same_kind")
-        arrows, arrows_a = _arrow_empty((m, 2 * n), np.float32)
-        np.multiply(v, self.arrow_scale, out=arrows, casting="same_kind")
-        v2 = np.multiply(v, v, out=self.v2[:m])
-        kinetic, kinetic_a = _arrow_empty((m,), np.float64)
-        np.matmul(v2, self.bead_masses, out=kinetic)
-        kinetic *= 0.5  # J
-        level = np.add(v2[:, 0::2], v2[:, 1::2], out=self.level[:m])  # |v|², m²/s²
-        np.sqrt(level, out=level)  # np.hypot is 5x slower
-        level *= (_LUT_SIZE - 1) / self.v_max
-        np.minimum(level, _LUT_SIZE - 1, out=level)
-        colors, colors_a = _arrow_empty((m, n), np.uint32)
-        np.take(self.lut, level.astype(np.intp), out=colors)
+        centres = values("centres")
         send(
             "crystal/beads",
             indexes=times,
             columns=[
-                _column("Points2D:positions", centres_a, offsets(n)),
-                _column("Points2D:colors", colors_a, offsets(n)),
+                _column("Points2D:positions", centres, offsets(n)),
+                _column("Points2D:colors", values("colors"), offsets(n)),
             ],
         )
         send(
             "crystal/velocity",
             indexes=times,
             columns=[
-                _column("Arrows2D:origins", centres_a, offsets(n)),
-                _column("Arrows2D:vectors", arrows_a, offsets(n)),
+                _column("Arrows2D:origins", centres, offsets(n)),
+                _column("Arrows2D:vectors", values("arrows"), offsets(n)),
             ],
         )
         if s := len(self.striker_sphere):
-            strikers, strikers_a = _arrow_empty((m, s, 2), np.float32)
-            np.add(
-                self.striker_site,
-                u[:, self.striker_q].reshape(m, s, 2),
-                out=strikers,
-                casting="same_kind",
-            )
             send(
                 "crystal/strikers",
                 indexes=times,
-                columns=[_column("Points2D:positions", strikers_a, offsets(s))],
+                columns=[_column("Points2D:positions", values("strikers"), offsets(s))],
             )
         if w := len(self.mwall_dof):
-            segments, segments_a = _arrow_empty((m * w, 2, 2), np.float32)
-            segments[...] = self._wall_segments(u[:, self.mwall_dof])
             send(
                 "crystal/moving_walls",
                 indexes=times,
-                columns=[_column("LineStrips2D:strips", segments_a, offsets(w))],
+                columns=[_column("LineStrips2D:strips", values("segments"), offsets(w))],
             )
-        send("energy/kinetic", indexes=times, columns=[_column(_SCALARS, kinetic_a, offsets(1))])
-        total, total_a = _arrow_empty((m,), np.float64)
-        total[:] = self.system.total_energy(u)
-        send("energy/total", indexes=times, columns=[_column(_SCALARS, total_a, offsets(1))])
+        for entity, name in (("energy/kinetic", "kinetic"), ("energy/total", "total")):
+            send(entity, indexes=times, columns=[_column(_SCALARS, values(name), offsets(1))])
         for bead in self.probes:
-            speed, speed_a = _arrow_empty((m,), np.float64)
-            np.sqrt(v2[:, 2 * bead] + v2[:, 2 * bead + 1], out=speed)
             send(
                 f"probes/bead_{bead}/speed",
                 indexes=times,
-                columns=[_column(_SCALARS, speed_a, offsets(1))],
+                columns=[_column(_SCALARS, values(f"probe {bead}"), offsets(1))],
             )
 
     def _strikers_and_walls(self, system: System) -> None:
@@ -529,6 +578,7 @@ def _check_space(path, need: int) -> None:
         )
 
 
+@functools.cache
 def _components() -> dict[str, tuple[rr.ComponentDescriptor, type, pa.DataType]]:
     """Descriptor, batch class and Arrow type of each component the samples log."""
     import rerun as rr

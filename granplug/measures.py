@@ -94,10 +94,27 @@ def _row_maxima(us, offset, beads, starts, out):  # pragma: no cover - compiled
             lo, hi = starts[k], starts[k + 1]
             if lo == hi:
                 continue  # an empty row stays 0, as in row_maxima
+            # The largest |v|² first (no hypot), then hypot only of the beads whose |v|² is
+            # within rounding of it: hypot and the rounded square differ by a few ulp, so the
+            # fastest bead by hypot is among them. Squares that overflow, underflow or are
+            # NaN take hypot of every bead instead.
+            big = 0.0
+            for c in range(lo, hi):
+                j = offset + 2 * beads[c]
+                x, y = us[s, j], us[s, j + 1]
+                q = x * x + y * y
+                if not q <= big:  # larger, or NaN
+                    big = q
+                    if q != q:
+                        break
+            cut = big * (1.0 - 1e-12) if 1e-280 < big < 1e280 else -1.0
             best = -math.inf
             for c in range(lo, hi):
                 j = offset + 2 * beads[c]
-                v = math.hypot(us[s, j], us[s, j + 1])
+                x, y = us[s, j], us[s, j + 1]
+                if x * x + y * y < cut:
+                    continue
+                v = math.hypot(x, y)
                 if v != v:  # NaN wins, as in numpy's max
                     best = v
                     break

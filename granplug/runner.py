@@ -319,7 +319,8 @@ def compute_metrics(
         if _one_direction(system):
             s = system.strikers[0]
             rows = system.rows_from(s.target, s.direction)
-            speed = measures.row_maxima(system.speed(sol.u), rows)
+            # the rows' maxima straight from the states (only the rows' beads, no |v| array)
+            speed = measures.batch_row_maxima(sol.u, system.nq, measures.row_members(rows))
             m["front_speed"] = measures.front_speed(sol.t, speed, system.geometry.radius)
             if int(rows.max()) < measures.FRONT_LAST_ROW:
                 reasons["front_speed"] = (

@@ -209,3 +209,87 @@ def test_metrics_count_contacts_calls_and_events(tmp_path):
     assert m["solver"]["jvp_calls"] == 0
     assert m["events"] == [{"t": 2e-5, "name": "strike", "index": 0, "striker": 37}]
     assert res.solution.events[0].info == {"striker": 37}
+
+
+def test_batch_row_maxima_is_row_maxima_of_the_speeds():
+    """The compiled pass gives exactly numpy's maxima of hypot(vx, vy) per row, for
+    speeds over hundreds of orders of magnitude (squares that underflow or overflow),
+    near-ties a few ulp apart, NaN and inf, and a row with no bead (0)."""
+    from granplug.measures import batch_row_maxima, row_maxima, row_members
+
+    rng = np.random.default_rng(7)
+    n, nq, m = 60, 130, 40
+    rows = rng.integers(-1, 13, n)
+    rows[rows == 4] = 20  # row 4 has no bead
+    members = row_members(rows)
+    for trial in range(60):
+        us = rng.standard_normal((m, 2 * nq)) * 10.0 ** rng.uniform(-200, 200, (m, 1))
+        if trial % 3 == 0:
+            with np.errstate(over="ignore"):
+                us[:, nq:] *= 10.0 ** rng.integers(-330, 300, (m, nq)).astype(float)
+        if trial % 4 == 0:  # near-ties: |v| a few ulp apart
+            us[:, nq : nq + 2 * n : 2] = 1.0 + rng.integers(0, 3, (m, n)) * 2.2e-16
+            us[:, nq + 1 : nq + 2 * n : 2] = 1e-9 * rng.random((m, n))
+        if trial % 5 == 0:
+            us[rng.integers(m), nq + 2 * rng.integers(n)] = np.nan
+        if trial % 7 == 0:
+            us[rng.integers(m), nq + 2 * rng.integers(n) + 1] = np.inf
+        v = us[:, nq : nq + 2 * n].reshape(m, n, 2)
+        with np.errstate(all="ignore"):
+            expected = row_maxima(np.hypot(v[..., 0], v[..., 1]), rows)
+        got = batch_row_maxima(us, nq, members)
+        assert np.array_equal(got, expected, equal_nan=True), trial
+    assert np.all(got[:, 3] == 0.0)
+
+
+def test_energy_and_recording_agree_on_every_sample(tmp_path):
+    """The energy observer and the recording share each batch's total energy: both hold,
+    for every sample, the kinetic energy of the beads and the total energy of the crystal
+    computed from the saved states (an elastic strike on a hexagon of size 4)."""
+    from granplug.recording import load_recording
+
+    sc = scenario_from_dict(
+        {
+            "basin": {"shape": "hexagon", "size": 4},
+            "strikers": [{"kind": "single", "edge": "top", "v0": 0.4}],
+            "run": {"t_end": 2e-4, "save_every": 1e-6},
+            "observers": [
+                {"kind": "energy", "plot": ""},
+                {"kind": "rerun", "path": "run.rrd", "batch": 100},
+            ],
+        }
+    )
+    res = sc.run(tmp_path, progress=False)
+    s, sol = res.system, res.solution
+    nb2 = 2 * s.n_beads
+    v = sol.u[:, s.nq :]
+    kinetic = 0.5 * np.sum(v[:, :nb2] ** 2 * s.masses[:nb2], axis=1)
+    rows = list(csv.DictReader((tmp_path / "energy.csv").open()))
+    assert len(rows) == len(sol.t) == 201
+    csv_ke = np.array([float(r["kinetic_energy_J"]) for r in rows])
+    csv_te = np.array([float(r["total_energy_J"]) for r in rows])
+    rec = load_recording(tmp_path / "run.rrd")
+    np.testing.assert_allclose(csv_ke, kinetic, rtol=1e-12, atol=1e-30)
+    np.testing.assert_allclose(rec["kinetic_energy"], kinetic, rtol=1e-12, atol=1e-30)
+    # the strike's energy, ½ m v0², is kept to the solver's accuracy at every sample
+    e0 = 0.5 * s.masses[s.nq - 1] * 0.4**2
+    np.testing.assert_allclose(csv_te, e0, rtol=1e-3)
+    np.testing.assert_array_equal(rec["total_energy"], csv_te)
+
+
+def test_batch_total_energy_is_computed_once_per_batch():
+    from granplug.observers import batch_total_energy
+
+    sc = scenario_from_dict(
+        {"basin": {"shape": "hexagon", "size": 4}, "strikers": [{"kind": "single", "v0": 0.4}]}
+    )
+    s = sc.build_system()
+    us = np.tile(s.u0, (3, 1))
+    us[1, : s.nq] += 1e-7  # a displaced state: some elastic energy
+    first = batch_total_energy(s, us)
+    np.testing.assert_array_equal(first, s.total_energy(us))
+    assert batch_total_energy(s, us) is first  # the same batch: not computed again
+    again = batch_total_energy(s, us.copy())  # another array: computed for it
+    assert again is not first
+    np.testing.assert_array_equal(again, first)
+    assert not first.flags.writeable

@@ -39,9 +39,11 @@ and each column goes to Rerun as a ready Arrow array of the component's own type
 from __future__ import annotations
 
 import functools
+import math
 from collections.abc import Callable
 from typing import TYPE_CHECKING
 
+import numba as nb
 import numpy as np
 
 from granplug import Observer, Option, ScenarioError, hookimpl
@@ -369,7 +371,6 @@ class Rerun(Observer):
         # Scratch reused from batch to batch: Rerun only ever gets arrays computed from them.
         self.t = np.empty(b)
         self.v2 = np.empty((b, 2 * self.n_beads))
-        self.level = np.empty((b, self.n_beads))
         # Sample k's instances are rows offsets[k] to offsets[k + 1] of a column; a batch of
         # m samples uses the first m + 1. Held here for the whole run, so Rerun's writer never
         # frees them (see _arrow_empty).
@@ -433,15 +434,24 @@ class Rerun(Observer):
         blk = self.block
         rows = slice(i, i + m)
         self.t[rows] = t
-        v = u[:, nq : nq + 2 * n]  # (m, 2N) bead velocities, m/s
-        np.add(u[:, : 2 * n], self.site_flat, out=blk["centres"][rows], casting="same_kind")
-        np.multiply(v, self.arrow_scale, out=blk["arrows"][rows], casting="same_kind")
-        v2 = np.multiply(v, v, out=self.v2[rows])  # kept: the kinetic energy is the block's
-        level = np.add(v2[:, 0::2], v2[:, 1::2], out=self.level[rows])  # |v|², m²/s²
-        np.sqrt(level, out=level)  # np.hypot is 5x slower
-        level *= (_LUT_SIZE - 1) / self.v_max
-        np.minimum(level, _LUT_SIZE - 1, out=level)
-        np.take(self.lut, level.astype(np.intp), out=blk["colors"][rows])
+        # centres, arrows, |v|² (kept: the kinetic energy is the block's) and colours in
+        # one compiled pass over the m samples, the same arithmetic as numpy's
+        v2 = self.v2[rows]
+        bad = _bead_columns(
+            u,
+            nq,
+            n,
+            self.site_flat,
+            self.arrow_scale,
+            (_LUT_SIZE - 1) / self.v_max,
+            self.lut,
+            blk["centres"][rows],
+            blk["arrows"][rows],
+            v2,
+            blk["colors"][rows],
+        )
+        if bad:
+            raise ValueError(f"{bad} bead speeds are not a number: no colour for them")
         blk["total"][rows] = self.system.total_energy(u) if total is None else total
         if s := len(self.striker_sphere):
             np.add(
@@ -604,6 +614,32 @@ def _components() -> dict[str, tuple[rr.ComponentDescriptor, type, pa.DataType]]
         name: (d, batch, batch(examples[batch]).as_arrow_array().type)
         for name, (d, batch) in found.items()
     }
+
+
+@nb.njit(cache=True, nogil=True)
+def _bead_columns(u, nq, n, sites, scale, per_level, lut, centres, arrows, v2, colors):
+    """Per sample s and bead i of states ``u`` (m, ≥ 2 nq): float32 centre (sites + u) and
+    arrow (v × scale), float64 v² per component, and the colour ``lut[min(|v| per_level,
+    len(lut) − 1)]``, each rounded as numpy rounds them. Returns how many speeds are NaN
+    (those get no colour)."""
+    top = float(lut.shape[0] - 1)
+    bad = 0
+    for s in range(u.shape[0]):
+        for i in range(n):
+            x, y = 2 * i, 2 * i + 1
+            centres[s, x] = np.float32(u[s, x] + sites[x])
+            centres[s, y] = np.float32(u[s, y] + sites[y])
+            vx, vy = u[s, nq + x], u[s, nq + y]
+            arrows[s, x] = np.float32(vx * scale)
+            arrows[s, y] = np.float32(vy * scale)
+            a, b = vx * vx, vy * vy
+            v2[s, x], v2[s, y] = a, b
+            level = math.sqrt(a + b) * per_level
+            if level != level:
+                bad += 1
+                continue
+            colors[s, i] = lut[int(min(level, top))]
+    return bad
 
 
 def _arrow_empty(shape: tuple[int, ...], dtype: type) -> tuple[np.ndarray, pa.Array]:

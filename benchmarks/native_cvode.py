@@ -9,6 +9,7 @@ Python share of the default is granplug's driver time outside CVODE's calls (the
 Python inside them: ``python_callbacks`` is 0) over the wall time.
 
     python benchmarks/native_cvode.py [--repeats 5] [--cases hexagon circle] [--demo]
+    python benchmarks/native_cvode.py --cases --demo --repeats 5   # the demo only
 """
 
 from __future__ import annotations
@@ -122,42 +123,119 @@ def report(case, table: dict) -> list[str]:
     return out + [""]
 
 
+DEMO_OBSERVERS = ("snapshots", "energy", "front", "rerun")
+
+
+class _Clock:
+    """Time spent in each observer's ``on_samples`` and ``on_finish`` and in the runner's
+    ``write_outputs`` (s), by wrapping them while the demo runs."""
+
+    def __init__(self):
+        import granplug.runner as runner
+        from granplug.plugins import get_plugins
+
+        self.spent: dict[str, float] = {}
+        self.undo = []
+        for kind in DEMO_OBSERVERS:
+            cls = get_plugins().get("observer", kind)
+            for method in ("on_samples", "on_finish"):
+                self._wrap(cls, method, f"{kind}.{method}")
+        self._wrap(runner, "write_outputs", "write_outputs")
+
+    def _wrap(self, owner, name, key):
+        f = getattr(owner, name)
+
+        def timed(*args, **kwargs):
+            t0 = time.perf_counter()
+            try:
+                return f(*args, **kwargs)
+            finally:
+                self.spent[key] = self.spent.get(key, 0.0) + time.perf_counter() - t0
+
+        setattr(owner, name, timed)
+        self.undo.append((owner, name, f))
+
+    def restore(self):
+        for owner, name, f in reversed(self.undo):
+            setattr(owner, name, f)
+
+
 def demo(repeats: int) -> list[str]:
-    """The demo scenario's 10 ms, 10,001-sample run: with its four observers, and without."""
+    """The demo scenario's 10 ms, 10,001-sample run: with no observer, with each of its four
+    alone and with all four, each into a fresh output folder (``solution.npz`` and
+    ``metrics.json`` are written in every case), the variants taking turns ``repeats`` times
+    after one warm-up round (compilation, imports). Medians; the ratios are to the run with
+    no observer, measured in the same rounds."""
+    import dataclasses
+
     path = Path(__file__).resolve().parents[1] / "examples" / "hexagon_edge_strike.toml"
     sc = load_scenario(path)
+    every = {o["kind"]: o for o in sc.data["observers"]}
+    variants = {"none": [], **{k: [k] for k in DEMO_OBSERVERS}, "all four": list(DEMO_OBSERVERS)}
+    clock = _Clock()
 
-    def run(out):
-        t0 = time.perf_counter()
-        res = sc.run(out, progress=False)
-        assert res.solution.retcode == "Success"
-        return time.perf_counter() - t0, res.solution.stats["wall_time"]
-
-    def full():
+    def run(kinds):
+        data = {**sc.data, "observers": [every[k] for k in kinds]}
+        variant = dataclasses.replace(sc, data=data)
+        clock.spent.clear()
         with tempfile.TemporaryDirectory() as tmp:
-            return run(tmp)
+            t0 = time.perf_counter()
+            res = variant.run(tmp, progress=False)
+            total = time.perf_counter() - t0
+        assert res.solution.retcode == "Success"
+        return {
+            "solve": res.solution.stats["wall_time"],
+            "total": total,
+            "samples": len(res.solution.t),
+            "batches": max(1, -(-len(res.solution.t) // 256)),
+            **clock.spent,
+        }
 
-    run(None)  # compile or load the kernels
-    bare = [run(None) for _ in range(repeats)]
-    obs = [full() for _ in range(max(1, repeats // 2))]
-    b_total, b_solve = (statistics.median(x[i] for x in bare) for i in (0, 1))
-    o_total, o_solve = (statistics.median(x[i] for x in obs) for i in (0, 1))
-    return [
+    try:
+        for kinds in variants.values():  # warm-up: compilation, Rerun's and matplotlib's import
+            run(kinds)
+        runs = {name: [] for name in variants}
+        for _ in range(repeats):
+            for name, kinds in variants.items():
+                runs[name].append(run(kinds))
+    finally:
+        clock.restore()
+
+    def med(name, key):
+        return statistics.median(r.get(key, 0.0) for r in runs[name])
+
+    bare = med("none", "solve")
+    samples = runs["none"][0]["samples"]
+    lines = [
         "### demo: examples/hexagon_edge_strike.toml (10 ms, 10,001 samples)",
         "",
-        "| run | solve (s) | whole run (s) |",
-        "|---|---|---|",
-        f"| no observers (Scenario.run without an output folder) | {b_solve:.3f} | {b_total:.3f} |",
-        f"| its four observers and outputs | {o_solve:.3f} | {o_total:.3f} |",
-        f"| ratio | {o_solve / b_solve:.2f} | {o_total / b_total:.2f} |",
+        f"Medians of {repeats} rounds. Solve: the integration with the observers' per-sample "
+        "work (the solution's `wall_time`); its ratio to the run with no observer; the "
+        "observers' own time in `on_samples` (µs per sample); after the solve: writing "
+        "`solution.npz` and `metrics.json` (`write_outputs`) and the observers' `on_finish` "
+        "(their files and pictures); whole run: `Scenario.run` from start to end.",
         "",
+        "| observers | solve (s) | ratio | on_samples (µs/sample) | write_outputs (s) "
+        "| on_finish (s) | whole run (s) |",
+        "|---|---|---|---|---|---|---|",
     ]
+    for name, kinds in variants.items():
+        on_samples = sum(med(name, f"{k}.on_samples") for k in kinds)
+        on_finish = sum(med(name, f"{k}.on_finish") for k in kinds)
+        solve = med(name, "solve")
+        lines.append(
+            f"| {name} | {solve:.3f} | {solve / bare:.2f} | {1e6 * on_samples / samples:.1f} "
+            f"| {med(name, 'write_outputs'):.3f} | {on_finish:.3f} | {med(name, 'total'):.3f} |"
+        )
+    return [*lines, ""]
 
 
 def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--repeats", type=int, default=5)
-    ap.add_argument("--cases", nargs="+", default=["hexagon", "circle"])
+    ap.add_argument(
+        "--cases", nargs="*", default=["hexagon", "circle"], help="none for the demo only"
+    )
     ap.add_argument("--demo", action="store_true", help="also time the demo's 10 ms run")
     ap.add_argument("--markdown", help="also write the tables to this Markdown file")
     args = ap.parse_args(argv)

@@ -535,12 +535,16 @@ class System:
         """½ Σ M|v|² over the beads of the basin (strikers excluded, as in the paper), J."""
         nb2 = 2 * self.n_beads
         v = u[..., self.nq : self.nq + nb2]
-        return 0.5 * (v * v) @ self.masses[:nb2]
+        half_v2 = v * v
+        half_v2 *= 0.5  # in place: one temporary, not two
+        return half_v2 @ self.masses[:nb2]
 
     def total_energy(self, u: np.ndarray) -> np.ndarray | float:
         """Kinetic energy of every body plus the elastic energy of every contact, J."""
         nq = self.nq
-        ke = 0.5 * (u[..., nq:] ** 2) @ self.masses
+        half_v2 = u[..., nq:] ** 2
+        half_v2 *= 0.5
+        ke = half_v2 @ self.masses
         if u.ndim == 1:
             return float(ke) + self.kernels.potential(u[:nq], self.data)
         stack = np.ascontiguousarray(u.reshape(-1, u.shape[-1]))

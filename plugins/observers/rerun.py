@@ -27,12 +27,14 @@ Entities (coordinates in m, as in the basin's geometry):
 Every static a reader needs is written (and, for a saved file, flushed) before the first
 sample, so a file cut short anywhere after that point still loads up to its last whole sample.
 
-Samples are buffered and sent with one ``send_columns`` call per entity every ``batch``
-samples, so a run of many samples costs a few calls per batch, not one per bead or sample.
-A sample only copies the state vector; per batch, positions, colours, arrows and probe speeds
-come from vectorised numpy, the energies from the compiled kernel over the stacked states,
-and each column goes to Rerun as a ready Arrow array of the component's own type (see
-``_column``). Rerun's own thread encodes and writes them.
+Samples are sent with one ``send_columns`` call per entity every ``batch`` samples, so a run
+of many samples costs a few calls per batch, not one per bead or sample. The states are not
+copied: as a batch of samples arrives, one compiled pass writes the bead centres, arrows and
+colours straight into the Arrow memory of the block being filled, and the energies come from
+the compiled potential kernel over the batch (computed once for this observer and the energy
+observer, see :func:`granplug.observers.batch_total_energy`). Each column goes to Rerun as a
+ready Arrow array of the component's own type (see ``_column``); Rerun's own thread encodes,
+compresses and writes them.
 :func:`granplug.recording.load_recording` reads a saved recording back into arrays.
 """
 

@@ -128,7 +128,8 @@ DEMO_OBSERVERS = ("snapshots", "energy", "front", "rerun")
 
 class _Clock:
     """Time spent in each observer's ``on_samples`` and ``on_finish`` and in the runner's
-    ``write_outputs`` (s), by wrapping them while the demo runs."""
+    ``write_outputs`` (s), by wrapping them while the demo runs; also the main thread's CPU
+    time in them (``<name>.cpu``), which other processes on a shared machine do not inflate."""
 
     def __init__(self):
         import granplug.runner as runner
@@ -146,11 +147,13 @@ class _Clock:
         f = getattr(owner, name)
 
         def timed(*args, **kwargs):
-            t0 = time.perf_counter()
+            t0, c0 = time.perf_counter(), time.thread_time()
             try:
                 return f(*args, **kwargs)
             finally:
                 self.spent[key] = self.spent.get(key, 0.0) + time.perf_counter() - t0
+                cpu = f"{key}.cpu"
+                self.spent[cpu] = self.spent.get(cpu, 0.0) + time.thread_time() - c0
 
         setattr(owner, name, timed)
         self.undo.append((owner, name, f))
@@ -187,7 +190,6 @@ def demo(repeats: int) -> list[str]:
             "solve": res.solution.stats["wall_time"],
             "total": total,
             "samples": len(res.solution.t),
-            "batches": max(1, -(-len(res.solution.t) // 256)),
             **clock.spent,
         }
 
@@ -211,21 +213,24 @@ def demo(repeats: int) -> list[str]:
         "",
         f"Medians of {repeats} rounds. Solve: the integration with the observers' per-sample "
         "work (the solution's `wall_time`); its ratio to the run with no observer; the "
-        "observers' own time in `on_samples` (µs per sample); after the solve: writing "
+        "observers' own time in `on_samples` (µs per sample, wall and main-thread CPU; "
+        "Rerun's writer thread works beside it); after the solve: writing "
         "`solution.npz` and `metrics.json` (`write_outputs`) and the observers' `on_finish` "
         "(their files and pictures); whole run: `Scenario.run` from start to end.",
         "",
-        "| observers | solve (s) | ratio | on_samples (µs/sample) | write_outputs (s) "
-        "| on_finish (s) | whole run (s) |",
-        "|---|---|---|---|---|---|---|",
+        "| observers | solve (s) | ratio | on_samples (µs/sample) | on_samples CPU "
+        "| write_outputs (s) | on_finish (s) | whole run (s) |",
+        "|---|---|---|---|---|---|---|---|",
     ]
     for name, kinds in variants.items():
         on_samples = sum(med(name, f"{k}.on_samples") for k in kinds)
+        cpu = sum(med(name, f"{k}.on_samples.cpu") for k in kinds)
         on_finish = sum(med(name, f"{k}.on_finish") for k in kinds)
         solve = med(name, "solve")
         lines.append(
             f"| {name} | {solve:.3f} | {solve / bare:.2f} | {1e6 * on_samples / samples:.1f} "
-            f"| {med(name, 'write_outputs'):.3f} | {on_finish:.3f} | {med(name, 'total'):.3f} |"
+            f"| {1e6 * cpu / samples:.1f} | {med(name, 'write_outputs'):.3f} | {on_finish:.3f} "
+            f"| {med(name, 'total'):.3f} |"
         )
     return [*lines, ""]
 

@@ -182,8 +182,10 @@ def test_an_observer_path_in_a_read_only_folder_is_refused_up_front(tmp_path, re
 
 @pytest.fixture
 def tiny_disk(tmp_path):
-    """A 2 MB file system (tmpfs): the demo's outputs need ~180 MB."""
-    yield from tmpfs(tmp_path / "tiny", "size=2m")
+    """An 8 MB file system (tmpfs): the demo's outputs need ~180 MB, and its recording fills it
+    after a few batches (so the free space must be checked at every batch, not only at the
+    first)."""
+    yield from tmpfs(tmp_path / "tiny", "size=8m")
 
 
 @pytest.mark.filterwarnings("ignore::granplug.recording.IncompleteRecordingWarning")

@@ -110,6 +110,7 @@ def granplug_run(scenario: Path, out: Path) -> subprocess.Popen:
     )
 
 
+@pytest.mark.slow  # five real runs, four killed (~20 s): make test-slow, and CI
 def test_sigkill_at_random_moments_leaves_no_truncated_file(tmp_path):
     scenario = tmp_path / "s.toml"
     scenario.write_text(SCENARIO)

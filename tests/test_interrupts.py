@@ -139,7 +139,11 @@ SWEEP = textwrap.dedent(
 )
 
 
-@pytest.mark.parametrize("sig", [signal.SIGINT, signal.SIGTERM], ids=["SIGINT", "SIGTERM"])
+@pytest.mark.parametrize(
+    "sig",
+    [signal.SIGINT, pytest.param(signal.SIGTERM, marks=pytest.mark.slow)],  # it resumes: ~17 s
+    ids=["SIGINT", "SIGTERM"],
+)
 def test_a_signal_ends_a_sweep_keeping_its_finished_rows(tmp_path, sig):
     path = tmp_path / "sweep.toml"
     path.write_text(SWEEP)

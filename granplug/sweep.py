@@ -417,6 +417,7 @@ def run_sweep(
     columns = ["run_id", *sweep.keys, *METRIC_COLUMNS]
     done: dict[str, dict] = {}
     stale = 0
+    digests = {r.id: _digest(sweep, r) for r in runs}  # once: each copies the base scenario
     if table_path.exists():
         if not resume:
             raise ScenarioError(
@@ -424,7 +425,6 @@ def run_sweep(
                 f"runs, or choose another --out",
                 path=str(table_path),
             )
-        digests = {r.id: _digest(sweep, r) for r in runs}
         kept = [r for r in read_table(table_path, columns) if r["status"] == "ok"]
         done = {r["run_id"]: r for r in kept if r.get("digest") == digests.get(r["run_id"])}
         stale = sum(1 for r in kept if r["run_id"] in digests and r["run_id"] not in done)
@@ -439,7 +439,7 @@ def run_sweep(
         for r in todo:
             if r.index in invalid:
                 rows[r.id] = _row(
-                    r, {"status": "failed", "error": invalid[r.index], "digest": _digest(sweep, r)}
+                    r, {"status": "failed", "error": invalid[r.index], "digest": digests[r.id]}
                 )
                 table.write(rows[r.id])
                 bar.update(1)
@@ -463,7 +463,7 @@ def run_sweep(
                     }
                 else:
                     fields = {"status": "ok", **result}
-                fields.update(digest=_digest(sweep, run), wall_time=info.get("wall_time"))
+                fields.update(digest=digests[run.id], wall_time=info.get("wall_time"))
                 rows[run.id] = _row(run, fields)
                 table.write(rows[run.id])
                 bar.update(1)

@@ -16,6 +16,7 @@ computes the total energy of a batch once and gives it to each observer that ask
 
 from __future__ import annotations
 
+import os
 import weakref
 from functools import cached_property
 from pathlib import Path
@@ -125,8 +126,6 @@ class Observer:
         for options that do not fit ``system``. Called after the system is built and before
         anything is written or integrated. The base class checks that every file of
         :meth:`outputs` lies in the output folder or in a folder that exists and can be written."""
-        import os
-
         from .errors import ScenarioError
 
         for key, path in self.outputs().items():

@@ -190,11 +190,8 @@ def check_overlaps(scenario, system) -> None:
         return
     delta, v = system.scales()
     peak = delta / radius
-    n = max(
-        range(len(scenario.data["strikers"])),
-        key=lambda k: scenario.data["strikers"][k].get("v0", 0.0),
-        default=0,
-    )
+    speeds = [s.get("v0", 0.0) for s in scenario.data["strikers"]]
+    n = int(np.argmax(speeds)) if speeds else 0  # the fastest striker's table
     if peak > HERTZ_RANGE:
         limit = v * (HERTZ_RANGE / peak) ** 1.25  # the peak overlap grows as v0^(4/5)
         raise ScenarioError(
@@ -244,12 +241,18 @@ def _planned_outputs(scenario, out_dir: Path, observers: list[Observer]) -> dict
             )
         planned[resolved] = who
 
+    for path, who, key in _outputs(out_dir, observers):
+        claim(path, who, key)
+    return planned
+
+
+def _outputs(out_dir: Path, observers: list[Observer]):
+    """``(path, who writes it, its key path or None)`` for every file of the run."""
     for name in CORE_OUTPUTS:
-        claim(out_dir / name, f"the run itself ({name})", None)
+        yield out_dir / name, f"the run itself ({name})", None
     for n, observer in enumerate(observers):
         for key, path in observer.outputs().items():
-            claim(path, f"observers.{n}.{key} ({observer.name})", f"observers.{n}.{key}")
-    return planned
+            yield path, f"observers.{n}.{key} ({observer.name})", f"observers.{n}.{key}"
 
 
 def _claim(out_dir: Path, planned: dict[Path, str], overwrite: bool) -> None:
@@ -417,13 +420,9 @@ def write_outputs(out_dir, scenario, system, sol, observers) -> dict:
         return metrics
     inside = out_dir.resolve()
     metrics["outputs"] = [
-        *CORE_OUTPUTS,
-        *(
-            p.resolve().relative_to(inside).as_posix()
-            for o in observers
-            for p in o.outputs().values()
-            if p.resolve().is_relative_to(inside)
-        ),
+        p.resolve().relative_to(inside).as_posix()
+        for p, _, _ in _outputs(out_dir, observers)
+        if p.resolve().is_relative_to(inside)
     ]
     rows = (
         system.rows_from(system.strikers[0].target, system.strikers[0].direction)

@@ -31,6 +31,7 @@ from work_precision import (
     velocity_error,
 )
 
+from granplug import runner
 from granplug.scenario import load_scenario
 
 TARGETS = (1e-2, 1e-3, 1e-4)
@@ -135,6 +136,7 @@ def report(case, table: dict) -> list[str]:
 
 
 DEMO_OBSERVERS = ("snapshots", "energy", "front", "rerun")
+IN_TURN = "all four, in turn (observer_thread=False)"
 
 
 class _Clock:
@@ -186,15 +188,25 @@ def demo(repeats: int) -> list[str]:
     sc = load_scenario(path)
     every = {o["kind"]: o for o in sc.data["observers"]}
     variants = {"none": [], **{k: [k] for k in DEMO_OBSERVERS}, "all four": list(DEMO_OBSERVERS)}
+    # the same four with the observers called in the driver's thread, in turn with CVODE
+    variants[IN_TURN] = list(DEMO_OBSERVERS)
     clock = _Clock()
+    threaded_solve = runner.solve
 
-    def run(kinds):
+    def in_turn(*args, **kwargs):
+        return threaded_solve(*args, observer_thread=False, **kwargs)
+
+    def run(kinds, name=""):
         data = {**sc.data, "observers": [every[k] for k in kinds]}
         variant = dataclasses.replace(sc, data=data)
         clock.spent.clear()
+        runner.solve = in_turn if name == IN_TURN else threaded_solve
         with tempfile.TemporaryDirectory() as tmp:
             t0 = time.perf_counter()
-            res = variant.run(tmp, progress=False)
+            try:
+                res = variant.run(tmp, progress=False)
+            finally:
+                runner.solve = threaded_solve
             total = time.perf_counter() - t0
         assert res.solution.retcode == "Success"
         return {
@@ -205,12 +217,12 @@ def demo(repeats: int) -> list[str]:
         }
 
     try:
-        for kinds in variants.values():  # warm-up: compilation, Rerun's and matplotlib's import
-            run(kinds)
+        for name, kinds in variants.items():  # warm-up: compilation, Rerun's, matplotlib's import
+            run(kinds, name)
         runs = {name: [] for name in variants}
         for _ in range(repeats):
             for name, kinds in variants.items():
-                runs[name].append(run(kinds))
+                runs[name].append(run(kinds, name))
     finally:
         clock.restore()
 

@@ -25,6 +25,7 @@ from .callbacks import (
     VectorContinuousCallback,
     flatten,
 )
+from .delivery import Delivery
 from .interrupt import StopRequest
 from .problem import ODEProblem
 from .solution import Event, Solution
@@ -42,6 +43,7 @@ def solve(
     save_samples: bool = True,
     progress: bool | str = "auto",
     dense: bool = False,
+    observer_thread: bool = True,
     **alg_options: Any,
 ) -> Solution:
     """Integrate ``prob`` with ``alg`` (an :class:`Algorithm`, a registered solver's name, or
@@ -68,6 +70,12 @@ def solve(
       any time as a sample saved there. Memory grows with the number of steps (a few
       state-sized rows per step: see :mod:`granplug.ode.dense`). Refused (ValueError) by an
       algorithm that cannot give its interpolant (``sksundae-*``).
+    - ``observer_thread``: with compiled sample batches (the native CVODE), the observers get
+      each batch on one worker thread while the integrator computes the next, so their work
+      and the integration share the cores (:mod:`granplug.ode.delivery`); every observer still
+      sees every sample and event in order, one call at a time, and ``on_start`` and
+      ``on_finish`` run in the caller's thread. False calls them in the caller's thread, in
+      turn with the integrator.
 
     A failure of the integrator returns a solution with ``retcode == "Failure"`` holding every
     sample saved so far; a failing observer raises :class:`~granplug.errors.ObserverError`
@@ -148,13 +156,16 @@ def solve(
         _call(obs, "on_start", prob, sol=sol)
     stepper.reset(t0, prob.u0)
     batch = _Batch.make(stepper, n)
+    threaded = observer_thread and batch is not None and bool(observers)
+    if threaded:
+        batch.buffers = 2  # the observers read one block while the integrator fills the other
+    deliver = Delivery(observers, record, sol, threaded=threaded)
     bar = _progress_bar(progress, t0, t1)
 
     t = t0
     i = 0
     if len(times) and times[0] == t0:
         record.save(t0, prob.u0)
-        _notify(observers, t0, prob.u0, record, sol)
         i = 1
     j = 0  # next preset
     last_root: dict[int, float] = {}
@@ -162,6 +173,8 @@ def solve(
     retcode, message = "Success", ""
     stop = StopRequest.install()
     try:
+        if i:
+            deliver.sample(t0, prob.u0)
         while t < t1:
             if stop:  # SIGINT or SIGTERM: end here, at a sample, as after a failure
                 retcode, message = "Interrupted", f"interrupted by {stop.name}"
@@ -174,7 +187,8 @@ def solve(
                 k, res = stepper.advance_batch(times, i, end, tstop, batch.t, out)
                 if k:
                     record.save_block(batch.t[:k], out[:k])
-                    _notify_batch(observers, batch.t[:k], out[:k], record, sol)
+                    deliver.samples(batch.t[:k], out[:k])
+                    batch.turn()
                     i += k
                     if bar is not None:
                         bar.update(float(batch.t[k - 1]))
@@ -203,10 +217,7 @@ def solve(
                     else:
                         cb.affect(integ)
                     _event(
-                        sol,
-                        observers,
-                        Event(t, cb.name, comp, integ.info, before, integ.u.copy()),
-                        record,
+                        sol, deliver, Event(t, cb.name, comp, integ.info, before, integ.u.copy())
                     )
                 if integ.terminated:
                     record.save(t, integ.u)
@@ -217,7 +228,7 @@ def solve(
                 continue
             if i < len(times) and t >= times[i]:
                 record.save(t, res.u)
-                _notify(observers, t, res.u, record, sol)
+                deliver.sample(t, res.u)
                 i += 1
                 if bar is not None:
                     bar.update(t)
@@ -228,16 +239,13 @@ def solve(
                     integ.info = {}
                     before = integ.u.copy()
                     cb.affect(integ)
-                    _event(
-                        sol,
-                        observers,
-                        Event(t, cb.name, 0, integ.info, before, integ.u.copy()),
-                        record,
-                    )
+                    _event(sol, deliver, Event(t, cb.name, 0, integ.info, before, integ.u.copy()))
                     j += 1
                 stepper.reset(t, integ.u)
                 sol.segments.append((t, copy.deepcopy(p)))
+        deliver.drain()  # the observers have seen every sample before they finish
     except ObserverError as err:
+        deliver.close()
         _finish(sol, record, stepper, wall0, "Failure", str(err), t)
         _close(stepper)
         err.solution = sol
@@ -248,6 +256,7 @@ def solve(
                 _call(obs, "on_finish", sol, sol=sol)
         raise
     finally:
+        deliver.close()
         stop.restore()
         if bar is not None:
             bar.close()
@@ -334,21 +343,37 @@ def _finish(sol, record, stepper, wall0, retcode, message, t) -> None:
 
 class _Batch:
     """Scratch rows for a stepper that saves samples in compiled batches
-    (``advance_batch``): at most 256 samples, and at most 64 MB, per batch."""
+    (``advance_batch``): at most 256 samples, and at most 64 MB, per batch. With
+    ``buffers = 2`` (observers on a worker thread) :meth:`turn` alternates two blocks, so the
+    integrator fills one while the observers read the other."""
 
     ROWS, BYTES = 256, 64 * 2**20
 
     def __init__(self, rows: int, n: int):
         self.rows = rows
-        self.t = np.empty(rows)
+        self.buffers = 1
         self._n = n
-        self._u: np.ndarray | None = None
+        self._t: list[np.ndarray] = [np.empty(rows)]
+        self._u: list[np.ndarray | None] = [None]
+        self._current = 0
+
+    @property
+    def t(self) -> np.ndarray:
+        return self._t[self._current]
 
     @property
     def u(self) -> np.ndarray:
-        if self._u is None:  # only used when the samples are not all kept
-            self._u = np.empty((self.rows, self._n))
-        return self._u
+        if self._u[self._current] is None:  # only used when the samples are not all kept
+            self._u[self._current] = np.empty((self.rows, self._n))
+        return self._u[self._current]
+
+    def turn(self) -> None:
+        """Switch to the next block (after handing the current one to the observers)."""
+        if self.buffers > 1:
+            while len(self._t) < self.buffers:
+                self._t.append(np.empty(self.rows))
+                self._u.append(None)
+            self._current = (self._current + 1) % self.buffers
 
     @classmethod
     def make(cls, stepper, n: int) -> _Batch | None:
@@ -359,29 +384,6 @@ class _Batch:
         return cls(max(1, min(cls.ROWS, cls.BYTES // (8 * n))), n)
 
 
-def _notify_batch(observers, ts, us, record, sol) -> None:
-    """Samples ``us`` (k, n) at times ``ts`` (k,) to the observers: the whole batch to each
-    one with ``on_samples(ts, us)``, then sample by sample to those with only
-    ``on_sample(t, u)``, each sample to all of them in turn, as without batches."""
-    single = []
-    for obs in observers:
-        if getattr(obs, "on_samples", None) is not None:
-            _call(obs, "on_samples", ts, us, sol=sol, record=record)
-        elif getattr(obs, "on_sample", None) is not None:
-            single.append(obs)
-    if not single:
-        return
-    for m, (t, u) in enumerate(zip(ts, us, strict=True)):
-        for obs in single:
-            try:
-                _call(obs, "on_sample", float(t), u, sol=sol, record=record)
-            except ObserverError as err:
-                # as if sampled one by one: the solution ends at the sample that failed
-                record.truncate(len(ts) - m - 1, float(t), u)
-                err.solution.t, err.solution.u = record.arrays()
-                raise
-
-
 def _close(stepper) -> None:
     # a stepper holding foreign memory (the native CVODE) frees it now, not at collection
     close = getattr(stepper, "close", None)
@@ -389,18 +391,9 @@ def _close(stepper) -> None:
         close()
 
 
-def _notify(observers, t, u, record, sol) -> None:
-    for obs in observers:
-        if getattr(obs, "on_samples", None) is not None:  # a batch of one
-            _call(obs, "on_samples", np.array([t]), u[None, :], sol=sol, record=record)
-        else:
-            _call(obs, "on_sample", t, u, sol=sol, record=record)
-
-
-def _event(sol, observers, event, record) -> None:
+def _event(sol, deliver: Delivery, event: Event) -> None:
     sol.events.append(event)
-    for obs in observers:
-        _call(obs, "on_event", event, sol=sol, record=record)
+    deliver.event(event)
 
 
 def _call(obs, method, *args, sol, record=None) -> None:

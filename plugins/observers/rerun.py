@@ -480,7 +480,7 @@ class Rerun(Observer):
             if self.opts["mode"] == "save":
                 # Rerun's writer thread only logs a full disk and drops the rest: stop the
                 # run instead, with the recording whole up to its last written batch.
-                _check_space(self.path("path"), m * (32 * self.n_beads + 64))
+                _check_space(self.path("path"), m * (32 * self.n_beads + 64), self.rec.flush)
 
     def _send(self, m: int) -> None:
         """Send the block's first ``m`` samples, every column already computed, as ready
@@ -573,14 +573,31 @@ class Rerun(Observer):
         )
 
 
-def _check_space(path, need: int) -> None:
-    """Raise ENOSPC when the file system of ``path`` has fewer than ``need`` bytes free."""
+# Room kept free when the run stops for a full disk: the recording's final status and footer.
+_RESERVE = 256 * 1024
+
+
+def _check_space(path, need: int, flush=None) -> None:
+    """Raise ENOSPC when the file system of ``path`` has room for less than ``need`` bytes
+    (the next batch) and the recording's final status and footer.
+
+    Rerun's writer thread may not have written all that was sent yet, so the free space seen
+    can be more than will be left. On a file system with room for fewer than eight batches,
+    ``flush()`` first waits for it at every batch: what is pending is then at most one batch,
+    which the previous check made room for. (Rerun's flush never returns once its writer has
+    failed on a full disk, so it must not be called with more pending than fits.)"""
     import errno
     import os
 
-    st = os.statvfs(path.parent)
-    free = st.f_bavail * st.f_frsize
-    if free < need:
+    def free_bytes() -> int:
+        st = os.statvfs(path.parent)
+        return st.f_bavail * st.f_frsize
+
+    free = free_bytes()
+    if flush is not None and free < 8 * need:
+        flush()
+        free = free_bytes()
+    if free < need + _RESERVE:
         raise OSError(
             errno.ENOSPC,
             f"No space left on device: {free / 1e6:.2f} MB free, the recording's next batch "

@@ -13,7 +13,7 @@ import argparse
 import statistics
 
 import granplug
-from granplug.scenario import scenario_from_dict
+from granplug.app.scenario import scenario_from_dict
 
 CASES = {
     "hexagon 11, single strike, 2 ms": (

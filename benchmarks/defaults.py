@@ -27,8 +27,8 @@ from pathlib import Path
 import numpy as np
 
 from granplug import solve
-from granplug.scenario import load_scenario
-from granplug.system import DEFAULT_RTOL
+from granplug.app.scenario import load_scenario
+from granplug.physics.system import DEFAULT_RTOL
 
 PAPER = Path(__file__).resolve().parent.parent / "examples" / "paper"
 LIMIT = 3.0e-3

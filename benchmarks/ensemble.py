@@ -21,7 +21,7 @@ import os
 import statistics
 import time
 
-from granplug.ensemble import (
+from granplug.ode.ensemble import (
     EnsembleDask,
     EnsembleProblem,
     EnsembleSerial,

@@ -31,7 +31,7 @@ from work_precision import (
     velocity_error,
 )
 
-from granplug.scenario import load_scenario
+from granplug.app.scenario import load_scenario
 
 TARGETS = (1e-2, 1e-3, 1e-4)
 DEFAULT = "native cvode-adams (default: fixed point, conv. coef. 1)"
@@ -143,8 +143,8 @@ class _Clock:
     time in them (``<name>.cpu``), which other processes on a shared machine do not inflate."""
 
     def __init__(self):
-        import granplug.runner as runner
-        from granplug.plugins import get_plugins
+        import granplug.app.runner as runner
+        from granplug.app.plugins import get_plugins
 
         self.spent: dict[str, float] = {}
         self.undo = []

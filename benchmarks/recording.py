@@ -24,7 +24,7 @@ import tempfile
 import time
 from pathlib import Path
 
-from granplug.scenario import scenario_from_dict
+from granplug.app.scenario import scenario_from_dict
 
 T_END = 10e-3  # s
 SAVE_EVERY = 2.5e-6  # s: 4000 intervals, 4001 samples

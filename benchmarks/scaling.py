@@ -26,8 +26,8 @@ def measure(size: int, t_end: float) -> dict:
     import time
 
     import granplug
-    from granplug.kernels import pack, pair_chunks
-    from granplug.scenario import scenario_from_dict
+    from granplug.app.scenario import scenario_from_dict
+    from granplug.physics.kernels import pack, pair_chunks
 
     sc = scenario_from_dict(
         {

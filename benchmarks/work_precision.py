@@ -36,8 +36,8 @@ import numpy as np
 from scipy.integrate import solve_ivp
 
 import granplug
-from granplug.jacobian import system_jacobian
-from granplug.scenario import scenario_from_dict
+from granplug.app.scenario import scenario_from_dict
+from granplug.physics.jacobian import system_jacobian
 
 CASES = {
     "hexagon": ({"shape": "hexagon", "size": 11}, [0.275e-3, 0.525e-3, 1.0e-3, 2.0e-3]),
@@ -200,7 +200,7 @@ class GranplugEntry:
 
     def run(self, case: Case, rtol: float, count: bool = False) -> dict:
         prob = self.problem(case, rtol)
-        alg = granplug.plugins.get_solver(self.solver)(**self.options)
+        alg = granplug.app.plugins.get_solver(self.solver)(**self.options)
         if count:
             with _Counts() as c:
                 sol = granplug.solve(prob, alg, saveat=case.times, progress=False)
@@ -389,7 +389,7 @@ def _profile_child(case_name: str, index: int, rtol: float, seconds: float) -> N
     case = make_case(case_name)
     entry = ENTRIES[index]
     prob = entry.problem(case, rtol)
-    alg = granplug.plugins.get_solver(entry.solver)(**entry.options)
+    alg = granplug.app.plugins.get_solver(entry.solver)(**entry.options)
 
     def solve_once():
         granplug.solve(prob, alg, saveat=case.times, progress=False)

@@ -5,20 +5,12 @@ The public API: the plugin base classes and hooks, the ODE layer (``ODEProblem``
 ``Solution``, callbacks, ``remake``), system assembly, and scenarios (``load_scenario``).
 """
 
-from .ensemble import (
-    EnsembleDask,
-    EnsembleProblem,
-    EnsembleSerial,
-    EnsembleSolution,
-    EnsembleThreads,
-    ScenarioProblem,
-)
+from .app.hookspecs import hookimpl
+from .app.observers import Observer, State
+from .app.plugins import Plugins, get_plugins
+from .app.recording import load_recording
+from .app.scenario import Scenario, scenario_from_dict
 from .errors import GranplugError, ObserverError, PluginError, ScenarioError, SolverError
-from .geometry import Basin, Corner, Edge, Geometry, Wall, lattice_rows
-from .hookspecs import hookimpl
-from .laws import ContactLaw, PairLaw, WallLaw
-from .materials import Material
-from .observers import Observer, State
 from .ode import (
     Algorithm,
     CallbackSet,
@@ -33,12 +25,20 @@ from .ode import (
     remake,
     solve,
 )
+from .ode.ensemble import (
+    EnsembleDask,
+    EnsembleProblem,
+    EnsembleSerial,
+    EnsembleSolution,
+    EnsembleThreads,
+    ScenarioProblem,
+)
 from .options import Option
-from .plugins import Plugins, get_plugins
-from .recording import load_recording
-from .scenario import Scenario, scenario_from_dict
-from .strikers import Striker
-from .system import System, SystemBuilder
+from .physics.geometry import Basin, Corner, Edge, Geometry, Wall, lattice_rows
+from .physics.laws import ContactLaw, PairLaw, WallLaw
+from .physics.materials import Material
+from .physics.strikers import Striker
+from .physics.system import System, SystemBuilder
 
 __version__ = "0.1.0"
 
@@ -94,8 +94,8 @@ __all__ = [
 
 def load_scenario(path, *, overrides=None, plugins=None):
     """Read a scenario TOML file (see ``docs/scenarios.md``) into a
-    :class:`~granplug.scenario.Scenario`; ``overrides`` maps dotted key paths
+    :class:`~granplug.app.scenario.Scenario`; ``overrides`` maps dotted key paths
     (``"strikers.0.v0"``) to values applied before the checks."""
-    from .scenario import load_scenario as _load
+    from .app.scenario import load_scenario as _load
 
     return _load(path, overrides=overrides, plugins=plugins)

@@ -61,7 +61,7 @@ def rrd_verify(path: Path) -> None:
 @pytest.fixture(scope="session")
 def paper_hexagon():
     """The paper's crystal: 11 steel beads per edge, struck at the middle of the top edge."""
-    from granplug.scenario import scenario_from_dict
+    from granplug.app.scenario import scenario_from_dict
 
     return scenario_from_dict(hexagon_dict(11))
 

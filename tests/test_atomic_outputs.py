@@ -19,8 +19,8 @@ import numpy as np
 import pytest
 from PIL import Image
 
+from granplug.app.recording import IncompleteRecordingWarning, RecordingError, load_recording
 from granplug.atomic import atomic_path, write_text
-from granplug.recording import IncompleteRecordingWarning, RecordingError, load_recording
 
 SCENARIO = textwrap.dedent(
     """
@@ -103,7 +103,7 @@ def check_whole(folder: Path) -> list[str]:
 
 def granplug_run(scenario: Path, out: Path) -> subprocess.Popen:
     return subprocess.Popen(
-        [sys.executable, "-m", "granplug.cli", "run", str(scenario), "--out", str(out)],
+        [sys.executable, "-m", "granplug.app.cli", "run", str(scenario), "--out", str(out)],
         stdout=subprocess.DEVNULL,
         stderr=subprocess.DEVNULL,
         env={**os.environ, "PYTHONWARNINGS": "ignore"},

@@ -11,9 +11,9 @@ import pytest
 from conftest import exact
 from scipy.spatial import cKDTree
 
+from granplug.app.plugins import get_plugins
+from granplug.app.scenario import scenario_from_dict
 from granplug.errors import ScenarioError
-from granplug.plugins import get_plugins
-from granplug.scenario import scenario_from_dict
 
 R = 9.025e-3
 S3 = math.sqrt(3.0)

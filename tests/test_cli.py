@@ -11,9 +11,9 @@ import numpy as np
 import pytest
 from independent import STEEL, R, sphere_mass
 
-from granplug import pictures
-from granplug.cli import main
-from granplug.plugins import get_plugins
+from granplug.app import pictures
+from granplug.app.cli import main
+from granplug.app.plugins import get_plugins
 
 GOOD = """
 title = "cli"
@@ -184,7 +184,7 @@ SWEEP = GOOD + '[sweep]\n"strikers.0.v0" = [0.2, 0.4]\n'
 def test_sweep_workers_starts_that_many_and_matches_the_serial_sweep(tmp_path, monkeypatch):
     import csv
 
-    import granplug.ensemble as ensemble
+    import granplug.ode.ensemble as ensemble
 
     seen = []
 

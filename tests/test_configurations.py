@@ -27,7 +27,7 @@ from independent import (
 )
 
 import granplug
-from granplug.scenario import scenario_from_dict
+from granplug.app.scenario import scenario_from_dict
 
 V0 = 0.4
 T_END = 3e-4

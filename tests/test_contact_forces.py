@@ -8,8 +8,8 @@ import numpy as np
 import pytest
 
 from granplug import Geometry, Wall
-from granplug.plugins import get_plugins
-from granplug.system import SystemBuilder
+from granplug.app.plugins import get_plugins
+from granplug.physics.system import SystemBuilder
 
 R = 9.025e-3
 E, NU, RHO = 193e9, 0.3, 8000.0  # stainless steel 316 (paper's Table 1)

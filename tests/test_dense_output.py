@@ -14,8 +14,8 @@ from conftest import hexagon_dict
 from test_native_cvode import interior_problem
 
 from granplug import solve
+from granplug.app.scenario import scenario_from_dict
 from granplug.ode.solution import InterpolationWarning
-from granplug.scenario import scenario_from_dict
 
 DENSE_ALGS = ["cvode-adams", "cvode-bdf", "scipy-rk45", "scipy-dop853", "scipy-lsoda"]
 

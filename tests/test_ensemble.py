@@ -1,4 +1,4 @@
-"""Ensembles (granplug.ensemble): the Julia-style EnsembleProblem on serial, threads and Dask.
+"""Ensembles (granplug.ode.ensemble): the Julia-style EnsembleProblem on serial, threads and Dask.
 
 The Dask test starts a 2-worker LocalCluster on 127.0.0.1 and closes it however the test ends.
 """
@@ -10,7 +10,8 @@ import pytest
 from conftest import hexagon_dict
 
 import granplug
-from granplug.ensemble import (
+from granplug.ode import ODEProblem
+from granplug.ode.ensemble import (
     EnsembleDask,
     EnsembleProblem,
     EnsembleSerial,
@@ -19,7 +20,6 @@ from granplug.ensemble import (
     TrajectoryFailure,
     solve_ensemble,
 )
-from granplug.ode import ODEProblem
 
 SMALL = hexagon_dict(5, t_end=2e-4, save_every=1e-6)
 PAPER_1MS = hexagon_dict(11, t_end=1e-3, save_every=1e-6)

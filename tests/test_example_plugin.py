@@ -16,9 +16,9 @@ import numpy as np
 import pytest
 
 from granplug import ContinuousCallback, Geometry, solve
-from granplug.plugins import get_plugins
-from granplug.scenario import scenario_from_dict
-from granplug.system import SystemBuilder
+from granplug.app.plugins import get_plugins
+from granplug.app.scenario import scenario_from_dict
+from granplug.physics.system import SystemBuilder
 
 try:
     DIST = metadata.distribution("granplug-square")
@@ -73,7 +73,7 @@ def test_the_package_is_loaded_through_its_entry_point():
 
 def test_it_shows_up_in_granplug_plugins():
     out = subprocess.run(
-        [sys.executable, "-m", "granplug.cli", "plugins"],
+        [sys.executable, "-m", "granplug.app.cli", "plugins"],
         capture_output=True,
         text=True,
         check=True,

@@ -9,7 +9,7 @@ from conftest import hexagon_dict
 from independent import STEEL, hexagon, reference_velocities, worst_error
 
 import granplug
-from granplug.scenario import scenario_from_dict
+from granplug.app.scenario import scenario_from_dict
 
 
 @pytest.fixture(scope="module")

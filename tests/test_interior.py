@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 from conftest import exact
 
-from granplug.scenario import scenario_from_dict
+from granplug.app.scenario import scenario_from_dict
 
 
 @pytest.fixture(scope="module")

@@ -18,7 +18,7 @@ import numpy as np
 import pytest
 from test_atomic_outputs import check_whole
 
-from granplug.recording import IncompleteRecordingWarning, load_recording
+from granplug.app.recording import IncompleteRecordingWarning, load_recording
 
 SAVE_EVERY = 1e-5
 T_END = 0.05  # long enough (several seconds of integration) to be interrupted in the middle
@@ -50,7 +50,7 @@ def start_run(tmp_path):
     scenario.write_text(SCENARIO)
     out = tmp_path / "out"
     proc = subprocess.Popen(
-        [sys.executable, "-m", "granplug.cli", "run", str(scenario), "--out", str(out)],
+        [sys.executable, "-m", "granplug.app.cli", "run", str(scenario), "--out", str(out)],
         stdout=subprocess.PIPE,
         stderr=subprocess.PIPE,
         text=True,
@@ -148,7 +148,7 @@ def test_a_signal_ends_a_sweep_keeping_its_finished_rows(tmp_path, sig):
     path = tmp_path / "sweep.toml"
     path.write_text(SWEEP)
     out = tmp_path / "out"
-    cmd = [sys.executable, "-m", "granplug.cli", "sweep", str(path), "--out", str(out)]
+    cmd = [sys.executable, "-m", "granplug.app.cli", "sweep", str(path), "--out", str(out)]
     proc = subprocess.Popen(
         [*cmd, "--workers", "0", "--no-progress"],
         stdout=subprocess.PIPE,
@@ -189,7 +189,7 @@ def test_ctrl_c_to_a_dask_sweep_leaves_its_workers_quiet(tmp_path):
     path.write_text(SWEEP.replace("t_end = 0.1", "t_end = 0.3"))
     out = tmp_path / "out"
     proc = subprocess.Popen(
-        [sys.executable, "-m", "granplug.cli", "sweep", str(path), "--out", str(out)]
+        [sys.executable, "-m", "granplug.app.cli", "sweep", str(path), "--out", str(out)]
         + ["--workers", "2", "--no-progress"],
         stdout=subprocess.PIPE,
         stderr=subprocess.PIPE,

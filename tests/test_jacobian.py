@@ -6,8 +6,8 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from granplug.jacobian import system_jacobian
-from granplug.scenario import scenario_from_dict
+from granplug.app.scenario import scenario_from_dict
+from granplug.physics.jacobian import system_jacobian
 
 
 def _system(interior=False):

@@ -16,8 +16,8 @@ import sys
 import numba as nb
 import numpy as np
 
-from granplug import kernels
-from granplug.scenario import scenario_from_dict
+from granplug.app.scenario import scenario_from_dict
+from granplug.physics import kernels
 
 PAPER = {
     "basin": {"shape": "hexagon", "size": 4},
@@ -30,7 +30,7 @@ PAPER = {
 _CHILD = """
 import json, sys
 import numpy as np
-from granplug.scenario import scenario_from_dict
+from granplug.app.scenario import scenario_from_dict
 system = scenario_from_dict(json.loads(sys.argv[1])).build_system()
 y = np.array(json.loads(sys.argv[2]))
 dy = np.zeros_like(y)

@@ -6,9 +6,9 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from granplug.kernels import pack, pair_chunks
-from granplug.scenario import scenario_from_dict
-from granplug.system import SystemBuilder
+from granplug.app.scenario import scenario_from_dict
+from granplug.physics.kernels import pack, pair_chunks
+from granplug.physics.system import SystemBuilder
 
 
 def _system(size=11, parallel=None, interior=False):

@@ -21,9 +21,9 @@ from independent import (
 
 import granplug
 from granplug import Geometry, Wall
-from granplug.plugins import get_plugins
-from granplug.scenario import scenario_from_dict
-from granplug.system import SystemBuilder
+from granplug.app.plugins import get_plugins
+from granplug.app.scenario import scenario_from_dict
+from granplug.physics.system import SystemBuilder
 
 PC = POLYCARBONATE
 _compliance = compliance

@@ -1,4 +1,4 @@
-"""What is measured: ``granplug.measures`` on synthetic signals whose answers are known (the
+"""What is measured: ``granplug.physics.measures`` on synthetic signals whose answers are known (the
 half-maximum rule, the parabola refinement, "the last sample is no peak", drift between events),
 then the ``front`` and ``energy`` observers and ``metrics.json`` of a real run against the same
 quantities recomputed here from the saved samples with independently derived rows, masses and
@@ -14,8 +14,8 @@ import numpy as np
 import pytest
 from independent import STEEL, R, a_coefficient, b_coefficient, hexagon, sphere_mass
 
-from granplug.measures import energy_drift, first_peak_time, front_speed, row_maxima
-from granplug.scenario import scenario_from_dict
+from granplug.app.scenario import scenario_from_dict
+from granplug.physics.measures import energy_drift, first_peak_time, front_speed, row_maxima
 
 H = math.sqrt(3.0) * R
 
@@ -215,7 +215,7 @@ def test_batch_row_maxima_is_row_maxima_of_the_speeds():
     """The compiled pass gives exactly numpy's maxima of hypot(vx, vy) per row, for
     speeds over hundreds of orders of magnitude (squares that underflow or overflow),
     near-ties a few ulp apart, NaN and inf, and a row with no bead (0)."""
-    from granplug.measures import batch_row_maxima, row_maxima, row_members
+    from granplug.physics.measures import batch_row_maxima, row_maxima, row_members
 
     rng = np.random.default_rng(7)
     n, nq, m = 60, 130, 40
@@ -246,7 +246,7 @@ def test_energy_and_recording_agree_on_every_sample(tmp_path):
     """The energy observer and the recording share each batch's total energy: both hold,
     for every sample, the kinetic energy of the beads and the total energy of the crystal
     computed from the saved states (an elastic strike on a hexagon of size 4)."""
-    from granplug.recording import load_recording
+    from granplug.app.recording import load_recording
 
     sc = scenario_from_dict(
         {
@@ -278,7 +278,7 @@ def test_energy_and_recording_agree_on_every_sample(tmp_path):
 
 
 def test_batch_total_energy_is_computed_once_per_batch():
-    from granplug.observers import batch_total_energy
+    from granplug.app.observers import batch_total_energy
 
     sc = scenario_from_dict(
         {"basin": {"shape": "hexagon", "size": 4}, "strikers": [{"kind": "single", "v0": 0.4}]}

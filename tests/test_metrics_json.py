@@ -8,9 +8,10 @@ import json
 
 import numpy as np
 
-from granplug import Observer, hookimpl, measures
-from granplug.plugins import Plugins
-from granplug.scenario import scenario_from_dict
+from granplug import Observer, hookimpl
+from granplug.app.plugins import Plugins
+from granplug.app.scenario import scenario_from_dict
+from granplug.physics import measures
 
 
 def strict(text: str) -> dict:

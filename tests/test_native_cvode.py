@@ -18,10 +18,10 @@ from conftest import hexagon_dict
 from independent import STEEL, hexagon, reference_velocities, worst_error
 
 import granplug
+from granplug.app.scenario import scenario_from_dict
 from granplug.ode import CallbackSet, ODEProblem, solve, sundials
 from granplug.ode.cvode import CVodeStepper
 from granplug.ode.solution import InterpolationWarning
-from granplug.scenario import scenario_from_dict
 
 # scikit-sundae's CVODE configuration (Adams, Newton with SPGMR on J·v = 0, CVODE's own
 # convergence coefficient), the native default's before the fixed point became the default
@@ -400,7 +400,7 @@ def test_the_built_in_observers_measure_the_same_from_batches_as_sample_by_sampl
 def test_snapshot_panels_from_batches_are_the_samples_at_their_times(small_hexagon, tmp_path):
     from granplug_plugins.observers.snapshots import Snapshots
 
-    from granplug.runner import observe
+    from granplug.app.runner import observe
 
     system = small_hexagon
     panels = [1.0e-4, 2.75e-4]

@@ -13,10 +13,10 @@ from pathlib import Path
 
 import pytest
 
-from granplug.cli import main
+from granplug.app.cli import main
+from granplug.app.recording import load_recording
+from granplug.app.scenario import scenario_from_dict
 from granplug.errors import ScenarioError
-from granplug.recording import load_recording
-from granplug.scenario import scenario_from_dict
 
 SCENARIO = textwrap.dedent(
     """
@@ -188,7 +188,7 @@ def tiny_disk(tmp_path):
     yield from tmpfs(tmp_path / "tiny", "size=8m")
 
 
-@pytest.mark.filterwarnings("ignore::granplug.recording.IncompleteRecordingWarning")
+@pytest.mark.filterwarnings("ignore::granplug.app.recording.IncompleteRecordingWarning")
 def test_a_full_disk_stops_the_run_at_its_first_failed_write(tiny_disk, capsys):
     from test_atomic_outputs import check_whole
 

@@ -12,9 +12,9 @@ import re
 import numpy as np
 import pytest
 
-from granplug.cli import main
+from granplug.app.cli import main
+from granplug.app.scenario import load_scenario, scenario_from_dict
 from granplug.errors import PhysicsWarning, ScenarioError
-from granplug.scenario import load_scenario, scenario_from_dict
 
 A_STEEL = 4 / 3 / (2 * (1 - 0.3**2) / 193e9) * math.sqrt(9.025e-3 / 2)  # N/m^1.5, equal beads
 MASS = 8000 * 4 / 3 * math.pi * 9.025e-3**3  # kg
@@ -176,7 +176,7 @@ def test_a_crystal_too_large_for_the_memory_is_refused_before_it_is_built():
 
 def test_the_million_bead_example_passes_the_memory_check():
     scenario = load_scenario("examples/hexagon_million.toml")
-    from granplug.scenario import check_memory
+    from granplug.app.scenario import check_memory
 
     check_memory(3 * 578 * 577 + 1, scenario.data["run"])  # 1,000,519 beads: no error
     assert np.isclose(3 * 578 * 577 + 1, 1_000_519)

@@ -1,4 +1,5 @@
-"""Pictures (granplug.pictures) and the built-in snapshots observer, end to end on a small run."""
+"""Pictures (granplug.app.pictures) and the built-in snapshots observer, end to end on a small
+run."""
 
 from __future__ import annotations
 
@@ -12,10 +13,11 @@ from matplotlib.collections import EllipseCollection, LineCollection
 from matplotlib.figure import Figure
 from matplotlib.image import imread
 
-from granplug import ScenarioError, pictures
-from granplug.measures import first_peak_time, row_maxima
-from granplug.plugins import get_plugins
-from granplug.scenario import scenario_from_dict
+from granplug import ScenarioError
+from granplug.app import pictures
+from granplug.app.plugins import get_plugins
+from granplug.app.scenario import scenario_from_dict
+from granplug.physics.measures import first_peak_time, row_maxima
 
 PNG_SIGNATURE = b"\x89PNG\r\n\x1a\n"
 T_END = 0.16e-3

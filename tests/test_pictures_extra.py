@@ -1,5 +1,5 @@
-"""The summary pictures of granplug.pictures (energies, fits, front speeds, traces, GIFs) and the
-snapshot panel of a real run, checked on the drawn figure objects and the written files."""
+"""The summary pictures of granplug.app.pictures (energies, fits, front speeds, traces, GIFs) and
+the snapshot panel of a real run, checked on the drawn figure objects and the written files."""
 
 from __future__ import annotations
 
@@ -13,8 +13,8 @@ from matplotlib.colors import to_rgba
 from matplotlib.image import imread
 from PIL import Image
 
-from granplug import pictures
-from granplug.scenario import scenario_from_dict
+from granplug.app import pictures
+from granplug.app.scenario import scenario_from_dict
 
 PNG_SIGNATURE = b"\x89PNG\r\n\x1a\n"
 PANEL_T = 0.275e-3
@@ -31,7 +31,7 @@ def _pixels(figsize) -> tuple[int, int]:
 
 
 class Saved(list):
-    """The figures granplug.pictures saved, in order (each also written as usual)."""
+    """The figures granplug.app.pictures saved, in order (each also written as usual)."""
 
 
 def _capture(mp: pytest.MonkeyPatch) -> Saved:

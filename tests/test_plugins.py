@@ -10,9 +10,9 @@ import numpy as np
 import pytest
 
 from granplug import Basin, Edge, Geometry, PluginError, Wall, hookimpl
+from granplug.app.plugins import Plugins
+from granplug.app.scenario import scenario_from_dict
 from granplug.errors import ScenarioError, UnknownNameError
-from granplug.plugins import Plugins
-from granplug.scenario import scenario_from_dict
 
 
 class Chain(Basin):
@@ -131,7 +131,7 @@ def test_builtins_are_registered_through_the_hooks():
 
 def test_plugins_command_lists_sources():
     out = subprocess.run(
-        [sys.executable, "-m", "granplug.cli", "plugins"],
+        [sys.executable, "-m", "granplug.app.cli", "plugins"],
         capture_output=True,
         text=True,
         check=True,
@@ -140,7 +140,7 @@ def test_plugins_command_lists_sources():
 
 
 def test_trace_env_prints_hook_calls():
-    code = "from granplug.plugins import Plugins; Plugins(entry_points=False)"
+    code = "from granplug.app.plugins import Plugins; Plugins(entry_points=False)"
     res = subprocess.run(
         [sys.executable, "-c", code],
         capture_output=True,

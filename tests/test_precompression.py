@@ -11,7 +11,7 @@ from conftest import exact
 from independent import STEEL, R, a_coefficient, b_coefficient, balancing_wall_overlap
 
 import granplug
-from granplug.scenario import scenario_from_dict
+from granplug.app.scenario import scenario_from_dict
 
 
 def _hexagon(size=11, precompression=1e-4, strikers=(), t_end=1e-3, **run):

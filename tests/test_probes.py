@@ -14,8 +14,8 @@ from granplug_plugins.observers import probes as probes_module
 from matplotlib.image import imread
 
 from granplug import ScenarioError
-from granplug.plugins import DEFAULT_PLUGINS, Plugins, get_plugins
-from granplug.scenario import scenario_from_dict
+from granplug.app.plugins import DEFAULT_PLUGINS, Plugins, get_plugins
+from granplug.app.scenario import scenario_from_dict
 
 PROBES = "granplug_plugins.observers.probes"
 FINE = 1e-7  # s between samples of the acceleration check

@@ -1,4 +1,4 @@
-"""``granplug.recording.load_recording``: a run's .rrd file read back with Rerun's own reader.
+"""``granplug.app.recording.load_recording``: a run's .rrd file read back with Rerun's own reader.
 
 Every recording here goes to a file (mode "save"): nothing opens a network connection, and
 rerun's analytics stay off through ``CI`` (see tests/test_rerun_observer.py).
@@ -10,8 +10,8 @@ import numpy as np
 import pytest
 from conftest import rrd_verify
 
-from granplug.recording import IncompleteRecordingWarning, RecordingError, load_recording
-from granplug.scenario import scenario_from_dict
+from granplug.app.recording import IncompleteRecordingWarning, RecordingError, load_recording
+from granplug.app.scenario import scenario_from_dict
 
 SAVE_EVERY = 1e-6
 T_END = 6e-5

@@ -17,8 +17,8 @@ from granplug_plugins.observers.rerun import speed_colors
 from rerun.chunk import RrdReader
 
 from granplug import ObserverError, PresetTimeCallback, ScenarioError, solve
-from granplug.runner import observe
-from granplug.scenario import scenario_from_dict
+from granplug.app.runner import observe
+from granplug.app.scenario import scenario_from_dict
 
 SAVE_EVERY = 1e-6
 T_END = 1e-4

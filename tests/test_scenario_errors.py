@@ -7,8 +7,8 @@ import json
 import numpy as np
 import pytest
 
-from granplug.cli import main
-from granplug.plugins import get_plugins
+from granplug.app.cli import main
+from granplug.app.plugins import get_plugins
 
 GOOD = """
 [basin]

@@ -12,9 +12,9 @@ import tempfile
 from hypothesis import HealthCheck, event, given, settings
 from hypothesis import strategies as st
 
+from granplug.app.runner import check_overlaps
+from granplug.app.scenario import scenario_from_dict
 from granplug.errors import GranplugError
-from granplug.runner import check_overlaps
-from granplug.scenario import scenario_from_dict
 
 ANY = st.one_of(
     st.floats(allow_nan=True, allow_infinity=True),

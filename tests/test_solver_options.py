@@ -14,9 +14,9 @@ import pytest
 from independent import STEEL, field_error, hexagon, simulate
 
 import granplug
-from granplug.jacobian import system_jacobian, with_sparse_jacobian
-from granplug.plugins import get_solver
-from granplug.scenario import scenario_from_dict
+from granplug.app.plugins import get_solver
+from granplug.app.scenario import scenario_from_dict
+from granplug.physics.jacobian import system_jacobian, with_sparse_jacobian
 
 # scikit-sundae's CVODE (the options here are scikit-sundae's; cvode-adams/cvode-bdf are the
 # native SUNDIALS binding, tested in tests/test_native_cvode.py)
@@ -183,7 +183,7 @@ def test_sparse_solver_without_a_jacobian_is_refused():
         granplug.solve(prob, get_solver(SKSUNDAE_ADAMS)(linear_solver="sparse"))
     assert str(err.value) == (
         "linear_solver = 'sparse' needs a problem with a sparse Jacobian (ODEFunction jac and "
-        "jac_prototype; granplug.jacobian.with_sparse_jacobian)"
+        "jac_prototype; granplug.physics.jacobian.with_sparse_jacobian)"
     )
 
 

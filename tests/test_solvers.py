@@ -16,7 +16,7 @@ import pytest
 from independent import STEEL, R, field_error, hexagon, simulate, sphere_mass
 
 import granplug
-from granplug.scenario import scenario_from_dict
+from granplug.app.scenario import scenario_from_dict
 
 T_END = 3e-4
 V0 = 0.4

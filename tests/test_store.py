@@ -7,9 +7,9 @@ import numpy as np
 import pytest
 
 from granplug import Observer, ObserverError, hookimpl
-from granplug.plugins import Plugins
-from granplug.scenario import scenario_from_dict
-from granplug.store import SampleWriter, load_samples
+from granplug.app.plugins import Plugins
+from granplug.app.scenario import scenario_from_dict
+from granplug.app.store import SampleWriter, load_samples
 
 
 def _scenario(**observer):

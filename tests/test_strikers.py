@@ -13,9 +13,10 @@ import numpy as np
 import pytest
 from matplotlib.image import imread
 
-from granplug import ScenarioError, pictures
-from granplug.cli import main
-from granplug.scenario import scenario_from_dict
+from granplug import ScenarioError
+from granplug.app import pictures
+from granplug.app.cli import main
+from granplug.app.scenario import scenario_from_dict
 
 R = 9.025e-3
 STEEL_DENSITY = 8000.0
@@ -221,7 +222,7 @@ def test_unknown_edge_or_corner_names_key_and_lists_the_basins(tmp_path, capsys,
     f = tmp_path / "s.toml"
     f.write_text(text)
     # the name is only known to be wrong once the basin exists: at build time
-    from granplug.scenario import load_scenario
+    from granplug.app.scenario import load_scenario
 
     scenario = load_scenario(f)
     with pytest.raises(ScenarioError) as err:

@@ -1,4 +1,4 @@
-"""Sweeps (granplug.sweep, ``granplug sweep``): ranges, checks, the results table written run by
+"""Sweeps (granplug.app.sweep, ``granplug sweep``): ranges, checks, the results table written run by
 run, failures recorded, resuming after a killed worker and client, and the paper's laws.
 
 The Dask test starts a 2-worker LocalCluster on 127.0.0.1 and closes it however it ends.
@@ -16,12 +16,12 @@ from pathlib import Path
 
 import pytest
 
-from granplug.cli import main
-from granplug.ensemble import EnsembleDask, EnsembleSerial, ScenarioProblem
+from granplug.app.cli import main
+from granplug.app.pictures import power_law_fit
+from granplug.app.scenario import scenario_from_dict
+from granplug.app.sweep import expand, load_sweep, read_table, run_sweep, sweep_from_dict
 from granplug.errors import ScenarioError
-from granplug.pictures import power_law_fit
-from granplug.scenario import scenario_from_dict
-from granplug.sweep import expand, load_sweep, read_table, run_sweep, sweep_from_dict
+from granplug.ode.ensemble import EnsembleDask, EnsembleSerial, ScenarioProblem
 
 ROOT = Path(__file__).resolve().parents[1]
 SWEEPS = ROOT / "examples" / "paper" / "sweeps"
@@ -169,7 +169,7 @@ def test_v0_sweep_reproduces_the_papers_laws(tmp_path):
 
 @pytest.mark.parametrize("name", ["wavespeed", "energy", "VaryingAngle"])
 def test_paper_sweep_files_are_valid(name):
-    from granplug.sweep import validate_sweep
+    from granplug.app.sweep import validate_sweep
 
     sweep = load_sweep(SWEEPS / f"{name}.toml")
     assert len(sweep) >= 9 and validate_sweep(sweep) == {}
@@ -203,7 +203,7 @@ def test_killed_worker_then_killed_client_then_resume(tmp_path):
                 [
                     sys.executable,
                     "-m",
-                    "granplug.cli",
+                    "granplug.app.cli",
                     "sweep",
                     str(path),
                     "--out",

@@ -7,8 +7,8 @@ from __future__ import annotations
 import csv
 from pathlib import Path
 
-from granplug.cli import main
-from granplug.sweep import load_sweep, run_sweep
+from granplug.app.cli import main
+from granplug.app.sweep import load_sweep, run_sweep
 
 BASE = """
 title = "small sweep"

@@ -9,8 +9,8 @@ import numpy as np
 import pytest
 
 import granplug
-from granplug.scenario import scenario_from_dict
-from granplug.system import DEFAULT_RTOL
+from granplug.app.scenario import scenario_from_dict
+from granplug.physics.system import DEFAULT_RTOL
 
 
 def _hexagon(size):

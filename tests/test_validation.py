@@ -9,8 +9,8 @@ import numpy as np
 import pytest
 
 from granplug import Basin, Geometry, PairLaw, PluginError, Wall, hookimpl
-from granplug.plugins import Plugins
-from granplug.scenario import scenario_from_dict
+from granplug.app.plugins import Plugins
+from granplug.app.scenario import scenario_from_dict
 
 R = 9.025e-3
 

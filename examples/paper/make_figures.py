@@ -50,7 +50,7 @@ from typing import Any
 import numpy as np
 
 import granplug
-from granplug import pictures
+from granplug.app import pictures
 
 HERE = Path(__file__).resolve().parent
 ROOT = HERE.parents[1]
@@ -662,7 +662,7 @@ def main(argv: list[str] | None = None) -> int:
 
 def _register_probes() -> None:
     """Make the ``probes`` observer available if the installed defaults lack it."""
-    from granplug.plugins import get_plugins
+    from granplug.app.plugins import get_plugins
 
     pl = get_plugins()
     try:

@@ -76,10 +76,10 @@ def solve(
     :class:`~granplug.errors.Interrupted` is raised carrying the solution so far
     (``retcode == "Interrupted"``); a second signal aborts at once.
     """
-    from ..plugins import get_solver
+    from ..app.plugins import get_solver
 
-    if getattr(prob, "is_ensemble", False):  # an EnsembleProblem: see granplug.ensemble
-        from ..ensemble import solve_ensemble
+    if getattr(prob, "is_ensemble", False):  # an EnsembleProblem: see granplug.ode.ensemble
+        from .ensemble import solve_ensemble
 
         return solve_ensemble(
             prob,

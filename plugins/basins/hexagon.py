@@ -7,7 +7,7 @@ import math
 import numpy as np
 
 from granplug import Basin, Corner, Edge, Geometry, Wall, hookimpl, lattice_rows
-from granplug.geometry import unit
+from granplug.physics.geometry import unit
 
 
 class Hexagon(Basin):

@@ -5,9 +5,9 @@ from __future__ import annotations
 import numpy as np
 
 from granplug import Observer, Option, hookimpl
+from granplug.app.observers import batch_total_energy
 from granplug.atomic import atomic_path
-from granplug.measures import energy_drift
-from granplug.observers import batch_total_energy
+from granplug.physics.measures import energy_drift
 
 
 class Energy(Observer):
@@ -52,7 +52,7 @@ class Energy(Observer):
                 tmp, data, delimiter=",", header="t_s,kinetic_energy_J,total_energy_J", comments=""
             )
         if self.opts["plot"]:
-            from granplug.pictures import energy_plot
+            from granplug.app.pictures import energy_plot
 
             energy_plot(
                 np.asarray(self.t),

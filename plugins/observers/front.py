@@ -8,7 +8,7 @@ import numpy as np
 
 from granplug import Observer, Option, hookimpl
 from granplug.atomic import write_text
-from granplug.measures import (
+from granplug.physics.measures import (
     FRONT_LAST_ROW,
     batch_row_maxima,
     first_peak_time,

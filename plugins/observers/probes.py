@@ -19,7 +19,7 @@ from granplug import Observer, Option, ScenarioError, hookimpl
 
 if TYPE_CHECKING:
     from granplug import ODEProblem, Solution, State
-    from granplug.system import System
+    from granplug.physics.system import System
 
 
 def _indices(value: list) -> bool:
@@ -254,7 +254,7 @@ class Probes(Observer):
             comments="",
         )
         if self.opts["plot"] and len(s["t"]):
-            from granplug.pictures import probe_panels
+            from granplug.app.pictures import probe_panels
 
             labels = self.labels()
             probe_panels(

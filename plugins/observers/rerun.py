@@ -6,7 +6,7 @@ Entities (coordinates in m, as in the basin's geometry):
 - ``crystal/walls``: the walls, static line segments;
 - ``crystal/beads``: bead centres, radius and a colour for |v| on a fixed viridis scale (its
   static ``AnyValues`` also hold the bead sites at t = 0, ``site_x_m`` and ``site_y_m``, so
-  :func:`granplug.recording.load_recording` gives exact displacements' reference);
+  :func:`granplug.app.recording.load_recording` gives exact displacements' reference);
 - ``crystal/strikers``: the exterior strikers' centres (their own radii, orange), logged only
   if the system has strikers; a striker that starts later waits parked behind its target;
 - ``crystal/moving_walls``: one segment per moving wall (interior striker), two bead radii
@@ -32,10 +32,10 @@ of many samples costs a few calls per batch, not one per bead or sample. The sta
 copied: as a batch of samples arrives, one compiled pass writes the bead centres, arrows and
 colours straight into the Arrow memory of the block being filled, and the energies come from
 the compiled potential kernel over the batch (computed once for this observer and the energy
-observer, see :func:`granplug.observers.batch_total_energy`). Each column goes to Rerun as a
+observer, see :func:`granplug.app.observers.batch_total_energy`). Each column goes to Rerun as a
 ready Arrow array of the component's own type (see ``_column``); Rerun's own thread encodes,
 compresses and writes them.
-:func:`granplug.recording.load_recording` reads a saved recording back into arrays.
+:func:`granplug.app.recording.load_recording` reads a saved recording back into arrays.
 """
 
 from __future__ import annotations
@@ -49,7 +49,7 @@ import numba as nb
 import numpy as np
 
 from granplug import Observer, Option, ScenarioError, hookimpl
-from granplug.observers import batch_total_energy
+from granplug.app.observers import batch_total_energy
 from granplug.options import positive
 
 if TYPE_CHECKING:
@@ -58,7 +58,7 @@ if TYPE_CHECKING:
     import rerun.blueprint as rrb
 
     from granplug import Event, ODEProblem, Solution, State
-    from granplug.system import System
+    from granplug.physics.system import System
 
 MODES = ("save", "spawn", "connect")
 TIMELINE = "sim_time"

@@ -94,7 +94,7 @@ class Snapshots(Observer):
         panels = self.reached()
         if not panels:
             return
-        from granplug.pictures import snapshot_panels
+        from granplug.app.pictures import snapshot_panels
 
         self.out.mkdir(parents=True, exist_ok=True)
         draw = {"walls": self.walls, "strikers": self.strikers}

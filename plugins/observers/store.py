@@ -1,5 +1,6 @@
-"""Every sample to disk as the run goes (``granplug.store``): memory independent of the run's
-length, nothing lost if the run stops, and read back lazily with ``granplug.store.load_samples``.
+"""Every sample to disk as the run goes (``granplug.app.store``): memory independent of the run's
+length, nothing lost if the run stops, and read back lazily with
+``granplug.app.store.load_samples``.
 """
 
 from __future__ import annotations
@@ -7,7 +8,7 @@ from __future__ import annotations
 import numpy as np
 
 from granplug import Observer, Option, hookimpl
-from granplug.store import SampleWriter
+from granplug.app.store import SampleWriter
 
 
 class Store(Observer):

@@ -27,8 +27,8 @@ table that chose the defaults):
   calls, but every iteration then makes two more Python callbacks (the preconditioner solves)
   through scikit-sundae, which costs about as much as it saves.
 - ``linear_solver = "sparse"``: SuperLU_MT on the sparse analytic Jacobian
-  (:mod:`granplug.jacobian`; the problem must carry it, see
-  :func:`granplug.jacobian.with_sparse_jacobian`). Newton's method proper; SuperLU_MT's
+  (:mod:`granplug.physics.jacobian`; the problem must carry it, see
+  :func:`granplug.physics.jacobian.with_sparse_jacobian`). Newton's method proper; SuperLU_MT's
   factorisations and solves dominate the time.
 - ``max_order``, ``max_nonlinear_iters``, ``krylov_dim``, ``max_step``, ``max_num_steps``.
 """
@@ -209,7 +209,8 @@ class _Stepper:
             if jac is None or pattern is None:
                 raise ValueError(
                     "linear_solver = 'sparse' needs a problem with a sparse Jacobian "
-                    "(ODEFunction jac and jac_prototype; granplug.jacobian.with_sparse_jacobian)"
+                    "(ODEFunction jac and jac_prototype; "
+                    "granplug.physics.jacobian.with_sparse_jacobian)"
                 )
             kw.update(sparsity=pattern, nthreads=o["sparse_threads"])
             kw["jacfn"] = jac if direct else (lambda t, y, yp, jj: jac(t, y, yp, jj, p))

@@ -16,7 +16,7 @@ from granplug_plugins.strikers.single import Single
 from granplug import Option, hookimpl
 
 if TYPE_CHECKING:
-    from granplug.system import SystemBuilder
+    from granplug.physics.system import SystemBuilder
 
 MAX_ANGLE = 90.0
 """|angle| must stay below this (degrees): at 90° the striker would move along the edge."""

@@ -8,7 +8,7 @@ from typing import TYPE_CHECKING
 from granplug import Option, Striker, hookimpl
 
 if TYPE_CHECKING:
-    from granplug.system import SystemBuilder
+    from granplug.physics.system import SystemBuilder
 
 
 class Array(Striker):

@@ -10,7 +10,7 @@ from __future__ import annotations
 
 import numpy as np
 from granplug import Basin, Corner, Edge, Geometry, Wall
-from granplug.geometry import unit
+from granplug.physics.geometry import unit
 
 #: inward unit normal of each edge (and of the wall beside it)
 NORMALS = {

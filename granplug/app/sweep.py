@@ -10,7 +10,7 @@ A sweep file is a scenario file with one more table::
 
 Several keys run every combination (their product, the first key varying slowest). The keys
 are the dotted key paths of ``--set``; each run's values are applied to the scenario with
-:func:`~granplug.scenario.set_key`. Every combination is checked before anything runs: a key
+:func:`~granplug.app.scenario.set_key`. Every combination is checked before anything runs: a key
 that names nothing (``strikers.0.vv0``, ``strikers.3.v0`` with one striker) is a
 :class:`~granplug.errors.ScenarioError` naming it, while an impossible value (``v0 = -1``, an
 edge the basin does not have) makes only that run fail, recorded with its message.
@@ -41,8 +41,9 @@ from typing import Any
 
 import numpy as np
 
-from .atomic import atomic_path
-from .ensemble import (
+from ..atomic import atomic_path
+from ..errors import ScenarioError
+from ..ode.ensemble import (
     EnsembleAlgorithm,
     EnsembleProblem,
     EnsembleSerial,
@@ -50,7 +51,6 @@ from .ensemble import (
     TrajectoryFailure,
     iter_ensemble,
 )
-from .errors import ScenarioError
 
 RESULTS = "results.csv"
 METRIC_COLUMNS = [

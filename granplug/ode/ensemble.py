@@ -67,9 +67,9 @@ class ScenarioProblem:
     read from the file, without a ``[sweep]`` table) and ``overrides`` maps dotted key paths
     (``"strikers.0.v0"``) to values applied on top of it.
 
-    Solving it checks the scenario (:func:`~granplug.scenario.scenario_from_dict`), builds the
+    Solving it checks the scenario (:func:`~granplug.app.scenario.scenario_from_dict`), builds the
     crystal and integrates it in the process that solves it; the result is the run's
-    :class:`~granplug.runner.RunResult`, whose ``metrics`` (front speed in m/s, maximum kinetic
+    :class:`~granplug.app.runner.RunResult`, whose ``metrics`` (front speed in m/s, maximum kinetic
     energy in J, energy drift, solver statistics with wall time in s) are what an ensemble keeps
     by default.
     """
@@ -83,7 +83,7 @@ class ScenarioProblem:
         """The scenario TOML file at ``path`` (a ``[sweep]`` table in it is left out)."""
         import tomllib
 
-        from .errors import ScenarioError
+        from ..errors import ScenarioError
 
         try:
             raw = tomllib.loads(Path(path).read_text(encoding="utf-8"))
@@ -101,8 +101,8 @@ class ScenarioProblem:
         return ScenarioProblem(self.raw, {**self.overrides, **(overrides or {}), **more}, self.path)
 
     def scenario(self):
-        """The checked :class:`~granplug.scenario.Scenario` (raises ScenarioError if bad)."""
-        from .scenario import scenario_from_dict
+        """The checked :class:`~granplug.app.scenario.Scenario` (raises ScenarioError if bad)."""
+        from ..app.scenario import scenario_from_dict
 
         return scenario_from_dict(self.raw, path=self.path, overrides=self.overrides)
 
@@ -119,7 +119,7 @@ def _warm(prob: ScenarioProblem) -> None:
     evaluate the right-hand side once."""
     import numpy as np
 
-    from .errors import GranplugError
+    from ..errors import GranplugError
 
     scenario = prob.scenario()
     start = max([s.get("at", 0.0) for s in scenario.data["strikers"]] or [0.0])
@@ -137,7 +137,7 @@ def _warm(prob: ScenarioProblem) -> None:
 
 def _default_output(sol: Any, i: int) -> tuple[Any, bool]:
     """A scenario run keeps its metrics dict; an ODE solve keeps its Solution."""
-    from .runner import RunResult
+    from ..app.runner import RunResult
 
     if isinstance(sol, RunResult):
         return sol.metrics, False
@@ -208,7 +208,7 @@ def _solve_one(prob: Any, alg: Any, kwargs: dict) -> Any:
         if alg is not None and not isinstance(alg, str):
             raise TypeError("a ScenarioProblem's alg must be a registered solver's name")
         return prob.run(alg)
-    from .ode import solve
+    from .solve import solve
 
     return solve(prob, alg, **{"progress": False, **kwargs})
 

@@ -20,8 +20,8 @@ from matplotlib.collections import EllipseCollection, LineCollection
 from matplotlib.figure import Figure
 from matplotlib.lines import Line2D
 
-from .atomic import atomic_path
-from .measures import first_peak_time
+from ...atomic import atomic_path
+from ...physics.measures import first_peak_time
 
 DPI = 150
 """Resolution of every PNG written here, dots per inch."""
@@ -162,7 +162,7 @@ def draw_setup(system: Any, path: PathLike, *, title: str | None = None) -> Path
     ((K, 2) centres in m), are hollow dashed circles; moving walls, if it has ``moving_walls``
     (each with ``bead``, ``normal``, ``v0`` and ``kind``), are red segments where they touch
     their beads, with small arrows along their normals. ``system`` is a
-    :class:`granplug.system.System` or anything with ``geometry`` (``sites``, ``radius``,
+    :class:`granplug.physics.system.System` or anything with ``geometry`` (``sites``, ``radius``,
     ``walls``), ``bead_materials`` (one object with a ``name`` per bead) and ``strikers``
     (``target``, ``direction``, ``kind``, and optionally ``v0`` and ``radius``).
     """
@@ -473,8 +473,8 @@ def front_plot(
     """The wave front: m_k(t), the largest |v| (m/s) in row k, against t (``t`` in s, drawn in
     ms), one line per column of ``row_max`` (T, K) for rows k = 1..K counted from the struck
     row. Each row's first peak (docs/model.md; ``peak_times`` in s, None or NaN for a row the front
-    never reached; computed with :func:`granplug.measures.first_peak_time` when not given) is
-    marked with a dot. Writes a PNG to ``path`` and returns it."""
+    never reached; computed with :func:`granplug.physics.measures.first_peak_time` when not
+    given) is marked with a dot. Writes a PNG to ``path`` and returns it."""
     t = np.asarray(t, dtype=float)
     m = np.asarray(row_max, dtype=float).reshape(len(t), -1)
     n_rows = m.shape[1]
@@ -799,7 +799,8 @@ def animate(
     title: str | None = None,
 ) -> Path:
     """An animated GIF of a run from its saved samples: the beads of ``system`` (a built
-    :class:`granplug.system.System`, or anything with ``geometry`` and ``strikers``) as discs
+    :class:`granplug.physics.system.System`, or anything with ``geometry`` and ``strikers``) as
+    discs
     at their sites, coloured by |v| (``speeds`` (T, N) in m/s at the times ``t`` (T,) in s) on
     one fixed colour scale from 0 to ``vmax`` (default: the largest speed of all samples), with
     a colour bar and the time in ms as the title. At most ``max_frames`` frames: longer runs are

@@ -16,11 +16,11 @@ from typing import Any
 
 import numpy as np
 
-from .errors import ScenarioError
-from .ode import ODEProblem
-from .options import Option, is_point, non_negative, positive, resolve_options
+from ..errors import ScenarioError
+from ..ode import ODEProblem
+from ..options import Option, is_point, non_negative, positive, resolve_options
+from ..physics.system import DEFAULT_ATOL_SCALE, DEFAULT_RTOL
 from .plugins import Plugins, get_plugins
-from .system import DEFAULT_ATOL_SCALE, DEFAULT_RTOL
 from .validate import check_geometry, check_law
 
 TOP = {
@@ -120,7 +120,7 @@ class Scenario:
     # --- building ------------------------------------------------------------------------
     def build_system(self):
         """Assemble the crystal: basin, materials, laws and strikers (no integration yet)."""
-        from .system import SystemBuilder
+        from ..physics.system import SystemBuilder
 
         pl = self._plugins()
         d = self.data
@@ -196,7 +196,7 @@ class Scenario:
         r = self.data["run"]
         prob = system.ode_problem((0.0, r["t_end"]), rtol=r["rtol"], atol_scale=r["atol_scale"])
         if r["solver_options"].get("linear_solver") == "sparse":
-            from .jacobian import with_sparse_jacobian
+            from ..physics.jacobian import with_sparse_jacobian
 
             prob = with_sparse_jacobian(prob, system)  # CVODE's sparse direct solver needs it
         return prob
@@ -227,7 +227,7 @@ class Scenario:
     ):
         """Build, integrate and (if ``out`` is given) write ``solution.npz``, ``metrics.json``
         and the observers' files into ``out``. Observers write files, so without ``out`` none
-        is attached and nothing is written. Returns a :class:`~granplug.runner.RunResult`.
+        is attached and nothing is written. Returns a :class:`~granplug.app.runner.RunResult`.
 
         An output folder holds one run: a folder with an earlier run's outputs is refused
         (:class:`~granplug.errors.ScenarioError`) unless ``overwrite``, which removes them
@@ -408,7 +408,7 @@ def _plugin_table(pl, kind, name_key, table, prefix, path, *, required=False, de
 
 
 def _contact(pl, table, path):
-    from .laws import PairLaw, WallLaw
+    from ..physics.laws import PairLaw, WallLaw
 
     base = resolve_options(
         CONTACT, {k: v for k, v in table.items() if k in CONTACT}, prefix="contact", path=path

@@ -24,11 +24,11 @@ from typing import TYPE_CHECKING, Any, ClassVar
 
 import numpy as np
 
-from .options import Option
+from ..options import Option
 
 if TYPE_CHECKING:
-    from .ode import Event, ODEProblem, Solution
-    from .system import System
+    from ..ode import Event, ODEProblem, Solution
+    from ..physics.system import System
 
 
 _last_energy: tuple = (lambda: None, lambda: None, None)  # weak refs to system, us; energies
@@ -102,7 +102,7 @@ class Observer:
     options: ClassVar[dict[str, Option]] = {}
 
     def __init__(self, out: str | Path = ".", **options: Any):
-        from .options import resolve_options
+        from ..options import resolve_options
 
         self.out = Path(out)
         self.opts = resolve_options(self.options, options, prefix=self.name)
@@ -126,7 +126,7 @@ class Observer:
         for options that do not fit ``system``. Called after the system is built and before
         anything is written or integrated. The base class checks that every file of
         :meth:`outputs` lies in the output folder or in a folder that exists and can be written."""
-        from .errors import ScenarioError
+        from ..errors import ScenarioError
 
         for key, path in self.outputs().items():
             parent = path.parent

@@ -14,7 +14,7 @@ from pathlib import Path
 
 import numpy as np
 
-from .atomic import write_text
+from ..atomic import write_text
 
 _META = "meta.json"
 

@@ -12,7 +12,7 @@ The pattern is in compressed sparse column (CSC) form, the layout SUNDIALS' spar
 scikit-sundae's ``jacfn`` use; a fill writes the values in that order, through a position map
 built once from the contact arrays (where each contact's block entries sit among the values).
 The block formulas are those of the kernels' Jacobian–vector product
-(:mod:`granplug.kernels`): the force on j of a pair is f(δ)·n, so ∂(f n)/∂l =
+(:mod:`granplug.physics.kernels`): the force on j of a pair is f(δ)·n, so ∂(f n)/∂l =
 −f′(δ) n nᵀ + (f/r)(I − n nᵀ) with l = rest + q_j − q_i.
 """
 
@@ -33,7 +33,8 @@ class SparseJacobian(NamedTuple):
 
     ``pattern`` is the (n, n) CSC pattern (int32 indices, as SUNDIALS takes them);
     ``fill(t, y, dy, values, d)`` writes J's nonzero values, in the pattern's CSC order, into
-    ``values`` for state ``y`` and kernel data ``d`` (a :class:`~granplug.kernels.KernelData`).
+    ``values`` for state ``y`` and kernel data ``d`` (a
+    :class:`~granplug.physics.kernels.KernelData`).
     """
 
     pattern: sp.csc_matrix
@@ -194,7 +195,7 @@ def _build_fill(pair_fns: tuple, wall_fns: tuple):
 
 
 def system_jacobian(system) -> SparseJacobian:
-    """The :class:`SparseJacobian` of a built :class:`~granplug.system.System`."""
+    """The :class:`SparseJacobian` of a built :class:`~granplug.physics.system.System`."""
     return sparse_jacobian(system.arrays, system.pair_law.functions(), system.wall_law.functions())
 
 
@@ -203,7 +204,7 @@ def with_sparse_jacobian(prob, system):
     ``prob.f.jac`` and ``prob.f.jac_prototype``, for ``cvode-*(linear_solver="sparse")``."""
     from dataclasses import replace
 
-    from .ode import remake
+    from ..ode import remake
 
     jac = system_jacobian(system)
     return remake(prob, f=replace(prob.f, jac=jac.fill, jac_prototype=jac.pattern))

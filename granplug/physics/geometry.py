@@ -11,8 +11,8 @@ from typing import Any, ClassVar
 
 import numpy as np
 
-from .errors import ScenarioError
-from .options import Option, positive
+from ..errors import ScenarioError
+from ..options import Option, positive
 
 SQRT3 = math.sqrt(3.0)
 
@@ -120,7 +120,7 @@ class Basin:
     }
 
     def __init__(self, size: int = 11, radius: float = 9.025e-3, **options: Any):
-        from .options import resolve_options
+        from ..options import resolve_options
 
         # a basin may redeclare a common option (the circle's size must be odd)
         declared = {k: self.options.get(k, o) for k, o in self.common_options.items()}

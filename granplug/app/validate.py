@@ -7,8 +7,8 @@ from __future__ import annotations
 import numpy as np
 from scipy.spatial import cKDTree
 
-from .errors import PluginError
-from .geometry import Geometry
+from ..errors import PluginError
+from ..physics.geometry import Geometry
 
 _SAMPLE_OVERLAPS = (1e-7, 1e-6, 1e-5, 1e-4)  # × the bead radius
 

@@ -11,7 +11,7 @@ import sys
 import warnings
 from pathlib import Path
 
-from .errors import (
+from ..errors import (
     GranplugError,
     Interrupted,
     ObserverError,
@@ -103,8 +103,8 @@ def _abort(signum, frame) -> None:
 
 
 def cmd_sweep(args: argparse.Namespace) -> int:
-    """Run a sweep file's combinations (see :mod:`granplug.sweep`) into ``args.out``."""
-    from .ensemble import EnsembleDask, EnsembleSerial
+    """Run a sweep file's combinations (see :mod:`granplug.app.sweep`) into ``args.out``."""
+    from ..ode.ensemble import EnsembleDask, EnsembleSerial
     from .sweep import load_sweep, run_sweep
 
     sweep = load_sweep(args.file)

@@ -15,13 +15,13 @@ import numpy as np
 from scipy.optimize import brentq
 from scipy.spatial import cKDTree
 
+from ..ode import ODEFunction, ODEProblem, PresetTimeCallback, VectorContinuousCallback
+from ..ode.callbacks import CallbackSet
+from ..ode.native import Condition
 from .geometry import Corner, Edge, Geometry
 from .kernels import KernelArrays, KernelData, Kernels, compile_kernels, pack, pair_chunks
 from .laws import PairLaw, WallLaw
 from .materials import Material
-from .ode import ODEFunction, ODEProblem, PresetTimeCallback, VectorContinuousCallback
-from .ode.callbacks import CallbackSet
-from .ode.native import Condition
 
 _INT = np.int64
 DEFAULT_ATOL_SCALE = 0.1

@@ -2,8 +2,8 @@
 
 One definition of the contact geometry for every compiled pass over the contacts (forces,
 Jacobian–vector product, potential energy, sparse Jacobian). Each function takes the kernel data
-``p`` (:class:`~granplug.kernels.KernelData`) and a contact index ``c``, is inlined where it is
-called, and returns the overlap ``delta`` (m, > 0 when touching) with what the caller needs to
+``p`` (:class:`~granplug.physics.kernels.KernelData`) and a contact index ``c``, is inlined where it
+is called, and returns the overlap ``delta`` (m, > 0 when touching) with what the caller needs to
 turn a law's force into components.
 """
 

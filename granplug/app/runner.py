@@ -19,9 +19,8 @@ from typing import Any
 
 import numpy as np
 
-from . import measures
-from .atomic import atomic_path, write_text
-from .errors import (
+from ..atomic import atomic_path, write_text
+from ..errors import (
     Interrupted,
     ObserverError,
     OutputError,
@@ -29,9 +28,10 @@ from .errors import (
     ScenarioError,
     SolverError,
 )
+from ..ode import ODEProblem, Solution, solve
+from ..physics import measures
+from ..physics.overlaps import largest_overlap
 from .observers import Observer, State
-from .ode import ODEProblem, Solution, solve
-from .overlaps import largest_overlap
 
 
 @dataclass
@@ -119,7 +119,7 @@ def run_scenario(
     progress: bool | str = "auto",
     overwrite: bool = False,
 ):
-    """See :meth:`granplug.scenario.Scenario.run`."""
+    """See :meth:`granplug.app.scenario.Scenario.run`."""
     out_dir = _output_folder(out) if out is not None else None
     system = scenario.build_system()
     check_overlaps(scenario, system)
@@ -168,7 +168,7 @@ def check_overlaps(scenario, system) -> None:
     """Refuse, before the run, overlaps beyond :data:`HERTZ_RANGE`: those the precompression
     sets (between beads and against the walls) and the peak overlap of the fastest strike,
     where the pair law stores the kinetic energy ½μv0² of two colliding beads
-    (:meth:`~granplug.system.System.scales`), unless ``run.allow_large_overlap``."""
+    (:meth:`~granplug.physics.system.System.scales`), unless ``run.allow_large_overlap``."""
     if scenario.data["run"]["allow_large_overlap"]:
         return
     radius = system.geometry.radius

@@ -17,15 +17,15 @@ from typing import Any
 
 import pluggy
 
+from ..errors import PluginError
+from ..ode.algorithm import Algorithm
+from ..physics.geometry import Basin
+from ..physics.laws import ContactLaw
+from ..physics.materials import Material
+from ..physics.strikers import Striker
+from ..registry import Registry
 from . import hookspecs
-from .errors import PluginError
-from .geometry import Basin
-from .laws import ContactLaw
-from .materials import Material
 from .observers import Observer
-from .ode.algorithm import Algorithm
-from .registry import Registry
-from .strikers import Striker
 
 DEFAULT_PLUGINS = (
     "granplug_plugins.basins.hexagon",
@@ -209,7 +209,7 @@ class Plugins:
 
 
 def _check_law(law: type) -> None:
-    from .laws import check_functions
+    from ..physics.laws import check_functions
 
     check_functions(law)
 

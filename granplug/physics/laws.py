@@ -16,8 +16,8 @@ from __future__ import annotations
 
 from typing import Any, ClassVar
 
+from ..options import Option
 from .materials import Material
-from .options import Option
 
 _FUNCTIONS = ("force", "potential", "stiffness")
 
@@ -58,7 +58,7 @@ class ContactLaw:
                 setattr(cls, attr, staticmethod(value))
 
     def __init__(self, **options: Any):
-        from .options import resolve_options
+        from ..options import resolve_options
 
         self.opts = resolve_options(self.options, options, prefix=self.name)
 

@@ -1,20 +1,21 @@
-"""The kernels' source, compiled once per pair of contact laws (see :mod:`granplug.kernels`).
+"""The kernels' source, compiled once per pair of contact laws (see
+:mod:`granplug.physics.kernels`).
 
-This file is a template, not a module to import: :func:`granplug.kernels.compile_kernels`
+This file is a template, not a module to import: :func:`granplug.physics.kernels.compile_kernels`
 takes the text below the ``# --- kernels ---`` line and compiles it either as a generated
 module (whose header imports the laws' functions under the six names used here, so that numba
 caches the kernels on disk) or in a namespace holding the laws' functions (laws whose functions
 are closures). The placeholders above the line only keep linters and readers oriented; the
-contact geometry comes from :mod:`granplug.overlaps` in both cases. The last three functions
+contact geometry comes from :mod:`granplug.physics.overlaps` in both cases. The last three functions
 are CVODE's callbacks over these kernels (:mod:`granplug.ode.native`), reading the kernel data
 from CVODE's user data.
 """
 
 import numba as nb
 
-from granplug.kernels import DATA_TYPE
 from granplug.ode.native import JTIMES_SIG, RHS_SIG, ROOT_SIG, nvector_array, params_at
-from granplug.overlaps import moving_wall_overlap, pair_overlap, wall_overlap
+from granplug.physics.kernels import DATA_TYPE
+from granplug.physics.overlaps import moving_wall_overlap, pair_overlap, wall_overlap
 
 CACHE = False  # the generated header sets True
 pair_force = pair_potential = pair_stiffness = None  # the pair law's (delta, k) functions
@@ -74,7 +75,7 @@ def forces_serial(q, out, p):
 @nb.njit(cache=False, nogil=True, parallel=True)
 def forces_parallel(q, out, p):
     # The first pair_chunks[-1] contacts come in chunks whose beads do not overlap those of
-    # the chunk after next (see granplug.kernels.pair_chunks): the even chunks run at once,
+    # the chunk after next (see granplug.physics.kernels.pair_chunks): the even chunks run at once,
     # then the odd ones, each writing straight into ``out``. No two threads write the same
     # memory, and the sums do not depend on how the chunks are scheduled. The rest (the
     # strikers' contacts) and the walls follow on one thread.
@@ -223,7 +224,7 @@ def cvode_jtimes(v, jv, t, y, fy, ud, tmp):
 
 @nb.cfunc(ROOT_SIG, cache=CACHE)
 def cvode_freeze(t, y, gout, ud):
-    """The moving walls' freeze conditions (granplug.system._freeze_walls): each wall's
+    """The moving walls' freeze conditions (granplug.physics.system._freeze_walls): each wall's
     displacement, or 1 once it is frozen (zero inverse mass)."""
     p = params_at(ud, DATA_TYPE)
     u = nvector_array(y)

@@ -26,7 +26,7 @@ from pathlib import Path
 
 import numpy as np
 
-from .errors import GranplugError
+from ..errors import GranplugError
 
 APPLICATION_ID = "granplug"
 """The application id the ``rerun`` observer gives its recordings."""

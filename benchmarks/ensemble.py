@@ -21,11 +21,11 @@ import os
 import statistics
 import time
 
+from granplug.app.scenario_problem import ScenarioProblem
 from granplug.ode.ensemble import (
     EnsembleDask,
     EnsembleProblem,
     EnsembleSerial,
-    ScenarioProblem,
     solve_ensemble,
 )
 

@@ -10,6 +10,7 @@ from .app.observers import Observer, State
 from .app.plugins import Plugins, get_plugins
 from .app.recording import load_recording
 from .app.scenario import Scenario, scenario_from_dict
+from .app.scenario_problem import ScenarioProblem
 from .errors import GranplugError, ObserverError, PluginError, ScenarioError, SolverError
 from .ode import (
     Algorithm,
@@ -31,7 +32,6 @@ from .ode.ensemble import (
     EnsembleSerial,
     EnsembleSolution,
     EnsembleThreads,
-    ScenarioProblem,
 )
 from .options import Option
 from .physics.geometry import Basin, Corner, Edge, Geometry, Wall, lattice_rows

@@ -10,13 +10,13 @@ import pytest
 from conftest import hexagon_dict
 
 import granplug
+from granplug.app.scenario_problem import ScenarioProblem
 from granplug.ode import ODEProblem
 from granplug.ode.ensemble import (
     EnsembleDask,
     EnsembleProblem,
     EnsembleSerial,
     EnsembleThreads,
-    ScenarioProblem,
     TrajectoryFailure,
     solve_ensemble,
 )

@@ -19,9 +19,10 @@ import pytest
 from granplug.app.cli import main
 from granplug.app.pictures import power_law_fit
 from granplug.app.scenario import scenario_from_dict
+from granplug.app.scenario_problem import ScenarioProblem
 from granplug.app.sweep import expand, load_sweep, read_table, run_sweep, sweep_from_dict
 from granplug.errors import ScenarioError
-from granplug.ode.ensemble import EnsembleDask, EnsembleSerial, ScenarioProblem
+from granplug.ode.ensemble import EnsembleDask, EnsembleSerial
 
 ROOT = Path(__file__).resolve().parents[1]
 SWEEPS = ROOT / "examples" / "paper" / "sweeps"

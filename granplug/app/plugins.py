@@ -19,6 +19,7 @@ import pluggy
 
 from ..errors import PluginError
 from ..ode.algorithm import Algorithm
+from ..ode.registry import use_algorithms
 from ..physics.geometry import Basin
 from ..physics.laws import ContactLaw
 from ..physics.materials import Material
@@ -239,4 +240,14 @@ def reset_plugins(plugins: Plugins | None = None) -> None:
 
 
 def get_solver(name: str) -> type[Algorithm]:
+    """The solver class registered as ``name`` with the process-wide manager."""
     return get_plugins().get("solver", name)
+
+
+def _solvers() -> Registry:
+    return get_plugins().registries["solver"]
+
+
+# granplug.solve(prob, "name") looks names up in the process-wide manager's solvers, loading
+# the plugins on the first lookup: the ODE layer is handed the table, it never imports this.
+use_algorithms(_solvers)

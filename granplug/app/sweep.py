@@ -47,10 +47,10 @@ from ..ode.ensemble import (
     EnsembleAlgorithm,
     EnsembleProblem,
     EnsembleSerial,
-    ScenarioProblem,
     TrajectoryFailure,
     iter_ensemble,
 )
+from .scenario_problem import ScenarioProblem
 
 RESULTS = "results.csv"
 METRIC_COLUMNS = [

@@ -1,7 +1,12 @@
-"""An ODE layer in the style of DifferentialEquations.jl: problems, callbacks, solve, solutions.
+"""An ODE layer in the style of DifferentialEquations.jl: problems, callbacks, solve, solutions,
+ensembles.
 
 ``ODEProblem(f, u0, tspan, p)`` holds the maths, ``solve(prob, alg, saveat=..., callback=...)``
 picks how, and the :class:`Solution` holds ``t``, ``u``, statistics, events and ``sol(t)``.
+``EnsembleProblem`` runs many solves serially, on threads or on Dask. Algorithms are looked up
+by name in :mod:`granplug.ode.registry`, which whoever provides them fills; the CVODE binding
+(:mod:`~granplug.ode.sundials`, :mod:`~granplug.ode.native`) and its stepper
+(:mod:`~granplug.ode.cvode`) live here too. The layer imports nothing of granplug above it.
 """
 
 from .algorithm import Algorithm, Stepper, StepResult
@@ -12,7 +17,18 @@ from .callbacks import (
     PresetTimeCallback,
     VectorContinuousCallback,
 )
+from .ensemble import (
+    EnsembleAlgorithm,
+    EnsembleDask,
+    EnsembleProblem,
+    EnsembleSerial,
+    EnsembleSolution,
+    EnsembleThreads,
+    TrajectoryFailure,
+    solve_ensemble,
+)
 from .problem import ODEFunction, ODEProblem, remake
+from .registry import get_algorithm, register_algorithm, use_algorithms
 from .solution import Event, Solution
 from .solve import solve
 
@@ -20,6 +36,12 @@ __all__ = [
     "Algorithm",
     "CallbackSet",
     "ContinuousCallback",
+    "EnsembleAlgorithm",
+    "EnsembleDask",
+    "EnsembleProblem",
+    "EnsembleSerial",
+    "EnsembleSolution",
+    "EnsembleThreads",
     "Event",
     "Integrator",
     "ODEFunction",
@@ -28,7 +50,12 @@ __all__ = [
     "Solution",
     "StepResult",
     "Stepper",
+    "TrajectoryFailure",
     "VectorContinuousCallback",
+    "get_algorithm",
+    "register_algorithm",
     "remake",
     "solve",
+    "solve_ensemble",
+    "use_algorithms",
 ]

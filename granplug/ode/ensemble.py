@@ -7,13 +7,13 @@ and keeps ``output_func(sol, i) -> (result, rerun)``. ``solve_ensemble(ensemble,
 ensemble_alg=EnsembleDask(), trajectories=n)`` runs them and gathers the results, in trajectory
 order, into an :class:`EnsembleSolution`.
 
-Problems travel as data. A :class:`ScenarioProblem` is a scenario's TOML structure (a dict of a
-few kB) plus dotted-key overrides; the worker that runs it checks it, builds the crystal and
-integrates it there, so no compiled function or large array is ever pickled. numba compiles
-the force kernels once per worker process and reuses them for every later run in that process
-(set ``NUMBA_CACHE_DIR`` to also keep the contact laws' machine code on disk). A plain
-:class:`~granplug.ode.ODEProblem` may be used too; it is then pickled (by cloudpickle on Dask)
-with whatever its functions close over.
+A trajectory's problem is anything :func:`~granplug.ode.solve` takes: an
+:class:`~granplug.ode.ODEProblem`, pickled (by cloudpickle on Dask) with whatever its functions
+close over, or a problem of a kind registered with ``solve`` (``@solve.register(Kind)``), such
+as granplug's ``ScenarioProblem``, which travels as data (a scenario's TOML structure) and is
+built where it runs. Such a kind may also define ``ensemble_output(sol)``, what an ensemble
+keeps of its solution by default (else the solution itself), and ``warm_up()``, which compiles
+what its solves need (run by :meth:`EnsembleAlgorithm.warm_up` wherever trajectories run).
 
 On Dask a worker that dies mid-run costs nothing but time: the scheduler runs the trajectory
 again on another worker (a trajectory that kills every worker it lands on fails with
@@ -23,6 +23,7 @@ again on another worker (a trajectory that kills every worker it lands on fails 
 from __future__ import annotations
 
 import contextlib
+import copy
 import logging
 import os
 import signal
@@ -31,8 +32,9 @@ import time
 from collections.abc import Callable, Iterable, Iterator, Sequence
 from concurrent.futures import FIRST_COMPLETED, ThreadPoolExecutor, wait
 from dataclasses import dataclass, field
-from pathlib import Path
 from typing import Any
+
+from .solve import solve
 
 __all__ = [
     "EnsembleAlgorithm",
@@ -41,14 +43,13 @@ __all__ = [
     "EnsembleSerial",
     "EnsembleSolution",
     "EnsembleThreads",
-    "ScenarioProblem",
     "TrajectoryFailure",
     "iter_ensemble",
     "solve_ensemble",
 ]
 
-# granplug.ode.solve's defaults: a dispatching ``solve`` passes them all, and only the ones a
-# caller changed are forwarded to each trajectory's solve.
+# granplug.ode.solve's defaults: a caller may pass any of them, and only the ones it changed
+# are forwarded to each trajectory's solve.
 _SOLVE_DEFAULTS: dict[str, Any] = {
     "saveat": None,
     "callback": None,
@@ -57,104 +58,22 @@ _SOLVE_DEFAULTS: dict[str, Any] = {
     "observers": (),
     "save_samples": True,
     "progress": "auto",
+    "dense": False,
 }
 
 
 # --- problems --------------------------------------------------------------------------------
-@dataclass(frozen=True)
-class ScenarioProblem:
-    """A scenario as data: ``raw`` is the scenario's TOML structure (nested dicts and lists, as
-    read from the file, without a ``[sweep]`` table) and ``overrides`` maps dotted key paths
-    (``"strikers.0.v0"``) to values applied on top of it.
-
-    Solving it checks the scenario (:func:`~granplug.app.scenario.scenario_from_dict`), builds the
-    crystal and integrates it in the process that solves it; the result is the run's
-    :class:`~granplug.app.runner.RunResult`, whose ``metrics`` (front speed in m/s, maximum kinetic
-    energy in J, energy drift, solver statistics with wall time in s) are what an ensemble keeps
-    by default.
-    """
-
-    raw: dict
-    overrides: dict = field(default_factory=dict)
-    path: str | None = None
-
-    @classmethod
-    def from_file(cls, path: str | os.PathLike, overrides: dict | None = None) -> ScenarioProblem:
-        """The scenario TOML file at ``path`` (a ``[sweep]`` table in it is left out)."""
-        import tomllib
-
-        from ..errors import ScenarioError
-
-        try:
-            raw = tomllib.loads(Path(path).read_text(encoding="utf-8"))
-        except OSError as err:
-            raise ScenarioError(
-                f"cannot read the scenario: {err.strerror}", path=str(path)
-            ) from None
-        except tomllib.TOMLDecodeError as err:
-            raise ScenarioError(f"not valid TOML: {err}", path=str(path)) from None
-        raw.pop("sweep", None)
-        return cls(raw, dict(overrides or {}), str(path))
-
-    def remake(self, overrides: dict | None = None, **more: Any) -> ScenarioProblem:
-        """A copy with more overrides: ``remake({"strikers.0.v0": 0.8})``."""
-        return ScenarioProblem(self.raw, {**self.overrides, **(overrides or {}), **more}, self.path)
-
-    def scenario(self):
-        """The checked :class:`~granplug.app.scenario.Scenario` (raises ScenarioError if bad)."""
-        from ..app.scenario import scenario_from_dict
-
-        return scenario_from_dict(self.raw, path=self.path, overrides=self.overrides)
-
-    def run(self, alg: str | None = None):
-        """Check, build and integrate (no output folder, no progress bar); ``alg`` names a
-        registered solver to use instead of the scenario's ``run.solver``."""
-        prob = self if alg is None else self.remake({"run.solver": alg})
-        return prob.scenario().run(None, progress=False)
-
-
-def _warm(prob: ScenarioProblem) -> None:
-    """Compile what a run of ``prob`` needs: run it over a few samples (10 us after the last
-    strike starts), or, if the short run is not a valid scenario, build its system and
-    evaluate the right-hand side once."""
-    import numpy as np
-
-    from ..errors import GranplugError
-
-    scenario = prob.scenario()
-    start = max([s.get("at", 0.0) for s in scenario.data["strikers"]] or [0.0])
-    t_short = start + 10 * min(scenario.data["run"]["save_every"], 1e-6)
-    try:
-        prob.remake({"run.t_end": t_short, "run.saveat": None}).run()
-        return
-    except GranplugError:
-        pass
-    system = scenario.build_system()
-    ode = scenario.problem(system)
-    du = np.empty_like(ode.u0)
-    ode.f(0.0, ode.u0, du, ode.p)
-
-
-def _default_output(sol: Any, i: int) -> tuple[Any, bool]:
-    """A scenario run keeps its metrics dict; an ODE solve keeps its Solution."""
-    from ..app.runner import RunResult
-
-    if isinstance(sol, RunResult):
-        return sol.metrics, False
-    return sol, False
-
-
 @dataclass
 class EnsembleProblem:
-    """Many solves of ``prob`` (an :class:`~granplug.ode.ODEProblem` or a
-    :class:`ScenarioProblem`).
+    """Many solves of ``prob`` (an :class:`~granplug.ode.ODEProblem`, or any problem ``solve``
+    takes).
 
     - ``prob_func(prob, i, repeat)`` returns the problem of trajectory ``i`` (0-based);
       ``repeat`` counts from 1 and grows each time ``output_func`` asks for a rerun. Default:
       ``prob`` itself.
     - ``output_func(sol, i)`` returns ``(result, rerun)``: what to keep of the solution and
-      whether to solve trajectory ``i`` again. Default: a scenario run's ``metrics`` dict, or an
-      ODE solve's Solution, never rerun.
+      whether to solve trajectory ``i`` again. Default: the problem's ``ensemble_output(sol)``
+      if it has one (a scenario run's ``metrics`` dict), else the solution, never rerun.
     - ``reduction(u, batch, I)`` returns ``(u, converged)``: folds the results ``batch`` of
       trajectories ``I`` (a range) into ``u``, which starts as ``u_init``; the ensemble stops at
       the first converged batch. Default: append the batch to a list.
@@ -169,8 +88,6 @@ class EnsembleProblem:
     reduction: Callable[[Any, list, range], tuple[Any, bool]] | None = None
     u_init: Any = None
     safetycopy: bool = False  # prob_func gets a deep copy of prob (as Julia's safetycopy)
-
-    is_ensemble = True  # lets granplug.ode.solve recognise an ensemble without importing it
 
 
 @dataclass(frozen=True)
@@ -198,19 +115,10 @@ class _Task:
     catch: bool
 
 
-def _solve_one(prob: Any, alg: Any, kwargs: dict) -> Any:
-    if isinstance(prob, ScenarioProblem):
-        if kwargs:
-            raise TypeError(
-                f"a ScenarioProblem takes its run options from the scenario; "
-                f"override them instead of passing {sorted(kwargs)}"
-            )
-        if alg is not None and not isinstance(alg, str):
-            raise TypeError("a ScenarioProblem's alg must be a registered solver's name")
-        return prob.run(alg)
-    from .solve import solve
-
-    return solve(prob, alg, **{"progress": False, **kwargs})
+def _output(prob: Any, sol: Any) -> tuple[Any, bool]:
+    """What an ensemble keeps of ``sol`` when it has no ``output_func``."""
+    keep = getattr(prob, "ensemble_output", None)
+    return (keep(sol) if keep is not None else sol), False
 
 
 def run_trajectory(task: _Task, i: int) -> tuple[Any, dict]:
@@ -218,8 +126,6 @@ def run_trajectory(task: _Task, i: int) -> tuple[Any, dict]:
     its reruns. Returns ``(result, info)``; ``info`` has ``reruns``, ``wall_time`` (s) and the
     process id ``pid``. With ``task.catch`` an exception becomes a :class:`TrajectoryFailure`
     result instead of propagating."""
-    import copy
-
     ens = task.ensemble
     t0 = time.perf_counter()
     repeat = 1
@@ -227,9 +133,11 @@ def run_trajectory(task: _Task, i: int) -> tuple[Any, dict]:
         while True:
             base = copy.deepcopy(ens.prob) if ens.safetycopy else ens.prob
             prob = ens.prob_func(base, i, repeat) if ens.prob_func is not None else base
-            sol = _solve_one(prob, task.alg, task.kwargs)
-            out_func = ens.output_func or _default_output
-            result, rerun = out_func(sol, i)
+            sol = solve(prob, task.alg, **{"progress": False, **task.kwargs})
+            if ens.output_func is not None:
+                result, rerun = ens.output_func(sol, i)
+            else:
+                result, rerun = _output(prob, sol)
             if not rerun:
                 break
             repeat += 1
@@ -276,10 +184,11 @@ class EnsembleAlgorithm:
         raise NotImplementedError
 
     def warm_up(self, prob: Any) -> None:
-        """Build ``prob``'s system (a :class:`ScenarioProblem`'s crystal) wherever trajectories
-        will run, so that numba's compilation is not charged to the first trajectories."""
-        if isinstance(prob, ScenarioProblem):
-            _warm(prob)
+        """Run ``prob.warm_up()`` (a scenario problem builds its crystal), if it has one,
+        wherever trajectories will run, so that numba's compilation is not charged to the first
+        trajectories."""
+        if hasattr(prob, "warm_up"):
+            prob.warm_up()
 
 
 class EnsembleSerial(EnsembleAlgorithm):
@@ -430,9 +339,10 @@ class EnsembleDask(EnsembleAlgorithm):
             self._cluster = None
 
     def warm_up(self, prob: Any) -> None:
-        """Build ``prob``'s crystal once on every worker (compiling its kernels there)."""
-        if isinstance(prob, ScenarioProblem):
-            self.client.run(_warm, prob)
+        """Run ``prob.warm_up()`` once on every worker (a scenario problem compiles its
+        kernels there)."""
+        if hasattr(prob, "warm_up"):
+            self.client.run(_warm_up, prob)
 
     def imap(self, task: _Task, indices: Sequence[int]) -> Iterator[tuple[int, Any, dict]]:
         import cloudpickle
@@ -472,6 +382,10 @@ class EnsembleDask(EnsembleAlgorithm):
             for fut in futures:
                 if not fut.done():
                     fut.cancel()
+
+
+def _warm_up(prob: Any) -> None:
+    prob.warm_up()
 
 
 # --- results --------------------------------------------------------------------------------
@@ -553,9 +467,10 @@ def solve_ensemble(
     **solve_kwargs: Any,
 ) -> EnsembleSolution:
     """Solve ``trajectories`` trajectories of ``ensemble`` with ``alg`` (an ODE problem's
-    algorithm or solver name; a ScenarioProblem's solver name, default its ``run.solver``) on
+    algorithm or solver name; a scenario problem's solver name, default its ``run.solver``) on
     ``ensemble_alg`` (default :class:`EnsembleSerial`); ``solve_kwargs`` go to each
     trajectory's :func:`~granplug.ode.solve` (not allowed for scenario problems).
+    ``solve(ensemble, ...)`` is this function.
 
     Trajectories run in batches of ``batch_size`` (default: all at once); after each batch the
     ensemble's ``reduction`` folds the batch's results in trajectory order and may stop the
@@ -603,3 +518,6 @@ def solve_ensemble(
         "ensemble_alg": ensemble_alg.name,
     }
     return EnsembleSolution(u=u, failures=failures, info=infos, stats=stats, converged=converged)
+
+
+solve.register(EnsembleProblem, solve_ensemble)

@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import contextlib
 import copy
+import functools
 import time
 from collections.abc import Iterable
 from typing import Any
@@ -27,9 +28,13 @@ from .callbacks import (
 )
 from .interrupt import StopRequest
 from .problem import ODEProblem
+from .registry import get_algorithm
 from .solution import Event, Solution
 
 
+# Other kinds of problem solve through functions registered for their type:
+# ``@solve.register(EnsembleProblem)`` (granplug.ode.ensemble).
+@functools.singledispatch
 def solve(
     prob: ODEProblem,
     alg: Algorithm | str | None = None,
@@ -76,25 +81,6 @@ def solve(
     :class:`~granplug.errors.Interrupted` is raised carrying the solution so far
     (``retcode == "Interrupted"``); a second signal aborts at once.
     """
-    from ..app.plugins import get_solver
-
-    if getattr(prob, "is_ensemble", False):  # an EnsembleProblem: see granplug.ode.ensemble
-        from .ensemble import solve_ensemble
-
-        return solve_ensemble(
-            prob,
-            alg,
-            saveat=saveat,
-            callback=callback,
-            rtol=rtol,
-            atol=atol,
-            observers=observers,
-            save_samples=save_samples,
-            progress=progress,
-            **({"dense": True} if dense else {}),
-            **alg_options,
-        )
-
     opts = {**prob.kwargs}
     if rtol is not None:
         opts["rtol"] = rtol
@@ -103,7 +89,7 @@ def solve(
     rtol_v = float(opts.pop("rtol", 1e-6))
     atol_v = opts.pop("atol", 1e-9)
     if isinstance(alg, str) or alg is None:
-        alg = get_solver(alg or "cvode-adams")(**{**opts, **alg_options})
+        alg = get_algorithm(alg or "cvode-adams")(**{**opts, **alg_options})
     elif alg_options or opts:
         alg = type(alg)(**{**alg.opts, **opts, **alg_options})
 

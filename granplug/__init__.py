@@ -9,7 +9,7 @@ from .app.hookspecs import hookimpl
 from .app.observers import Observer, State
 from .app.plugins import Plugins, get_plugins
 from .app.recording import load_recording
-from .app.scenario import Scenario, scenario_from_dict
+from .app.scenario import Scenario, load_scenario, scenario_from_dict
 from .app.scenario_problem import ScenarioProblem
 from .errors import GranplugError, ObserverError, PluginError, ScenarioError, SolverError
 from .ode import (
@@ -90,12 +90,3 @@ __all__ = [
     "scenario_from_dict",
     "solve",
 ]
-
-
-def load_scenario(path, *, overrides=None, plugins=None):
-    """Read a scenario TOML file (see ``docs/scenarios.md``) into a
-    :class:`~granplug.app.scenario.Scenario`; ``overrides`` maps dotted key paths
-    (``"strikers.0.v0"``) to values applied before the checks."""
-    from .app.scenario import load_scenario as _load
-
-    return _load(path, overrides=overrides, plugins=plugins)

@@ -184,16 +184,16 @@ SWEEP = GOOD + '[sweep]\n"strikers.0.v0" = [0.2, 0.4]\n'
 def test_sweep_workers_starts_that_many_and_matches_the_serial_sweep(tmp_path, monkeypatch):
     import csv
 
-    import granplug.ode.ensemble as ensemble
+    import granplug.app.cli as cli
 
     seen = []
 
-    class Spy(ensemble.EnsembleDask):
+    class Spy(cli.EnsembleDask):
         def __exit__(self, *exc):
             seen.append(len(self.client.scheduler_info()["workers"]))
             return super().__exit__(*exc)
 
-    monkeypatch.setattr(ensemble, "EnsembleDask", Spy)
+    monkeypatch.setattr(cli, "EnsembleDask", Spy)
     f = tmp_path / "sweep.toml"
     f.write_text(SWEEP)
     tables = {}

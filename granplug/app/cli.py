@@ -8,6 +8,7 @@ import json
 import os
 import signal
 import sys
+import tomllib
 import warnings
 from pathlib import Path
 
@@ -20,11 +21,13 @@ from ..errors import (
     ScenarioError,
     SolverError,
 )
+from ..ode.ensemble import EnsembleDask, EnsembleSerial
+from .plugins import get_plugins
+from .scenario import load_scenario, parse_value
+from .sweep import load_sweep, run_sweep
 
 
 def _overrides(args: argparse.Namespace) -> dict:
-    from .scenario import parse_value
-
     out: dict = {}
     if args.t_end is not None:
         out["run.t_end"] = args.t_end
@@ -50,12 +53,8 @@ def _overrides(args: argparse.Namespace) -> dict:
 
 
 def cmd_run(args: argparse.Namespace) -> int:
-    from .scenario import load_scenario
-
     overrides = _overrides(args)
     if args.v0 is not None:
-        import tomllib
-
         try:
             n = len(tomllib.loads(Path(args.file).read_text()).get("strikers", []))
         except (OSError, tomllib.TOMLDecodeError):
@@ -104,9 +103,6 @@ def _abort(signum, frame) -> None:
 
 def cmd_sweep(args: argparse.Namespace) -> int:
     """Run a sweep file's combinations (see :mod:`granplug.app.sweep`) into ``args.out``."""
-    from ..ode.ensemble import EnsembleDask, EnsembleSerial
-    from .sweep import load_sweep, run_sweep
-
     sweep = load_sweep(args.file)
     if args.scheduler is not None and args.workers is not None:
         raise ScenarioError(
@@ -162,8 +158,7 @@ def cmd_sweep(args: argparse.Namespace) -> int:
 def cmd_show(args: argparse.Namespace) -> int:
     """Build the scenario's system (no integration), draw it to ``args.output`` and print a
     one-line summary."""
-    from .pictures import draw_setup
-    from .scenario import load_scenario
+    from .pictures import draw_setup  # deferred for start-up time: matplotlib takes ~1 s
 
     scenario = load_scenario(args.file, overrides=_overrides(args))
     system = scenario.build_system()
@@ -184,8 +179,6 @@ def cmd_show(args: argparse.Namespace) -> int:
 
 
 def cmd_plugins(args: argparse.Namespace) -> int:
-    from .plugins import get_plugins
-
     rows = get_plugins().describe()
     if args.json:
         print(json.dumps(rows, indent=2))

@@ -24,7 +24,8 @@ from typing import TYPE_CHECKING, Any, ClassVar
 
 import numpy as np
 
-from ..options import Option
+from ..errors import ScenarioError
+from ..options import Option, resolve_options
 
 if TYPE_CHECKING:
     from ..ode import Event, ODEProblem, Solution
@@ -102,8 +103,6 @@ class Observer:
     options: ClassVar[dict[str, Option]] = {}
 
     def __init__(self, out: str | Path = ".", **options: Any):
-        from ..options import resolve_options
-
         self.out = Path(out)
         self.opts = resolve_options(self.options, options, prefix=self.name)
 
@@ -126,8 +125,6 @@ class Observer:
         for options that do not fit ``system``. Called after the system is built and before
         anything is written or integrated. The base class checks that every file of
         :meth:`outputs` lies in the output folder or in a folder that exists and can be written."""
-        from ..errors import ScenarioError
-
         for key, path in self.outputs().items():
             parent = path.parent
             if parent != self.out and not parent.is_dir():

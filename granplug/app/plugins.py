@@ -21,7 +21,7 @@ from ..errors import PluginError
 from ..ode.algorithm import Algorithm
 from ..ode.registry import use_algorithms
 from ..physics.geometry import Basin
-from ..physics.laws import ContactLaw
+from ..physics.laws import ContactLaw, check_functions
 from ..physics.materials import Material
 from ..physics.strikers import Striker
 from ..registry import Registry
@@ -210,8 +210,6 @@ class Plugins:
 
 
 def _check_law(law: type) -> None:
-    from ..physics.laws import check_functions
-
     check_functions(law)
 
 

@@ -19,8 +19,11 @@ import numpy as np
 from ..errors import ScenarioError
 from ..ode import ODEProblem
 from ..options import Option, is_point, non_negative, positive, resolve_options
-from ..physics.system import DEFAULT_ATOL_SCALE, DEFAULT_RTOL
+from ..physics.jacobian import with_sparse_jacobian
+from ..physics.laws import PairLaw, WallLaw
+from ..physics.system import DEFAULT_ATOL_SCALE, DEFAULT_RTOL, SystemBuilder
 from .plugins import Plugins, get_plugins
+from .runner import run_scenario
 from .validate import check_geometry, check_law
 
 TOP = {
@@ -120,8 +123,6 @@ class Scenario:
     # --- building ------------------------------------------------------------------------
     def build_system(self):
         """Assemble the crystal: basin, materials, laws and strikers (no integration yet)."""
-        from ..physics.system import SystemBuilder
-
         pl = self._plugins()
         d = self.data
         b = d["basin"]
@@ -196,8 +197,6 @@ class Scenario:
         r = self.data["run"]
         prob = system.ode_problem((0.0, r["t_end"]), rtol=r["rtol"], atol_scale=r["atol_scale"])
         if r["solver_options"].get("linear_solver") == "sparse":
-            from ..physics.jacobian import with_sparse_jacobian
-
             prob = with_sparse_jacobian(prob, system)  # CVODE's sparse direct solver needs it
         return prob
 
@@ -232,8 +231,6 @@ class Scenario:
         An output folder holds one run: a folder with an earlier run's outputs is refused
         (:class:`~granplug.errors.ScenarioError`) unless ``overwrite``, which removes them
         first; two outputs on one path are refused. Both before anything is computed."""
-        from .runner import run_scenario
-
         return run_scenario(self, out, progress=progress, overwrite=overwrite)
 
 
@@ -300,8 +297,9 @@ def _at(key: str, path: str | None, fn):
 def load_scenario(
     path: str | Path, *, overrides: dict | None = None, plugins: Plugins | None = None
 ) -> Scenario:
-    """Read and check the TOML file at ``path``. ``overrides`` maps dotted key paths
-    (``"strikers.0.v0"``) to values applied before checking."""
+    """Read and check the scenario TOML file at ``path`` (see ``docs/scenarios.md``).
+    ``overrides`` maps dotted key paths (``"strikers.0.v0"``) to values applied before
+    checking."""
     path = str(path)
     try:
         text = Path(path).read_text()
@@ -408,8 +406,6 @@ def _plugin_table(pl, kind, name_key, table, prefix, path, *, required=False, de
 
 
 def _contact(pl, table, path):
-    from ..physics.laws import PairLaw, WallLaw
-
     base = resolve_options(
         CONTACT, {k: v for k, v in table.items() if k in CONTACT}, prefix="contact", path=path
     )

@@ -50,6 +50,7 @@ from ..ode.ensemble import (
     TrajectoryFailure,
     iter_ensemble,
 )
+from .scenario import scenario_from_dict, set_key
 from .scenario_problem import ScenarioProblem
 
 RESULTS = "results.csv"
@@ -150,8 +151,6 @@ def scenario_digest(sweep: Sweep, run: SweepRun) -> str:
     """The first 16 hex digits of the SHA-256 of everything a run depends on: the base
     scenario with the run's values set, and :data:`MODEL_VERSION`. Editing the base file (its
     t_end, its basin...) changes every run's digest."""
-    from .scenario import set_key
-
     data = copy.deepcopy(sweep.base)
     for key, value in run.values.items():
         set_key(data, key, value, path=sweep.path)
@@ -277,8 +276,6 @@ def validate_sweep(sweep: Sweep) -> dict[int, str]:
     in the scenario (or a base scenario that is bad whatever the swept values) raises
     :class:`ScenarioError`; an impossible value makes only its run fail: the result maps those
     runs' indices to their error messages."""
-    from .scenario import scenario_from_dict
-
     bad: dict[int, str] = {}
     for run in sweep.runs():
         try:
@@ -542,7 +539,7 @@ def draw_sweep(sweep: Sweep, rows: list[dict], out: Path) -> list[Path]:
     VaryingAngle) and, for a striker speed ``v0``, the maximum kinetic energy (J) against v0
     with its power-law fit (Fig. energy b). With several swept keys there is one picture per
     combination of the other keys' values. Returns the PNGs written."""
-    from .pictures import front_speed_vs, max_energy_vs_v0
+    from .pictures import front_speed_vs, max_energy_vs_v0  # deferred: matplotlib takes ~1 s
 
     ok = [r for r in rows if r["status"] == "ok"]
     made: list[Path] = []

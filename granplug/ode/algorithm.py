@@ -10,7 +10,7 @@ from typing import Any, ClassVar, Protocol
 
 import numpy as np
 
-from ..options import Option
+from ..options import Option, resolve_options
 
 
 @dataclass
@@ -67,8 +67,6 @@ class Algorithm:
     options: ClassVar[dict[str, Option]] = {}
 
     def __init__(self, **options: Any):
-        from ..options import resolve_options
-
         self.opts = resolve_options(self.options, options, prefix=f"solver {self.name}")
 
     def stepper(

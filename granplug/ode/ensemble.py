@@ -294,6 +294,7 @@ class EnsembleDask(EnsembleAlgorithm):
         return self._client
 
     def _start(self) -> None:
+        # deferred for start-up time: only a Dask ensemble needs dask and distributed
         import dask
         from distributed import Client, LocalCluster
 

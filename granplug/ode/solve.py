@@ -27,7 +27,7 @@ from .callbacks import (
     flatten,
 )
 from .interrupt import StopRequest
-from .problem import ODEProblem
+from .problem import ODEProblem, remake
 from .registry import get_algorithm
 from .solution import Event, Solution
 
@@ -247,8 +247,6 @@ def solve(
 
 
 def _with_p(prob: ODEProblem, p: Any) -> ODEProblem:
-    from .problem import remake
-
     return remake(prob, p=p)
 
 

@@ -12,7 +12,7 @@ from typing import Any, ClassVar
 import numpy as np
 
 from ..errors import ScenarioError
-from ..options import Option, positive
+from ..options import Option, positive, resolve_options
 
 SQRT3 = math.sqrt(3.0)
 
@@ -120,8 +120,6 @@ class Basin:
     }
 
     def __init__(self, size: int = 11, radius: float = 9.025e-3, **options: Any):
-        from ..options import resolve_options
-
         # a basin may redeclare a common option (the circle's size must be odd)
         declared = {k: self.options.get(k, o) for k, o in self.common_options.items()}
         common = resolve_options(declared, {"size": size, "radius": radius}, prefix=self.name)

@@ -18,12 +18,14 @@ The block formulas are those of the kernels' Jacobian–vector product
 
 from __future__ import annotations
 
+from dataclasses import replace
 from typing import Any, NamedTuple
 
 import numba as nb
 import numpy as np
 import scipy.sparse as sp
 
+from ..ode import remake
 from .kernels import KernelArrays
 from .overlaps import moving_wall_overlap, pair_overlap, wall_overlap
 
@@ -202,9 +204,5 @@ def system_jacobian(system) -> SparseJacobian:
 def with_sparse_jacobian(prob, system):
     """``prob`` (from ``system.ode_problem``) with the system's sparse Jacobian attached as
     ``prob.f.jac`` and ``prob.f.jac_prototype``, for ``cvode-*(linear_solver="sparse")``."""
-    from dataclasses import replace
-
-    from ..ode import remake
-
     jac = system_jacobian(system)
     return remake(prob, f=replace(prob.f, jac=jac.fill, jac_prototype=jac.pattern))

@@ -28,6 +28,8 @@ import numpy as np
 from numba import types
 from numba.experimental import structref
 
+from ..ode.native import Callbacks
+
 
 class KernelArrays(NamedTuple):
     """Everything the kernels read, as flat arrays. Units: m, kg, N (law coefficients as the
@@ -284,7 +286,6 @@ def _build(fns: tuple, folder: Path | None) -> Kernels:
         exec(compile(head, str(_SOURCE), "exec"), ns)  # noqa: S102
         ns.update(zip(_LAW_NAMES, fns, strict=True))
         exec(compile("\n" * (head.count("\n") + 1) + body, str(_SOURCE), "exec"), ns)  # noqa: S102
-    from ..ode.native import Callbacks
 
     cvode = Callbacks(ns["cvode_rhs"], ns["cvode_jtimes"], ns["cvode_freeze"], _DATA_TYPE)
     return Kernels(*(ns[name] for name in Kernels._fields[:-1]), cvode)

@@ -16,7 +16,7 @@ from __future__ import annotations
 
 from typing import Any, ClassVar
 
-from ..options import Option
+from ..options import Option, resolve_options
 from .materials import Material
 
 _FUNCTIONS = ("force", "potential", "stiffness")
@@ -58,8 +58,6 @@ class ContactLaw:
                 setattr(cls, attr, staticmethod(value))
 
     def __init__(self, **options: Any):
-        from ..options import resolve_options
-
         self.opts = resolve_options(self.options, options, prefix=self.name)
 
     def functions(self) -> tuple[Any, Any, Any]:

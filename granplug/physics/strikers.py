@@ -4,7 +4,7 @@ from __future__ import annotations
 
 from typing import TYPE_CHECKING, Any, ClassVar
 
-from ..options import Option, non_negative, positive
+from ..options import Option, non_negative, positive, resolve_options
 
 if TYPE_CHECKING:
     from .system import SystemBuilder
@@ -28,8 +28,6 @@ class Striker:
     }
 
     def __init__(self, v0: float = 0.4, at: float = 0.0, **options: Any):
-        from ..options import resolve_options
-
         # the same checks and defaults as a scenario table, for strikers made in Python
         common = resolve_options(self.common_options, {"v0": v0, "at": at}, prefix=self.name)
         self.v0, self.at = common["v0"], common["at"]

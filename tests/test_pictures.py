@@ -219,8 +219,10 @@ def test_time_labels_follow_the_paper():
 
 def _saved_figures(monkeypatch) -> list:
     saved = []
-    real = pictures._save
-    monkeypatch.setattr(pictures, "_save", lambda fig, path: saved.append(fig) or real(fig, path))
+    real = pictures.style.save
+    monkeypatch.setattr(
+        pictures.style, "save", lambda fig, path: saved.append(fig) or real(fig, path)
+    )
     return saved
 
 

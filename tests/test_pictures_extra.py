@@ -36,13 +36,13 @@ class Saved(list):
 
 def _capture(mp: pytest.MonkeyPatch) -> Saved:
     saved = Saved()
-    real = pictures._save
+    real = pictures.style.save
 
     def keep(fig, path):
         saved.append(fig)
         return real(fig, path)
 
-    mp.setattr(pictures, "_save", keep)
+    mp.setattr(pictures.style, "save", keep)
     return saved
 
 
@@ -189,7 +189,7 @@ def test_animate_caps_at_200_frames_by_default():
 def test_animate_subsamples_evenly_keeping_the_ends(tmp_path, hexagon4, monkeypatch):
     shown = []
     real = pictures.time_label
-    monkeypatch.setattr(pictures, "time_label", lambda t: shown.append(t) or real(t))
+    monkeypatch.setattr(pictures.snapshots, "time_label", lambda t: shown.append(t) or real(t))
     t = np.linspace(0.0, 2e-3, 1001)
     pictures.animate(
         hexagon4, t, np.ones((1001, hexagon4.n_beads)), tmp_path / "b.gif", max_frames=11, dpi=40

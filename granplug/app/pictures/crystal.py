@@ -1,0 +1,338 @@
+"""The crystal drawn as discs (:func:`draw_crystal`) and the set-up picture of a built system
+(:func:`draw_setup`: basin, materials, walls and strikers before the run)."""
+
+from __future__ import annotations
+
+import itertools
+import math
+from collections.abc import Iterable
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+from matplotlib.axes import Axes
+from matplotlib.collections import EllipseCollection, LineCollection
+from matplotlib.figure import Figure
+from matplotlib.lines import Line2D
+
+from ...atomic import atomic_path
+from .style import _MM, DPI, STRIKER_COLOR, WALL_COLOR, PathLike, _clean
+
+
+def draw_crystal(
+    ax: Axes,
+    sites: np.ndarray,
+    radius: float,
+    values: np.ndarray | None = None,
+    *,
+    walls: Iterable[Any] = (),
+    cmap: str = "viridis",
+    vmin: float | None = None,
+    vmax: float | None = None,
+    strikers: Iterable[Any] = (),
+) -> EllipseCollection:
+    """Draw the beads of a crystal on ``ax`` as discs of their true size, in mm.
+
+    ``sites`` (N, 2) are the bead centres in m and ``radius`` the bead radius in m. ``values``
+    (N,), typically |v| in m/s, colours the discs through ``cmap`` between ``vmin`` and
+    ``vmax`` (default: the values' range); without values the discs are light grey. ``walls``
+    (objects with ``.start`` and ``.end`` in m, e.g. :class:`granplug.Wall`) are drawn as thick
+    grey segments; ``strikers`` (objects with ``.target``, a bead index, and ``.direction``, a
+    unit vector into the basin) as arrows that end at their target bead.
+
+    All discs form a single :class:`~matplotlib.collections.EllipseCollection`, so a crystal of
+    100 000 beads draws as fast as one of 100. The axes get an equal aspect, mm on both axes and
+    limits that show the whole crystal. Returns the collection (pass it to ``colorbar``).
+    """
+    xy = np.asarray(sites, dtype=float).reshape(-1, 2) * _MM
+    r = float(radius) * _MM
+    strikers = list(strikers)
+    n = len(xy)
+    diam = np.full(n, 2.0 * r)
+    # Thin light outlines keep touching discs of one colour apart; on very large crystals the
+    # discs are too small for outlines to be anything but noise.
+    edge_width = 0.3 if n <= 5000 else 0.0
+    discs = EllipseCollection(
+        diam,
+        diam,
+        np.zeros(n),
+        units="xy",
+        offsets=xy,
+        offset_transform=ax.transData,
+        cmap=cmap,
+        edgecolors="white",
+        linewidths=edge_width,
+        zorder=2,
+    )
+    if values is not None:
+        vals = np.asarray(values, dtype=float).reshape(-1)
+        if len(vals) != n:
+            raise ValueError(f"got {len(vals)} values for {n} beads")
+        discs.set_array(vals)
+        discs.set_clim(vmin, vmax)
+    else:
+        discs.set_facecolor("0.8")
+        discs.set_edgecolor("0.55")
+    ax.add_collection(discs, autolim=False)
+
+    segments = [
+        (np.asarray(w.start, dtype=float) * _MM, np.asarray(w.end, dtype=float) * _MM)
+        for w in walls
+    ]
+    if segments:
+        # Beneath the discs: the line is centred on the wall, so the discs hide its inner half.
+        ax.add_collection(
+            LineCollection(segments, colors=WALL_COLOR, linewidths=3.0, capstyle="round", zorder=1),
+            autolim=False,
+        )
+    for s in strikers:
+        head, tail = _arrow(xy, r, s)
+        ax.annotate(
+            "",
+            xy=tuple(head),
+            xytext=tuple(tail),
+            xycoords="data",
+            textcoords="data",
+            arrowprops={
+                "arrowstyle": "-|>",
+                "color": STRIKER_COLOR,
+                "lw": 1.8,
+                "mutation_scale": 12,
+                "shrinkA": 0,
+                "shrinkB": 0,
+            },
+            zorder=3,
+        )
+    lo, hi = _extent(xy, r, segments, strikers)
+    ax.set_xlim(lo[0], hi[0])
+    ax.set_ylim(lo[1], hi[1])
+    ax.set_aspect("equal")
+    ax.set_xlabel("x (mm)")
+    ax.set_ylabel("y (mm)")
+    return discs
+
+
+MATERIAL_COLORS = {"steel": "#9fb3c8", "polycarbonate": "#f2b447"}
+"""Face colours of the set-up figure's beads by material name; other materials take colours
+from :data:`OTHER_MATERIAL_COLORS` in order of appearance."""
+
+OTHER_MATERIAL_COLORS = ("#8cc084", "#c79bd6", "#e58f8f", "#7fc8c8", "#d0b48c")
+
+SETUP_WIDTH = 6.4
+"""Width of the set-up figure's drawing (with its tick labels), inches."""
+
+SETUP_LEGEND_WIDTH = 2.4
+"""Width of the set-up figure's legend column, inches."""
+
+SETUP_MAX_HEIGHT = 8.0
+"""Largest height of the set-up figure's drawing, inches (a tall basin gets narrower)."""
+
+
+def draw_setup(system: Any, path: PathLike, *, title: str | None = None) -> Path:
+    """The set-up of a built system before it moves, as a PNG at ``path`` (returned).
+
+    Beads are discs of their true size (mm) coloured by material, with a legend naming each
+    material; walls are thick grey segments; each striker is a pale red disc at its starting
+    position with an arrow along its direction into the basin, and the legend gives each kind's
+    speed (m/s). Sites of removed beads, if the system has a ``removed_sites`` attribute
+    ((K, 2) centres in m), are hollow dashed circles; moving walls, if it has ``moving_walls``
+    (each with ``bead``, ``normal``, ``v0`` and ``kind``), are red segments where they touch
+    their beads, with small arrows along their normals. ``system`` is a
+    :class:`granplug.physics.system.System` or anything with ``geometry`` (``sites``, ``radius``,
+    ``walls``), ``bead_materials`` (one object with a ``name`` per bead) and ``strikers``
+    (``target``, ``direction``, ``kind``, and optionally ``v0`` and ``radius``).
+    """
+    from matplotlib.patches import Circle, Patch
+
+    g = system.geometry
+    sites = np.asarray(g.sites, dtype=float).reshape(-1, 2)
+    radius = float(g.radius)
+    r = radius * _MM
+    walls = list(g.walls)
+    strikers = list(system.strikers)
+    removed = getattr(system, "removed_sites", None)
+    removed = (
+        np.zeros((0, 2)) if removed is None else np.asarray(removed, dtype=float).reshape(-1, 2)
+    )
+
+    names = [m.name for m in system.bead_materials]
+    palette: dict[str, str] = {}
+    others = itertools.cycle(OTHER_MATERIAL_COLORS)
+    for name in names:
+        if name not in palette:
+            palette[name] = MATERIAL_COLORS.get(name) or next(others)
+
+    xy = sites * _MM
+    segments = [
+        (np.asarray(w.start, dtype=float) * _MM, np.asarray(w.end, dtype=float) * _MM)
+        for w in walls
+    ]
+    lo, hi = _extent(np.vstack([xy, removed * _MM]) if len(removed) else xy, r, segments, strikers)
+    width, height = hi - lo
+    aspect = float(height / width) if width > 0 else 1.0
+    # A fixed layout in inches: the equal-aspect drawing fills its axes exactly, with room for
+    # the tick labels on the left, the x label below, the title above and the legend beside.
+    left, bottom, gap = 0.8, 0.6, 0.2
+    top = 0.45 if title else 0.15
+    w = SETUP_WIDTH - left - gap
+    h = w * aspect
+    if h > SETUP_MAX_HEIGHT:
+        h = SETUP_MAX_HEIGHT
+        w = h / aspect
+    fig_w, fig_h = left + w + gap + SETUP_LEGEND_WIDTH, bottom + h + top
+    fig = Figure(figsize=(fig_w, fig_h))
+    ax = fig.add_axes((left / fig_w, bottom / fig_h, w / fig_w, h / fig_h))
+    discs = draw_crystal(ax, sites, radius, walls=walls, strikers=strikers)
+    discs.set_facecolor([palette[n] for n in names])
+    discs.set_edgecolor("0.35")
+    discs.set_linewidth(0.4 if len(sites) <= 5000 else 0.0)
+    ax.set_xlim(lo[0], hi[0])
+    ax.set_ylim(lo[1], hi[1])
+
+    for s in strikers:
+        rs = float(getattr(s, "radius", radius)) * _MM
+        centre = xy[int(s.target)] - (rs + r) * np.asarray(s.direction, dtype=float)
+        ax.add_patch(
+            Circle(
+                tuple(centre),
+                rs,
+                facecolor=STRIKER_COLOR,
+                alpha=0.18,
+                edgecolor=STRIKER_COLOR,
+                linewidth=0.6,
+                zorder=2.5,
+            )
+        )
+    for c in removed * _MM:
+        ax.add_patch(
+            Circle(
+                tuple(c), r, fill=False, edgecolor="black", linestyle="--", linewidth=1.0, zorder=3
+            )
+        )
+    moving = list(getattr(system, "moving_walls", ()))
+    if moving:
+        ax.add_collection(
+            LineCollection(
+                _moving_wall_segments(xy, r, moving),
+                colors=STRIKER_COLOR,
+                linewidths=1.8,
+                zorder=3.5,
+            ),
+            autolim=False,
+        )
+        for wall in moving:
+            nrm = np.asarray(wall.normal, dtype=float)
+            foot = xy[int(wall.bead)] - 2.0 * r * nrm  # the removed site's centre
+            ax.annotate(
+                "",
+                xy=tuple(foot + 0.8 * r * nrm),
+                xytext=tuple(foot + 0.15 * r * nrm),
+                arrowprops={
+                    "arrowstyle": "-|>",
+                    "color": STRIKER_COLOR,
+                    "lw": 1.0,
+                    "mutation_scale": 6,
+                    "shrinkA": 0,
+                    "shrinkB": 0,
+                },
+                zorder=3.5,
+            )
+
+    handles: list = [
+        Patch(facecolor=palette[n], edgecolor="0.35", label=f"{n} beads") for n in palette
+    ]
+    if walls:
+        wall_material = getattr(system, "wall_material", None)
+        label = f"walls ({wall_material.name})" if wall_material is not None else "walls"
+        handles.append(Line2D([], [], color=WALL_COLOR, lw=3.0, label=label))
+    kinds: dict[str, list] = {}
+    for s in strikers:
+        kinds.setdefault(str(s.kind), []).append(s)
+    for kind, group in kinds.items():
+        speeds = sorted({float(s.v0) for s in group if hasattr(s, "v0")})
+        speed = ", ".join(f"{v:g}" for v in speeds)
+        count = f"{len(group)} × " if len(group) > 1 else ""
+        label = f"{count}{kind} striker" + (f", v0 = {speed} m/s" if speed else "")
+        handles.append(Line2D([], [], color=STRIKER_COLOR, lw=1.8, marker=">", ms=6, label=label))
+    walls_by_kind: dict[str, list] = {}
+    for wall in moving:
+        walls_by_kind.setdefault(str(wall.kind), []).append(wall)
+    for kind, group in walls_by_kind.items():
+        speed = ", ".join(f"{v:g}" for v in sorted({float(w.v0) for w in group}))
+        handles.append(
+            Line2D(
+                [],
+                [],
+                color=STRIKER_COLOR,
+                lw=1.8,
+                label=f"{kind} striker: {len(group)} moving walls, v0 = {speed} m/s",
+            )
+        )
+    if len(removed):
+        handles.append(
+            Line2D(
+                [],
+                [],
+                ls="",
+                marker="o",
+                ms=9,
+                markerfacecolor="none",
+                markeredgecolor="black",
+                label="removed site",
+            )
+        )
+    fig.legend(
+        handles=handles,
+        loc="upper left",
+        frameon=False,
+        fontsize="small",
+        bbox_to_anchor=((left + w + gap) / fig_w, (bottom + h) / fig_h),
+        borderaxespad=0.0,
+    )
+    _clean(ax)
+    if title is not None:
+        ax.set_title(title)
+    # A legend wider than its column (a long plugin name) widens the picture instead of being
+    # cut off.
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    with atomic_path(path) as tmp:
+        fig.savefig(tmp, dpi=DPI, format="png", bbox_inches="tight", pad_inches=0.1)
+    return path
+
+
+def _arrow(xy: np.ndarray, r: float, striker: Any) -> tuple[np.ndarray, np.ndarray]:
+    """Head and tail (mm) of a striker's arrow: outside its target, pointing along the strike,
+    its head just short of the target's surface."""
+    eta = np.asarray(striker.direction, dtype=float)
+    centre = xy[int(striker.target)]
+    return centre - 1.3 * r * eta, centre - 5.0 * r * eta
+
+
+def _moving_wall_segments(xy: np.ndarray, r: float, walls: list) -> list[np.ndarray]:
+    """End points (mm) of moving walls at their start: each touches its bead one radius from
+    the bead's centre, perpendicular to its normal, as long as a side of the hexagon whose
+    inscribed circle is the removed bead (2r/√3), so six of them close around the site."""
+    half = r / math.sqrt(3.0)
+    out = []
+    for wall in walls:
+        nrm = np.asarray(wall.normal, dtype=float)
+        mid = xy[int(wall.bead)] - r * nrm
+        along = np.array([-nrm[1], nrm[0]])
+        out.append(np.array([mid - half * along, mid + half * along]))
+    return out
+
+
+def _extent(
+    xy: np.ndarray, r: float, segments: list, strikers: list
+) -> tuple[np.ndarray, np.ndarray]:
+    """Lower-left and upper-right corners (mm) of a drawn crystal: the discs, the wall
+    segments and the arrow tails, with a margin of about half a radius."""
+    pts = [xy - r, xy + r]
+    pts += [np.asarray(seg, dtype=float).reshape(-1, 2) for seg in segments]
+    pts += [_arrow(xy, r, s)[1][None, :] for s in strikers]
+    allp = np.vstack(pts)
+    if not len(allp):
+        return np.array([-1.0, -1.0]), np.array([1.0, 1.0])
+    pad = 0.6 * r
+    return allp.min(axis=0) - pad, allp.max(axis=0) + pad

@@ -18,11 +18,16 @@ _OWN: Registry[type[Algorithm]] = Registry("solver", Algorithm)
 _table: Callable[[], Registry[type[Algorithm]]] = lambda: _OWN  # noqa: E731
 
 
-def use_algorithms(table: Callable[[], Registry[type[Algorithm]]] | None) -> None:
+def use_algorithms(
+    table: Callable[[], Registry[type[Algorithm]]] | None,
+) -> Callable[[], Registry[type[Algorithm]]]:
     """Look names up in ``table()`` from now on (called at every lookup, so it may load what
-    it holds on first use); None goes back to the layer's own table."""
+    it holds on first use); None goes back to the layer's own table. Returns the function in
+    use before, to put it back."""
     global _table
+    before = _table
     _table = table if table is not None else (lambda: _OWN)
+    return before
 
 
 def algorithms() -> Registry[type[Algorithm]]:

@@ -106,6 +106,15 @@ def test_scenario_problem_refuses_solve_options():
         solve_ensemble(ens, trajectories=1, saveat=1e-6)
 
 
+def test_granplug_solve_runs_a_scenario_problem_with_the_named_solver():
+    result = granplug.solve(ScenarioProblem(SMALL), "scipy-dop853", progress=False)
+    assert result.out is None  # nothing written
+    assert result.solution.t[-1] == pytest.approx(SMALL["run"]["t_end"])
+    assert result.metrics["solver"]["name"] == "scipy-dop853"
+    with pytest.raises(TypeError, match="override"):
+        granplug.solve(ScenarioProblem(SMALL), saveat=1e-6)
+
+
 def test_granplug_solve_dispatches_ensembles():
     ens = EnsembleProblem(ScenarioProblem(SMALL), prob_func=v0_of)
     sol = granplug.solve(ens, ensemble_alg=EnsembleSerial(), trajectories=2)

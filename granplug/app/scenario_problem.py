@@ -96,9 +96,10 @@ class ScenarioProblem:
 
 @solve.register(ScenarioProblem)
 def _solve_scenario(
-    prob: ScenarioProblem, alg: str | None = None, *, progress: Any = False, **kwargs: Any
+    prob: ScenarioProblem, alg: str | None = None, *, progress: bool | str = "auto", **kwargs: Any
 ) -> RunResult:
-    """``solve(prob, alg)``: the scenario's run (no progress bar, no output folder)."""
+    """``solve(prob, alg)``: the scenario's run with no output folder; ``alg`` names a registered
+    solver to use instead of the scenario's ``run.solver``."""
     if kwargs:
         raise TypeError(
             f"a ScenarioProblem takes its run options from the scenario; "
@@ -106,4 +107,5 @@ def _solve_scenario(
         )
     if alg is not None and not isinstance(alg, str):
         raise TypeError("a ScenarioProblem's alg must be a registered solver's name")
-    return prob.run(alg)
+    target = prob if alg is None else prob.remake({"run.solver": alg})
+    return target.scenario().run(None, progress=progress)

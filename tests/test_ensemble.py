@@ -1,4 +1,4 @@
-"""Ensembles (granplug.ensemble): the Julia-style EnsembleProblem on serial, threads and Dask.
+"""Ensembles (granplug.ode.ensemble): the Julia-style EnsembleProblem on serial, threads and Dask.
 
 The Dask test starts a 2-worker LocalCluster on 127.0.0.1 and closes it however the test ends.
 """
@@ -10,16 +10,16 @@ import pytest
 from conftest import hexagon_dict
 
 import granplug
-from granplug.ensemble import (
+from granplug.app.scenario_problem import ScenarioProblem
+from granplug.ode import ODEProblem
+from granplug.ode.ensemble import (
     EnsembleDask,
     EnsembleProblem,
     EnsembleSerial,
     EnsembleThreads,
-    ScenarioProblem,
     TrajectoryFailure,
     solve_ensemble,
 )
-from granplug.ode import ODEProblem
 
 SMALL = hexagon_dict(5, t_end=2e-4, save_every=1e-6)
 PAPER_1MS = hexagon_dict(11, t_end=1e-3, save_every=1e-6)
@@ -104,6 +104,15 @@ def test_scenario_problem_refuses_solve_options():
     ens = EnsembleProblem(ScenarioProblem(SMALL))
     with pytest.raises(TypeError, match="override"):
         solve_ensemble(ens, trajectories=1, saveat=1e-6)
+
+
+def test_granplug_solve_runs_a_scenario_problem_with_the_named_solver():
+    result = granplug.solve(ScenarioProblem(SMALL), "scipy-dop853", progress=False)
+    assert result.out is None  # nothing written
+    assert result.solution.t[-1] == pytest.approx(SMALL["run"]["t_end"])
+    assert result.metrics["solver"]["name"] == "scipy-dop853"
+    with pytest.raises(TypeError, match="override"):
+        granplug.solve(ScenarioProblem(SMALL), saveat=1e-6)
 
 
 def test_granplug_solve_dispatches_ensembles():

@@ -1,5 +1,5 @@
-"""The summary pictures of granplug.pictures (energies, fits, front speeds, traces, GIFs) and the
-snapshot panel of a real run, checked on the drawn figure objects and the written files."""
+"""The summary pictures of granplug.app.pictures (energies, fits, front speeds, traces, GIFs) and
+the snapshot panel of a real run, checked on the drawn figure objects and the written files."""
 
 from __future__ import annotations
 
@@ -13,8 +13,8 @@ from matplotlib.colors import to_rgba
 from matplotlib.image import imread
 from PIL import Image
 
-from granplug import pictures
-from granplug.scenario import scenario_from_dict
+from granplug.app import pictures
+from granplug.app.scenario import scenario_from_dict
 
 PNG_SIGNATURE = b"\x89PNG\r\n\x1a\n"
 PANEL_T = 0.275e-3
@@ -31,18 +31,18 @@ def _pixels(figsize) -> tuple[int, int]:
 
 
 class Saved(list):
-    """The figures granplug.pictures saved, in order (each also written as usual)."""
+    """The figures granplug.app.pictures saved, in order (each also written as usual)."""
 
 
 def _capture(mp: pytest.MonkeyPatch) -> Saved:
     saved = Saved()
-    real = pictures._save
+    real = pictures.style.save
 
     def keep(fig, path):
         saved.append(fig)
         return real(fig, path)
 
-    mp.setattr(pictures, "_save", keep)
+    mp.setattr(pictures.style, "save", keep)
     return saved
 
 
@@ -189,7 +189,7 @@ def test_animate_caps_at_200_frames_by_default():
 def test_animate_subsamples_evenly_keeping_the_ends(tmp_path, hexagon4, monkeypatch):
     shown = []
     real = pictures.time_label
-    monkeypatch.setattr(pictures, "time_label", lambda t: shown.append(t) or real(t))
+    monkeypatch.setattr(pictures.snapshots, "time_label", lambda t: shown.append(t) or real(t))
     t = np.linspace(0.0, 2e-3, 1001)
     pictures.animate(
         hexagon4, t, np.ones((1001, hexagon4.n_beads)), tmp_path / "b.gif", max_frames=11, dpi=40

@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import contextlib
 import copy
+import functools
 import time
 from collections.abc import Iterable
 from typing import Any
@@ -27,10 +28,14 @@ from .callbacks import (
 )
 from .delivery import Delivery
 from .interrupt import StopRequest
-from .problem import ODEProblem
+from .problem import ODEProblem, remake
+from .registry import get_algorithm
 from .solution import Event, Solution
 
 
+# Other kinds of problem solve through functions registered for their type:
+# ``@solve.register(EnsembleProblem)`` (granplug.ode.ensemble).
+@functools.singledispatch
 def solve(
     prob: ODEProblem,
     alg: Algorithm | str | None = None,
@@ -84,25 +89,6 @@ def solve(
     :class:`~granplug.errors.Interrupted` is raised carrying the solution so far
     (``retcode == "Interrupted"``); a second signal aborts at once.
     """
-    from ..plugins import get_solver
-
-    if getattr(prob, "is_ensemble", False):  # an EnsembleProblem: see granplug.ensemble
-        from ..ensemble import solve_ensemble
-
-        return solve_ensemble(
-            prob,
-            alg,
-            saveat=saveat,
-            callback=callback,
-            rtol=rtol,
-            atol=atol,
-            observers=observers,
-            save_samples=save_samples,
-            progress=progress,
-            **({"dense": True} if dense else {}),
-            **alg_options,
-        )
-
     opts = {**prob.kwargs}
     if rtol is not None:
         opts["rtol"] = rtol
@@ -111,7 +97,7 @@ def solve(
     rtol_v = float(opts.pop("rtol", 1e-6))
     atol_v = opts.pop("atol", 1e-9)
     if isinstance(alg, str) or alg is None:
-        alg = get_solver(alg or "cvode-adams")(**{**opts, **alg_options})
+        alg = get_algorithm(alg or "cvode-adams")(**{**opts, **alg_options})
     elif alg_options or opts:
         alg = type(alg)(**{**alg.opts, **opts, **alg_options})
 
@@ -270,8 +256,6 @@ def solve(
 
 
 def _with_p(prob: ODEProblem, p: Any) -> ODEProblem:
-    from .problem import remake
-
     return remake(prob, p=p)
 
 

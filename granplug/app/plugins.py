@@ -17,15 +17,16 @@ from typing import Any
 
 import pluggy
 
+from ..errors import PluginError
+from ..ode.algorithm import Algorithm
+from ..ode.registry import use_algorithms
+from ..physics.geometry import Basin
+from ..physics.laws import ContactLaw, check_functions
+from ..physics.materials import Material
+from ..physics.strikers import Striker
+from ..registry import Registry
 from . import hookspecs
-from .errors import PluginError
-from .geometry import Basin
-from .laws import ContactLaw
-from .materials import Material
 from .observers import Observer
-from .ode.algorithm import Algorithm
-from .registry import Registry
-from .strikers import Striker
 
 DEFAULT_PLUGINS = (
     "granplug_plugins.basins.hexagon",
@@ -209,8 +210,6 @@ class Plugins:
 
 
 def _check_law(law: type) -> None:
-    from .laws import check_functions
-
     check_functions(law)
 
 
@@ -239,4 +238,14 @@ def reset_plugins(plugins: Plugins | None = None) -> None:
 
 
 def get_solver(name: str) -> type[Algorithm]:
+    """The solver class registered as ``name`` with the process-wide manager."""
     return get_plugins().get("solver", name)
+
+
+def _solvers() -> Registry:
+    return get_plugins().registries["solver"]
+
+
+# granplug.solve(prob, "name") looks names up in the process-wide manager's solvers, loading
+# the plugins on the first lookup: the ODE layer is handed the table, it never imports this.
+use_algorithms(_solvers)

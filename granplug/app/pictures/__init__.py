@@ -1,0 +1,58 @@
+"""The paper's pictures: crystals coloured by |v|, snapshot panels, energies and wave fronts.
+
+Inputs are in SI units (positions in m, times in s, speeds in m/s, energies in J); the pictures
+show positions in mm and times in ms. Figures are built on :class:`matplotlib.figure.Figure`
+directly, without pyplot, so nothing here needs or changes a display backend.
+"""
+
+from .crystal import (
+    MATERIAL_COLORS,
+    OTHER_MATERIAL_COLORS,
+    SETUP_LEGEND_WIDTH,
+    SETUP_MAX_HEIGHT,
+    SETUP_WIDTH,
+    draw_crystal,
+    draw_setup,
+)
+from .series import energy_plot, front_plot, probe_panels, traces
+from .snapshots import ANIMATION_MAX_FRAMES, animate, snapshot_figsize, snapshot_panels, time_label
+from .style import COLORBAR_WIDTH, DPI, LINE_FIGSIZE, PANEL_WIDTH, STRIKER_COLOR, WALL_COLOR
+from .sweeps import (
+    NESTERENKO_EXPONENT,
+    energy_curves,
+    front_speed_vs,
+    max_energy_vs_v0,
+    power_law_fit,
+    v0_label,
+)
+
+__all__ = [
+    "ANIMATION_MAX_FRAMES",
+    "COLORBAR_WIDTH",
+    "DPI",
+    "LINE_FIGSIZE",
+    "MATERIAL_COLORS",
+    "NESTERENKO_EXPONENT",
+    "OTHER_MATERIAL_COLORS",
+    "PANEL_WIDTH",
+    "SETUP_LEGEND_WIDTH",
+    "SETUP_MAX_HEIGHT",
+    "SETUP_WIDTH",
+    "STRIKER_COLOR",
+    "WALL_COLOR",
+    "animate",
+    "draw_crystal",
+    "draw_setup",
+    "energy_curves",
+    "energy_plot",
+    "front_plot",
+    "front_speed_vs",
+    "max_energy_vs_v0",
+    "power_law_fit",
+    "probe_panels",
+    "snapshot_figsize",
+    "snapshot_panels",
+    "time_label",
+    "traces",
+    "v0_label",
+]

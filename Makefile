@@ -33,6 +33,9 @@ $(UV):
 # --inexact keeps pip and uv itself, which the lock does not list
 $(STAMP): $(UV) uv.lock $(PROJECTS)
 	$(UV) sync --locked --inexact --extra test
+	@# compiled kernels of the code or packages installed before: numba's cache index would
+	@# still name modules that have moved, so the first run recompiles (about 20 s)
+	rm -rf $(NUMBA_CACHE_DIR) $(GRANPLUG_CACHE_DIR)
 	-@$(BIN)/rerun analytics disable >/dev/null 2>&1
 	@touch $(STAMP)
 

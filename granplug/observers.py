@@ -95,11 +95,14 @@ class Observer:
 
     A subclass sets ``name`` and ``options`` and overrides any of the four ``on_*`` methods.
     ``self.opts`` holds the validated options of its ``[[observers]]`` table and ``self.out``
-    the run's output folder (file options are relative to it).
+    the run's output folder (file options are relative to it). ``self.scenario`` is the
+    resolved scenario of the run (``Scenario.data``: every key, defaults filled in) when the
+    observer comes from :meth:`granplug.scenario.Scenario.observers`, else ``None``.
     """
 
     name: ClassVar[str] = ""
     options: ClassVar[dict[str, Option]] = {}
+    scenario: dict | None = None
 
     def __init__(self, out: str | Path = ".", **options: Any):
         from .options import resolve_options

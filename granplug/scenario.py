@@ -211,7 +211,9 @@ class Scenario:
         result = []
         for o in self.data["observers"]:
             cls = pl.get("observer", o["kind"])
-            result.append(cls(out=out, **{k: v for k, v in o.items() if k != "kind"}))
+            observer = cls(out=out, **{k: v for k, v in o.items() if k != "kind"})
+            observer.scenario = self.data  # what the run resolved, e.g. for a recording's notes
+            result.append(observer)
         return result
 
     def check_observer(self, n: int, observer, system) -> None:

@@ -128,10 +128,11 @@ def test_a_granplug_recording_without_samples(tmp_path):
 
 @pytest.fixture(scope="module")
 def long_run(tmp_path_factory):
-    """A recording long enough (501 samples in batches of 16, ~0.9 MB) that a tenth of it
-    lies well past its statics and blueprint (~60 kB)."""
+    """A recording long enough (1001 samples in batches of 16, ~2.1 MB) that a tenth of it
+    lies well past its statics and blueprint (~70 kB) and before what the run's end adds
+    (~90 kB: the front's arrival times and the layout again)."""
     out = tmp_path_factory.mktemp("long")
-    res = scenario(t_end=5e-4, batch=16).run(out=out, progress=False)
+    res = scenario(t_end=1e-3, batch=16).run(out=out, progress=False)
     return res, out, (out / "run.rrd").read_bytes()
 
 
@@ -145,7 +146,7 @@ def test_a_whole_recording_says_it_is_complete(long_run, recwarn):
     res, out, _ = long_run
     rec = load_recording(out / "run.rrd")
     assert str(rec["status"]) == "complete" and not bool(rec["truncated"])
-    assert float(rec["t_reached"]) == res.solution.t_reached == 5e-4
+    assert float(rec["t_reached"]) == res.solution.t_reached == 1e-3
     assert not [w for w in recwarn if w.category is IncompleteRecordingWarning]
 
 
@@ -178,9 +179,9 @@ def test_a_recording_cut_short_loads_its_whole_batches(long_run, tmp_path, fract
 
 def test_a_recording_cut_in_its_footer_keeps_every_sample(long_run, tmp_path):
     res, _, data = long_run
-    with pytest.warns(IncompleteRecordingWarning, match=r"footer is missing\); recovered 501 "):
+    with pytest.warns(IncompleteRecordingWarning, match=r"footer is missing\); recovered 1001 "):
         rec = load_recording(cut_at(tmp_path, data, len(data) - 20))
-    assert len(rec["t"]) == len(res.solution.t) == 501
+    assert len(rec["t"]) == len(res.solution.t) == 1001
     assert str(rec["status"]) == "complete" and bool(rec["truncated"])
 
 

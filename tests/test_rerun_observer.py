@@ -105,13 +105,20 @@ def test_bead_positions_match_the_samples(run):
     assert np.abs(system.displacement(sol.u)).max() > 1e-7
 
 
+def wave_scale(n_beads: int, v0: float = 0.4) -> float:
+    """The default colour top: 3 √(2E/M) for one striker of a bead's mass at v0 and n_beads
+    beads, E = ½ m v0² and M = n_beads m, so 3 v0 / √n_beads."""
+    return 3.0 * v0 / np.sqrt(n_beads)
+
+
 def test_velocity_arrows_and_colours(run):
     res, path = run
     sol, system = res.solution, res.system
     arrows = temporal(path, "/crystal/velocity")
     scale = static(path, "/crystal/velocity")["arrow_scale_s"][0]
     radius = system.geometry.radius
-    assert scale == pytest.approx(2.0 * radius / 0.4)  # default: 2 radii at v_max = v0
+    top = wave_scale(37)  # 0.197 m/s for the 37 beads of the size-4 hexagon
+    assert scale == pytest.approx(2.0 * radius / top, rel=1e-12)  # 2 radii at the top
     v = system.velocity(sol.u)
     np.testing.assert_allclose(arrows["Arrows2D:vectors"], v * scale, rtol=1e-6, atol=1e-7 * radius)
     np.testing.assert_array_equal(
@@ -122,15 +129,15 @@ def test_velocity_arrows_and_colours(run):
     info = static(path, "/crystal/beads")
     assert info["colormap"] == ["viridis"]
     assert info["color_speed_min_m_s"] == [0.0]
-    assert info["color_speed_max_m_s"] == [0.4]
+    assert info["color_speed_max_m_s"] == [pytest.approx(top, rel=1e-12)]
     assert info["Points2D:radii"] == [pytest.approx(radius)]
-    # Each colour is viridis at |v| / 0.4 m/s (one level either way for float32 rounding).
+    # Each colour is viridis at |v| / top (one level either way for float32 rounding).
     lut = speed_colors().tolist()
     first, last = {}, {}
     for level, c in enumerate(lut):
         first.setdefault(c, level)
         last[c] = level
-    expected = np.minimum(system.speed(sol.u) / 0.4 * 255, 255).astype(int)
+    expected = np.minimum(system.speed(sol.u) / top * 255, 255).astype(int)
     low = np.vectorize(first.get)(colours)
     high = np.vectorize(last.get)(colours)
     assert np.all((low - 1 <= expected) & (expected <= high + 1))
@@ -171,7 +178,7 @@ def test_static_walls_and_striker_text(run):
         # y up on screen: Rerun's 2D view draws y downwards.
         np.testing.assert_array_equal(static(path, entity)["Transform3D:scale"], [[1, -1, 1]])
     scales = static(path, "/info/scales")["TextDocument:text"][0]
-    assert "viridis" in scales and "to 0.4 m/s" in scales
+    assert "viridis" in scales and f"to {wave_scale(37):.4g} m/s" in scales
     text = static(path, "/info/strikers")["TextDocument:text"][0]
     s = res.system.strikers[0]
     assert "| single |" in text and f"| {s.target} |" in text and "| 0.4 |" in text
@@ -390,3 +397,127 @@ def test_spawn_and_connect_modes_call_rerun_and_write_no_file(tmp_path, monkeypa
     assert res.solution.retcode == "Success"
     assert calls == [call]
     assert not (tmp_path / "run.rrd").exists()
+
+
+def test_interior_walls_energy_sets_the_colour_scale(interior):
+    """Six walls of a bead's mass at 0.4 m/s among the 60 beads left: E = 6 · ½ m v0²,
+    M = 60 m, so the top is 3 √(2E/M) = 3 · 0.4 · √(6/60)."""
+    res, path = interior
+    assert res.system.n_beads == 60
+    top = static(path, "/crystal/beads")["color_speed_max_m_s"][0]
+    assert top == pytest.approx(3 * 0.4 * np.sqrt(6 / 60), rel=1e-12)
+    # no striker direction, so no front rows; six freezes, so no "no events" line
+    assert not RrdReader(path).stream().filter(content="/front/**").to_chunks()
+    texts = temporal(path, "/events")["TextLog:text"]
+    assert len(texts) == 6 and all(t[0].startswith("freeze[") for t in texts)
+
+
+def test_wall_labels_sit_outside_the_basin_clear_of_the_striker(run):
+    res, path = run
+    g, system = res.system.geometry, res.system
+    labels = static(path, "/crystal/labels")
+    assert labels["Points2D:labels"] == [w.name for w in g.walls]
+    assert labels["Points2D:show_labels"] == [True]
+    sites = np.asarray(labels["Points2D:positions"])
+    striker = system.sphere_sites[system.strikers[0].sphere]
+    for site, wall in zip(sites, g.walls, strict=True):
+        # three radii outside the wall's line, on the side away from the beads
+        depth = (site - np.asarray(wall.start)) @ np.asarray(wall.normal)
+        assert depth == pytest.approx(-3 * g.radius)
+        assert np.hypot(*(site - striker)) >= 3 * g.radius * (1 - 1e-12)
+        beads = np.hypot(*(g.sites - site).T)
+        assert beads.min() > 3 * g.radius
+    # the striker's label is kept for hovering, not drawn over the "top" label
+    assert static(path, "/crystal/strikers")["Points2D:show_labels"] == [False]
+
+
+def independent_rows(system) -> np.ndarray:
+    """Row of each bead counted from the struck bead's row (1) along the strike, √3R apart."""
+    s = system.strikers[0]
+    rel = (system.geometry.sites - system.geometry.sites[s.target]) @ np.asarray(s.direction)
+    return np.rint(rel / (np.sqrt(3) * system.geometry.radius)).astype(int) + 1
+
+
+def test_front_rows_maxima_and_arrival(run):
+    """The size-4 hexagon has 7 rows: m_k(t) of each, and row k at the time of m_k's first
+    peak; no front speed (the front never reaches row 10)."""
+    res, path = run
+    sol, system = res.solution, res.system
+    rows = independent_rows(system)
+    assert rows.max() == 7
+    speed = system.speed(sol.u)
+    expected = np.stack([speed[:, rows == k].max(axis=1) for k in range(1, 8)], axis=1)
+    got = temporal(path, "/front/row_max")
+    np.testing.assert_array_equal(got["sim_time"], sim_time_ns(sol.t))
+    np.testing.assert_allclose(got["Scalars:scalars"], expected, rtol=1e-15)
+    names = static(path, "/front/row_max")["SeriesLines:names"]
+    assert names == [f"row {k} max |v| (m/s)" for k in range(1, 8)]
+
+    arrival = temporal(path, "/front/arrival/rows")
+    k = arrival["Scalars:scalars"][:, 0]
+    t = arrival["sim_time"] * 1e-9
+    # the front peaks in row 1 at ~50 µs, then ~35 µs per row (√3R at ~425 m/s): rows 1 and
+    # 2 within the run's 100 µs, in that order
+    assert list(k[:2]) == [1.0, 2.0]
+    assert 40e-6 < t[0] < t[1] < 100e-6
+    for row, time in zip(k, t, strict=True):
+        m = expected[:, int(row) - 1]
+        peak = int(np.argmin(np.abs(sol.t - time)))
+        # the peak: m_k's largest sample near t_k reaches half of m_k's maximum
+        near = m[max(peak - 1, 0) : peak + 2]
+        assert near.max() >= 0.5 * m.max()
+    assert not RrdReader(path).stream().filter(content="/front/arrival/fit").to_chunks()
+    text = static(path, "/info/front")["TextDocument:text"][0]
+    assert "did not reach row 10" in text and "| 1 |" in text
+
+
+def test_front_speed_line_when_the_front_reaches_row_10(tmp_path):
+    """Size 6: 11 rows, 0.6 ms. The fit joins (t_1, 1) and (t_10, 10), named with the speed
+    9h / (t_10 − t_1), which is metrics.json's front speed."""
+    sc = scenario_from_dict(
+        {
+            "basin": {"shape": "hexagon", "size": 6},
+            "strikers": [{"kind": "single", "edge": "top", "v0": 0.4}],
+            "run": {"t_end": 6e-4, "save_every": SAVE_EVERY},
+            "observers": [{"kind": "rerun", "path": "run.rrd"}],
+        }
+    )
+    res = sc.run(out=tmp_path, progress=False)
+    path = tmp_path / "run.rrd"
+    speed = res.metrics["front_speed"]
+    assert 300 < speed < 600
+    fit = temporal(path, "/front/arrival/fit")
+    assert list(fit["Scalars:scalars"][:, 0]) == [1.0, 10.0]
+    t1, t10 = fit["sim_time"] * 1e-9
+    h = np.sqrt(3) * res.system.geometry.radius
+    assert 9 * h / (t10 - t1) == pytest.approx(speed, rel=1e-5)  # times rounded to 1 ns
+    assert static(path, "/front/arrival/fit")["SeriesLines:names"] == [
+        f"front speed {speed:.4g} m/s"
+    ]
+    assert f"**{speed:.4g} m/s**" in static(path, "/info/front")["TextDocument:text"][0]
+
+
+def test_a_run_without_events_says_so(run):
+    _, path = run
+    events = temporal(path, "/events")
+    np.testing.assert_array_equal(events["sim_time"], [0])
+    assert events["TextLog:text"][0] == ["no events in this run"]
+
+
+def test_the_scenario_panel_holds_the_resolved_scenario(run):
+    import re
+    import tomllib
+
+    res, path = run
+    text = static(path, "/info/scenario")["TextDocument:text"][0]
+    assert "37 beads" in text and f"{res.system.n_wall_contacts} wall contacts" in text
+    toml = re.search(r"```toml\n(.*)```", text, re.S).group(1)
+
+    def without_none(x):
+        if isinstance(x, dict):
+            return {k: without_none(v) for k, v in x.items() if v is not None}
+        if isinstance(x, list):
+            return [without_none(v) for v in x]
+        return x
+
+    assert tomllib.loads(toml) == without_none(res.metrics["scenario"])

@@ -4,8 +4,11 @@ events on a ``sim_time`` timeline (s), saved to an ``.rrd`` file or streamed to 
 Entities (coordinates in m, as in the basin's geometry):
 
 - ``crystal/walls``: the walls, static line segments;
-- ``crystal/beads``: bead centres, radius and a colour for |v| on a fixed viridis scale (its
-  static ``AnyValues`` also hold the bead sites at t = 0, ``site_x_m`` and ``site_y_m``, so
+- ``crystal/labels``: the walls' names, each three bead radii outside the middle of its wall
+  (clear of the beads and of a striker at that wall);
+- ``crystal/beads``: bead centres, radius and a colour for |v| on a fixed viridis scale whose
+  top is the wave's speed scale (:func:`wave_speed_scale`; its static ``AnyValues`` also hold
+  the bead sites at t = 0, ``site_x_m`` and ``site_y_m``, so
   :func:`granplug.recording.load_recording` gives exact displacements' reference);
 - ``crystal/strikers``: the exterior strikers' centres (their own radii, orange), logged only
   if the system has strikers; a striker that starts later waits parked behind its target;
@@ -17,15 +20,24 @@ Entities (coordinates in m, as in the basin's geometry):
 - ``energy/kinetic`` and ``energy/total``: the energies, J;
 - ``probes/bead_<i>/speed``: |v| of each bead ``i`` of option ``probe_beads``, m/s, so one
   bead can be plotted over time;
-- ``events``: the callbacks that fired;
-- ``info/strikers`` and ``info/scales``: the strikers' initial state and what the colours and
-  arrow lengths mean (also static ``AnyValues`` on ``crystal/beads`` and ``crystal/velocity``);
+- ``front/row_max``: m_k(t), the largest |v| in row k (m/s) for the front-speed rows k = 1..10
+  of docs/model.md, one series per row (only when the strikes share one direction);
+- ``front/arrival/rows`` and ``front/arrival/fit``, logged when the run ends: row k at t_k, the
+  time of m_k's first peak (the arrival row against time), and the straight line of the front
+  speed 9h/(t_10 − t_1) through (t_1, 1) and (t_10, 10);
+- ``events``: the callbacks that fired, or a static "no events in this run";
+- ``info/scenario``, ``info/strikers`` and ``info/scales``: the resolved scenario, the
+  strikers' initial state and what the colours and arrow lengths mean (also static
+  ``AnyValues`` on ``crystal/beads`` and ``crystal/velocity``); ``info/front``, at the end, the
+  front speed and each row's arrival time;
 - ``info/run``: static ``AnyValues`` ``status`` (``running`` while the run goes on, then
   ``complete``, ``failed`` or ``interrupted``), ``t_reached_s``, ``samples`` and the
   solver's ``message``.
 
 Every static a reader needs is written (and, for a saved file, flushed) before the first
 sample, so a file cut short anywhere after that point still loads up to its last whole sample.
+The layout (blueprint) is sent after them; a saved run sends it again when it ends, with the
+front plots' time axis narrowed to the front's passage through rows 1 to 10.
 
 Samples are sent with one ``send_columns`` call per entity every ``batch`` samples, so a run
 of many samples costs a few calls per batch, not one per bead or sample. The states are not
@@ -49,6 +61,13 @@ import numba as nb
 import numpy as np
 
 from granplug import Observer, Option, ScenarioError, hookimpl
+from granplug.measures import (
+    FRONT_LAST_ROW,
+    batch_row_maxima,
+    first_peak_time,
+    front_speed,
+    row_members,
+)
 from granplug.observers import batch_total_energy
 from granplug.options import positive
 
@@ -72,12 +91,18 @@ _KINETIC_COLOR = 0x1F77B4FF
 _TOTAL_COLOR = 0xD62728FF
 _STRIKER_COLOR = 0xFF7F0EFF
 _MOVING_WALL_COLOR = 0xE377C2FF
+_LABEL_COLOR = 0xC8C8C8FF
+WAVE_FACTOR = 3.0
+"""The colour scale's top is this many times the equipartition speed (see wave_speed_scale)."""
+LABEL_OFFSET = 3.0
+"""Wall labels sit this many bead radii outside the middle of their wall."""
 _CRYSTAL = (
     "crystal/walls",
     "crystal/beads",
     "crystal/velocity",
     "crystal/strikers",
     "crystal/moving_walls",
+    "crystal/labels",
 )
 
 
@@ -119,8 +144,9 @@ def speed_colors(name: str = COLORMAP, n: int = _LUT_SIZE) -> np.ndarray:
 class Rerun(Observer):
     """Records the run for the Rerun viewer (see the module doc for what goes where).
 
-    Bead colours map |v| linearly from 0 to ``v_max`` (m/s; faster beads get the top colour);
-    a bead moving at ``v_max`` gets an arrow ``arrow`` bead radii long.
+    Bead colours map |v| linearly from 0 to ``v_max`` (m/s; faster beads get the top colour),
+    by default the wave's speed scale (:func:`wave_speed_scale`); a bead moving at ``v_max``
+    gets an arrow ``arrow`` bead radii long.
     """
 
     name = "rerun"
@@ -150,7 +176,9 @@ class Rerun(Observer):
         "v_max": Option(
             float,
             0.0,
-            "speed at the top of the colour scale, m/s (0 for the fastest striker's v0)",
+            "speed at the top of the colour scale, m/s (0: the wave's speed scale, three "
+            "times the speed at which the strikers' kinetic energy, shared equally, would "
+            "move every bead)",
             check=lambda v: v >= 0,
             expect="a speed ≥ 0 (m/s)",
         ),
@@ -188,8 +216,15 @@ class Rerun(Observer):
         self.bead_masses = system.masses[: 2 * g.n_beads]
         self._strikers_and_walls(system)
         self.probes = _probe_beads(self.opts["probe_beads"], g.n_beads)
-        self.v_max = self.opts["v_max"] or _fastest_striker(system)
+        if self.opts["v_max"]:
+            self.v_max, self.v_max_why = self.opts["v_max"], "option `v_max`"
+        else:
+            self.v_max, self.v_max_why = wave_speed_scale(system)
         self.arrow_scale = self.opts["arrow"] * g.radius / self.v_max
+        self.front_members, self.front_rows, self.front_seen = _front_rows(system), 0, []
+        if self.front_members is not None:
+            self.front_rows = len(self.front_members[1]) - 1
+        self.n_events, self.t_start = 0, float(problem.tspan[0])
         self.lut = speed_colors()
         self.site_flat = g.sites.reshape(-1)  # (2N,) x0, y0, x1, ... m
         self.samples = 0
@@ -222,7 +257,9 @@ class Rerun(Observer):
                 rr.Points2D.from_fields(
                     radii=system.sphere_radius[self.striker_sphere],
                     colors=_STRIKER_COLOR,
+                    # shown on hover only: drawn, a label would sit on its wall's label
                     labels=[f"{s.kind} striker → bead {s.target}" for s in system.strikers],
+                    show_labels=False,
                     draw_order=35.0,
                 ),
                 static=True,
@@ -238,13 +275,24 @@ class Rerun(Observer):
         log(
             "crystal/walls",
             rr.LineStrips2D(
-                [[w.start, w.end] for w in g.walls],
-                radii=0.05 * g.radius,
-                colors=_WALL_COLOR,
-                labels=[w.name for w in g.walls],
+                [[w.start, w.end] for w in g.walls], radii=0.05 * g.radius, colors=_WALL_COLOR
             ),
             static=True,
         )
+        if g.walls:
+            # Labels on the strips would sit at the walls' middles, under the beads: each goes
+            # on an invisible point outside its wall instead.
+            log(
+                "crystal/labels",
+                rr.Points2D(
+                    _label_sites(g, system.sphere_sites[self.striker_sphere]),
+                    radii=0.0,
+                    colors=_LABEL_COLOR,
+                    labels=[w.name for w in g.walls],
+                    show_labels=True,
+                ),
+                static=True,
+            )
         # Static radii hold for every time; positions and colours are per sample.
         log("crystal/beads", rr.Points2D.from_fields(radii=g.radius), static=True)
         log(
@@ -260,10 +308,11 @@ class Rerun(Observer):
             static=True,
         )
         log("crystal/velocity", rr.AnyValues(arrow_scale_s=self.arrow_scale), static=True)
-        # Arrows are drawn below points by default, hidden under the beads.
+        # Arrows are drawn below points by default, hidden under the beads; a shaft a tenth of
+        # a bead thick stays visible when the whole crystal is in view.
         log(
             "crystal/velocity",
-            rr.Arrows2D.from_fields(draw_order=40.0, colors=_ARROW_COLOR),
+            rr.Arrows2D.from_fields(draw_order=40.0, colors=_ARROW_COLOR, radii=0.1 * g.radius),
             static=True,
         )
         log(
@@ -278,9 +327,26 @@ class Rerun(Observer):
         )
         for i in self.probes:
             log(f"probes/bead_{i}/speed", rr.SeriesLines(names=f"bead {i} |v| (m/s)"), static=True)
+        if self.front_rows:
+            k = self.front_rows
+            log(
+                "front/row_max",
+                rr.SeriesLines(
+                    names=[f"row {r} max |v| (m/s)" for r in range(1, k + 1)],
+                    colors=speed_colors("plasma", k + 1)[:k],  # no yellow: the last is row k
+                ),
+                static=True,
+            )
         log(
             "info/scales",
             rr.TextDocument(self._scales_text(g.radius), media_type=rr.MediaType.MARKDOWN),
+            static=True,
+        )
+        log(
+            "info/scenario",
+            rr.TextDocument(
+                _scenario_text(self.scenario, system), media_type=rr.MediaType.MARKDOWN
+            ),
             static=True,
         )
         log(
@@ -294,7 +360,9 @@ class Rerun(Observer):
             # (only the viewer's layout) follows.
             self.rec.flush()
         self.rec.send_blueprint(
-            _blueprint(probes=bool(self.probes)), make_active=False, make_default=True
+            _blueprint(probes=bool(self.probes), front=bool(self.front_rows)),
+            make_active=False,
+            make_default=True,
         )
 
     def on_sample(self, t: float, state: State) -> None:
@@ -322,6 +390,7 @@ class Rerun(Observer):
     def on_event(self, event: Event) -> None:
         import rerun as rr
 
+        self.n_events += 1
         info = ", ".join(f"{k} = {v}" for k, v in event.info.items())
         text = f"{event.name}[{event.index}] at t = {event.t:.9g} s" + (f": {info}" if info else "")
         self.rec.send_columns(
@@ -333,6 +402,17 @@ class Rerun(Observer):
     def on_finish(self, solution: Solution) -> None:
         try:
             self._flush()
+            self._log_front()
+            if not self.n_events:
+                import rerun as rr
+
+                # At the run's start (the events view does not list static entries), so it
+                # is there whatever the time; logged when the run is over, once none came.
+                self.rec.send_columns(
+                    "events",
+                    indexes=[_sim_time([self.t_start])],
+                    columns=rr.TextLog.columns(text=["no events in this run"], level=["INFO"]),
+                )
             status = {"Interrupted": "interrupted"}.get(
                 solution.retcode, "complete" if solution.success else "failed"
             )
@@ -379,7 +459,13 @@ class Rerun(Observer):
         k = np.arange(b + 1, dtype=np.int32)
         self.offsets = {
             each: pa.array(k * each)
-            for each in {self.n_beads, len(self.striker_sphere), len(self.mwall_dof), 1}
+            for each in {
+                self.n_beads,
+                len(self.striker_sphere),
+                len(self.mwall_dof),
+                1,
+                self.front_rows,
+            }
         }
         # values per sample of each column
         self.per_sample = {
@@ -388,6 +474,7 @@ class Rerun(Observer):
             "colors": self.n_beads,
             "strikers": 2 * len(self.striker_sphere),
             "segments": 4 * len(self.mwall_dof),
+            "front": self.front_rows,
         }
 
     def _new_block(self) -> None:
@@ -407,6 +494,8 @@ class Rerun(Observer):
             shapes["segments"] = ((b * w, 2, 2), np.float32)
         for bead in self.probes:
             shapes[f"probe {bead}"] = ((b,), np.float64)
+        if self.front_rows:
+            shapes["front"] = ((b, self.front_rows), np.float64)
         self.block, self.arrays = {}, {}
         for name, (shape, dtype) in shapes.items():
             self.block[name], self.arrays[name] = _arrow_empty(shape, dtype)
@@ -466,6 +555,8 @@ class Rerun(Observer):
             blk["segments"][i * w : (i + m) * w] = self._wall_segments(u[:, self.mwall_dof])
         for bead in self.probes:
             np.sqrt(v2[:, 2 * bead] + v2[:, 2 * bead + 1], out=blk[f"probe {bead}"][rows])
+        if self.front_rows:  # m_k(t) of rows 1..10, one compiled pass over those rows' beads
+            blk["front"][rows] = batch_row_maxima(u, nq, self.front_members)
 
     def _flush(self) -> None:
         """Send the block's samples: one send_columns call per entity."""
@@ -475,6 +566,8 @@ class Rerun(Observer):
             kinetic = self.block["kinetic"][:m]
             np.matmul(self.v2[:m], self.bead_masses, out=kinetic)
             kinetic *= 0.5
+            if self.front_rows:  # kept for the arrival times at the end: 10 numbers a sample
+                self.front_seen.append((self.t[:m].copy(), self.block["front"][:m].copy()))
             self._send(m)
             self.block = None
             if self.opts["mode"] == "save":
@@ -534,6 +627,12 @@ class Rerun(Observer):
                 indexes=times,
                 columns=[_column(_SCALARS, values(f"probe {bead}"), offsets(1))],
             )
+        if k := self.front_rows:
+            send(
+                "front/row_max",
+                indexes=times,
+                columns=[_column(_SCALARS, values("front"), offsets(k))],
+            )
 
     def _strikers_and_walls(self, system: System) -> None:
         """Index arrays of the exterior strikers and the moving walls into the state vector,
@@ -561,11 +660,67 @@ class Rerun(Observer):
         ends = np.stack([foot - self.mwall_half, foot + self.mwall_half], axis=-2)
         return ends.astype(np.float32).reshape(-1, 2, 2)
 
+    def _log_front(self) -> None:
+        """At the end: each front row's arrival time t_k (m_k's first peak, docs/model.md) as
+        the series ``front/arrival/rows`` (row k at t_k), the front speed's line through
+        (t_1, 1) and (t_10, 10), the ``info/front`` text, and (saved runs) the layout again with
+        the front plots' time axis on the front's passage."""
+        if not self.front_rows or not self.front_seen:
+            return
+        import rerun as rr
+
+        t = np.concatenate([a for a, _ in self.front_seen])
+        m = np.concatenate([b for _, b in self.front_seen])
+        self.front_seen = [(t, m)]
+        arrival = np.array([first_peak_time(t, m[:, k]) for k in range(m.shape[1])])
+        rows = np.arange(1, len(arrival) + 1, dtype=float)
+        found = np.isfinite(arrival)
+        log = self.rec.log
+        log(
+            "front/arrival/rows",
+            rr.SeriesPoints(names="arrival (row)", markers="circle"),
+            static=True,
+        )
+        if found.any():
+            self.rec.send_columns(
+                "front/arrival/rows",
+                indexes=[_sim_time(arrival[found])],
+                columns=rr.Scalars.columns(scalars=rows[found]),
+            )
+        speed = front_speed(t, m, self.system.geometry.radius) if len(t) >= 3 else float("nan")
+        if np.isfinite(speed):
+            log(
+                "front/arrival/fit",
+                rr.SeriesLines(names=f"front speed {speed:.4g} m/s", colors=_TOTAL_COLOR),
+                static=True,
+            )
+            self.rec.send_columns(
+                "front/arrival/fit",
+                indexes=[_sim_time([arrival[0], arrival[FRONT_LAST_ROW - 1]])],
+                columns=rr.Scalars.columns(scalars=[1.0, float(FRONT_LAST_ROW)]),
+            )
+        log(
+            "info/front",
+            rr.TextDocument(_front_text(arrival, speed), media_type=rr.MediaType.MARKDOWN),
+            static=True,
+        )
+        if self.opts["mode"] == "save" and found.any():
+            # The front crosses rows 1..10 in a small part of a long run: its plots show that
+            # part. make_active, since a viewer opening the file has already taken the first.
+            self.rec.send_blueprint(
+                _blueprint(
+                    probes=bool(self.probes), front=True, front_until=1.25 * arrival[found].max()
+                ),
+                make_active=True,
+                make_default=True,
+            )
+
     def _scales_text(self, radius: float) -> str:
         return (
             "## Scales\n\n"
             f"- Bead colour: |v| on the {COLORMAP} colormap, linear from 0 m/s (dark purple) "
-            f"to {self.v_max:.6g} m/s (yellow); faster beads are yellow too.\n"
+            f"to {self.v_max:.4g} m/s (yellow), {self.v_max_why}; faster beads are yellow "
+            "too.\n"
             f"- Velocity arrows: vector = v × {self.arrow_scale:.6g} s, so a bead at "
             f"{self.v_max:.6g} m/s has an arrow {self.opts['arrow']:.6g} radii "
             f"({self.opts['arrow'] * radius:.6g} m) long.\n"
@@ -704,10 +859,140 @@ def _probe_beads(beads: list[int], n_beads: int) -> list[int]:
     return list(dict.fromkeys(int(i) for i in beads))
 
 
-def _fastest_striker(system: System) -> float:
-    """The fastest striker's v0 (m/s), else the crystal's characteristic velocity."""
-    v = max((s.v0 for s in system.strikers), default=0.0)
-    return v if v > 0 else system.scales()[1]
+def wave_speed_scale(system: System) -> tuple[float, str]:
+    """The default top of the colour scale (m/s), and a sentence saying how it was chosen.
+
+    With E the kinetic energy the strikers and moving walls start with and M the beads' total
+    mass, v_e = √(2E/M) is the speed every bead would have if E were shared equally among
+    them as kinetic energy; the scale's top is :data:`WAVE_FACTOR` × v_e. Known before the
+    run, so every sample gets its colours as it comes. Measured on six of the paper's
+    scenarios (edge, corner, array, interior and two-material strikes; hexagon, circle and
+    triangle), the front's amplitude across the crystal's middle rows is 2–4 v_e and half of
+    all samples have no bead faster than 1.9–3.1 v_e: the front stays bright from the first
+    rows to the far walls, the beads next to the strike are saturated. Velocities scale as
+    v0 in the Hertz model, so the scale follows v0 exactly. A crystal without strikers
+    (precompression alone) takes its characteristic velocity (``System.scales``)."""
+    m = system.masses
+    energy = sum(0.5 * m[2 * s.sphere] * s.v0**2 for s in system.strikers)
+    energy += sum(0.5 * w.mass * w.v0**2 for w in system.moving_walls)
+    beads = float(np.sum(m[: 2 * system.n_beads : 2]))
+    if energy > 0 and beads > 0:
+        v_e = math.sqrt(2.0 * energy / beads)
+        return WAVE_FACTOR * v_e, (
+            f"the wave's scale {WAVE_FACTOR:g} v_e, v_e = √(2E/M) = {v_e:.4g} m/s with "
+            f"E = {energy:.4g} J the strikers' kinetic energy and M = {beads:.4g} kg the "
+            f"beads' mass ({system.n_beads} beads)"
+        )
+    v = float(system.scales()[1])
+    return v, "the crystal's characteristic velocity (no striker energy to scale by)"
+
+
+def _front_rows(system: System) -> tuple[np.ndarray, np.ndarray] | None:
+    """The beads of the front rows 1..10 (fewer if the crystal has fewer) counted along the
+    strike direction, for :func:`granplug.measures.batch_row_maxima`; ``None`` unless every
+    striker strikes in the same direction (as for the front speed, docs/model.md)."""
+    directions = {tuple(np.round(s.direction, 12)) for s in system.strikers}
+    if len(directions) != 1:
+        return None
+    s = system.strikers[0]
+    rows = system.rows_from(s.target, s.direction)
+    return row_members(rows, min(FRONT_LAST_ROW, int(rows.max())))
+
+
+def _label_sites(g, avoid: np.ndarray) -> np.ndarray:
+    """(W, 2) positions (m) of the walls' labels: :data:`LABEL_OFFSET` radii outside the
+    middle of each wall (against its inward normal); a label that would come within that
+    distance of a point of ``avoid`` (the strikers' starting centres, m) moves along its
+    wall, towards the wall's start, until it is clear."""
+    r = g.radius
+    avoid = np.asarray(avoid, dtype=float).reshape(-1, 2)
+    sites = []
+    for w in g.walls:
+        start, end = np.asarray(w.start, dtype=float), np.asarray(w.end, dtype=float)
+        along = (end - start) / max(float(np.hypot(*(end - start))), 1e-300)
+        site = 0.5 * (start + end) - LABEL_OFFSET * r * np.asarray(w.normal)
+        for _ in range(8):
+            if not len(avoid) or np.hypot(*(avoid - site).T).min() >= LABEL_OFFSET * r:
+                break
+            site = site - 2.0 * r * along
+        sites.append(site)
+    return np.array(sites, dtype=float).reshape(-1, 2)
+
+
+def _front_text(arrival: np.ndarray, speed: float) -> str:
+    lines = ["## Front\n"]
+    if np.isfinite(speed):
+        lines.append(
+            f"Front speed **{speed:.4g} m/s** = 9h / (t_10 − t_1), h = √3R (docs/model.md).\n"
+        )
+    else:
+        lines.append("No front speed: the front did not reach row 10 in this run.\n")
+    lines += ["| row | arrival t_k (ms) |", "|---|---|"]
+    lines += [
+        f"| {k} | {t * 1e3:.5g} |" if np.isfinite(t) else f"| {k} | not reached |"
+        for k, t in enumerate(arrival, start=1)
+    ]
+    return "\n".join(lines) + "\n"
+
+
+def _scenario_text(scenario: dict | None, system: System) -> str:
+    """The ``info/scenario`` panel: the built crystal in one line, then the resolved
+    scenario (every key, defaults filled in) as TOML."""
+    parts = [
+        f"{system.n_beads} beads",
+        f"{system.n_contacts} contacts",
+        f"{system.n_wall_contacts} wall contacts",
+        f"{len(system.strikers)} strikers",
+    ]
+    if system.moving_walls:
+        parts.append(f"{len(system.moving_walls)} moving walls")
+    title = (scenario or {}).get("title") or "Scenario"
+    text = f"## {title}\n\n{system.geometry.basin} basin: {', '.join(parts)}.\n"
+    if scenario is None:
+        return text + "\n(run outside a scenario: no scenario to show)\n"
+    return (
+        text
+        + "\nThe resolved scenario (defaults filled in):\n\n```toml\n"
+        + _toml(scenario)
+        + "```\n"
+    )
+
+
+def _toml_value(v) -> str:
+    import json
+
+    if isinstance(v, bool):
+        return "true" if v else "false"
+    if isinstance(v, int | float):
+        return repr(v)
+    if isinstance(v, dict):
+        return (
+            "{ "
+            + ", ".join(f"{k} = {_toml_value(x)}" for k, x in v.items() if x is not None)
+            + " }"
+        )
+    if isinstance(v, list | tuple):
+        return "[" + ", ".join(_toml_value(x) for x in v) + "]"
+    return json.dumps(str(v), ensure_ascii=False)
+
+
+def _toml(data: dict) -> str:
+    """``data`` (a resolved scenario) as TOML text; keys set to None become comments."""
+    out, later = [], []
+    for key, value in data.items():
+        if isinstance(value, dict):
+            later.append(([f"[{key}]"], value))
+        elif isinstance(value, list) and value and all(isinstance(x, dict) for x in value):
+            later.extend(([f"[[{key}]]"], item) for item in value)
+        elif value is None:
+            out.append(f"# {key}: not set")
+        else:
+            out.append(f"{key} = {_toml_value(value)}")
+    for (header,), table in later:
+        out += ["", header]
+        for key, value in table.items():
+            out.append(f"# {key}: not set" if value is None else f"{key} = {_toml_value(value)}")
+    return "\n".join(out) + "\n"
 
 
 def _strikers_text(system: System) -> str:
@@ -732,25 +1017,54 @@ def _strikers_text(system: System) -> str:
     )
 
 
-def _blueprint(*, probes: bool = False) -> rrb.Blueprint:
+def _blueprint(
+    *, probes: bool = False, front: bool = False, front_until: float | None = None
+) -> rrb.Blueprint:
+    """The layout: the crystal on the left; on the right the energies (and probes, and the
+    front rows' maxima, as tabs), the arrival row against time, the events and the text
+    panels. ``front_until`` (s) narrows the front plots' time axis to [0, front_until]."""
     import rerun.blueprint as rrb
 
+    ranges = None
+    if front_until is not None:
+        ranges = rrb.VisibleTimeRange(
+            TIMELINE,
+            start=rrb.TimeRangeBoundary.absolute(seconds=0.0),
+            end=rrb.TimeRangeBoundary.absolute(seconds=float(front_until)),
+        )
     series = [rrb.TimeSeriesView(origin="energy", name="energy (J)")]
+    if front:
+        series.append(
+            rrb.TimeSeriesView(
+                origin="front/row_max", name="front rows: max |v| (m/s)", time_ranges=ranges
+            )
+        )
     if probes:
         series.append(rrb.TimeSeriesView(origin="probes", name="probed beads |v| (m/s)"))
+    right = [rrb.Tabs(*series, active_tab=0) if len(series) > 1 else series[0]]
+    if front:
+        right.append(
+            rrb.TimeSeriesView(
+                origin="front/arrival", name="front: row reached against time", time_ranges=ranges
+            )
+        )
+    texts = [
+        rrb.TextDocumentView(origin="info/scenario", name="scenario"),
+        rrb.TextDocumentView(origin="info/scales", name="scales"),
+        rrb.TextDocumentView(origin="info/strikers", name="strikers"),
+    ]
+    if front:
+        texts.append(rrb.TextDocumentView(origin="info/front", name="front"))
+    right += [rrb.TextLogView(origin="events", name="events"), rrb.Tabs(*texts, active_tab=0)]
     return rrb.Blueprint(
         rrb.Horizontal(
             rrb.Spatial2DView(origin="crystal", name="crystal"),
-            rrb.Vertical(
-                *series,
-                rrb.TextLogView(origin="events", name="events"),
-                rrb.Tabs(
-                    rrb.TextDocumentView(origin="info/scales", name="scales"),
-                    rrb.TextDocumentView(origin="info/strikers", name="strikers"),
-                ),
-            ),
+            rrb.Vertical(*right, row_shares=[3, 3, 1.5, 3] if front else [3, 1.5, 3]),
             column_shares=[3, 2],
         ),
+        rrb.BlueprintPanel(state="collapsed"),
+        rrb.SelectionPanel(state="collapsed"),
+        rrb.TimePanel(state="collapsed"),
     )
 
 

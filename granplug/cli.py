@@ -1,5 +1,5 @@
 """The ``granplug`` command: ``run`` a scenario, ``sweep`` one over parameter ranges, ``show``
-its set-up, list ``plugins``."""
+its set-up, ``view`` a run's recording, list ``plugins``."""
 
 from __future__ import annotations
 
@@ -183,6 +183,13 @@ def cmd_show(args: argparse.Namespace) -> int:
     return 0
 
 
+def cmd_view(args: argparse.Namespace) -> int:
+    """Open a recording: the native viewer with a display, else the web viewer on 127.0.0.1."""
+    from .viewer import view
+
+    return view(args.path, web=args.web, web_port=args.web_port, grpc_port=args.port)
+
+
 def cmd_plugins(args: argparse.Namespace) -> int:
     from .plugins import get_plugins
 
@@ -296,6 +303,31 @@ def parser() -> argparse.ArgumentParser:
         help="override any key, as for run (repeatable)",
     )
     sh.set_defaults(func=cmd_show, t_end=None, save_every=None, saveat=None, rtol=None)
+
+    v = sub.add_parser(
+        "view",
+        help="open a run's recording in Rerun's viewer",
+        description=(
+            "Open the .rrd recording of a run (the file, or the run folder holding one) in "
+            "Rerun's native viewer when there is a display (DISPLAY or WAYLAND_DISPLAY), "
+            "otherwise serve Rerun's web viewer on 127.0.0.1 and print its address."
+        ),
+    )
+    v.add_argument("path", metavar="RUN_DIR_OR_RRD", help="a run's output folder or its .rrd file")
+    v.add_argument(
+        "--web", action="store_true", help="serve the web viewer even when there is a display"
+    )
+    v.add_argument(
+        "--web-port",
+        type=int,
+        help="port of the web viewer's page (default: 9090, or a free one if taken)",
+    )
+    v.add_argument(
+        "--port",
+        type=int,
+        help="port the page reads the recording from (default: 9876, or a free one if taken)",
+    )
+    v.set_defaults(func=cmd_view)
 
     pl = sub.add_parser("plugins", help="list loaded plugins and where they come from")
     pl.add_argument("--json", action="store_true", help="print JSON")

@@ -74,6 +74,11 @@ class ObserverError(GranplugError):
         super().__init__(f"observer {observer!r} failed: {type(cause).__name__}: {cause}")
 
 
+class GeometryWarning(UserWarning):
+    """A basin's geometry runs but is likely not what its plugin meant: a wall whose normal
+    points out of the basin, so that it holds none of the beads lying against it."""
+
+
 class PhysicsWarning(UserWarning):
     """A run left the range its model holds in (an overlap beyond the Hertz law's range)."""
 

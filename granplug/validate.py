@@ -4,10 +4,12 @@ broken plugin is named, with its distribution, instead of failing deep inside an
 
 from __future__ import annotations
 
+import warnings
+
 import numpy as np
 from scipy.spatial import cKDTree
 
-from .errors import PluginError
+from .errors import GeometryWarning, PluginError
 from .geometry import Geometry
 
 _SAMPLE_OVERLAPS = (1e-7, 1e-6, 1e-5, 1e-4)  # × the bead radius
@@ -15,7 +17,8 @@ _SAMPLE_OVERLAPS = (1e-7, 1e-6, 1e-5, 1e-4)  # × the bead radius
 
 def check_geometry(g: Geometry, who: str) -> None:
     """Beads that overlap, beads touching no other bead, and wall normals that are not unit
-    vectors are errors of the basin plugin ``who`` ("plugin 'x' (distribution 'y')")."""
+    vectors are errors of the basin plugin ``who`` ("plugin 'x' (distribution 'y')"); a wall
+    whose normal points out of the basin is a :class:`GeometryWarning`."""
     if g.n_beads == 0:
         raise PluginError(f"{who}: basin {g.basin!r} has no beads")
     if not (np.isfinite(g.radius) and g.radius > 0):
@@ -46,6 +49,36 @@ def check_geometry(g: Geometry, who: str) -> None:
                 f"{who}: wall {wall.name!r} of basin {g.basin!r} has a normal "
                 f"{wall.normal} of length {n:.6g}, not a unit vector"
             )
+        behind = _beads_behind(g, wall, tree)
+        if behind:
+            warnings.warn(
+                f"{who}: wall {wall.name!r} of basin {g.basin!r} has its normal {wall.normal} "
+                f"pointing out of the basin: {behind} beads lie one radius behind it and none "
+                "in front, so it holds none of them (the normal must point into the basin)",
+                GeometryWarning,
+                stacklevel=3,
+            )
+
+
+def _beads_behind(g: Geometry, wall, tree: cKDTree) -> int:
+    """How many beads a wall would hold with its normal flipped, if it holds none as it is:
+    beads one radius (within 1e-6 R) from its line on the side its normal points away from,
+    projecting onto the segment (the core's contact rule, granplug.system._wall_contacts)."""
+    p0, p1 = np.asarray(wall.start, dtype=float), np.asarray(wall.end, dtype=float)
+    length = float(np.hypot(*(p1 - p0)))
+    if not length > 0:
+        return 0
+    tol = 1e-6 * g.radius
+    near = np.asarray(
+        tree.query_ball_point(0.5 * (p0 + p1), 0.5 * length + 2 * g.radius), dtype=int
+    )
+    rel = g.sites[near] - p0
+    dist = rel @ np.asarray(wall.normal, dtype=float)
+    along = rel @ ((p1 - p0) / length)
+    on = (along > -tol) & (along < length + tol)
+    if np.any(on & (np.abs(dist - g.radius) < tol)):
+        return 0
+    return int(np.count_nonzero(on & (np.abs(dist + g.radius) < tol)))
 
 
 def check_law(law, k: float, radius: float, who: str) -> None:

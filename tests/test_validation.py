@@ -107,3 +107,62 @@ def test_a_law_whose_force_is_not_the_derivative_of_its_potential_is_named():
 def test_a_consistent_run_is_not_refused():
     pl = _plugins(register_basins=_basin([[0.0, 0.0], [2 * R, 0.0]]))
     assert _build(pl).n_contacts == 1
+
+
+PAIR = [[0.0, 0.0], [2 * R, 0.0]]  # two touching beads in a row, centres at y = 0
+
+
+def test_a_wall_whose_normal_points_out_of_the_basin_is_named(recwarn):
+    """A floor one radius below the pair, its normal pointing down (out of the basin): a
+    GeometryWarning naming the wall and its plugin; it holds no bead. Pointing up: 2, silent."""
+    from granplug.errors import GeometryWarning
+
+    flipped = Wall("floor", (-R, -R), (3 * R, -R), (0.0, -1.0))
+    pl = _plugins(register_basins=_basin(PAIR, [flipped]))
+    with pytest.warns(GeometryWarning) as caught:
+        system = _build(pl)
+    (w,) = caught
+    assert str(w.message) == (
+        "plugin 'broken-plugin' (distribution 'broken-dist'): wall 'floor' of basin 'broken' "
+        "has its normal (0.0, -1.0) pointing out of the basin: 2 beads lie one radius behind "
+        "it and none in front, so it holds none of them (the normal must point into the basin)"
+    )
+    assert system.n_wall_contacts == 0
+
+    right = Wall("floor", (-R, -R), (3 * R, -R), (0.0, 1.0))
+    recwarn.clear()
+    system = _build(_plugins(register_basins=_basin(PAIR, [right])))
+    assert system.n_wall_contacts == 2
+    assert not [x for x in recwarn if issubclass(x.category, GeometryWarning)]
+
+
+@pytest.mark.parametrize(
+    ("start", "end", "contacts"),
+    [
+        # the beads' projections fall exactly on the wall's end points: both touch it
+        ((0.0, -R), (2 * R, -R), 2),
+        # within the 1e-6 R tolerance beyond the ends: still touching
+        ((0.5e-6 * R, -R), (2 * R - 0.5e-6 * R, -R), 2),
+        # a thousandth of a radius short at each end: neither touches
+        ((1e-3 * R, -R), (2 * R - 1e-3 * R, -R), 0),
+        # the wall ends under the first bead: that bead only
+        ((-3 * R, -R), (0.0, -R), 1),
+    ],
+)
+def test_a_bead_over_a_wall_s_end_point_touches_it(start, end, contacts):
+    pl = _plugins(register_basins=_basin(PAIR, [Wall("floor", start, end, (0.0, 1.0))]))
+    assert _build(pl).n_wall_contacts == contacts
+
+
+@pytest.mark.parametrize(("shape", "size"), [("hexagon", 11), ("triangle", 21), ("circle", 43)])
+def test_the_built_in_basins_raise_no_geometry_warning(shape, size):
+    import warnings
+
+    from granplug.errors import GeometryWarning
+
+    with warnings.catch_warnings():
+        warnings.simplefilter("error", GeometryWarning)
+        system = scenario_from_dict(
+            {"basin": {"shape": shape, "size": size}, "run": {"t_end": 1e-4}}
+        ).build_system()
+    assert system.n_wall_contacts > 0

@@ -41,7 +41,7 @@ install: $(STAMP)
 demo: $(STAMP)
 	$(BIN)/granplug run examples/hexagon_edge_strike.toml --out $(DEMO_OUT) --overwrite --progress
 	@echo "pictures: $(DEMO_OUT)/*.png   recording: $(DEMO_OUT)/hexagon_edge_strike.rrd"
-	@echo "view the recording with: $(BIN)/rerun $(DEMO_OUT)/hexagon_edge_strike.rrd"
+	@echo "view the recording with: $(BIN)/granplug view $(DEMO_OUT)   (no display: it serves the web viewer on 127.0.0.1)"
 
 test: $(STAMP)
 	$(BIN)/python -m pytest -q $(PYTEST_ARGS) $(TESTS)

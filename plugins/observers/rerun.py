@@ -4,8 +4,8 @@ events on a ``sim_time`` timeline (s), saved to an ``.rrd`` file or streamed to 
 Entities (coordinates in m, as in the basin's geometry):
 
 - ``crystal/walls``: the walls, static line segments;
-- ``crystal/labels``: the walls' names, each three bead radii outside the middle of its wall
-  (clear of the beads and of a striker at that wall);
+- ``crystal/labels``: the walls' names, each three bead radii outside the middle of its wall,
+  moved along the wall where a striker starts there (a striker's own label shows on hover);
 - ``crystal/beads``: bead centres, radius and a colour for |v| on a fixed viridis scale whose
   top is the wave's speed scale (:func:`wave_speed_scale`; its static ``AnyValues`` also hold
   the bead sites at t = 0, ``site_x_m`` and ``site_y_m``, so
@@ -25,7 +25,8 @@ Entities (coordinates in m, as in the basin's geometry):
 - ``front/arrival/rows`` and ``front/arrival/fit``, logged when the run ends: row k at t_k, the
   time of m_k's first peak (the arrival row against time), and the straight line of the front
   speed 9h/(t_10 − t_1) through (t_1, 1) and (t_10, 10);
-- ``events``: the callbacks that fired, or a static "no events in this run";
+- ``events``: the callbacks that fired; a run without any gets one line, "no events in this
+  run", at its start time (logged when the run ends; the events view lists no static rows);
 - ``info/scenario``, ``info/strikers`` and ``info/scales``: the resolved scenario, the
   strikers' initial state and what the colours and arrow lengths mean (also static
   ``AnyValues`` on ``crystal/beads`` and ``crystal/velocity``); ``info/front``, at the end, the
@@ -1045,7 +1046,11 @@ def _blueprint(
     if front:
         right.append(
             rrb.TimeSeriesView(
-                origin="front/arrival", name="front: row reached against time", time_ranges=ranges
+                origin="front/arrival",
+                name="front: row reached against time",
+                time_ranges=ranges,
+                # the rows rise from bottom left to top right: the legend goes above row 1
+                plot_legend=rrb.PlotLegend(corner=rrb.Corner2D.LeftTop),
             )
         )
     texts = [

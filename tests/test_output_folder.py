@@ -206,7 +206,7 @@ def test_a_full_disk_stops_the_run_at_its_first_failed_write(tiny_disk, capsys):
     # stopped at once, at the recording's first batches; the small outputs of the samples so
     # far may still fit, the solution does not; what is there is whole
     kept = check_whole(out)
-    assert set(kept) <= {"energy.csv", "energy.png", "front.json", "metrics.json"}
+    assert set(kept) <= {"energy.csv", "energy.png", "front.json", "metrics.json", "snapshots.png"}
     assert "solution.npz" not in kept
     assert err[1:] == [
         f"granplug: kept in {out}/: {', '.join(sorted([*kept, 'hexagon_edge_strike.rrd']))}"

@@ -403,6 +403,12 @@ class Rerun(Observer):
     def on_finish(self, solution: Solution) -> None:
         try:
             self._flush()
+            status = {"Interrupted": "interrupted"}.get(
+                solution.retcode, "complete" if solution.success else "failed"
+            )
+            # The status first: what follows (the front's arrival, the layout again: ~80 kB)
+            # may not fit where a full disk stopped the run.
+            self._log_status(status, solution.t_reached, solution.message)
             self._log_front()
             if not self.n_events:
                 import rerun as rr
@@ -414,10 +420,6 @@ class Rerun(Observer):
                     indexes=[_sim_time([self.t_start])],
                     columns=rr.TextLog.columns(text=["no events in this run"], level=["INFO"]),
                 )
-            status = {"Interrupted": "interrupted"}.get(
-                solution.retcode, "complete" if solution.success else "failed"
-            )
-            self._log_status(status, solution.t_reached, solution.message)
             # Raises if a viewer never answered (modes spawn and connect).
             self.rec.flush()
         finally:
@@ -574,7 +576,10 @@ class Rerun(Observer):
             if self.opts["mode"] == "save":
                 # Rerun's writer thread only logs a full disk and drops the rest: stop the
                 # run instead, with the recording whole up to its last written batch.
-                _check_space(self.path("path"), m * (32 * self.n_beads + 64))
+                # The batch just sent may still wait in Rerun's writer queue, and the run's end
+                # adds ~0.1 MB (status, front arrival, layout): room for both besides the next.
+                need = m * (32 * self.n_beads + 64 + 8 * self.front_rows)
+                _check_space(self.path("path"), need, margin=need + 200_000)
 
     def _send(self, m: int) -> None:
         """Send the block's first ``m`` samples, every column already computed, as ready
@@ -729,14 +734,15 @@ class Rerun(Observer):
         )
 
 
-def _check_space(path, need: int) -> None:
-    """Raise ENOSPC when the file system of ``path`` has fewer than ``need`` bytes free."""
+def _check_space(path, need: int, margin: int = 0) -> None:
+    """Raise ENOSPC when the file system of ``path`` has fewer than ``need`` + ``margin``
+    bytes free (the message names ``need``, the next batch's)."""
     import errno
     import os
 
     st = os.statvfs(path.parent)
     free = st.f_bavail * st.f_frsize
-    if free < need:
+    if free < need + margin:
         raise OSError(
             errno.ENOSPC,
             f"No space left on device: {free / 1e6:.2f} MB free, the recording's next batch "

@@ -521,3 +521,20 @@ def test_the_scenario_panel_holds_the_resolved_scenario(run):
         return x
 
     assert tomllib.loads(toml) == without_none(res.metrics["scenario"])
+
+
+def test_a_basin_of_many_walls_shows_their_names_on_hover_only(tmp_path):
+    """The circle's many short walls: labels kept (hover), not drawn over each other."""
+    res = scenario_from_dict(
+        {
+            "basin": {"shape": "circle", "size": 7},
+            "strikers": [{"kind": "single", "edge": "top", "v0": 0.4}],
+            "run": {"t_end": 2e-6, "save_every": SAVE_EVERY},
+            "observers": [{"kind": "rerun", "path": "run.rrd"}],
+        }
+    ).run(out=tmp_path, progress=False)
+    walls = res.system.geometry.walls
+    assert len(walls) > 8
+    labels = static(tmp_path / "run.rrd", "/crystal/labels")
+    assert labels["Points2D:labels"] == [w.name for w in walls]
+    assert labels["Points2D:show_labels"] == [False]

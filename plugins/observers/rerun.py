@@ -5,7 +5,8 @@ Entities (coordinates in m, as in the basin's geometry):
 
 - ``crystal/walls``: the walls, static line segments;
 - ``crystal/labels``: the walls' names, each three bead radii outside the middle of its wall,
-  moved along the wall where a striker starts there (a striker's own label shows on hover);
+  moved along the wall where a striker starts there, drawn for basins of up to
+  :data:`SHOWN_LABELS` walls (else, like a striker's label, shown on hover);
 - ``crystal/beads``: bead centres, radius and a colour for |v| on a fixed viridis scale whose
   top is the wave's speed scale (:func:`wave_speed_scale`; its static ``AnyValues`` also hold
   the bead sites at t = 0, ``site_x_m`` and ``site_y_m``, so
@@ -97,6 +98,9 @@ WAVE_FACTOR = 3.0
 """The colour scale's top is this many times the equipartition speed (see wave_speed_scale)."""
 LABEL_OFFSET = 3.0
 """Wall labels sit this many bead radii outside the middle of their wall."""
+SHOWN_LABELS = 8
+"""Wall labels are drawn for basins of at most this many walls (the hexagon's 6, the
+triangle's 3); the circle's 88 short walls would bury each other's: there they show on hover."""
 _CRYSTAL = (
     "crystal/walls",
     "crystal/beads",
@@ -290,7 +294,7 @@ class Rerun(Observer):
                     radii=0.0,
                     colors=_LABEL_COLOR,
                     labels=[w.name for w in g.walls],
-                    show_labels=True,
+                    show_labels=len(g.walls) <= SHOWN_LABELS,
                 ),
                 static=True,
             )

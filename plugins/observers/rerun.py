@@ -953,7 +953,7 @@ def _scenario_text(scenario: dict | None, system: System) -> str:
         f"{system.n_beads} beads",
         f"{system.n_contacts} contacts",
         f"{system.n_wall_contacts} wall contacts",
-        f"{len(system.strikers)} strikers",
+        f"{len(system.strikers)} striker{'' if len(system.strikers) == 1 else 's'}",
     ]
     if system.moving_walls:
         parts.append(f"{len(system.moving_walls)} moving walls")

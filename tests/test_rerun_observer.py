@@ -121,9 +121,13 @@ def test_velocity_arrows_and_colours(run):
     assert scale == pytest.approx(2.0 * radius / top, rel=1e-12)  # 2 radii at the top
     v = system.velocity(sol.u)
     np.testing.assert_allclose(arrows["Arrows2D:vectors"], v * scale, rtol=1e-6, atol=1e-7 * radius)
-    np.testing.assert_array_equal(
-        arrows["Arrows2D:origins"], temporal(path, "/crystal/beads")["Points2D:positions"]
-    )
+    # the arrows' feet are the bead sites, logged once (the beads move micrometres, about a
+    # thousandth of a radius, so the feet stay under the drawn beads' centres)
+    assert "Arrows2D:origins" not in arrows
+    feet = np.asarray(static(path, "/crystal/velocity")["Arrows2D:origins"], dtype=np.float32)
+    np.testing.assert_array_equal(feet, system.geometry.sites.astype(np.float32))
+    drawn = temporal(path, "/crystal/beads")["Points2D:positions"]
+    assert np.abs(drawn - feet[None]).max() < 1e-2 * radius
 
     colours = temporal(path, "/crystal/beads")["Points2D:colors"].astype(np.uint32)
     info = static(path, "/crystal/beads")

@@ -16,8 +16,9 @@ Entities (coordinates in m, as in the basin's geometry):
 - ``crystal/moving_walls``: one segment per moving wall (interior striker), two bead radii
   long through the point of the wall's line nearest the bead it pushes, logged only if the
   system has moving walls; a frozen wall stays put;
-- ``crystal/velocity``: one arrow per bead from its centre, its velocity times
-  ``arrow_scale_s`` (s);
+- ``crystal/velocity``: one arrow per bead from its site (its centre at t = 0, logged once:
+  a bead moves micrometres, about a thousandth of its radius in the paper's strikes, so the
+  arrow's foot stays at the drawn bead's centre), its velocity times ``arrow_scale_s`` (s);
 - ``energy/kinetic`` and ``energy/total``: the energies, J;
 - ``probes/bead_<i>/speed``: |v| of each bead ``i`` of option ``probe_beads``, m/s, so one
   bead can be plotted over time;
@@ -317,7 +318,12 @@ class Rerun(Observer):
         # a bead thick stays visible when the whole crystal is in view.
         log(
             "crystal/velocity",
-            rr.Arrows2D.from_fields(draw_order=40.0, colors=_ARROW_COLOR, radii=0.1 * g.radius),
+            rr.Arrows2D.from_fields(
+                origins=g.sites.astype(np.float32),
+                draw_order=40.0,
+                colors=_ARROW_COLOR,
+                radii=0.1 * g.radius,
+            ),
             static=True,
         )
         log(
@@ -612,10 +618,7 @@ class Rerun(Observer):
         send(
             "crystal/velocity",
             indexes=times,
-            columns=[
-                _column("Arrows2D:origins", centres, offsets(n)),
-                _column("Arrows2D:vectors", values("arrows"), offsets(n)),
-            ],
+            columns=[_column("Arrows2D:vectors", values("arrows"), offsets(n))],
         )
         if s := len(self.striker_sphere):
             send(

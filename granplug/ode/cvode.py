@@ -27,14 +27,19 @@ from .algorithm import EventFunction, StepResult
 METHODS = {"adams": sundials.CV_ADAMS, "bdf": sundials.CV_BDF}
 NONLINEAR_SOLVERS = ("fixedpoint", "newton")
 JACOBIANS = ("analytic", "difference", "auto", "none")
+VECTORS = ("auto", "fused", "serial")
+# "auto" takes the fused vector (granplug.ode.nvector) from this many unknowns on: below it
+# the state fits in cache and the serial vector's separate passes cost nothing more
+FUSED_MIN_LENGTH = 50_000
 
 
 def _as_array(lib, nv, n: int) -> np.ndarray:
     return np.ctypeslib.as_array(lib.N_VGetArrayPointer(nv), (n,))
 
 
-def _free(lib, mem, nls, ls, vectors, ctx) -> None:
-    # CVODE first (it holds the solvers and clones of the vectors), the context last
+def _free(lib, mem, nls, ls, vectors, ctx, queue) -> None:
+    # CVODE first (it holds the solvers and clones of the vectors), the context last; the
+    # fused vectors' queue (``queue``, held here) outlives them all
     if mem.value:
         lib.CVodeFree(byref(mem))
     if nls.value:
@@ -60,7 +65,10 @@ class CVodeStepper:
     "analytic", CVODE's difference quotient when "difference"; "auto" picks analytic when the
     problem has a jvp; "none": J·v = 0). ``max_order`` 0 keeps the method's own maximum;
     ``max_step`` 0 is unbounded (s); ``nonlinear_conv_coef`` is CVODE's safety factor on the
-    nonlinear iteration's convergence test (its default 0.1).
+    nonlinear iteration's convergence test (its default 0.1). ``vector``: "fused"
+    (:mod:`granplug.ode.nvector`: CVODE's element-wise vector operations queued and run
+    together, block by block; the same numbers), "serial" (SUNDIALS' serial vector), "auto"
+    (fused from :data:`FUSED_MIN_LENGTH` unknowns on).
     """
 
     def __init__(
@@ -80,6 +88,7 @@ class CVodeStepper:
         max_num_steps: int = 1_000_000,
         max_nonlinear_iters: int = 3,
         nonlinear_conv_coef: float = 0.1,
+        vector: str = "auto",
     ):
         if method not in METHODS:
             raise ValueError(f"method must be one of {sorted(METHODS)}, got {method!r}")
@@ -87,8 +96,18 @@ class CVodeStepper:
             raise ValueError(f"nonlinear_solver must be one of {NONLINEAR_SOLVERS}")
         if jacobian not in JACOBIANS:
             raise ValueError(f"jacobian must be one of {JACOBIANS}")
+        if vector not in VECTORS:
+            raise ValueError(f"vector must be one of {VECTORS}, got {vector!r}")
         lib = self.lib = sundials.load()
         n = prob.u0.size
+        if vector == "auto":
+            vector = "fused" if n >= FUSED_MIN_LENGTH else "serial"
+        self.vector = vector
+        self._queue = None
+        if vector == "fused":
+            from .nvector import Queue
+
+            self._queue = Queue(lib, n)
         self.n = n
         self.y = np.array(prob.u0, dtype=float)  # CVODE's state vector views this
         self._error: list[BaseException] = []  # an exception raised in a Python callback
@@ -115,9 +134,13 @@ class CVodeStepper:
             self._ls,
             (self._yv, self._atolv, self._zv),
             self._ctx,
+            self._queue,
         )
         lib.check(lib.SUNContext_Create(0, byref(self._ctx)), "SUNContext_Create")
-        self._yv.value = lib.N_VMake_Serial(n, self._ptr(self.y), self._ctx)
+        if self._queue is not None:
+            self._yv.value = self._queue.make(self.y, self._ctx)
+        else:
+            self._yv.value = lib.N_VMake_Serial(n, self._ptr(self.y), self._ctx)
         self._mem.value = lib.CVodeCreate(METHODS[method], self._ctx)
         if not self._yv.value or not self._mem.value:
             raise sundials.SundialsError("SUNDIALS could not allocate CVODE's memory")
@@ -135,6 +158,15 @@ class CVodeStepper:
             max_nonlinear_iters=int(max_nonlinear_iters),
             nonlinear_conv_coef=float(nonlinear_conv_coef),
         )
+
+    def _sync(self) -> None:
+        """Run the operations a fused vector may still have queued (after CVODE calls)."""
+        if self._queue is not None:
+            self.lib.N_VGetArrayPointer(self._yv)
+
+    def vector_stats(self) -> dict:
+        """The fused vector's counters (:meth:`granplug.ode.nvector.Queue.stats`), or {}."""
+        return self._queue.stats() if self._queue is not None else {}
 
     @staticmethod
     def _ptr(a: np.ndarray):
@@ -270,6 +302,7 @@ class CVodeStepper:
             # a frozen wall's condition is a constant: not a reason to warn at each restart
             lib.check(lib.CVodeSetNoInactiveRootWarn(mem), "CVodeSetNoInactiveRootWarn")
         self._initialised = True
+        self._sync()
 
     # --- the Stepper protocol ------------------------------------------------------------
     def reset(self, t: float, u: np.ndarray) -> None:
@@ -282,6 +315,7 @@ class CVodeStepper:
         else:
             self._bank()
             self.lib.check(self.lib.CVodeReInit(self._mem, float(t), self._yv), "CVodeReInit")
+            self._sync()
         self._tstop = None
         self.t = float(t)
         if self.history is not None:
@@ -359,6 +393,7 @@ class CVodeStepper:
         else:
             tret = c_double(self.t)
             flag = lib.CVode(self._mem, float(tout), self._yv, byref(tret), sundials.CV_NORMAL)
+            self._sync()
         if self._error:
             raise self._error.pop()
         t = float(tret.value)
@@ -424,9 +459,11 @@ class CVodeStepper:
         """The k-th derivative of CVODE's interpolating polynomial at ``t`` (s), within the
         last step taken (CVodeGetDky)."""
         out = np.empty(self.n) if out is None else out
+        self._sync()
         v = self.lib.N_VMake_Serial(self.n, self._ptr(out), self._ctx)
         try:
             self.lib.check(self.lib.CVodeGetDky(self._mem, float(t), int(k), v), "CVodeGetDky")
+            self._sync()
         finally:
             self.lib.N_VDestroy(v)
         return out

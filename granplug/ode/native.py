@@ -50,17 +50,48 @@ def _load(builder, ptr, offset: int, ty):
 
 @intrinsic
 def _nvector_parts(typingctx, nv):
-    """``(data pointer, length)`` of a serial N_Vector."""
+    """``(data pointer, length)`` of a serial N_Vector, the data pointer from the vector's
+    own ``nvgetarraypointer`` operation (a fused vector, :mod:`granplug.ode.nvector`, runs
+    its queued operations there first)."""
     sig = types.Tuple((types.CPointer(types.float64), types.int32))(types.voidptr)
 
     def codegen(context, builder, signature, args):
         i8p = ir.IntType(8).as_pointer()
         content = _load(builder, args[0], _CONTENT, i8p)
         length = _load(builder, content, _LENGTH, ir.IntType(32))
-        data = _load(builder, content, _DATA, ir.DoubleType().as_pointer())
+        data = builder.bitcast(_get_array(builder, args[0]), ir.DoubleType().as_pointer())
         return context.make_tuple(builder, signature.return_type, (data, length))
 
     return sig, codegen
+
+
+def _get_array(builder, nv):
+    """``nv->ops->nvgetarraypointer(nv)`` (an i8*)."""
+    i8p = ir.IntType(8).as_pointer()
+    ops = _load(builder, nv, sundials.OPS_OFFSET, i8p)
+    fnty = ir.FunctionType(i8p, [i8p])
+    fn = _load(builder, ops, 8 * sundials.GETARRAY_SLOT, fnty.as_pointer())
+    return builder.call(fn, [nv])
+
+
+@intrinsic
+def _sync_vector(typingctx, nv):
+    if not isinstance(nv, types.Integer):
+        return None
+
+    def codegen(context, builder, signature, args):
+        _get_array(builder, builder.inttoptr(args[0], ir.IntType(8).as_pointer()))
+        return context.get_dummy_value()
+
+    return types.none(nv), codegen
+
+
+@nb.njit(inline="always")
+def sync(nv):
+    """Let the N_Vector at address ``nv`` (an integer) run any operations it has queued
+    (:mod:`granplug.ode.nvector`; nothing for a serial vector): call it before reading its
+    data, or the data of any vector of the same CVODE, outside CVODE."""
+    _sync_vector(nv)
 
 
 @nb.njit(inline="always")
@@ -150,6 +181,7 @@ def sample_batch(cvode, mem, yv, y, times, start, stop, tret, out_t, out_u):
     addr = tret.ctypes.data
     for i in range(start, stop):
         last = _call_cvode(cvode, mem, times[i], yv, addr, 1)  # CV_NORMAL
+        sync(yv)
         if last < 0 or last == 2:
             return k, last
         out_t[k] = tret[0]
@@ -231,6 +263,7 @@ def dense_batch(fns, mem, yv, y, zv, z, times, start, stop, tret, out_t, out_u, 
     while i < stop:
         if state[1] > 0 and times[i] <= state[0]:
             flag = _call_dky(dky, mem, times[i], 0, yv)
+            sync(yv)
             if flag < 0:
                 return k, flag
             out_t[k] = times[i]
@@ -242,6 +275,7 @@ def dense_batch(fns, mem, yv, y, zv, z, times, start, stop, tret, out_t, out_u, 
         if counts[0] >= h_end.shape[0] or counts[1] + _MAX_ROWS > h_z.shape[0]:
             return k, GROW
         flag = _call_cvode(cvode, mem, times[i], yv, addr, 2)  # CV_ONE_STEP
+        sync(yv)
         if flag < 0:
             return k, flag
         _call_get(get_t, mem, scratch.ctypes.data)

@@ -240,6 +240,11 @@ def check_version(version: tuple[int, int, int], where: Path | str = "?") -> Non
 CONTENT_OFFSET = 0
 LENGTH_OFFSET = 0
 DATA_OFFSET = 8
+# N_Vector = {void* content; N_Vector_Ops ops; SUNContext sunctx} (sundials_nvector.h); the
+# ops table's 6th slot is nvgetarraypointer, through which compiled callbacks get the data
+# (so that a vector with queued operations, granplug.ode.nvector, flushes them first)
+OPS_OFFSET = 8
+GETARRAY_SLOT = 5
 
 
 def _check_layout(lib: Library) -> None:
@@ -261,9 +266,13 @@ def _check_layout(lib: Library) -> None:
                 f"{lib.index_type.__name__}: a vector of length 5 reports "
                 f"{lib.N_VGetLength_Serial(v)}"
             )
+        ops = ctypes.cast(v, POINTER(c_void_p))[OPS_OFFSET // 8]
+        getarray = ctypes.cast(ops, POINTER(c_void_p))[GETARRAY_SLOT]
+        getarray = ctypes.CFUNCTYPE(c_void_p, c_void_p)(getarray)
         if (
             data_ptr != data.ctypes.data
             or ctypes.addressof(lib.N_VGetArrayPointer(v).contents) != data.ctypes.data
+            or getarray(v) != data.ctypes.data
         ):
             raise SundialsError("a serial N_Vector is not laid out as SUNDIALS 7's headers say")
     finally:

@@ -25,7 +25,7 @@ Sparse direct solvers and preconditioners are scikit-sundae's (``sksundae-adams`
 from __future__ import annotations
 
 from granplug import Algorithm, Option, hookimpl
-from granplug.ode.cvode import JACOBIANS, NONLINEAR_SOLVERS, CVodeStepper
+from granplug.ode.cvode import FUSED_MIN_LENGTH, JACOBIANS, NONLINEAR_SOLVERS, VECTORS, CVodeStepper
 
 
 def _positive_int(doc: str, default: int, low: int = 1) -> Option:
@@ -71,6 +71,17 @@ class NativeCVODEAdams(Algorithm):
             float, 0.0, "largest step, s (0: unbounded)", check=lambda x: x >= 0, expect="≥ 0 (s)"
         ),
         "max_num_steps": _positive_int("steps allowed between two saved samples", 1_000_000),
+        "vector": Option(
+            str,
+            "auto",
+            "CVODE's state vectors: fused (its element-wise operations queued and run "
+            "together, block by block, so that each vector crosses memory once instead of "
+            "once per operation: the same numbers, bit for bit, and about 2x faster on a "
+            "million beads), serial (SUNDIALS' serial vector), or auto (fused from "
+            f"{FUSED_MIN_LENGTH:,} unknowns on, about 12,500 beads; docs/performance.md)",
+            check=lambda s: s in VECTORS,
+            expect=" | ".join(VECTORS),
+        ),
     }
 
     def stepper(self, prob, *, rtol, atol, events):

@@ -29,8 +29,8 @@ NONLINEAR_SOLVERS = ("fixedpoint", "newton")
 JACOBIANS = ("analytic", "difference", "auto", "none")
 VECTORS = ("auto", "fused", "serial")
 # "auto" takes the fused vector (granplug.ode.nvector) from this many unknowns on: below it
-# the state fits in cache and the serial vector's separate passes cost nothing more
-FUSED_MIN_LENGTH = 50_000
+# the state stays in cache and the queue saves nothing (benchmarks/fused_vector.py sizes)
+FUSED_MIN_LENGTH = 20_000
 
 
 def _as_array(lib, nv, n: int) -> np.ndarray:

@@ -15,7 +15,9 @@ compiled):
   time (every queued operation on that block, in order, then the next block), so each vector
   crosses the memory bus once per flush instead of once per operation. The reductions CVODE
   calls at each step (``N_VWrmsNorm``, ``N_VMin``, ``N_VMaxNorm``, ``N_VDotProd``) are
-  computed block by block inside the flush, on data still in cache.
+  computed block by block inside the flush, on data still in cache, and such a flush is
+  partial: it runs only the queued operations the reduction depends on (and those that must
+  precede them), leaving the rest queued to join the next flush (:func:`_run`).
 
 The numbers are those of the serial vector, bit for bit: each element of each operation is
 computed by the same floating-point expression as the serial function would use for the same
@@ -40,6 +42,17 @@ slots are found by matching the serial vector's own table against the serial fun
 addresses (not by position), and a table holding any function not known here is refused
 (:class:`sundials.SundialsError`): an operation not forwarded could read data with
 operations still queued.
+
+An operation finds the queue through the vector SUNDIALS dispatches it on (the output of an
+element-wise operation, the first vector of most reductions, the second of a dot product):
+that vector is always one of these. With SUNDIALS' fallbacks for vector-array operations
+(fused operations are off, as on the serial vector) the operation of the array's first
+vector is applied to each of its vectors: every vector of such an array must be one of these
+too, as it is in CVODE (its arrays are its own clones: the Nordsieck array, SPGMR's basis).
+A vector of another kind may be read or written by an operation dispatched on one of these
+(``CVodeSVtolerances`` reads the tolerances' serial vector); one of these may be read by an
+operation dispatched on another kind only with nothing queued, which is why the stepper
+flushes after every CVODE call (``CVodeGetDky`` into a serial vector is such a read).
 """
 
 from __future__ import annotations
@@ -56,7 +69,7 @@ from numba.extending import intrinsic
 
 from . import sundials
 
-BLOCK = 512  # elements of each vector per block of a flush (4 kB: the block's vectors stay in L1)
+BLOCK = 64  # elements per block of a flush: 512 bytes of each vector, all in L1 (measured)
 CAPACITY = 64  # operations queued before a flush is forced
 
 # --- the queue: one int64 buffer ----------------------------------------------------------
@@ -860,7 +873,10 @@ class Queue:
     """The queue of one stepper's fused vectors (a numpy buffer: keep this object alive until
     every vector made from it is destroyed)."""
 
-    def __init__(self, lib: sundials.Library, n: int, block: int = BLOCK, capacity: int = CAPACITY):
+    def __init__(
+        self, lib: sundials.Library, n: int, block: int | None = None, capacity: int = CAPACITY
+    ):
+        block = BLOCK if block is None else block
         self.lib = lib
         self.buf = np.zeros(_buffer_words(capacity), dtype=np.int64)
         self.buf[CAP], self.buf[LENGTH], self.buf[BLOCKW] = capacity, n, max(1, int(block))

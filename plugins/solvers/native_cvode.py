@@ -25,7 +25,13 @@ Sparse direct solvers and preconditioners are scikit-sundae's (``sksundae-adams`
 from __future__ import annotations
 
 from granplug import Algorithm, Option, hookimpl
-from granplug.ode.cvode import FUSED_MIN_LENGTH, JACOBIANS, NONLINEAR_SOLVERS, VECTORS, CVodeStepper
+from granplug.ode.cvode import (
+    FUSED_MIN_LENGTH,
+    JACOBIANS,
+    NONLINEAR_SOLVERS,
+    VECTORS,
+    CVodeStepper,
+)
 
 
 def _positive_int(doc: str, default: int, low: int = 1) -> Option:
@@ -75,10 +81,11 @@ class NativeCVODEAdams(Algorithm):
             str,
             "auto",
             "CVODE's state vectors: fused (its element-wise operations queued and run "
-            "together, block by block, so that each vector crosses memory once instead of "
-            "once per operation: the same numbers, bit for bit, and about 2x faster on a "
-            "million beads), serial (SUNDIALS' serial vector), or auto (fused from "
-            f"{FUSED_MIN_LENGTH:,} unknowns on, about 12,500 beads; docs/performance.md)",
+            "together, block by block, so that each vector crosses memory once per flush "
+            "instead of once per operation: the same numbers, bit for bit; about half the "
+            "CPU time of a million-bead solve), serial (SUNDIALS' serial vector), or auto "
+            f"(fused from {FUSED_MIN_LENGTH:,} unknowns on, about 5,000 beads: "
+            "docs/performance.md, 'The million-bead run')",
             check=lambda s: s in VECTORS,
             expect=" | ".join(VECTORS),
         ),

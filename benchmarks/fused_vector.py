@@ -23,8 +23,8 @@ from ctypes import POINTER, byref, c_double, c_void_p
 
 import numpy as np
 
+from granplug.app.scenario import scenario_from_dict
 from granplug.ode import nvector, solve, sundials
-from granplug.scenario import scenario_from_dict
 
 
 def hexagon(size: int, t_end: float):

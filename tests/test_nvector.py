@@ -14,9 +14,9 @@ import numpy as np
 import pytest
 from conftest import hexagon_dict
 
+from granplug.app.scenario import scenario_from_dict
 from granplug.ode import solve, sundials
 from granplug.ode.cvode import FUSED_MIN_LENGTH, CVodeStepper
-from granplug.scenario import scenario_from_dict
 
 
 def _generic():

@@ -98,7 +98,7 @@ class Observer:
     ``self.opts`` holds the validated options of its ``[[observers]]`` table and ``self.out``
     the run's output folder (file options are relative to it). ``self.scenario`` is the
     resolved scenario of the run (``Scenario.data``: every key, defaults filled in) when the
-    observer comes from :meth:`granplug.scenario.Scenario.observers`, else ``None``.
+    observer comes from :meth:`granplug.app.scenario.Scenario.observers`, else ``None``.
     """
 
     name: ClassVar[str] = ""

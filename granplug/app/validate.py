@@ -63,7 +63,8 @@ def check_geometry(g: Geometry, who: str) -> None:
 def _beads_behind(g: Geometry, wall, tree: cKDTree) -> int:
     """How many beads a wall would hold with its normal flipped, if it holds none as it is:
     beads one radius (within 1e-6 R) from its line on the side its normal points away from,
-    projecting onto the segment (the core's contact rule, granplug.system._wall_contacts)."""
+    projecting onto the segment (the core's contact rule,
+    granplug.physics.system._wall_contacts)."""
     p0, p1 = np.asarray(wall.start, dtype=float), np.asarray(wall.end, dtype=float)
     length = float(np.hypot(*(p1 - p0)))
     if not length > 0:

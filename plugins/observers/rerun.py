@@ -919,7 +919,7 @@ def wave_speed_scale(system: System) -> tuple[float, str]:
 
 def _front_rows(system: System) -> tuple[np.ndarray, np.ndarray] | None:
     """The beads of the front rows 1..10 (fewer if the crystal has fewer) counted along the
-    strike direction, for :func:`granplug.measures.batch_row_maxima`; ``None`` unless every
+    strike direction, for :func:`granplug.physics.measures.batch_row_maxima`; ``None`` unless every
     striker strikes in the same direction (as for the front speed, docs/model.md)."""
     directions = {tuple(np.round(s.direction, 12)) for s in system.strikers}
     if len(directions) != 1:

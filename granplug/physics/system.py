@@ -31,6 +31,29 @@ DEFAULT_ATOL_SCALE = 0.1
 DEFAULT_RTOL = 1e-7
 
 
+@nb.njit(cache=True, nogil=True)
+def _kinetic_rows(us, start, masses, out):  # pragma: no cover - compiled
+    """½ Σ_a masses[a] us[r, start + a]² of each row r of ``us`` into ``out``: no temporary
+    the size of ``us`` (a whole run's samples can be hundreds of MB)."""
+    for r in range(us.shape[0]):
+        e = 0.0
+        for a in range(masses.shape[0]):
+            v = us[r, start + a]
+            e += masses[a] * v * v
+        out[r] = 0.5 * e
+
+
+def _kinetic(u: np.ndarray, start: int, masses: np.ndarray) -> np.ndarray | float:
+    """½ Σ M v² of ``u`` (n,) or (..., n) over the components ``start:start + len(masses)``."""
+    if u.ndim == 1:
+        v = u[start : start + len(masses)]
+        return 0.5 * float(np.dot(v * v, masses))
+    stack = u.reshape(-1, u.shape[-1])
+    out = np.empty(len(stack))
+    _kinetic_rows(stack, start, masses, out)
+    return out.reshape(u.shape[:-1])
+
+
 def _threads(parallel: bool) -> int:
     """Threads the force kernel may use: numba's when parallel, else 1."""
     return nb.get_num_threads() if parallel else 1
@@ -537,20 +560,18 @@ class System:
 
     def kinetic_energy(self, u: np.ndarray) -> np.ndarray | float:
         """½ Σ M|v|² over the beads of the basin (strikers excluded, as in the paper), J."""
-        nb2 = 2 * self.n_beads
-        v = u[..., self.nq : self.nq + nb2]
-        half_v2 = v * v
-        half_v2 *= 0.5  # in place: one temporary, not two
-        return half_v2 @ self.masses[:nb2]
+        return _kinetic(u, self.nq, self._bead_masses)
+
+    @cached_property
+    def _bead_masses(self) -> np.ndarray:
+        return np.ascontiguousarray(self.masses[: 2 * self.n_beads])
 
     def total_energy(self, u: np.ndarray) -> np.ndarray | float:
         """Kinetic energy of every body plus the elastic energy of every contact, J."""
         nq = self.nq
-        half_v2 = u[..., nq:] ** 2
-        half_v2 *= 0.5
-        ke = half_v2 @ self.masses
+        ke = _kinetic(u, nq, np.ascontiguousarray(self.masses))
         if u.ndim == 1:
-            return float(ke) + self.kernels.potential(u[:nq], self.data)
+            return ke + self.kernels.potential(u[:nq], self.data)
         stack = np.ascontiguousarray(u.reshape(-1, u.shape[-1]))
         pe = np.empty(len(stack))
         self.kernels.potentials(stack, nq, pe, self.data)  # one compiled loop over the rows

@@ -70,6 +70,7 @@ def test_overwrite_removes_the_earlier_runs_outputs_first(tmp_path):
     assert granplug(str(second), "--out", str(out), "--overwrite") == 0
     assert sorted(p.name for p in out.iterdir()) == [
         "fr.json",
+        "front.png",  # the front observer's picture, written by the second run too
         "metrics.json",
         "notes.txt",
         "solution.npz",
@@ -78,6 +79,7 @@ def test_overwrite_removes_the_earlier_runs_outputs_first(tmp_path):
         "solution.npz",
         "metrics.json",
         "fr.json",
+        "front.png",
     ]
 
 
@@ -96,9 +98,9 @@ def test_overwrite_removes_the_earlier_runs_outputs_first(tmp_path):
             "(metrics.json) and observers.0.path (energy): give one of them another file name",
         ),
         (
-            '[[observers]]\nkind = "energy"\nplot = "solution.npz"\n',
-            "[observers.0.plot] {out}/solution.npz would be written by both the run itself "
-            "(solution.npz) and observers.0.plot (energy): give one of them another file name",
+            '[[observers]]\nkind = "energy"\npath = "solution.npz"\n',
+            "[observers.0.path] {out}/solution.npz would be written by both the run itself "
+            "(solution.npz) and observers.0.path (energy): give one of them another file name",
         ),
         (
             '[[observers]]\nkind = "energy"\npath = "x.csv"\n'
@@ -206,7 +208,8 @@ def test_a_full_disk_stops_the_run_at_its_first_failed_write(tiny_disk, capsys):
     # stopped at once, at the recording's first batches; the small outputs of the samples so
     # far may still fit, the solution does not; what is there is whole
     kept = check_whole(out)
-    assert set(kept) <= {"energy.csv", "energy.png", "front.json", "metrics.json", "snapshots.png"}
+    small = {"energy.csv", "energy.png", "front.json", "front.png", "metrics.json", "snapshots.png"}
+    assert set(kept) <= small
     assert "solution.npz" not in kept
     assert err[1:] == [
         f"granplug: kept in {out}/: {', '.join(sorted([*kept, 'hexagon_edge_strike.rrd']))}"

@@ -116,7 +116,8 @@ def test_each_writes_one_png_per_reached_time(run):
 
 
 def test_energy_png_written_by_the_energy_observer(run):
-    assert _png(run.out / "energy.png").shape[:2] == _pixels(pictures.LINE_FIGSIZE)
+    # two panels: the energies and the total energy's relative drift
+    assert _png(run.out / "energy.png").shape[:2] == _pixels(pictures.ENERGY_FIGSIZE)
 
 
 def test_nothing_written_when_no_panel_time_is_reached(tmp_path):
@@ -221,7 +222,7 @@ def _saved_figures(monkeypatch) -> list:
     saved = []
     real = pictures.style.save
     monkeypatch.setattr(
-        pictures.style, "save", lambda fig, path: saved.append(fig) or real(fig, path)
+        pictures.style, "save", lambda fig, path, **kw: saved.append(fig) or real(fig, path, **kw)
     )
     return saved
 

@@ -38,9 +38,9 @@ def _capture(mp: pytest.MonkeyPatch) -> Saved:
     saved = Saved()
     real = pictures.style.save
 
-    def keep(fig, path):
+    def keep(fig, path, **kwargs):
         saved.append(fig)
-        return real(fig, path)
+        return real(fig, path, **kwargs)
 
     mp.setattr(pictures.style, "save", keep)
     return saved

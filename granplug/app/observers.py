@@ -32,6 +32,50 @@ if TYPE_CHECKING:
     from ..physics.system import System
 
 
+PICTURE_FORMATS = ("png", "pdf", "svg")
+"""The formats a picture is written in, named by its file's suffix."""
+
+
+def picture_format(path: str | os.PathLike) -> str:
+    """The format of the picture file ``path`` from its suffix, lower case: ``"png"``,
+    ``"pdf"`` or ``"svg"``; any other suffix (or none) is a ValueError naming the three."""
+    suffix = Path(path).suffix.lower().lstrip(".")
+    if suffix not in PICTURE_FORMATS:
+        got = f"suffix {Path(path).suffix!r}" if suffix else "no suffix"
+        raise ValueError(
+            f"{os.fspath(path)!r} has {got}: a picture is written as .png, .pdf or .svg, "
+            "chosen by its file name"
+        )
+    return suffix
+
+
+def _picture_name_ok(value: str, optional: bool) -> bool:
+    if optional and value == "":
+        return True
+    return Path(value).suffix.lower().lstrip(".") in PICTURE_FORMATS
+
+
+def picture_option(default: str, doc: str, *, optional: bool = True) -> Option:
+    """An observer's option naming a picture file: a ``file`` option whose suffix (``.png``,
+    ``.pdf`` or ``.svg``) chooses the format; any other suffix is refused when the scenario
+    is read, before anything runs. ``optional``: ``""`` is allowed too (no picture)."""
+    return Option(
+        str,
+        default,
+        doc,
+        check=lambda value: _picture_name_ok(value, optional),
+        expect="a file name ending in .png, .pdf or .svg" + (" ('' for none)" if optional else ""),
+        file=True,
+    )
+
+
+def dpi_option(doc: str = "resolution of the pictures, dots per inch (PNG pixels)") -> Option:
+    """An observer's ``dpi`` option: 150 by default, 30 to 1200."""
+    return Option(
+        int, 150, doc, check=lambda n: 30 <= n <= 1200, expect="an integer from 30 to 1200"
+    )
+
+
 _last_energy: tuple = (lambda: None, lambda: None, None)  # weak refs to system, us; energies
 
 

@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 
 from granplug import Observer, Option, hookimpl
-from granplug.app.observers import batch_total_energy
+from granplug.app.observers import batch_total_energy, dpi_option, picture_option
 from granplug.atomic import atomic_path
 from granplug.physics.measures import energy_drift
 
@@ -18,7 +18,12 @@ class Energy(Observer):
     name = "energy"
     options = {
         "path": Option(str, "energy.csv", "CSV file of t, kinetic and total energy"),
-        "plot": Option(str, "energy.png", "PNG plot of the energies ('' for none)", file=True),
+        "plot": picture_option(
+            "energy.png",
+            "picture of the energies and the total's relative drift: .png, .pdf or .svg "
+            "('' for none)",
+        ),
+        "dpi": dpi_option(),
     }
 
     def on_start(self, system, problem):
@@ -58,6 +63,9 @@ class Energy(Observer):
                 np.asarray(self.t),
                 {"kinetic": np.asarray(self.ke), "total": np.asarray(self.te)},
                 self.path("plot"),
+                drift="total",
+                event_times=self.event_times,
+                dpi=self.opts["dpi"],
             )
 
     def result(self):

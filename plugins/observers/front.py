@@ -7,6 +7,7 @@ import json
 import numpy as np
 
 from granplug import Observer, Option, hookimpl
+from granplug.app.observers import dpi_option, picture_option
 from granplug.atomic import write_text
 from granplug.physics.measures import (
     FRONT_LAST_ROW,
@@ -21,11 +22,19 @@ from granplug.physics.measures import (
 class Front(Observer):
     """Tracks m_k(t), the largest |v| in row k (rows counted along the first striker's
     direction from its target's row), for k = 1..10; writes ``front.json`` with the speed
-    9h/(t_10 − t_1) in m/s and each row's first-peak time."""
+    9h/(t_10 − t_1) in m/s and each row's first-peak time, and ``plot``, the arrival time of
+    each row against its number with the measured speed's line."""
 
     name = "front"
+    rows_known: bool | None = None  # set by validate: whether the strikes share a direction
     options = {
         "path": Option(str, "front.json", "JSON file with the front speed and row times"),
+        "plot": picture_option(
+            "front.png",
+            "picture of each row's arrival time against the row, with the front speed: "
+            ".png, .pdf or .svg ('' for none)",
+        ),
+        "dpi": dpi_option(),
     }
 
     def on_start(self, system, problem):
@@ -79,6 +88,27 @@ class Front(Observer):
                 indent=2,
             ),
         )
+        if self.opts["plot"] and self.rows is not None:
+            from granplug.app.pictures import arrival_plot
+
+            arrival_plot(
+                times,
+                self.path("plot"),
+                row_spacing=float(np.sqrt(3.0) * self.radius),
+                speed=speed if np.isfinite(speed) else None,
+                dpi=self.opts["dpi"],
+            )
+
+    def outputs(self):
+        out = super().outputs()
+        if self.rows_known is False:  # strikers in several directions: no rows, no picture
+            out.pop("plot", None)
+        return out
+
+    def validate(self, system):
+        directions = {tuple(np.round(s.direction, 12)) for s in system.strikers}
+        self.rows_known = len(directions) == 1
+        super().validate(system)
 
     def result(self):
         s = self.speed()

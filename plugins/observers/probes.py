@@ -16,6 +16,7 @@ from typing import TYPE_CHECKING
 import numpy as np
 
 from granplug import Observer, Option, ScenarioError, hookimpl
+from granplug.app.observers import dpi_option, picture_option
 
 if TYPE_CHECKING:
     from granplug import ODEProblem, Solution, State
@@ -99,9 +100,10 @@ class Probes(Observer):
             expect="a non-zero vector [x, y], or [] for the striker's",
         ),
         "path": Option(str, "probes.csv", "CSV file of the time series"),
-        "plot": Option(
-            str, "probes.png", "PNG plot of |v| and the acceleration ('' for none)", file=True
+        "plot": picture_option(
+            "probes.png", "picture of |v| and the acceleration: .png, .pdf or .svg ('' for none)"
         ),
+        "dpi": dpi_option(),
     }
 
     # --- choosing the beads ---------------------------------------------------------------
@@ -262,6 +264,7 @@ class Probes(Observer):
                 dict(zip(labels, s["speed"].T, strict=True)),
                 dict(zip(labels, s["accel"].T, strict=True)),
                 self.path("plot"),
+                dpi=self.opts["dpi"],
             )
 
 

@@ -8,6 +8,7 @@ from __future__ import annotations
 import numpy as np
 
 from granplug import Observer, Option, hookimpl
+from granplug.app.observers import dpi_option, picture_option
 
 PAPER_TIMES = [0.275e-3, 0.525e-3, 0.775e-3, 1.20e-3, 1.50e-3, 10.0e-3]
 
@@ -30,8 +31,11 @@ def _us(t: float) -> str:
 
 class Snapshots(Observer):
     """Keeps |v| (m/s) of every bead at the panel ``times`` and draws them, one panel per time
-    reached, with one shared colour scale (the paper's Fig. WaveHexUpOnestriker by default).
-    Times beyond the run's end are left out; if none was reached, nothing is written."""
+    reached (the paper's Fig. WaveHexUpOnestriker by default), on one shared colour scale or
+    one per panel (``scale``), lettered (a), (b), ... (``letters``), with the line between two
+    materials drawn where a crystal has more than one. The format (PNG, PDF, SVG) follows the
+    file's suffix. Times beyond the run's end are left out; if none was reached, nothing is
+    written."""
 
     name = "snapshots"
     options = {
@@ -42,9 +46,26 @@ class Snapshots(Observer):
             check=_times_ok,
             expect="a list of times ≥ 0 (s)",
         ),
-        "path": Option(str, "snapshots.png", "PNG file of the panels"),
-        "each": Option(bool, False, "also write one PNG per time, snapshot_<t in µs>us.png"),
+        "path": picture_option(
+            "snapshots.png", "picture of the panels: .png, .pdf or .svg", optional=False
+        ),
+        "each": Option(
+            bool, False, "also write one picture per time, snapshot_<t in µs>us.<path's suffix>"
+        ),
         "ncols": Option(int, 3, "panels per row", check=lambda n: n >= 1, expect="an integer ≥ 1"),
+        "dpi": dpi_option(),
+        "letters": Option(bool, True, "letter the panels (a), (b), ... before their times"),
+        "scale": Option(
+            str,
+            "shared",
+            "colour scale: 'shared' (0 to the fastest bead of all panels, one colour bar) or "
+            "'panel' (each panel to its own fastest bead, one colour bar each)",
+            check=lambda s: s in ("shared", "panel"),
+            expect="'shared' or 'panel'",
+        ),
+        "outline": Option(
+            bool, True, "draw the line between beads of different materials (if any)"
+        ),
     }
 
     @property
@@ -60,6 +81,15 @@ class Snapshots(Observer):
         g = system.geometry
         self.sites, self.radius = g.sites, g.radius
         self.walls, self.strikers = list(g.walls), list(system.strikers)
+        names = [m.name for m in system.bead_materials]
+        self.outlines = np.zeros((0, 2, 2))
+        self.outline_label = None
+        if self.opts["outline"] and len(set(names)) > 1:
+            from granplug.app.pictures import material_outlines
+
+            self.outlines = material_outlines(g.sites, g.radius, names)
+            kinds = " | ".join(dict.fromkeys(names))
+            self.outline_label = f"where the materials meet ({kinds})"
         self.targets = self.times
         # panel index -> (|t - target|, speeds): a sample saved twice within the tolerance
         # (grid time and requested time a rounding apart) keeps the nearer one.
@@ -97,7 +127,13 @@ class Snapshots(Observer):
         from granplug.app.pictures import snapshot_panels
 
         self.out.mkdir(parents=True, exist_ok=True)
-        draw = {"walls": self.walls, "strikers": self.strikers}
+        draw = {
+            "walls": self.walls,
+            "strikers": self.strikers,
+            "dpi": self.opts["dpi"],
+            "outlines": self.outlines,
+            "outline_label": self.outline_label,
+        }
         times = [t for t, _ in panels]
         speeds = np.array([v for _, v in panels])
         snapshot_panels(
@@ -107,16 +143,19 @@ class Snapshots(Observer):
             speeds,
             self.path("path"),
             ncols=self.opts["ncols"],
+            letters=self.opts["letters"],
+            scale=self.opts["scale"],
             **draw,
         )
         if self.opts["each"]:
+            suffix = self.path("path").suffix.lower()
             for t, v in panels:
                 snapshot_panels(
                     self.sites,
                     self.radius,
                     [t],
                     v[None, :],
-                    self.out / f"snapshot_{_us(t)}us.png",
+                    self.out / f"snapshot_{_us(t)}us{suffix}",
                     **draw,
                 )
 

@@ -1,5 +1,7 @@
 """The paper's pictures: crystals coloured by |v|, snapshot panels, energies and wave fronts.
 
+Each picture is written in the format its file's suffix names: ``.png``, ``.pdf`` or ``.svg``
+(any other suffix is a ValueError before anything is drawn), at ``dpi`` dots per inch.
 Inputs are in SI units (positions in m, times in s, speeds in m/s, energies in J); the pictures
 show positions in mm and times in ms. Figures are built on :class:`matplotlib.figure.Figure`
 directly, without pyplot, so nothing here needs or changes a display backend.
@@ -12,11 +14,38 @@ from .crystal import (
     SETUP_MAX_HEIGHT,
     SETUP_WIDTH,
     draw_crystal,
+    draw_outlines,
     draw_setup,
+    material_outlines,
 )
-from .series import energy_plot, front_plot, probe_panels, traces
-from .snapshots import ANIMATION_MAX_FRAMES, animate, snapshot_figsize, snapshot_panels, time_label
-from .style import COLORBAR_WIDTH, DPI, LINE_FIGSIZE, PANEL_WIDTH, STRIKER_COLOR, WALL_COLOR
+from .series import (
+    ENERGY_FIGSIZE,
+    arrival_plot,
+    energy_plot,
+    front_plot,
+    probe_panels,
+    relative_drift,
+    traces,
+)
+from .snapshots import (
+    ANIMATION_MAX_FRAMES,
+    SCALES,
+    animate,
+    snapshot_figsize,
+    snapshot_panels,
+    time_label,
+)
+from .style import (
+    COLORBAR_WIDTH,
+    DPI,
+    FORMATS,
+    LINE_FIGSIZE,
+    PANEL_WIDTH,
+    STRIKER_COLOR,
+    WALL_COLOR,
+    panel_letter,
+    save,
+)
 from .sweeps import (
     NESTERENKO_EXPONENT,
     energy_curves,
@@ -30,26 +59,35 @@ __all__ = [
     "ANIMATION_MAX_FRAMES",
     "COLORBAR_WIDTH",
     "DPI",
+    "ENERGY_FIGSIZE",
+    "FORMATS",
     "LINE_FIGSIZE",
     "MATERIAL_COLORS",
     "NESTERENKO_EXPONENT",
     "OTHER_MATERIAL_COLORS",
     "PANEL_WIDTH",
+    "SCALES",
     "SETUP_LEGEND_WIDTH",
     "SETUP_MAX_HEIGHT",
     "SETUP_WIDTH",
     "STRIKER_COLOR",
     "WALL_COLOR",
     "animate",
+    "arrival_plot",
     "draw_crystal",
+    "draw_outlines",
     "draw_setup",
     "energy_curves",
     "energy_plot",
     "front_plot",
     "front_speed_vs",
+    "material_outlines",
     "max_energy_vs_v0",
+    "panel_letter",
     "power_law_fit",
     "probe_panels",
+    "relative_drift",
+    "save",
     "snapshot_figsize",
     "snapshot_panels",
     "time_label",

@@ -5,7 +5,7 @@ from __future__ import annotations
 
 import itertools
 import math
-from collections.abc import Iterable
+from collections.abc import Iterable, Sequence
 from pathlib import Path
 from typing import Any
 
@@ -15,8 +15,14 @@ from matplotlib.collections import EllipseCollection, LineCollection
 from matplotlib.figure import Figure
 from matplotlib.lines import Line2D
 
-from ...atomic import atomic_path
+from . import style
 from .style import _MM, DPI, STRIKER_COLOR, WALL_COLOR, PathLike, _clean
+
+OUTLINE_COLOR = "black"
+"""Colour of the lines between beads of different materials."""
+
+OUTLINE_WIDTH = 1.3
+"""Width of those lines, points."""
 
 
 def draw_crystal(
@@ -112,6 +118,41 @@ def draw_crystal(
     return discs
 
 
+def material_outlines(sites: np.ndarray, radius: float, materials: Sequence[str]) -> np.ndarray:
+    """Where two materials meet: (K, 2, 2) segments (end points in m), one across each pair
+    of touching beads (centres at most 2.05 radii apart) of different materials, on the
+    perpendicular bisector of their centres and 2R/√3 long — a side of the hexagonal cell
+    of a bead in a hexagonal packing, so that on such a packing the segments join into the
+    line between the two regions. Empty for a crystal of one material."""
+    from scipy.spatial import cKDTree
+
+    xy = np.asarray(sites, dtype=float).reshape(-1, 2)
+    names = np.asarray(list(materials))
+    if len(names) != len(xy) or len(set(names.tolist())) < 2:
+        return np.zeros((0, 2, 2))
+    pairs = cKDTree(xy).query_pairs(2.05 * float(radius), output_type="ndarray")
+    if not len(pairs):
+        return np.zeros((0, 2, 2))
+    pairs = pairs[names[pairs[:, 0]] != names[pairs[:, 1]]]
+    a, b = xy[pairs[:, 0]], xy[pairs[:, 1]]
+    mid = 0.5 * (a + b)
+    d = b - a
+    along = np.column_stack([-d[:, 1], d[:, 0]]) / np.hypot(d[:, 0], d[:, 1])[:, None]
+    half = float(radius) / math.sqrt(3.0)
+    return np.stack([mid - half * along, mid + half * along], axis=1)
+
+
+def draw_outlines(ax: Axes, segments: Sequence[Any]) -> LineCollection:
+    """Draw ``segments`` ((K, 2, 2) end points in m, e.g. :func:`material_outlines`) on
+    ``ax`` in mm, over the beads, as :data:`OUTLINE_COLOR` lines; returns the collection."""
+    seg = np.asarray(segments, dtype=float).reshape(-1, 2, 2) * _MM
+    lines = LineCollection(
+        seg, colors=OUTLINE_COLOR, linewidths=OUTLINE_WIDTH, capstyle="round", zorder=2.6
+    )
+    ax.add_collection(lines, autolim=False)
+    return lines
+
+
 MATERIAL_COLORS = {"steel": "#9fb3c8", "polycarbonate": "#f2b447"}
 """Face colours of the set-up figure's beads by material name; other materials take colours
 from :data:`OTHER_MATERIAL_COLORS` in order of appearance."""
@@ -128,8 +169,9 @@ SETUP_MAX_HEIGHT = 8.0
 """Largest height of the set-up figure's drawing, inches (a tall basin gets narrower)."""
 
 
-def draw_setup(system: Any, path: PathLike, *, title: str | None = None) -> Path:
-    """The set-up of a built system before it moves, as a PNG at ``path`` (returned).
+def draw_setup(system: Any, path: PathLike, *, title: str | None = None, dpi: float = DPI) -> Path:
+    """The set-up of a built system before it moves, written to ``path`` (returned) in the
+    format its suffix names (PNG, PDF or SVG) at ``dpi`` dots per inch.
 
     Beads are discs of their true size (mm) coloured by material, with a legend naming each
     material; walls are thick grey segments; each striker is a pale red disc at its starting
@@ -144,6 +186,7 @@ def draw_setup(system: Any, path: PathLike, *, title: str | None = None) -> Path
     """
     from matplotlib.patches import Circle, Patch
 
+    style.picture_format(path)  # an unknown suffix fails before anything is drawn
     g = system.geometry
     sites = np.asarray(g.sites, dtype=float).reshape(-1, 2)
     radius = float(g.radius)
@@ -294,11 +337,7 @@ def draw_setup(system: Any, path: PathLike, *, title: str | None = None) -> Path
         ax.set_title(title)
     # A legend wider than its column (a long plugin name) widens the picture instead of being
     # cut off.
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    with atomic_path(path) as tmp:
-        fig.savefig(tmp, dpi=DPI, format="png", bbox_inches="tight", pad_inches=0.1)
-    return path
+    return style.save(fig, path, dpi=dpi, bbox_inches="tight", pad_inches=0.1)
 
 
 def _arrow(xy: np.ndarray, r: float, striker: Any) -> tuple[np.ndarray, np.ndarray]:

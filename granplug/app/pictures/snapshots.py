@@ -12,7 +12,7 @@ from matplotlib.figure import Figure
 
 from ...atomic import atomic_path
 from . import style
-from .crystal import _extent, draw_crystal
+from .crystal import OUTLINE_COLOR, OUTLINE_WIDTH, _extent, draw_crystal, draw_outlines
 from .style import _MM, _MS, COLORBAR_WIDTH, DPI, PANEL_WIDTH, PathLike
 
 
@@ -37,11 +37,14 @@ def snapshot_figsize(
     walls: Iterable[Any] = (),
     strikers: Iterable[Any] = (),
     title: bool = False,
+    scale: str = "shared",
+    dpi: float = DPI,
 ) -> tuple[float, float]:
     """Size (width, height) in inches of :func:`snapshot_panels`' figure, in whole pixels at
-    ``DPI``: ``ncols`` panels of ``PANEL_WIDTH`` to a row, each as tall as the crystal drawn
+    ``dpi``: ``ncols`` panels of ``PANEL_WIDTH`` to a row, each as tall as the crystal drawn
     with its ``walls`` and ``strikers`` (``sites`` and ``radius`` in m) asks for, plus room for
-    the panel titles, tick labels, the colour bar and the figure ``title`` if there is one."""
+    the panel titles, tick labels, the colour bar (one for the figure with ``scale="shared"``,
+    one beside each panel with ``scale="panel"``) and the figure ``title`` if there is one."""
     xy = np.asarray(sites, dtype=float).reshape(-1, 2) * _MM
     segments = [
         (np.asarray(w.start, dtype=float) * _MM, np.asarray(w.end, dtype=float) * _MM)
@@ -53,9 +56,19 @@ def snapshot_figsize(
     cols = max(1, min(ncols, n_panels))
     rows = math.ceil(n_panels / cols)
     drawing = PANEL_WIDTH - 0.55  # the panel less its y tick labels
-    w = cols * PANEL_WIDTH + COLORBAR_WIDTH
+    if scale == "panel":
+        w = cols * (PANEL_WIDTH + PANEL_COLORBAR_WIDTH) + 0.1
+    else:
+        w = cols * PANEL_WIDTH + COLORBAR_WIDTH
     h = rows * (drawing * aspect + 0.7) + 0.1 + (0.35 if title else 0.0)
-    return round(w * DPI) / DPI, round(h * DPI) / DPI
+    return round(w * dpi) / dpi, round(h * dpi) / dpi
+
+
+PANEL_COLORBAR_WIDTH = 0.85
+"""Room for each panel's own colour bar with ``scale="panel"``, inches."""
+
+SCALES = ("shared", "panel")
+"""The colour scales of :func:`snapshot_panels`: one for all panels, or one per panel."""
 
 
 def snapshot_panels(
@@ -69,32 +82,56 @@ def snapshot_panels(
     strikers: Iterable[Any] = (),
     ncols: int = 3,
     title: str | None = None,
+    dpi: float = DPI,
+    letters: bool = False,
+    scale: str = "shared",
+    outlines: Sequence[Any] = (),
+    outline_label: str | None = None,
 ) -> Path:
     """The paper's snapshot figure: one panel per time, the beads coloured by |v|.
 
     ``sites`` (N, 2) are the bead centres in m, ``radius`` the bead radius in m, ``times`` the
     panel times in s and ``speeds`` (len(times), N) the bead speeds |v| in m/s at those times.
-    Panels are laid out ``ncols`` to a row, titled "t = 0.275 ms", and share one colour scale
-    from 0 to the largest speed of all panels, shown by one colour bar labelled "|v| (m/s)".
-    ``walls`` and ``strikers`` are drawn in every panel (see :func:`draw_crystal`). Writes a PNG
-    at ``DPI`` dots per inch to ``path`` and returns it.
+    Panels are laid out ``ncols`` to a row and titled "t = 0.275 ms" ("(a) t = 0.275 ms" with
+    ``letters``). ``scale="shared"``: one colour scale from 0 to the largest speed of all
+    panels, shown by one colour bar labelled "|v| (m/s)"; ``scale="panel"``: each panel from 0
+    to its own largest speed, with its own colour bar (late, slower panels are no longer
+    dark). ``walls`` and ``strikers`` are drawn in every panel (see :func:`draw_crystal`);
+    ``outlines``, segments ((2, 2) end points in m, e.g. from
+    :func:`~granplug.app.pictures.material_outlines`), as black lines over the beads, named
+    ``outline_label`` in a legend under the panels if given. Writes ``path`` in the format its
+    suffix names (PNG, PDF or SVG) at ``dpi`` dots per inch and returns it.
     """
+    style.picture_format(path)  # an unknown suffix fails before anything is drawn
+    if scale not in SCALES:
+        raise ValueError(f"scale must be one of {', '.join(SCALES)}, not {scale!r}")
     walls, strikers = list(walls), list(strikers)
     times = [float(t) for t in times]
     if not times:
         raise ValueError("snapshot_panels needs at least one time")
     speeds = np.asarray(speeds, dtype=float).reshape(len(times), -1)
-    vmax = float(np.max(speeds)) if speeds.size else 0.0
-    if not vmax > 0:
-        vmax = 1.0  # a crystal at rest: any non-empty scale, every disc at its bottom
+
+    def top(values: np.ndarray) -> float:
+        vmax = float(np.max(values)) if values.size else 0.0
+        return vmax if vmax > 0 else 1.0  # a crystal at rest: every disc at the bottom
+
+    vmax = top(speeds)
     cols = max(1, min(ncols, len(times)))
     rows = math.ceil(len(times) / cols)
-    fig = Figure(
-        figsize=snapshot_figsize(
-            sites, radius, len(times), cols, walls=walls, strikers=strikers, title=title is not None
-        ),
-        layout="constrained",
+    size = snapshot_figsize(
+        sites,
+        radius,
+        len(times),
+        cols,
+        walls=walls,
+        strikers=strikers,
+        title=title is not None,
+        scale=scale,
+        dpi=dpi,
     )
+    if outline_label and len(outlines):
+        size = (size[0], size[1] + 0.3)
+    fig = Figure(figsize=size, layout="constrained")
     axes = fig.subplots(rows, cols, squeeze=False)
     used = []
     discs = None
@@ -102,21 +139,38 @@ def snapshot_panels(
         if k >= len(times):
             ax.set_axis_off()
             continue
+        high = top(speeds[k]) if scale == "panel" else vmax
         discs = draw_crystal(
-            ax, sites, radius, speeds[k], walls=walls, strikers=strikers, vmin=0.0, vmax=vmax
+            ax, sites, radius, speeds[k], walls=walls, strikers=strikers, vmin=0.0, vmax=high
         )
-        ax.set_title(time_label(times[k]))
+        if len(outlines):
+            draw_outlines(ax, outlines)
+        label = time_label(times[k])
+        ax.set_title(f"{style.panel_letter(k)} {label}" if letters else label)
         # Only the outer panels carry axis labels: the crystal is the same in all of them.
         if k % cols:
             ax.set_ylabel("")
         if k + cols < len(times):
             ax.set_xlabel("")
+        if scale == "panel":
+            cbar = fig.colorbar(discs, ax=ax, shrink=0.9, aspect=20, pad=0.02)
+            cbar.set_label("|v| (m/s)")
         used.append(ax)
-    cbar = fig.colorbar(discs, ax=used, shrink=0.85 if rows > 1 else 0.95, aspect=25, pad=0.02)
-    cbar.set_label("|v| (m/s)")
+    if scale == "shared":
+        cbar = fig.colorbar(discs, ax=used, shrink=0.85 if rows > 1 else 0.95, aspect=25, pad=0.02)
+        cbar.set_label("|v| (m/s)")
+    if outline_label and len(outlines):
+        from matplotlib.lines import Line2D
+
+        fig.legend(
+            handles=[Line2D([], [], color=OUTLINE_COLOR, lw=OUTLINE_WIDTH, label=outline_label)],
+            loc="outside lower center",
+            frameon=False,
+            fontsize="small",
+        )
     if title is not None:
         fig.suptitle(title)
-    return style.save(fig, path)
+    return style.save(fig, path, dpi=dpi)
 
 
 # --- summary figures: energies, fits, front speeds, traces, animations ----------------------

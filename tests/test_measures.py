@@ -115,7 +115,8 @@ def paper_run(tmp_path_factory):
         {
             "basin": {"shape": "hexagon", "size": 11},
             "strikers": [{"kind": "single", "edge": "top", "v0": 0.4}],
-            "run": {"t_end": 0.9e-3, "save_every": 2.5e-7},
+            # float64 samples in solution.npz: the measures are recomputed from them exactly
+            "run": {"t_end": 0.9e-3, "save_every": 2.5e-7, "sample_dtype": "float64"},
             "observers": [{"kind": "front"}, {"kind": "energy", "plot": ""}],
         }
     )

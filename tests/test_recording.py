@@ -24,7 +24,8 @@ def scenario(t_end: float = T_END, **rerun_opts):
         {
             "basin": {"shape": "hexagon", "size": 5},
             "strikers": [{"kind": "single", "edge": "top", "v0": 0.4}],
-            "run": {"t_end": t_end, "save_every": SAVE_EVERY},
+            # solution.npz as the exact reference the recording is compared with
+            "run": {"t_end": t_end, "save_every": SAVE_EVERY, "sample_dtype": "float64"},
             "observers": [{"kind": "rerun", "path": "run.rrd", **rerun_opts}],
         }
     )

@@ -32,6 +32,7 @@ from ..ode import ODEProblem, Solution, solve
 from ..physics import measures
 from ..physics.overlaps import largest_overlap
 from .observers import Observer, State
+from .store import round_samples, save_npz
 
 
 @dataclass
@@ -430,18 +431,23 @@ def write_outputs(out_dir, scenario, system, sol, observers) -> dict:
         else np.full(system.n_beads, -1)
     )
     path = out_dir / "solution.npz"
+    run = scenario.data["run"]
+    dtype, precision = run["sample_dtype"], run["sample_precision"]
     try:
         with atomic_path(path) as tmp:
-            np.savez(
+            save_npz(
                 tmp,
-                t=sol.t,
-                position=system.geometry.sites,
-                displacement=system.displacement(sol.u),
-                velocity=system.velocity(sol.u),
-                kinetic_energy=energies[0],
-                total_energy=energies[1],
-                material=np.array([m.name for m in system.bead_materials]),
-                row=rows,
+                {
+                    "t": sol.t,
+                    "position": system.geometry.sites,
+                    "displacement": round_samples(system.displacement(sol.u), dtype, precision),
+                    "velocity": round_samples(system.velocity(sol.u), dtype, precision),
+                    "kinetic_energy": energies[0],
+                    "total_energy": energies[1],
+                    "material": np.array([m.name for m in system.bead_materials]),
+                    "row": rows,
+                },
+                compress=run["compress"],
             )
         text = json.dumps(metrics, indent=2, default=_json, allow_nan=False)
         path = out_dir / "metrics.json"

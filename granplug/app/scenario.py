@@ -90,6 +90,24 @@ RUN = {
     "solver": Option(str, "cvode-adams", "integration algorithm (a registered solver)"),
     "solver_options": Option(dict, {}, "options of the solver (see its docs)"),
     "keep_samples": Option(bool, True, "keep every sample in memory and in solution.npz"),
+    "sample_dtype": Option(
+        str,
+        "float32",
+        "precision of solution.npz's displacement and velocity: 'float32' (half the bytes; "
+        "rounded as sample_precision says) or 'float64' (every bit the solver computed)",
+        check=lambda s: s in ("float32", "float64"),
+        expect="'float32' or 'float64'",
+    ),
+    "sample_precision": Option(
+        float,
+        1e-5,
+        "with sample_dtype = 'float32': each of solution.npz's displacement and velocity "
+        "rounded to within this fraction of its largest magnitude (so that it compresses); "
+        "0 keeps float32's every bit",
+        check=lambda x: 0 <= x <= 1e-3,
+        expect="a number from 0 to 1e-3",
+    ),
+    "compress": Option(bool, True, "write solution.npz compressed (zip deflate)"),
     "allow_large_overlap": Option(
         bool,
         False,

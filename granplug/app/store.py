@@ -9,6 +9,9 @@ run that stops half-way leaves every sample written so far; a half-written last 
 from __future__ import annotations
 
 import json
+import math
+import zipfile
+from collections.abc import Mapping
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -101,3 +104,44 @@ def load_samples(path: str | Path) -> Samples:
     t = np.memmap(path / "t.f64", dtype=np.float64, mode="r", shape=(rows,))
     u = np.memmap(path / "u.f64", dtype=np.float64, mode="r", shape=(rows, n))
     return Samples(t, u, meta, arrays)
+
+
+# --- solution.npz: samples stored at a chosen precision, compressed -------------------------
+SAMPLE_DTYPES = ("float32", "float64")
+"""The precisions ``solution.npz`` stores its samples in (``run.sample_dtype``)."""
+
+
+def round_samples(a: np.ndarray, dtype: str = "float32", precision: float = 0.0) -> np.ndarray:
+    """``a`` as stored in ``solution.npz``: ``dtype="float64"`` returns it as float64,
+    unchanged. ``"float32"`` rounds it to float32, and with ``precision`` > 0 first to the
+    nearest multiple of q, the largest power of two at most 2 · ``precision`` · max |a|, so
+    that every value is within ``precision`` · max |a| of ``a`` (q/2 plus float32's own
+    rounding, which is exact here: |a|/q < 1/precision < 2²⁴). The low bits of small values
+    are then zeros, which deflate compresses: the absolute-precision quantisation of
+    netCDF's ``least_significant_digit``. Non-finite values are kept as they are."""
+    if dtype not in SAMPLE_DTYPES:
+        raise ValueError(f"dtype must be one of {', '.join(SAMPLE_DTYPES)}, not {dtype!r}")
+    a = np.asarray(a, dtype=np.float64)
+    if dtype == "float64":
+        return a
+    if precision > 0 and a.size:
+        finite = np.isfinite(a)
+        peak = float(np.max(np.abs(a), where=finite, initial=0.0))
+        if peak > 0:
+            q = 2.0 ** math.floor(math.log2(2.0 * precision * peak))
+            out = np.round(a / q)
+            out *= q
+            return np.where(finite, out, a).astype(np.float32)
+    return a.astype(np.float32)
+
+
+def save_npz(path: str | Path, arrays: Mapping[str, np.ndarray], *, compress: bool = True) -> None:
+    """Write ``arrays`` to ``path`` as an ``.npz`` that :func:`numpy.load` reads (one
+    ``NAME.npy`` member per array), deflated at zlib's fastest level if ``compress`` (on
+    sample arrays it compresses about as well as the default level, in a third of the time),
+    stored as they are otherwise."""
+    mode = zipfile.ZIP_DEFLATED if compress else zipfile.ZIP_STORED
+    with zipfile.ZipFile(path, "w", compression=mode, compresslevel=1 if compress else None) as z:
+        for name, value in arrays.items():
+            with z.open(f"{name}.npy", "w", force_zip64=True) as f:
+                np.lib.format.write_array(f, np.asanyarray(value), allow_pickle=False)

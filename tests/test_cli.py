@@ -134,7 +134,9 @@ def test_progress_shows_the_bar_at_once(tmp_path, capsys):
     assert main(["run", str(f), "--out", str(tmp_path / "a"), "--no-progress"]) == 0
     assert capsys.readouterr().err == ""
     assert main(["run", str(f), "--out", str(tmp_path / "b"), "--progress"]) == 0
-    assert capsys.readouterr().err.startswith("\rsimulated:   0%|")
+    # stderr is not a terminal here: progress lines, no carriage returns (docs/getting-started.md)
+    err = capsys.readouterr().err
+    assert err.startswith("simulated: 100% (0.010/0.010 ms)") and "\r" not in err
 
 
 def _hexagon_contacts(n: int) -> int:

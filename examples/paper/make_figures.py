@@ -619,8 +619,11 @@ def main(argv: list[str] | None = None) -> int:
     done: dict[Callable, tuple[float, int, str]] = {}
     table = []
     failed = False
+    jobs = list(dict.fromkeys(f.job for f in wanted))  # a shared job runs once
+    bar = FigureBar(len(jobs))
     for f in wanted:
         if f.job not in done:
+            bar.begin(f.label)
             start, n_runs = time.perf_counter(), len(ctx.runs)
             status = "ok"
             try:
@@ -629,7 +632,7 @@ def main(argv: list[str] | None = None) -> int:
                 status = f"FAILED: {type(err).__name__}: {err}"
                 failed = True
             done[f.job] = (time.perf_counter() - start, len(ctx.runs) - n_runs, status)
-            print(f"{f.label}: {status} ({done[f.job][0]:.1f} s)", flush=True)
+            bar.end(f"{f.label}: {status} ({done[f.job][0]:.1f} s)")
             if status == "ok":
                 for g in every:
                     if g.job is f.job:
@@ -641,6 +644,7 @@ def main(argv: list[str] | None = None) -> int:
                         }
         seconds, runs, status = done[f.job]
         table.append((f.label, runs, seconds, status))
+    bar.close()
     timings_path.write_text(json.dumps(timings, indent=1) + "\n")
     captions = load_captions(args.paper)
     missing = [f.label for f in every if f.label not in captions]
@@ -658,6 +662,40 @@ def main(argv: list[str] | None = None) -> int:
         print(f"  {name:<38} {seconds:8.1f} s")
     print(f"\nfigures in {figs_dir}, gallery {gallery}")
     return 1 if failed else 0
+
+
+class FigureBar:
+    """Progress over the figures' jobs: on a terminal a tqdm bar naming the figure being made
+    (each finished one printed above it); otherwise one line when a figure starts
+    (``[3/14] WaveHexInter1 ...``) and one when it ends."""
+
+    def __init__(self, total: int):
+        from granplug.ode.progress import is_terminal
+
+        self.total, self.k = total, 0
+        self.bar = None
+        if is_terminal():
+            from tqdm import tqdm
+
+            self.bar = tqdm(total=total, unit="figure", desc="figures", file=sys.stderr)
+
+    def begin(self, label: str) -> None:
+        self.k += 1
+        if self.bar is not None:
+            self.bar.set_postfix_str(f"making {label}")
+        else:
+            print(f"[{self.k}/{self.total}] {label} ...", file=sys.stderr, flush=True)
+
+    def end(self, line: str) -> None:
+        if self.bar is not None:
+            self.bar.write(line)
+            self.bar.update(1)
+        else:
+            print(line, flush=True)
+
+    def close(self) -> None:
+        if self.bar is not None:
+            self.bar.close()
 
 
 def _register_probes() -> None:

@@ -29,6 +29,7 @@ from ..errors import (
     SolverError,
 )
 from ..ode import ODEProblem, Solution, solve
+from ..ode.progress import phase
 from ..physics import measures
 from ..physics.overlaps import largest_overlap
 from .observers import Observer, State
@@ -158,7 +159,9 @@ def run_scenario(
             if no_room:  # the run stopped for want of room: say so, whatever else was kept
                 raise OutputError(cause.filename or out_dir, cause) from err
         raise
-    metrics = write_outputs(out_dir, scenario, system, sol, observers)
+    shown = progress is True or (progress == "auto" and sol.stats.get("wall_time", 0.0) >= 2.0)
+    with phase("writing solution.npz and metrics.json", shown and out_dir is not None):
+        metrics = write_outputs(out_dir, scenario, system, sol, observers)
     result = RunResult(system, problem, sol, metrics, out_dir)
     if not sol.success:
         raise SolverError(sol.message, t_reached=sol.t_reached, solution=sol)

@@ -117,6 +117,7 @@ class CVodeStepper:
             self._ctx,
         )
         lib.check(lib.SUNContext_Create(0, byref(self._ctx)), "SUNContext_Create")
+        self._errors = sundials.capture_errors(lib, self._ctx)  # into the failure's message
         self._yv.value = lib.N_VMake_Serial(n, self._ptr(self.y), self._ctx)
         self._mem.value = lib.CVodeCreate(METHODS[method], self._ctx)
         if not self._yv.value or not self._mem.value:
@@ -410,7 +411,8 @@ class CVodeStepper:
         lib = self.lib
         if flag < 0:
             name = lib.CVodeGetReturnFlagName(flag)
-            return StepResult(t, self.y, "fail", message=f"CVODE: {name.decode()} ({flag})")
+            detail = self._errors.detail()
+            return StepResult(t, self.y, "fail", message=f"CVODE: {name.decode()} ({flag}){detail}")
         if flag == sundials.CV_ROOT_RETURN:
             lib.check(
                 lib.CVodeGetRootInfo(self._mem, self._rootinfo.ctypes.data_as(POINTER(c_int))),

@@ -29,6 +29,8 @@ from .callbacks import (
 from .delivery import Delivery
 from .interrupt import StopRequest
 from .problem import ODEProblem, remake
+from .progress import phase
+from .progress import progress_bar as _progress_bar
 from .registry import get_algorithm
 from .solution import Event, Solution
 
@@ -245,11 +247,13 @@ def solve(
         deliver.close()
         stop.restore()
         if bar is not None:
-            bar.close()
+            bar.close(t)  # the bar ends where the run did
     _finish(sol, record, stepper, wall0, retcode, message, t)
     _close(stepper)
-    for obs in observers:
-        _call(obs, "on_finish", sol, sol=sol)
+    # the observers' pictures and files: a phase line, not seconds of silence after the bar
+    with phase("writing the observers' outputs", bool(bar and bar.shown and observers)):
+        for obs in observers:
+            _call(obs, "on_finish", sol, sol=sol)
     if retcode == "Interrupted":
         raise Interrupted(stop.signum, solution=sol)
     return sol
@@ -439,33 +443,3 @@ def _event_function(callbacks: list) -> tuple[list, EventFunction | None]:
                 cb.condition(out[start : start + width], t, u, p)
 
     return slots, EventFunction(g, tuple(dirs), native)
-
-
-class _Bar:
-    def __init__(self, bar, t0: float):
-        self.bar, self.t0, self.done = bar, t0, 0.0
-
-    def update(self, t: float) -> None:
-        ms = (t - self.t0) * 1e3
-        self.bar.update(ms - self.done)
-        self.done = ms
-
-    def close(self) -> None:
-        self.bar.close()
-
-
-def _progress_bar(progress, t0: float, t1: float):
-    if not progress:
-        return None
-    from tqdm.auto import tqdm
-
-    bar = tqdm(
-        total=(t1 - t0) * 1e3,
-        unit="ms",
-        desc="simulated",
-        bar_format="{desc}: {percentage:3.0f}%|{bar}| {n:.3f}/{total:.3f} ms "
-        "[{elapsed}<{remaining}]",
-        delay=2.0 if progress == "auto" else 0.0,
-        leave=False,
-    )
-    return _Bar(bar, t0)

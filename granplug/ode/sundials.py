@@ -42,6 +42,11 @@ ROOT_FN = ctypes.CFUNCTYPE(c_int, c_double, c_void_p, POINTER(c_double), c_void_
 JTIMES_FN = ctypes.CFUNCTYPE(
     c_int, c_void_p, c_void_p, c_double, c_void_p, c_void_p, c_void_p, c_void_p
 )
+# sundials_types.h: void SUNErrHandlerFn(int line, const char* func, const char* file,
+# const char* msg, SUNErrCode err_code, void* err_user_data, SUNContext sunctx)
+ERR_HANDLER_FN = ctypes.CFUNCTYPE(
+    None, c_int, c_char_p, c_char_p, c_char_p, c_int, c_void_p, c_void_p
+)
 
 
 class SundialsError(RuntimeError):
@@ -89,6 +94,8 @@ def _declarations(index):
         # an int in a build without MPI
         "SUNContext_Create": (i, [c_int, POINTER(vp)]),
         "SUNContext_Free": (i, [POINTER(vp)]),
+        "SUNContext_ClearErrHandlers": (i, [vp]),
+        "SUNContext_PushErrHandler": (i, [vp, ERR_HANDLER_FN, vp]),
         # nvector_serial.h / sundials_nvector.h
         "N_VMake_Serial": (vp, [index, pd, vp]),
         "N_VGetLength_Serial": (index, [vp]),
@@ -270,6 +277,36 @@ def _check_layout(lib: Library) -> None:
         if v:
             lib.N_VDestroy(v)
         lib.SUNContext_Free(byref(ctx))
+
+
+class ErrorLog:
+    """SUNDIALS' error messages of one context, kept instead of printed: the default handler
+    writes each as a line of its own on stderr (``[CVode, Error: -1] ...``), beside the
+    failure granplug reports anyway. :meth:`detail` gives the last one for that report."""
+
+    def __init__(self):
+        self.messages: list[str] = []
+        # the ctypes callback must outlive the context: kept here, and the log by its owner
+        self.fn = ERR_HANDLER_FN(self._handle)
+
+    def _handle(self, line, func, file, msg, code, data, ctx) -> None:
+        where = func.decode(errors="replace") if func else "SUNDIALS"
+        text = msg.decode(errors="replace").strip() if msg else f"error {code}"
+        self.messages.append(f"{where}: {text}")
+
+    def detail(self) -> str:
+        """``": <the last message>"``, or ``""`` if SUNDIALS said nothing."""
+        return f": {self.messages[-1]}" if self.messages else ""
+
+
+def capture_errors(lib: Library, ctx: c_void_p) -> ErrorLog:
+    """Replace the error handlers of the SUNDIALS context ``ctx`` (its default one prints to
+    stderr) by one that keeps the messages in the returned :class:`ErrorLog`, which must be
+    kept alive as long as the context."""
+    log = ErrorLog()
+    lib.check(lib.SUNContext_ClearErrHandlers(ctx), "SUNContext_ClearErrHandlers")
+    lib.check(lib.SUNContext_PushErrHandler(ctx, log.fn, None), "SUNContext_PushErrHandler")
+    return log
 
 
 def counter(lib: Library, name: str, mem: c_void_p) -> int:

@@ -1,0 +1,148 @@
+"""What a run prints: the ETA only after a few steps, one line per tenth without a terminal
+(no carriage returns), phase lines while outputs are written, SUNDIALS' own error lines turned
+into the failure's message instead of being printed."""
+
+from __future__ import annotations
+
+import io
+
+import numpy as np
+import pytest
+from conftest import hexagon_dict
+
+import granplug
+from granplug.app.scenario import scenario_from_dict
+from granplug.ode import ODEProblem
+from granplug.ode import progress as P
+
+
+def oscillator(t, u, du, p):
+    du[0] = u[1]
+    du[1] = -p[0] * u[0]
+
+
+class Clock:
+    def __init__(self):
+        self.now = 1000.0
+
+    def __call__(self):
+        return self.now
+
+
+class Terminal(io.StringIO):
+    def isatty(self):
+        return True
+
+
+@pytest.fixture
+def clock(monkeypatch):
+    c = Clock()
+    monkeypatch.setattr(P.time, "perf_counter", c)
+    return c
+
+
+def test_the_eta_waits_for_a_few_steps_past_a_slow_start(clock):
+    eta = P._Eta()
+    clock.now += 60.0  # a minute of compiling before the first batch: 0.1 % done
+    eta.update(0.001)
+    assert eta.remaining(0.001) is None
+    for k in range(1, P.ETA_AFTER_UPDATES):
+        clock.now += 1.0
+        eta.update(0.001 + 0.01 * k)
+        assert eta.remaining(0.001 + 0.01 * k) is None  # too few updates yet
+    clock.now += 1.0
+    f = 0.001 + 0.01 * P.ETA_AFTER_UPDATES
+    eta.update(f)
+    # 1 % per second since the first update: the rest, 96.9 %, in 96.9 s (not hours)
+    assert eta.remaining(f) == pytest.approx((1 - f) / 0.01, rel=1e-9)
+
+
+def test_without_a_terminal_one_line_per_tenth_and_no_carriage_return(clock):
+    out = io.StringIO()
+    bar = P.Bar(0.0, 1e-3, delay=0.0, stream=out)
+    for k in range(1, 201):
+        clock.now += 0.05
+        bar.update(k * 5e-6)
+    bar.close(1e-3)
+    text = out.getvalue()
+    assert "\r" not in text
+    lines = text.splitlines()
+    assert len(lines) == 10
+    assert lines[0].startswith("simulated:  10% (0.100/1.000 ms)")
+    assert lines[-1].startswith("simulated: 100% (1.000/1.000 ms)")
+
+
+def test_without_a_terminal_a_short_auto_run_prints_nothing(clock):
+    out = io.StringIO()
+    bar = P.Bar(0.0, 1e-3, delay=2.0, stream=out)
+    for k in range(1, 11):
+        clock.now += 0.1  # one second in all: under the two seconds of "auto"
+        bar.update(k * 1e-4)
+    bar.close(1e-3)
+    assert out.getvalue() == ""
+
+
+def test_a_stopped_run_says_where(clock):
+    out = io.StringIO()
+    bar = P.Bar(0.0, 1e-3, delay=0.0, stream=out)
+    bar.update(0.45e-3)
+    bar.close(0.45e-3)
+    assert out.getvalue().splitlines()[-1] == "simulated: stopped at 45% (0.450/1.000 ms)"
+
+
+def test_on_a_terminal_the_bar_says_eta_after_a_few_steps_first(clock):
+    out = Terminal()
+    bar = P.Bar(0.0, 1e-3, delay=0.0, stream=out)
+    clock.now += 30.0
+    bar.update(1e-6)
+    bar.tqdm.refresh()
+    assert "ETA after a few steps" in out.getvalue()
+    for k in range(2, 50):
+        clock.now += 0.1
+        bar.update(k * 2e-5)
+    bar.tqdm.refresh()
+    last = out.getvalue().split("\r")[-1]
+    assert "ETA 00:0" in last  # seconds, from the rate since the first update
+    bar.close()
+
+
+def test_solve_with_progress_to_a_log_has_no_carriage_returns(capsys):
+    prob = ODEProblem(oscillator, np.array([1.0, 0.0]), (0.0, 10.0), np.array([1.0]))
+    sol = granplug.solve(prob, saveat=0.01, progress=True)
+    assert sol.success
+    err = capsys.readouterr().err
+    assert "\r" not in err
+    lines = [line for line in err.splitlines() if line.startswith("simulated")]
+    assert 1 <= len(lines) <= 11
+    assert lines[-1].startswith("simulated: 100%")
+
+
+def test_phase_lines_while_outputs_are_written(tmp_path, capsys):
+    d = hexagon_dict(4, t_end=1e-4, save_every=1e-5)
+    d["observers"] = [{"kind": "energy"}]
+    scenario_from_dict(d).run(out=tmp_path / "out", progress=True)
+    err = capsys.readouterr().err
+    assert "granplug: writing the observers' outputs ..." in err
+    assert "granplug: writing the observers' outputs: done (" in err
+    assert "granplug: writing solution.npz and metrics.json: done (" in err
+    assert "\r" not in err
+
+
+def test_phase_on_a_terminal_is_one_line():
+    out = Terminal()
+    with P.phase("writing things", stream=out):
+        pass
+    assert out.getvalue().startswith("granplug: writing things ... done (")
+    assert out.getvalue().count("\n") == 1
+
+
+def test_cvode_error_lines_become_the_failures_message(capfd):
+    prob = ODEProblem(oscillator, np.array([1.0, 0.0]), (0.0, 100.0), np.array([1.0]))
+    sol = granplug.solve(prob, "cvode-adams", max_num_steps=5, progress=False)
+    assert sol.retcode == "Failure"
+    # SUNDIALS' own line ("[ERROR][rank 0][.../cvode.c:...][CVode] At t = ...") is not printed
+    captured = capfd.readouterr()
+    assert "CVode" not in captured.err and "mxstep" not in captured.err
+    # its text is in the one message granplug reports
+    assert sol.message.startswith("CVODE: CV_TOO_MUCH_WORK (-1): CVode: At t = ")
+    assert "mxstep steps taken before reaching tout" in sol.message

@@ -162,9 +162,10 @@ def test_show_takes_set_and_title(tmp_path, capsys, monkeypatch):
     png = tmp_path / "setup.png"
     rc = main(["show", str(f), "-o", str(png), "--set", "basin.size=5", "--title", "Five"])
     assert rc == 0
+    # the scenario's title says what --set changed (granplug.app.scenario._retitled)
     assert capsys.readouterr().out == (
-        f"cli: 61 beads, {_hexagon_contacts(5) + 1} contacts, 30 wall contacts, 1 striker "
-        f"-> {png}\n"
+        f"cli (with basin.size = 5): 61 beads, {_hexagon_contacts(5) + 1} contacts, "
+        f"30 wall contacts, 1 striker -> {png}\n"
     )
     assert seen == [(61, "Five")] and png.is_file()
     # without --title, the scenario's own title

@@ -330,6 +330,37 @@ def load_scenario(
     return scenario_from_dict(raw, path=path, overrides=overrides, plugins=plugins)
 
 
+TITLE_KEPT_FOR = ("title", "run", "observers")
+"""Overrides of these tables leave a scenario's title as it is: they change how a run is made
+or recorded, not the crystal or the strike the title describes."""
+
+
+def _retitled(raw: dict, overrides: dict) -> dict:
+    """``raw`` with its title followed by the overrides that change what it describes
+    (``--set strikers.0.edge='"bottom"'`` on "…strike on the top edge" gives "…strike on the
+    top edge (with strikers.0.edge = "bottom")"), so that pictures and metrics.json never
+    carry a title the run no longer matches. No title, or an override of ``title`` itself,
+    leaves it alone."""
+    title = raw.get("title")
+    if not isinstance(title, str) or not title or "title" in overrides:
+        return raw
+    changed = []
+    for key, value in overrides.items():
+        if str(key).split(".", 1)[0] in TITLE_KEPT_FOR:
+            continue
+        shown = (
+            f'"{value}"'
+            if isinstance(value, str)
+            else str(value).lower()
+            if isinstance(value, bool)
+            else f"{value}"
+        )
+        changed.append(f"{key} = {shown}")
+    if changed:
+        raw["title"] = f"{title} (with {', '.join(changed)})"
+    return raw
+
+
 def scenario_from_dict(
     raw: dict,
     *,
@@ -341,6 +372,7 @@ def scenario_from_dict(
     raw = copy.deepcopy(raw)
     for key, value in (overrides or {}).items():
         set_key(raw, key, value, path=path)
+    raw = _retitled(raw, overrides or {})
     _refuse_non_finite(raw, "", path)
     pl = plugins or get_plugins()
     d = resolve_options(TOP, raw, prefix="", path=path)

@@ -469,7 +469,14 @@ def run_sweep(
     finally:
         table.close()
         bar.close()
-    final = {r["run_id"]: r for r in read_table(table_path, columns)}
+    written = read_table(table_path, columns)
+    final = {r["run_id"]: r for r in written}
+    # rows are appended in completion order as runs finish (nothing is lost if the sweep
+    # stops); the finished table is rewritten in the sweep's own order, whatever order the
+    # workers finished in
+    order = [final[r.id] for r in runs if r.id in final]
+    if [row["run_id"] for row in written] != [row["run_id"] for row in order]:
+        _rewrite(table_path, columns, order)
     result = SweepResult(
         table_path,
         [_typed(final[r.id], sweep.keys) for r in runs if r.id in final],
@@ -564,6 +571,11 @@ def draw_sweep(sweep: Sweep, rows: list[dict], out: Path) -> list[Path]:
             title = sweep.base.get("title") or None
             if where:
                 title = f"{title}; {where}" if title else where
+
+            def titled(what: str, title=title) -> str:
+                # each picture says what it shows: the two share the scenario's title
+                return f"{what}\n{title}" if title else what
+
             speeds = [r["front_speed"] for r in group]
             if any(s is not None for s in speeds):
                 made.append(
@@ -572,7 +584,7 @@ def draw_sweep(sweep: Sweep, rows: list[dict], out: Path) -> list[Path]:
                         speeds,
                         out / f"front_speed_vs_{name}{suffix}.png",
                         xlabel=label,
-                        title=title,
+                        title=titled(f"front speed against {label.split(' (')[0]}"),
                     )
                 )
             if key.rsplit(".", 1)[-1] == "v0":
@@ -582,7 +594,10 @@ def draw_sweep(sweep: Sweep, rows: list[dict], out: Path) -> list[Path]:
                 ]
                 made.append(
                     max_energy_vs_v0(
-                        x, emax, out / f"max_kinetic_energy_vs_v0{suffix}.png", title=title
+                        x,
+                        emax,
+                        out / f"max_kinetic_energy_vs_v0{suffix}.png",
+                        title=titled("largest kinetic energy against v0"),
                     )
                 )
     return made

@@ -308,6 +308,10 @@ class EnsembleDask(EnsembleAlgorithm):
                 processes=True,
                 host="127.0.0.1",
                 dashboard_address=None,
+                # no dashboard, and the scheduler's small HTTP server (health, metrics) on a
+                # port the system picks: without this it tries 8787 and warns "Port 8787 is
+                # already in use" whenever another cluster or notebook holds it
+                scheduler_kwargs={"dashboard": False, "dashboard_address": "127.0.0.1:0"},
                 # the workers' warnings (a task cancelled as an interrupted sweep closes them)
                 # are not the user's business; their errors still show
                 silence_logs=logging.ERROR,

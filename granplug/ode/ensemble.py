@@ -401,13 +401,14 @@ class EnsembleSolution:
     caught), ``info`` per trajectory its ``wall_time`` (s), ``reruns`` and worker ``pid``, and
     ``stats`` the ensemble's ``trajectories``, ``wall_time`` (s, the whole ensemble),
     ``run_time`` (s, summed over trajectories), ``reruns``, ``converged`` and ``ensemble_alg``.
+    ``converged`` is whether the ``reduction`` said so, or None for an ensemble without one.
     """
 
     u: Any
     failures: list[TrajectoryFailure] = field(default_factory=list)
     info: list[dict] = field(default_factory=list)
     stats: dict = field(default_factory=dict)
-    converged: bool = False
+    converged: bool | None = False
 
     def __len__(self) -> int:
         return len(self.u)
@@ -519,10 +520,14 @@ def solve_ensemble(
         "run_time": sum(x.get("wall_time", 0.0) for x in infos),
         "reruns": sum(x.get("reruns", 0) for x in infos),
         "failures": len(failures),
-        "converged": converged,
+        # None without a reduction: there is nothing to converge, and False would read as
+        # "did not converge"
+        "converged": converged if ensemble.reduction is not None else None,
         "ensemble_alg": ensemble_alg.name,
     }
-    return EnsembleSolution(u=u, failures=failures, info=infos, stats=stats, converged=converged)
+    return EnsembleSolution(
+        u=u, failures=failures, info=infos, stats=stats, converged=stats["converged"]
+    )
 
 
 solve.register(EnsembleProblem, solve_ensemble)

@@ -58,6 +58,11 @@ class ODEProblem:
     p: Any = None
     callback: Any = None
     kwargs: dict[str, Any] = field(default_factory=dict)
+    # tolerances(problem) -> {"rtol": ..., "atol": ...}: how ``kwargs``' default tolerances
+    # were made, so that remake can make them again for a new tspan or u0 (None: kept as given)
+    tolerances: Callable[[ODEProblem], dict[str, Any]] | None = field(
+        default=None, repr=False, compare=False
+    )
 
     def __post_init__(self) -> None:
         if not isinstance(self.f, ODEFunction):
@@ -81,8 +86,18 @@ class ODEProblem:
 
 def remake(prob: ODEProblem, **changes: Any) -> ODEProblem:
     """A copy of ``prob`` with some of ``f``, ``u0``, ``tspan``, ``p``, ``callback`` or
-    ``kwargs`` replaced; nothing is rebuilt or recompiled."""
+    ``kwargs`` replaced; nothing is rebuilt or recompiled.
+
+    A problem that says how its default tolerances were made (``tolerances``, as
+    :meth:`granplug.physics.system.System.ode_problem` does: they depend on the span and the
+    strike speed) gets them made again when ``tspan`` or ``u0`` change, unless ``kwargs`` is
+    given too; its other ``kwargs`` are kept. Without ``tolerances`` they are kept as they
+    were."""
     unknown = set(changes) - {f.name for f in dataclasses.fields(ODEProblem)}
     if unknown:
         raise TypeError(f"remake got unknown fields {sorted(unknown)}")
-    return dataclasses.replace(prob, **changes)
+    new = dataclasses.replace(prob, **changes)
+    redo = ("tspan" in changes or "u0" in changes) and "kwargs" not in changes
+    if redo and new.tolerances is not None:
+        new = dataclasses.replace(new, kwargs={**prob.kwargs, **new.tolerances(new)})
+    return new

@@ -59,6 +59,21 @@ class Solution:
     def success(self) -> bool:
         return self.retcode in ("Success", "Terminated")
 
+    def __repr__(self) -> str:
+        """One line: what ended the run, how many samples of how many components over which
+        span, the events and the RHS count, never the arrays themselves."""
+        span = f"t = {self.t[0]:.6g} … {self.t[-1]:.6g}" if len(self.t) else "no samples"
+        n = self.u.shape[1] if np.ndim(self.u) == 2 else 0
+        parts = [repr(self.retcode), f"alg={self.alg!r}", f"{len(self.t)} samples", span]
+        parts.append(f"n={n}")
+        if self.events:
+            parts.append(f"{len(self.events)} event{'s' if len(self.events) > 1 else ''}")
+        if "nfev" in self.stats:
+            parts.append(f"nfev={self.stats['nfev']}")
+        if self.message:
+            parts.append(f"message={self.message!r}")
+        return f"Solution({', '.join(parts)})"
+
     def __len__(self) -> int:
         return len(self.t)
 

@@ -8,7 +8,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, field, replace
-from functools import cached_property
+from functools import cached_property, partial
 
 import numba as nb
 import numpy as np
@@ -557,14 +557,16 @@ class System:
         return ke + pe.reshape(u.shape[:-1])
 
     # --- the ODE problem ------------------------------------------------------------------
-    def scales(self) -> tuple[float, float]:
+    def scales(self, v0: float | None = None) -> tuple[float, float]:
         """Characteristic displacement (m) and velocity (m/s) of this crystal's waves.
 
-        The velocity is the fastest striker's v0; the displacement is the overlap at which the
-        pair law stores the kinetic energy ½μv² of two colliding beads (for Hertz,
-        (5μv²/4A)^{2/5}), or the precompression overlap if larger.
+        The velocity is the fastest striker's v0 (or ``v0``, m/s, if given); the displacement
+        is the overlap at which the pair law stores the kinetic energy ½μv² of two colliding
+        beads (for Hertz, (5μv²/4A)^{2/5}), or the precompression overlap if larger.
         """
         v = max([s.v0 for s in self.strikers] + [w.v0 for w in self.moving_walls], default=0.0)
+        if v0 is not None:
+            v = float(v0)
         mass = self.masses[0]
         k = float(np.median(self.arrays.pair_k[self.arrays.pair_k > 0]))
         delta0 = self.precompression * self.geometry.radius
@@ -582,20 +584,22 @@ class System:
         )
         return max(delta, delta0), float(v)
 
-    def default_atol(self, rtol: float, scale: float = DEFAULT_ATOL_SCALE) -> np.ndarray:
+    def default_atol(
+        self, rtol: float, scale: float = DEFAULT_ATOL_SCALE, v0: float | None = None
+    ) -> np.ndarray:
         """Absolute tolerance per component: ``scale`` × rtol × the characteristic displacement
         for the coordinates and ``scale`` × rtol × the characteristic velocity for their rates
         (see :meth:`scales`). The default scale 0.1 keeps the energy drift of the paper's strike
         under 1e-4 over 2 ms at rtol 1e-6 (about 4e-5; at scale 1 it is several times
-        1e-4, depending on the sample times)."""
-        dq, dv = self.scales()
+        1e-4, depending on the sample times). ``v0``: as for :meth:`scales`."""
+        dq, dv = self.scales(v0)
         nq = self.nq
         atol = np.empty(2 * nq)
         atol[:nq] = rtol * dq * scale
         atol[nq:] = rtol * dv * scale
         return atol
 
-    def wave_fraction(self, duration: float) -> float:
+    def wave_fraction(self, duration: float, v0: float | None = None) -> float:
         """Fraction of the beads a wave can reach within ``duration`` (s) of its sources.
 
         A solitary wave runs at about half of 2R·v/δ (v, δ from :meth:`scales`; 2R·v/δ follows
@@ -605,7 +609,7 @@ class System:
         is 1.
         """
         sources = [s.target for s in self.strikers] + [w.bead for w in self.moving_walls]
-        dq, v = self.scales()
+        dq, v = self.scales(v0)
         if not sources or not dq > 0:  # no source, or a strike too weak to have a scale
             return 1.0
         reach = 2.0 * self.geometry.radius * v / dq * duration
@@ -637,15 +641,35 @@ class System:
         p = KernelArrays(*(np.array(a) for a in self.arrays))
         p.calls[:] = 0
         callbacks = [*self.callbacks, *([callback] if callback is not None else [])]
-        factor = np.sqrt(self.wave_fraction(tspan[1] - tspan[0])) if local_error else 1.0
-        return ODEProblem(
+        tolerances = partial(self._tolerances, rtol, atol_scale, local_error)
+        prob = ODEProblem(
             ODEFunction(self.kernels.rhs, self.kernels.jvp, pack=pack, native=self.kernels.cvode),
             self.u0.copy(),
             tspan,
             p,
             callback=CallbackSet(*callbacks) if callbacks else None,
-            kwargs={"rtol": rtol * factor, "atol": self.default_atol(rtol, atol_scale) * factor},
+            tolerances=tolerances,
         )
+        return replace(prob, kwargs=tolerances(prob))
+
+    def _tolerances(
+        self, rtol: float, atol_scale: float, local_error: bool, prob: ODEProblem
+    ) -> dict:
+        """The default tolerances of ``prob`` (see :meth:`ode_problem`), for its span and its
+        strike speed: the fastest initial speed of ``prob.u0``, when it differs from the
+        system's own (a v0 changed in ``u0``; a delayed strike, at rest in ``u0``, keeps the
+        system's v0)."""
+        t0, t1 = prob.tspan
+        rates = prob.u0[self.nq :]
+        spheres = 2 * len(self.sphere_sites)  # (x, y) of beads and strikers, then wall dofs
+        speeds = np.concatenate(
+            [np.hypot(*rates[:spheres].reshape(-1, 2).T), np.abs(rates[spheres:])]
+        )
+        v = float(np.max(speeds, initial=0.0))
+        own = self.scales()[1]
+        v0 = v if v > 0 and not np.isclose(v, own, rtol=1e-12, atol=0.0) else None
+        factor = np.sqrt(self.wave_fraction(t1 - t0, v0)) if local_error else 1.0
+        return {"rtol": rtol * factor, "atol": self.default_atol(rtol, atol_scale, v0) * factor}
 
     def rows_from(self, target: int, direction: tuple[float, float]) -> np.ndarray:
         """Row number of every bead counted along ``direction`` from bead ``target``'s row

@@ -134,7 +134,9 @@ def test_progress_shows_the_bar_at_once(tmp_path, capsys):
     assert main(["run", str(f), "--out", str(tmp_path / "a"), "--no-progress"]) == 0
     assert capsys.readouterr().err == ""
     assert main(["run", str(f), "--out", str(tmp_path / "b"), "--progress"]) == 0
-    assert capsys.readouterr().err.startswith("\rsimulated:   0%|")
+    # stderr is not a terminal here: progress lines, no carriage returns (docs/getting-started.md)
+    err = capsys.readouterr().err
+    assert err.startswith("simulated: 100% (0.010/0.010 ms)") and "\r" not in err
 
 
 def _hexagon_contacts(n: int) -> int:
@@ -160,9 +162,10 @@ def test_show_takes_set_and_title(tmp_path, capsys, monkeypatch):
     png = tmp_path / "setup.png"
     rc = main(["show", str(f), "-o", str(png), "--set", "basin.size=5", "--title", "Five"])
     assert rc == 0
+    # the scenario's title says what --set changed (granplug.app.scenario._retitled)
     assert capsys.readouterr().out == (
-        f"cli: 61 beads, {_hexagon_contacts(5) + 1} contacts, 30 wall contacts, 1 striker "
-        f"-> {png}\n"
+        f"cli (with basin.size = 5): 61 beads, {_hexagon_contacts(5) + 1} contacts, "
+        f"30 wall contacts, 1 striker -> {png}\n"
     )
     assert seen == [(61, "Five")] and png.is_file()
     # without --title, the scenario's own title

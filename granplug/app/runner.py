@@ -29,9 +29,11 @@ from ..errors import (
     SolverError,
 )
 from ..ode import ODEProblem, Solution, solve
+from ..ode.progress import phase
 from ..physics import measures
 from ..physics.overlaps import largest_overlap
 from .observers import Observer, State
+from .store import round_samples, save_npz
 
 
 @dataclass
@@ -157,7 +159,9 @@ def run_scenario(
             if no_room:  # the run stopped for want of room: say so, whatever else was kept
                 raise OutputError(cause.filename or out_dir, cause) from err
         raise
-    metrics = write_outputs(out_dir, scenario, system, sol, observers)
+    shown = progress is True or (progress == "auto" and sol.stats.get("wall_time", 0.0) >= 2.0)
+    with phase("writing solution.npz and metrics.json", shown and out_dir is not None):
+        metrics = write_outputs(out_dir, scenario, system, sol, observers)
     result = RunResult(system, problem, sol, metrics, out_dir)
     if not sol.success:
         raise SolverError(sol.message, t_reached=sol.t_reached, solution=sol)
@@ -430,18 +434,23 @@ def write_outputs(out_dir, scenario, system, sol, observers) -> dict:
         else np.full(system.n_beads, -1)
     )
     path = out_dir / "solution.npz"
+    run = scenario.data["run"]
+    dtype, precision = run["sample_dtype"], run["sample_precision"]
     try:
         with atomic_path(path) as tmp:
-            np.savez(
+            save_npz(
                 tmp,
-                t=sol.t,
-                position=system.geometry.sites,
-                displacement=system.displacement(sol.u),
-                velocity=system.velocity(sol.u),
-                kinetic_energy=energies[0],
-                total_energy=energies[1],
-                material=np.array([m.name for m in system.bead_materials]),
-                row=rows,
+                {
+                    "t": sol.t,
+                    "position": system.geometry.sites,
+                    "displacement": round_samples(system.displacement(sol.u), dtype, precision),
+                    "velocity": round_samples(system.velocity(sol.u), dtype, precision),
+                    "kinetic_energy": energies[0],
+                    "total_energy": energies[1],
+                    "material": np.array([m.name for m in system.bead_materials]),
+                    "row": rows,
+                },
+                compress=run["compress"],
             )
         text = json.dumps(metrics, indent=2, default=_json, allow_nan=False)
         path = out_dir / "metrics.json"

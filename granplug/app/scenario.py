@@ -90,6 +90,24 @@ RUN = {
     "solver": Option(str, "cvode-adams", "integration algorithm (a registered solver)"),
     "solver_options": Option(dict, {}, "options of the solver (see its docs)"),
     "keep_samples": Option(bool, True, "keep every sample in memory and in solution.npz"),
+    "sample_dtype": Option(
+        str,
+        "float32",
+        "precision of solution.npz's displacement and velocity: 'float32' (half the bytes; "
+        "rounded as sample_precision says) or 'float64' (every bit the solver computed)",
+        check=lambda s: s in ("float32", "float64"),
+        expect="'float32' or 'float64'",
+    ),
+    "sample_precision": Option(
+        float,
+        1e-5,
+        "with sample_dtype = 'float32': each of solution.npz's displacement and velocity "
+        "rounded to within this fraction of its largest magnitude (so that it compresses); "
+        "0 keeps float32's every bit",
+        check=lambda x: 0 <= x <= 1e-3,
+        expect="a number from 0 to 1e-3",
+    ),
+    "compress": Option(bool, True, "write solution.npz compressed (zip deflate)"),
     "allow_large_overlap": Option(
         bool,
         False,
@@ -314,6 +332,37 @@ def load_scenario(
     return scenario_from_dict(raw, path=path, overrides=overrides, plugins=plugins)
 
 
+TITLE_KEPT_FOR = ("title", "run", "observers")
+"""Overrides of these tables leave a scenario's title as it is: they change how a run is made
+or recorded, not the crystal or the strike the title describes."""
+
+
+def _retitled(raw: dict, overrides: dict) -> dict:
+    """``raw`` with its title followed by the overrides that change what it describes
+    (``--set strikers.0.edge='"bottom"'`` on "…strike on the top edge" gives "…strike on the
+    top edge (with strikers.0.edge = "bottom")"), so that pictures and metrics.json never
+    carry a title the run no longer matches. No title, or an override of ``title`` itself,
+    leaves it alone."""
+    title = raw.get("title")
+    if not isinstance(title, str) or not title or "title" in overrides:
+        return raw
+    changed = []
+    for key, value in overrides.items():
+        if str(key).split(".", 1)[0] in TITLE_KEPT_FOR:
+            continue
+        shown = (
+            f'"{value}"'
+            if isinstance(value, str)
+            else str(value).lower()
+            if isinstance(value, bool)
+            else f"{value}"
+        )
+        changed.append(f"{key} = {shown}")
+    if changed:
+        raw["title"] = f"{title} (with {', '.join(changed)})"
+    return raw
+
+
 def scenario_from_dict(
     raw: dict,
     *,
@@ -325,6 +374,7 @@ def scenario_from_dict(
     raw = copy.deepcopy(raw)
     for key, value in (overrides or {}).items():
         set_key(raw, key, value, path=path)
+    raw = _retitled(raw, overrides or {})
     _refuse_non_finite(raw, "", path)
     pl = plugins or get_plugins()
     d = resolve_options(TOP, raw, prefix="", path=path)

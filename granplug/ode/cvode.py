@@ -137,6 +137,7 @@ class CVodeStepper:
             self._queue,
         )
         lib.check(lib.SUNContext_Create(0, byref(self._ctx)), "SUNContext_Create")
+        self._errors = sundials.capture_errors(lib, self._ctx)  # into the failure's message
         if self._queue is not None:
             self._yv.value = self._queue.make(self.y, self._ctx)
         else:
@@ -445,7 +446,8 @@ class CVodeStepper:
         lib = self.lib
         if flag < 0:
             name = lib.CVodeGetReturnFlagName(flag)
-            return StepResult(t, self.y, "fail", message=f"CVODE: {name.decode()} ({flag})")
+            detail = self._errors.detail()
+            return StepResult(t, self.y, "fail", message=f"CVODE: {name.decode()} ({flag}){detail}")
         if flag == sundials.CV_ROOT_RETURN:
             lib.check(
                 lib.CVodeGetRootInfo(self._mem, self._rootinfo.ctypes.data_as(POINTER(c_int))),

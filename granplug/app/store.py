@@ -15,6 +15,7 @@ from collections.abc import Mapping
 from dataclasses import dataclass
 from pathlib import Path
 
+import numba as nb
 import numpy as np
 
 from ..atomic import write_text
@@ -125,14 +126,41 @@ def round_samples(a: np.ndarray, dtype: str = "float32", precision: float = 0.0)
     if dtype == "float64":
         return a
     if precision > 0 and a.size:
-        finite = np.isfinite(a)
-        peak = float(np.max(np.abs(a), where=finite, initial=0.0))
+        # one compiled pass for the peak, one for the rounding: no temporaries the size of a
+        # whole run's samples (numpy's expression of the same made six)
+        rows = a.reshape(a.shape[0], -1) if a.ndim >= 2 else a.reshape(1, -1)
+        peak = _finite_peak(rows)
         if peak > 0:
             q = 2.0 ** math.floor(math.log2(2.0 * precision * peak))
-            out = np.round(a / q)
-            out *= q
-            return np.where(finite, out, a).astype(np.float32)
+            out = np.empty(rows.shape, dtype=np.float32)
+            _quantise(rows, q, out)
+            return out.reshape(a.shape)
     return a.astype(np.float32)
+
+
+@nb.njit(cache=True, nogil=True)
+def _finite_peak(a):  # pragma: no cover - compiled
+    """max |x| over the finite values of the 2-D ``a``, 0 if none."""
+    peak = 0.0
+    for r in range(a.shape[0]):
+        for c in range(a.shape[1]):
+            v = abs(a[r, c])
+            if v > peak and v != math.inf:  # NaN compares False
+                peak = v
+    return peak
+
+
+@nb.njit(cache=True, nogil=True)
+def _quantise(a, q, out):  # pragma: no cover - compiled
+    """``out = float32(rint(a / q) · q)`` where ``a`` is finite, ``float32(a)`` elsewhere
+    (rows of 2-D views; the same operations, so the same numbers, as numpy's)."""
+    for r in range(a.shape[0]):
+        for c in range(a.shape[1]):
+            x = a[r, c]
+            if math.isfinite(x):
+                out[r, c] = np.float32(np.rint(x / q) * q)
+            else:
+                out[r, c] = np.float32(x)
 
 
 def save_npz(path: str | Path, arrays: Mapping[str, np.ndarray], *, compress: bool = True) -> None:

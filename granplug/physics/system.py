@@ -7,6 +7,7 @@ with its compiled kernels, initial state and the helpers that read a state vecto
 from __future__ import annotations
 
 import math
+from collections.abc import Sequence
 from dataclasses import dataclass, field, replace
 from functools import cached_property, partial
 
@@ -328,21 +329,11 @@ class SystemBuilder:
             calls=np.zeros(2, dtype=_INT),
             pair_chunks=pair_chunks(pairs[:, 0], pairs[:, 1], _threads(self.parallel)),
         )
-        u0 = np.zeros(2 * nq)
-        for s in strikers:
-            if s.at == 0:
-                u0[nq + 2 * s.sphere : nq + 2 * s.sphere + 2] = s.v0 * np.asarray(s.direction)
-        for w in walls:
-            u0[nq + w.dof] = w.v0
-        callbacks = [
-            _start_striker(s, nq, d) for s, d in zip(strikers, park, strict=True) if s.at > 0
-        ]
         if kernels is None:
             kernels = compile_kernels(self.pair_law.functions(), self.wall_law.functions())
         if len(arrays.pair_chunks) > 2:
             kernels = kernels.parallel()
-        if walls:
-            callbacks.append(_freeze_walls(walls, nq, kernels))
+        u0, callbacks = _motion(strikers, walls, nq, g.radius, kernels)
         return System(
             geometry=g,
             bead_materials=mats,
@@ -425,6 +416,22 @@ def _without(g: Geometry, keep: np.ndarray, new_index: np.ndarray) -> Geometry:
         if keep[c.bead]
     }
     return Geometry(g.basin, g.sites[keep], g.radius, list(g.walls), edges, corners)
+
+
+def _motion(strikers, walls, nq: int, radius: float, kernels: Kernels) -> tuple[np.ndarray, tuple]:
+    """The initial state (the strikers that start at t = 0 and the moving walls at their v0,
+    everything else at rest) and the callbacks that start the later strikers (waiting one
+    bead ``radius`` further back) and freeze the moving walls."""
+    u0 = np.zeros(2 * nq)
+    for s in strikers:
+        if s.at == 0:
+            u0[nq + 2 * s.sphere : nq + 2 * s.sphere + 2] = s.v0 * np.asarray(s.direction)
+    for w in walls:
+        u0[nq + w.dof] = w.v0
+    callbacks = [_start_striker(s, nq, radius) for s in strikers if s.at > 0]
+    if walls:
+        callbacks.append(_freeze_walls(walls, nq, kernels))
+    return u0, tuple(callbacks)
 
 
 def _start_striker(s: StrikerBody, nq: int, park: float) -> PresetTimeCallback:
@@ -523,6 +530,33 @@ class System:
     @property
     def n_beads(self) -> int:
         return self.geometry.n_beads
+
+    def with_strikers(self, v0: float | Sequence[float]) -> System:
+        """This crystal struck at other speeds, without building or compiling it again:
+        ``v0`` (m/s, ≥ 0) one number for every exterior striker and every moving wall (an
+        interior striker's six walls), or one number per exterior striker, in the order of
+        :attr:`strikers` (the moving walls keep theirs). The initial state, the delayed
+        strikes and the default tolerances of :meth:`ode_problem` follow the new speeds."""
+        n = len(self.strikers)
+        if np.ndim(v0) == 0:
+            speeds, wall_v0 = [float(v0)] * n, float(v0)
+        else:
+            speeds, wall_v0 = [float(x) for x in v0], None
+            if len(speeds) != n:
+                raise ValueError(
+                    f"with_strikers: {len(speeds)} speeds for the {n} strikers of this system"
+                )
+        for x in [*speeds, *([wall_v0] if wall_v0 is not None else [])]:
+            if not (math.isfinite(x) and x >= 0):
+                raise ValueError(f"with_strikers: v0 must be a finite speed ≥ 0 (m/s), not {x}")
+        if not n and not (self.moving_walls and wall_v0 is not None):
+            raise ValueError("with_strikers: this system has no striker to launch")
+        strikers = tuple(replace(s, v0=x) for s, x in zip(self.strikers, speeds, strict=True))
+        walls = tuple(
+            replace(w, v0=wall_v0) if wall_v0 is not None else w for w in self.moving_walls
+        )
+        u0, callbacks = _motion(strikers, walls, self.nq, self.geometry.radius, self.kernels)
+        return replace(self, strikers=strikers, moving_walls=walls, u0=u0, callbacks=callbacks)
 
     @cached_property
     def data(self) -> KernelData:

@@ -67,3 +67,19 @@ def test_bad_speeds_are_refused():
     with pytest.raises(ValueError, match="finite speed ≥ 0"):
         system.with_strikers(float("nan"))
     assert system.with_strikers(0.4).strikers == system.strikers  # nothing else changes
+
+
+def test_remake_of_a_scenario_problem_adds_overrides():
+    from pathlib import Path
+
+    import granplug
+    from granplug import ScenarioProblem
+
+    demo = Path(__file__).resolve().parents[1] / "examples" / "hexagon_edge_strike.toml"
+    sp = ScenarioProblem.from_file(demo, overrides={"run.t_end": 1e-4})
+    fast = granplug.remake(sp, overrides={"strikers.0.v0": 0.8})
+    assert isinstance(fast, ScenarioProblem)
+    assert fast.overrides == {"run.t_end": 1e-4, "strikers.0.v0": 0.8}
+    assert fast.scenario().build_system().strikers[0].v0 == 0.8
+    with pytest.raises(TypeError, match="remake takes an ODEProblem"):
+        granplug.remake(object(), tspan=(0.0, 1.0))

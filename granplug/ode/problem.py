@@ -84,15 +84,24 @@ class ODEProblem:
         object.__setattr__(self, "tspan", (t0, t1))
 
 
-def remake(prob: ODEProblem, **changes: Any) -> ODEProblem:
+def remake(prob: Any, **changes: Any) -> Any:
     """A copy of ``prob`` with some of ``f``, ``u0``, ``tspan``, ``p``, ``callback`` or
-    ``kwargs`` replaced; nothing is rebuilt or recompiled.
+    ``kwargs`` replaced; nothing is rebuilt or recompiled. Another kind of problem with a
+    ``remake`` method of its own (a :class:`~granplug.ScenarioProblem`:
+    ``remake(prob, overrides={"strikers.0.v0": 0.8})``) is handed to it.
 
     A problem that says how its default tolerances were made (``tolerances``, as
     :meth:`granplug.physics.system.System.ode_problem` does: they depend on the span and the
     strike speed) gets them made again when ``tspan`` or ``u0`` change, unless ``kwargs`` is
     given too; its other ``kwargs`` are kept. Without ``tolerances`` they are kept as they
     were."""
+    if not isinstance(prob, ODEProblem):
+        own = getattr(prob, "remake", None)
+        if callable(own):
+            return own(**changes)
+        raise TypeError(
+            f"remake takes an ODEProblem or a problem with its own remake, not {prob!r}"
+        )
     unknown = set(changes) - {f.name for f in dataclasses.fields(ODEProblem)}
     if unknown:
         raise TypeError(f"remake got unknown fields {sorted(unknown)}")

@@ -55,6 +55,16 @@ class SolverError(GranplugError, RuntimeError):
         super().__init__(f"{message} (integration reached t = {t_reached:.6g} s)")
 
 
+class NoWorkersError(GranplugError, RuntimeError):
+    """A Dask ensemble's scheduler had no worker for longer than the ensemble waits
+    (``EnsembleDask(no_workers_timeout=...)``); ``done`` trajectories of ``total`` had
+    finished (a sweep keeps their rows)."""
+
+    def __init__(self, message: str, *, done: int, total: int):
+        self.done, self.total = done, total
+        super().__init__(message)
+
+
 class OutputError(GranplugError, OSError):
     """An output file could not be written (a full disk, a folder gone); ``path`` names it.
     The outputs already written are whole and stay (see :mod:`granplug.atomic`)."""

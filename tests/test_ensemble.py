@@ -149,3 +149,26 @@ def test_dask_equals_serial_bit_for_bit():
         assert a["front_speed"] is not None
         assert same_metrics(a, b), (a["front_speed"], b["front_speed"])
     assert {x["pid"] for x in dask.info} != {x["pid"] for x in serial.info}
+
+
+def test_a_dask_ensemble_with_no_worker_left_says_so():
+    """A scheduler without workers (all died, or none started) stops the solve with a
+    NoWorkersError after no_workers_timeout, instead of waiting for ever."""
+    from distributed import Client, LocalCluster
+
+    from granplug.errors import NoWorkersError
+    from granplug.ode import EnsembleDask, EnsembleProblem, ODEProblem, solve
+
+    def decay(t, u, du, p):
+        du[0] = -u[0]
+
+    cluster = LocalCluster(n_workers=0, processes=False, dashboard_address=None)
+    client = Client(cluster, set_as_default=False)
+    try:
+        alg = EnsembleDask(client=client, no_workers_timeout=0.5)
+        prob = EnsembleProblem(ODEProblem(decay, [1.0], (0.0, 1.0)))
+        with pytest.raises(NoWorkersError, match=r"no Dask worker .* for 0\.5 s: 0 of 3 "):
+            solve(prob, "scipy-rk45", ensemble_alg=alg, trajectories=3, progress=False)
+    finally:
+        client.close()
+        cluster.close()

@@ -34,6 +34,7 @@ from concurrent.futures import FIRST_COMPLETED, ThreadPoolExecutor, wait
 from dataclasses import dataclass, field
 from typing import Any
 
+from ..errors import NoWorkersError
 from .solve import solve
 
 __all__ = [
@@ -267,6 +268,12 @@ class EnsembleDask(EnsembleAlgorithm):
     algorithm connects to an existing scheduler, whose workers must have granplug (and any
     plugin the scenarios name) installed; the cluster is left running. ``client`` uses an
     existing :class:`~distributed.Client` as is.
+
+    When the scheduler has no worker at all for ``no_workers_timeout`` seconds (every worker
+    died, or none was ever started for ``address``) while trajectories wait, the solve stops
+    with :class:`~granplug.errors.NoWorkersError` saying so, instead of waiting for ever;
+    the trajectories finished so far have been handed on (a sweep keeps their rows). None
+    waits for ever.
     """
 
     name = "dask"
@@ -278,8 +285,10 @@ class EnsembleDask(EnsembleAlgorithm):
         *,
         client: Any = None,
         scatter_over: int = 1_000_000,
+        no_workers_timeout: float | None = 60.0,
     ):
         self.address = address
+        self.no_workers_timeout = no_workers_timeout
         self.n_workers = n_workers
         self.scatter_over = scatter_over  # bytes: bigger ensembles go to the workers once
         self._client = client
@@ -368,7 +377,7 @@ class EnsembleDask(EnsembleAlgorithm):
             for i in indices
         }
         try:
-            for fut in as_completed(list(futures), loop=client.loop):
+            for fut in self._completed(client, list(futures), as_completed):
                 i = futures[fut]
                 if fut.status == "error":
                     exc = fut.exception()
@@ -387,6 +396,45 @@ class EnsembleDask(EnsembleAlgorithm):
             for fut in futures:
                 if not fut.done():
                     fut.cancel()
+
+    def _completed(self, client, futures: list, as_completed) -> Iterator[Any]:
+        """The futures as they finish; raises :class:`NoWorkersError` when the scheduler has
+        had no worker for ``no_workers_timeout`` s with some still waiting."""
+        finished = as_completed(futures, loop=client.loop)
+        limit = self.no_workers_timeout
+        if limit is None:
+            yield from finished
+            return
+        total, done = len(futures), 0
+        alone_since: float | None = None
+        every = min(1.0, limit / 4)  # how often the scheduler is asked for its workers
+        asked = time.monotonic()
+        while not finished.is_empty():
+            if finished.has_ready():
+                batch = finished.next_batch(block=False)
+                done += len(batch)
+                alone_since = None
+                yield from batch
+                continue
+            time.sleep(0.01)  # a result is taken within 10 ms of finishing
+            now = time.monotonic()
+            if now - asked < every:
+                continue
+            asked = now
+            if client.scheduler_info().get("workers"):
+                alone_since = None
+                continue
+            alone_since = now if alone_since is None else alone_since
+            if now - alone_since >= limit:
+                where = self.address or "the local cluster"
+                raise NoWorkersError(
+                    f"no Dask worker connected to {where} for {limit:g} s: "
+                    f"{done} of {total} trajectories finished, {total - done} wait (start "
+                    f"workers, e.g. `dask worker {self.address or 'SCHEDULER'}`, and run "
+                    "again: a sweep resumes)",
+                    done=done,
+                    total=total,
+                )
 
 
 def _warm_up(prob: Any) -> None:

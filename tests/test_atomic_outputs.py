@@ -123,6 +123,7 @@ def test_sigkill_at_random_moments_leaves_no_truncated_file(tmp_path):
         "energy.csv",
         "energy.png",
         "front.json",
+        "front.png",
         "metrics.json",
         "snapshots.png",
         "solution.npz",

@@ -204,7 +204,8 @@ def test_ctrl_c_to_a_dask_sweep_leaves_its_workers_quiet(tmp_path):
         time.sleep(0.1)
     os.killpg(proc.pid, signal.SIGINT)
     _, err = proc.communicate(timeout=120)
-    assert proc.returncode == 130
+    rows = len(table.read_text().splitlines()) - 1
+    assert proc.returncode == 130, f"exit {proc.returncode} with {rows} rows; stderr: {err}"
     assert err.splitlines() == [
         f"granplug: sweep interrupted by SIGINT; the finished runs are in {out}/results.csv "
         "(run again with --resume for the others)"

@@ -116,11 +116,13 @@ def cmd_sweep(args: argparse.Namespace) -> int:
         alg = EnsembleDask(address=args.scheduler, n_workers=args.workers)
     stopped = [signal.SIGINT]
 
-    def on_term(signum, frame):  # SIGTERM ends a sweep as Ctrl-C does
+    def on_signal(signum, frame):  # SIGTERM ends a sweep as Ctrl-C does
         stopped[0] = signum
         raise KeyboardInterrupt
 
-    previous = signal.signal(signal.SIGTERM, on_term)
+    # both taken over, as `granplug run` does: a process started in the background of a
+    # script inherits SIGINT ignored, and Python then leaves it so
+    previous = {s: signal.signal(s, on_signal) for s in (signal.SIGINT, signal.SIGTERM)}
     try:
         with alg:
             result = run_sweep(
@@ -135,7 +137,8 @@ def cmd_sweep(args: argparse.Namespace) -> int:
         )
         return 128 + signum
     finally:
-        signal.signal(signal.SIGTERM, previous)
+        for s, handler in previous.items():
+            signal.signal(s, handler)
     n_ok = len(result.rows) - len(result.failed)
     print(
         f"{sweep.base.get('title') or args.file}: {len(result.rows)} runs, {n_ok} ok, "

@@ -222,7 +222,11 @@ def test_front_picture_can_be_switched_off(tmp_path):
 
 def test_one_sample_draws_without_warnings(tmp_path):
     with warnings.catch_warnings():
+        # what a user would see: matplotlib's own warnings (such as "identical low and high
+        # xlims"); the deprecation warnings an old matplotlib gets from a new pyparsing
+        # (the oldest-versions lane) are not about the figures
         warnings.simplefilter("error")
+        warnings.simplefilter("ignore", DeprecationWarning)
         for draw in (pictures.traces, pictures.front_plot):
             kwargs = {"ylabel": "y"} if draw is pictures.traces else {}
             series = {"a": np.ones(1)} if draw is pictures.traces else np.ones((1, 3))

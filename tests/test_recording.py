@@ -9,6 +9,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 from conftest import rrd_verify
+from granplug_plugins.observers.rerun import wave_speed_scale
 
 from granplug.app.recording import IncompleteRecordingWarning, RecordingError, load_recording
 from granplug.app.scenario import scenario_from_dict
@@ -33,9 +34,10 @@ def scenario(t_end: float = T_END, **rerun_opts):
 
 @pytest.fixture(scope="module")
 def run(tmp_path_factory):
-    """One short run in batches of 16 samples (61 samples: several batches, a partial last)."""
+    """One short run in batches of 16 samples (61 samples: several batches, a partial last),
+    recorded with every sample's centres and the arrows as float32 holds them."""
     out = tmp_path_factory.mktemp("recording")
-    res = scenario(batch=16).run(out=out, progress=False)
+    res = scenario(batch=16, displacement=True, precision=0.0).run(out=out, progress=False)
     return res, out
 
 
@@ -83,8 +85,58 @@ def test_every_nth_sample(tmp_path):
     sol, system = res.solution, res.system
     rec = load_recording(tmp_path / "run.rrd")
     np.testing.assert_allclose(rec["t"], sol.t[::3], atol=0.51e-9, rtol=0)
-    np.testing.assert_allclose(rec["velocity"], system.velocity(sol.u[::3]), rtol=1e-6, atol=TINY)
+    bound = float(rec["velocity_precision"]) * (1 + 1e-12)
+    np.testing.assert_allclose(rec["velocity"], system.velocity(sol.u[::3]), rtol=0, atol=bound)
     np.testing.assert_allclose(rec["kinetic_energy"], system.kinetic_energy(sol.u[::3]), rtol=1e-14)
+
+
+@pytest.fixture(scope="module")
+def default_run(tmp_path_factory):
+    """The run of ``run``, recorded with the observer's defaults."""
+    out = tmp_path_factory.mktemp("default-recording")
+    return scenario(batch=16).run(out=out, progress=False), out
+
+
+def test_by_default_velocities_are_within_the_stated_precision(default_run):
+    """Arrows are rounded to within option precision (1e-3) of the colour scale's top, and the
+    recording says how far that is in m/s; a bead at rest stays exactly at rest."""
+    res, out = default_run
+    rec = load_recording(out / "run.rrd")
+    npz = np.load(out / "solution.npz")
+    v_max = wave_speed_scale(res.system)[0]
+    bound = float(rec["velocity_precision"])
+    assert 0.25e-3 * v_max < bound <= 1e-3 * v_max  # a power of two of the arrows' units
+    err = np.abs(rec["velocity"] - npz["velocity"])
+    assert err.max() <= bound * (1 + 1e-12)
+    assert err.max() > 0.25 * bound  # rounded, not float32's own 6e-8
+    np.testing.assert_array_equal(rec["velocity"][npz["velocity"] == 0], 0.0)
+    np.testing.assert_allclose(rec["kinetic_energy"], npz["kinetic_energy"], rtol=1e-14)
+
+
+def test_by_default_no_centres_and_a_key_error_that_says_why(default_run):
+    _, out = default_run
+    rec = load_recording(out / "run.rrd")
+    assert "displacement" not in rec
+    with pytest.raises(KeyError, match="displacement = true.*solution.npz"):
+        rec["displacement"]
+    np.testing.assert_array_equal(rec["position"], np.load(out / "solution.npz")["position"])
+
+
+def test_the_default_recording_is_smaller(tmp_path):
+    """Without per-sample centres and with rounded arrows, the samples of a run (0.5 ms, the
+    wave reflected all over the crystal) take well under two thirds of the room they take at
+    full precision with centres: the centres alone are two fifths of them."""
+
+    def size(name: str, t_end: float, **opts) -> int:
+        scenario(t_end=t_end, **opts).run(out=tmp_path / name, progress=False)
+        return (tmp_path / name / "run.rrd").stat().st_size
+
+    # the samples' part of a file: less what a run of two samples writes (layout, texts)
+    full = size("full", 5e-4, displacement=True, precision=0.0) - size(
+        "full0", SAVE_EVERY, displacement=True, precision=0.0
+    )
+    small = size("small", 5e-4) - size("small0", SAVE_EVERY)
+    assert 0 < small < 0.6 * full
 
 
 def test_a_missing_file(tmp_path):
@@ -129,11 +181,14 @@ def test_a_granplug_recording_without_samples(tmp_path):
 
 @pytest.fixture(scope="module")
 def long_run(tmp_path_factory):
-    """A recording long enough (1001 samples in batches of 16, ~2.1 MB) that a tenth of it
+    """A recording (every sample's centres, arrows as float32 holds them) long enough (1001
+    samples in batches of 16, ~2.1 MB) that a tenth of it
     lies well past its statics and blueprint (~70 kB) and before what the run's end adds
     (~90 kB: the front's arrival times and the layout again)."""
     out = tmp_path_factory.mktemp("long")
-    res = scenario(t_end=1e-3, batch=16).run(out=out, progress=False)
+    res = scenario(t_end=1e-3, batch=16, displacement=True, precision=0.0).run(
+        out=out, progress=False
+    )
     return res, out, (out / "run.rrd").read_bytes()
 
 

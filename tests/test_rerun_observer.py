@@ -91,12 +91,27 @@ def test_one_recording_of_application_granplug(run):
     assert recordings[0].application_id == "granplug"
 
 
-def test_bead_positions_match_the_samples(run):
+def test_beads_are_drawn_at_their_sites_by_default(run):
+    """Only the colours change from sample to sample; the centres are the static sites."""
     res, path = run
+    sol, system = res.solution, res.system
+    beads = temporal(path, "/crystal/beads")
+    np.testing.assert_array_equal(beads["sim_time"], sim_time_ns(sol.t))
+    assert "Points2D:positions" not in beads and "Points2D:colors" in beads
+    sites = np.asarray(static(path, "/crystal/beads")["Points2D:positions"], dtype=np.float32)
+    np.testing.assert_array_equal(sites, system.geometry.sites.astype(np.float32))
+    # what is not drawn: the beads move by well under a hundredth of a radius
+    assert np.abs(system.displacement(sol.u)).max() < 1e-2 * system.geometry.radius
+
+
+def test_bead_positions_match_the_samples(tmp_path):
+    res = scenario(batch=16, displacement=True).run(out=tmp_path, progress=False)
+    path = tmp_path / "run.rrd"
     sol, system = res.solution, res.system
     assert len(sol.t) == round(T_END / SAVE_EVERY) + 1
     beads = temporal(path, "/crystal/beads")
     np.testing.assert_array_equal(beads["sim_time"], sim_time_ns(sol.t))
+    assert "Points2D:positions" not in static(path, "/crystal/beads")  # static would win
     expected = (system.geometry.sites + system.displacement(sol.u)).astype(np.float32)
     got = beads["Points2D:positions"]
     assert got.shape == (len(sol.t), system.n_beads, 2)
@@ -120,14 +135,21 @@ def test_velocity_arrows_and_colours(run):
     top = wave_scale(37)  # 0.197 m/s for the 37 beads of the size-4 hexagon
     assert scale == pytest.approx(2.0 * radius / top, rel=1e-12)  # 2 radii at the top
     v = system.velocity(sol.u)
-    np.testing.assert_allclose(arrows["Arrows2D:vectors"], v * scale, rtol=1e-6, atol=1e-7 * radius)
+    # rounded to multiples of a power of two q ≤ 2e-3 top × scale (option precision), so each
+    # velocity is within 1e-3 top, as the static velocity_precision_m_s says
+    q = 2.0 ** np.floor(np.log2(2e-3 * top * scale))
+    precision = static(path, "/crystal/velocity")["velocity_precision_m_s"][0]
+    assert precision == pytest.approx(0.5 * q / scale, rel=1e-12) and precision <= 1e-3 * top
+    vectors = arrows["Arrows2D:vectors"]
+    np.testing.assert_array_equal(vectors, np.rint(vectors / q) * q)
+    np.testing.assert_allclose(vectors, v * scale, rtol=1e-7, atol=0.5 * q)
     # the arrows' feet are the bead sites, logged once (the beads move micrometres, about a
     # thousandth of a radius, so the feet stay under the drawn beads' centres)
     assert "Arrows2D:origins" not in arrows
     feet = np.asarray(static(path, "/crystal/velocity")["Arrows2D:origins"], dtype=np.float32)
     np.testing.assert_array_equal(feet, system.geometry.sites.astype(np.float32))
-    drawn = temporal(path, "/crystal/beads")["Points2D:positions"]
-    assert np.abs(drawn - feet[None]).max() < 1e-2 * radius
+    drawn = np.asarray(static(path, "/crystal/beads")["Points2D:positions"], dtype=np.float32)
+    np.testing.assert_array_equal(drawn, feet)
 
     colours = temporal(path, "/crystal/beads")["Points2D:colors"].astype(np.uint32)
     info = static(path, "/crystal/beads")
@@ -189,7 +211,9 @@ def test_static_walls_and_striker_text(run):
 
 
 def test_every_nth_sample(tmp_path):
-    res = scenario(t_end=3e-5, every=4, batch=3).run(out=tmp_path, progress=False)
+    res = scenario(t_end=3e-5, every=4, batch=3, displacement=True).run(
+        out=tmp_path, progress=False
+    )
     sol = res.solution
     assert len(sol.t) == 31
     beads = temporal(tmp_path / "run.rrd", "/crystal/beads")
@@ -363,7 +387,10 @@ def test_v_max_and_arrow_set_the_scales(tmp_path):
     scale = static(path, "/crystal/velocity")["arrow_scale_s"][0]
     assert scale == pytest.approx(3.0 * radius / 0.05, rel=1e-15)  # 3 radii at 0.05 m/s
     arrows = temporal(path, "/crystal/velocity")["Arrows2D:vectors"]
-    np.testing.assert_allclose(arrows, system.velocity(sol.u) * scale, rtol=1e-6, atol=1e-7)
+    # within option precision (1e-3) of v_max
+    np.testing.assert_allclose(
+        arrows, system.velocity(sol.u) * scale, rtol=0, atol=1e-3 * 0.05 * scale
+    )
     assert static(path, "/crystal/beads")["color_speed_max_m_s"] == [0.05]
     # beads faster than v_max get the top colour; the struck bead reaches 0.064 m/s
     colours = temporal(path, "/crystal/beads")["Points2D:colors"].astype(np.uint32)

@@ -69,6 +69,22 @@ def test_default_file_is_at_least_three_times_smaller(runs):
     assert exact_path.stat().st_size >= 3 * path.stat().st_size
 
 
+def test_rounded_samples_are_stored_time_major(runs, tmp_path):
+    """The default file holds the rounded arrays in Fortran order (a bead's samples next to
+    each other: smaller once deflated), with the values of the same arrays in C order."""
+    exact, exact_path, _, path = runs
+    with np.load(path) as d, np.load(exact_path) as e:
+        for key in ("velocity", "displacement"):
+            assert d[key].flags.f_contiguous and not d[key].flags.c_contiguous
+            assert e[key].flags.c_contiguous  # unrounded: as they come
+            np.testing.assert_array_equal(d[key], round_samples(e[key], "float32", 1e-5))
+            c_order = tmp_path / f"{key}.npz"
+            np.savez_compressed(c_order, a=np.ascontiguousarray(d[key]))
+            f_order = tmp_path / f"{key}_f.npz"
+            np.savez_compressed(f_order, a=d[key])
+            assert f_order.stat().st_size < c_order.stat().st_size
+
+
 def test_the_front_speed_survives_the_rounding(runs):
     _, _, small, path = runs
     with np.load(path) as d:

@@ -6,16 +6,21 @@ be analysed without re-running the simulation and without the viewer. The arrays
 
 - ``t`` (T,): sample times, s (from the ``sim_time`` timeline, stored in whole ns);
 - ``position`` (N, 2): bead centres at t = 0, m;
-- ``displacement`` (T, N, 2): bead centres at each time minus ``position``, m;
+- ``displacement`` (T, N, 2): bead centres at each time minus ``position``, m, only for a
+  recording made with the ``rerun`` observer's option ``displacement = true`` (by default it
+  logs no centres: the beads are drawn at their sites);
 - ``velocity`` (T, N, 2): bead velocities, m/s;
 - ``kinetic_energy`` (T,) and ``total_energy`` (T,): J.
 
-Precision: bead centres and velocity arrows are stored as float32 (relative error ≤ 6e-8; the
-exponentially small velocities ahead of a wave, below ~1e-37 m/s, only to ~1e-45 m/s absolutely,
-as float32 subnormals), the energies as float64 (exact). Because the centres are float32 numbers
-of about the basin's size, a displacement carries an absolute error of about 1e-8 m for the
-paper's 0.2 m wide hexagon (displacements themselves are ~1e-5 m): use ``solution.npz`` where
-displacements must be exact.
+Precision: velocities are the arrows the recording stores, float32 numbers first rounded as
+the observer's option ``precision`` says: each is within the recording's
+``velocity_precision`` (m/s, returned; by default 1e-3 of the colour scale's top, 6.6e-5 m/s
+in the demo) of the solver's. With ``precision = 0`` only float32's own rounding remains
+(relative error ≤ 6e-8; the exponentially small velocities ahead of a wave, below ~1e-37 m/s,
+only to ~1e-45 m/s absolutely, as float32 subnormals). The energies are float64 (exact).
+Because the centres are float32 numbers of about the basin's size, a displacement carries an
+absolute error of about 1e-8 m for the paper's 0.2 m wide hexagon (displacements themselves
+are ~1e-5 m). ``solution.npz`` holds both to 1e-5 of their largest values, or exactly.
 """
 
 from __future__ import annotations
@@ -43,18 +48,36 @@ class RecordingError(GranplugError, ValueError):
     """A file is not a readable granplug recording; the message says what is wrong with it."""
 
 
+class RecordingArrays(dict):
+    """What :func:`load_recording` returns: a dict of arrays whose missing ``displacement``
+    (a recording that logged no bead centres) raises a ``KeyError`` that says so."""
+
+    def __missing__(self, key):
+        if key == "displacement":
+            raise KeyError(
+                "displacement: this recording holds no bead centres (the rerun observer logs "
+                "them only with option displacement = true); solution.npz has the "
+                "displacements"
+            )
+        raise KeyError(key)
+
+
 class IncompleteRecordingWarning(UserWarning):
     """A recording holds fewer samples than its run: the file was cut short (a copy stopped
     early, a run killed while recording) or the run itself failed. The samples it does hold
     are returned."""
 
 
-def load_recording(path: str | os.PathLike) -> dict[str, np.ndarray]:
+def load_recording(path: str | os.PathLike) -> RecordingArrays:
     """The samples of the granplug recording at ``path`` as ``solution.npz``'s arrays.
 
-    Returns a dict with ``t`` (T,) in s, ``position`` (N, 2) bead centres at t = 0 in m,
-    ``displacement`` (T, N, 2) in m, ``velocity`` (T, N, 2) in m/s, ``kinetic_energy`` (T,)
-    and ``total_energy`` (T,) in J, plus ``t_position`` (a 0-d array, s): the time at which
+    Returns a dict (:class:`RecordingArrays`) with ``t`` (T,) in s, ``position`` (N, 2) bead
+    centres at t = 0 in m, ``velocity`` (T, N, 2) in m/s, ``kinetic_energy`` (T,) and
+    ``total_energy`` (T,) in J, ``velocity_precision`` (0-d, m/s: how far a velocity may be from
+    the solver's; 0 for float32's rounding only), ``displacement`` (T, N, 2) in m only if the
+    recording holds every sample's bead centres (the ``rerun`` observer's option
+    ``displacement = true``: asking for it otherwise raises a ``KeyError`` saying so), plus
+    ``t_position`` (a 0-d array, s): the time at which
     ``position`` holds. That is 0 for every recording granplug writes (the bead sites at t = 0
     are stored in it as static values); a recording made without them (an older granplug)
     falls back to its first sample's centres, which are the t = 0 sites when that sample is
@@ -167,14 +190,17 @@ def load_recording(path: str | os.PathLike) -> dict[str, np.ndarray]:
         last = order[np.searchsorted(ns[order], common, side="right") - 1]
         return last
 
-    positions = _points(beads, "Points2D:positions", rows(BEADS), BEADS, p)
     vectors = _points(arrows, "Arrows2D:vectors", rows(VELOCITY), VELOCITY, p)
-    n = positions.shape[1]
-    if vectors.shape[1] != n:
-        raise RecordingError(
-            f"{p}: {VELOCITY} has {vectors.shape[1]} arrows per sample for {n} beads"
-        )
-    scale = statics(VELOCITY).get("arrow_scale_s")
+    n = vectors.shape[1]
+    positions = None
+    if "Points2D:positions" in beads.column_names:
+        positions = _points(beads, "Points2D:positions", rows(BEADS), BEADS, p)
+        if positions.shape[1] != n:
+            raise RecordingError(
+                f"{p}: {VELOCITY} has {n} arrows per sample for {positions.shape[1]} beads"
+            )
+    arrow_statics = statics(VELOCITY)
+    scale = arrow_statics.get("arrow_scale_s")
     if not scale:
         raise RecordingError(
             f"{p}: {VELOCITY} has no static arrow_scale_s, so the arrows "
@@ -188,12 +214,11 @@ def load_recording(path: str | os.PathLike) -> dict[str, np.ndarray]:
         if position.shape[0] != n:
             raise RecordingError(f"{p}: {len(position)} bead sites for {n} beads per sample")
         t_position = 0.0
-    elif len(common):
+    elif positions is not None:
         position = positions[0].astype(np.float64)
         t_position = float(common[0]) * 1e-9
     else:
-        position = np.zeros((n, 2))
-        t_position = 0.0
+        raise RecordingError(f"{p}: {BEADS} has neither bead sites nor bead centres")
     t = common.astype(np.float64) * 1e-9
     ended = ("complete", "failed", "interrupted")
     t_reached = float(run["t_reached_s"][0]) if status in ended else np.nan
@@ -212,18 +237,25 @@ def load_recording(path: str | os.PathLike) -> dict[str, np.ndarray]:
             IncompleteRecordingWarning,
             stacklevel=2,
         )
-    return {
-        "t": t,
-        "position": position,
-        "displacement": positions.astype(np.float64) - position,
-        "velocity": velocity,
-        "kinetic_energy": _scalars(kinetic, rows(KINETIC)),
-        "total_energy": _scalars(total, rows(TOTAL)),
-        "t_position": np.asarray(t_position),
-        "status": np.asarray(status),
-        "t_reached": np.asarray(t_reached),
-        "truncated": np.asarray(truncated),
-    }
+    out = RecordingArrays(
+        t=t,
+        position=position,
+        velocity=velocity,
+        velocity_precision=np.asarray(float(arrow_statics.get("velocity_precision_m_s", [0.0])[0])),
+    )
+    if positions is not None:
+        out["displacement"] = positions.astype(np.float64) - position
+    out.update(
+        {
+            "kinetic_energy": _scalars(kinetic, rows(KINETIC)),
+            "total_energy": _scalars(total, rows(TOTAL)),
+            "t_position": np.asarray(t_position),
+            "status": np.asarray(status),
+            "t_reached": np.asarray(t_reached),
+            "truncated": np.asarray(truncated),
+        }
+    )
+    return out
 
 
 def _no_whole_sample(path: Path) -> RecordingError:

@@ -436,6 +436,10 @@ def write_outputs(out_dir, scenario, system, sol, observers) -> dict:
     path = out_dir / "solution.npz"
     run = scenario.data["run"]
     dtype, precision = run["sample_dtype"], run["sample_precision"]
+    # Rounded samples are stored time-major (Fortran order), where deflate finds a tenth more
+    # to compress; unrounded ones compress better bead-major, as they come (measured on the
+    # demo: 28.9 against 31.8 MB rounded, 48 against 41 MB unrounded).
+    order = "F" if dtype == "float32" and precision > 0 else "K"
     try:
         with atomic_path(path) as tmp:
             save_npz(
@@ -443,8 +447,12 @@ def write_outputs(out_dir, scenario, system, sol, observers) -> dict:
                 {
                     "t": sol.t,
                     "position": system.geometry.sites,
-                    "displacement": round_samples(system.displacement(sol.u), dtype, precision),
-                    "velocity": round_samples(system.velocity(sol.u), dtype, precision),
+                    "displacement": round_samples(
+                        system.displacement(sol.u), dtype, precision, order=order
+                    ),
+                    "velocity": round_samples(
+                        system.velocity(sol.u), dtype, precision, order=order
+                    ),
                     "kinetic_energy": energies[0],
                     "total_energy": energies[1],
                     "material": np.array([m.name for m in system.bead_materials]),

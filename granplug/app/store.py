@@ -112,17 +112,31 @@ SAMPLE_DTYPES = ("float32", "float64")
 """The precisions ``solution.npz`` stores its samples in (``run.sample_dtype``)."""
 
 
-def round_samples(a: np.ndarray, dtype: str = "float32", precision: float = 0.0) -> np.ndarray:
+def round_samples(
+    a: np.ndarray, dtype: str = "float32", precision: float = 0.0, order: str = "K"
+) -> np.ndarray:
     """``a`` as stored in ``solution.npz``: ``dtype="float64"`` returns it as float64,
     unchanged. ``"float32"`` rounds it to float32, and with ``precision`` > 0 first to the
     nearest multiple of q, the largest power of two at most 2 · ``precision`` · max |a|, so
     that every value is within ``precision`` · max |a| of ``a`` (q/2 plus float32's own
     rounding, which is exact here: |a|/q < 1/precision < 2²⁴). The low bits of small values
     are then zeros, which deflate compresses: the absolute-precision quantisation of
-    netCDF's ``least_significant_digit``. Non-finite values are kept as they are."""
+    netCDF's ``least_significant_digit``. Non-finite values are kept as they are.
+
+    ``order="F"`` returns the array in Fortran order (the same values; the first axis, time,
+    varies fastest in memory), as ``solution.npz`` stores rounded samples: a bead's successive
+    samples are then neighbours in the file, and deflate finds a tenth more to compress.
+    ``"K"`` leaves the layout as it comes."""
     if dtype not in SAMPLE_DTYPES:
         raise ValueError(f"dtype must be one of {', '.join(SAMPLE_DTYPES)}, not {dtype!r}")
+    if order not in ("K", "F"):
+        raise ValueError(f"order must be 'K' or 'F', not {order!r}")
     a = np.asarray(a, dtype=np.float64)
+    out = _rounded(a, dtype, precision)
+    return np.asfortranarray(out) if order == "F" else out
+
+
+def _rounded(a: np.ndarray, dtype: str, precision: float) -> np.ndarray:
     if dtype == "float64":
         return a
     if precision > 0 and a.size:

@@ -10,15 +10,19 @@ Entities (coordinates in m, as in the basin's geometry):
 - ``crystal/beads``: bead centres, radius and a colour for |v| on a fixed viridis scale whose
   top is the wave's speed scale (:func:`wave_speed_scale`; its static ``AnyValues`` also hold
   the bead sites at t = 0, ``site_x_m`` and ``site_y_m``, so
-  :func:`granplug.app.recording.load_recording` gives exact displacements' reference);
+  :func:`granplug.app.recording.load_recording` gives exact displacements' reference). The
+  centres are the static sites unless option ``displacement`` logs every sample's: a bead
+  moves micrometres, about a thousandth of its radius in the paper's strikes, which no view
+  of the crystal shows, and the per-sample centres would be two fifths of the file;
 - ``crystal/strikers``: the exterior strikers' centres (their own radii, orange), logged only
   if the system has strikers; a striker that starts later waits parked behind its target;
 - ``crystal/moving_walls``: one segment per moving wall (interior striker), two bead radii
   long through the point of the wall's line nearest the bead it pushes, logged only if the
   system has moving walls; a frozen wall stays put;
-- ``crystal/velocity``: one arrow per bead from its site (its centre at t = 0, logged once:
-  a bead moves micrometres, about a thousandth of its radius in the paper's strikes, so the
-  arrow's foot stays at the drawn bead's centre), its velocity times ``arrow_scale_s`` (s);
+- ``crystal/velocity``: one arrow per bead from its site (its centre at t = 0, logged once,
+  for the same reason), its velocity times ``arrow_scale_s`` (s), rounded as option
+  ``precision`` says (static ``velocity_precision_m_s``: every recorded velocity is within it
+  of the solver's);
 - ``energy/kinetic`` and ``energy/total``: the energies, J;
 - ``probes/bead_<i>/speed``: |v| of each bead ``i`` of option ``probe_beads``, m/s, so one
   bead can be plotted over time;
@@ -195,6 +199,22 @@ class Rerun(Observer):
             check=positive,
             expect="a length > 0",
         ),
+        "displacement": Option(
+            bool,
+            False,
+            "also log every sample's bead centres, so that load_recording returns "
+            "displacements (off: beads are drawn at their sites, and the file is about two "
+            "fifths smaller)",
+        ),
+        "precision": Option(
+            float,
+            1e-3,
+            "velocity arrows rounded to within this fraction of v_max (the default is a "
+            "quarter of one of the 256 colour steps; rounded arrows compress, and 1e-3 halves "
+            "them); 0: as float32 holds them",
+            check=lambda p: 0 <= p < 1,
+            expect="a fraction ≥ 0 and < 1",
+        ),
         "probe_beads": Option(
             list,
             [],
@@ -227,6 +247,16 @@ class Rerun(Observer):
         else:
             self.v_max, self.v_max_why = wave_speed_scale(system)
         self.arrow_scale = self.opts["arrow"] * g.radius / self.v_max
+        self.centres = self.opts["displacement"]
+        # Arrows rounded to multiples of q, the largest power of two at most 2 precision
+        # v_max arrow_scale: the velocities they stand for are within precision v_max of
+        # the solver's, and the low bits of slow beads' arrows are zeros, which compress.
+        precision = self.opts["precision"]
+        self.quantum = (
+            2.0 ** math.floor(math.log2(2.0 * precision * self.v_max * self.arrow_scale))
+            if precision > 0
+            else 0.0
+        )
         self.front_members, self.front_rows, self.front_seen = _front_rows(system), 0, []
         if self.front_members is not None:
             self.front_rows = len(self.front_members[1]) - 1
@@ -299,8 +329,17 @@ class Rerun(Observer):
                 ),
                 static=True,
             )
-        # Static radii hold for every time; positions and colours are per sample.
-        log("crystal/beads", rr.Points2D.from_fields(radii=g.radius), static=True)
+        # Static radii hold for every time; colours (and, with option displacement, the
+        # centres) are per sample. Static data wins over temporal in Rerun: the sites are
+        # static only when no sample logs centres.
+        if self.centres:
+            log("crystal/beads", rr.Points2D.from_fields(radii=g.radius), static=True)
+        else:
+            log(
+                "crystal/beads",
+                rr.Points2D.from_fields(positions=g.sites.astype(np.float32), radii=g.radius),
+                static=True,
+            )
         log(
             "crystal/beads",
             rr.AnyValues(
@@ -313,7 +352,15 @@ class Rerun(Observer):
             ),
             static=True,
         )
-        log("crystal/velocity", rr.AnyValues(arrow_scale_s=self.arrow_scale), static=True)
+        log(
+            "crystal/velocity",
+            rr.AnyValues(
+                arrow_scale_s=self.arrow_scale,
+                # 0: float32's own rounding only (option precision = 0)
+                velocity_precision_m_s=0.5 * self.quantum / self.arrow_scale,
+            ),
+            static=True,
+        )
         # Arrows are drawn below points by default, hidden under the beads; a shaft a tenth of
         # a bead thick stays visible when the whole crystal is in view.
         log(
@@ -495,7 +542,7 @@ class Rerun(Observer):
         each block once written, see _arrow_empty), as numpy arrays to compute into."""
         b, n = self.opts["batch"], self.n_beads
         shapes = {
-            "centres": ((b, 2 * n), np.float32),
+            "centres": ((b, 2 * n if self.centres else 0), np.float32),
             "arrows": ((b, 2 * n), np.float32),
             "colors": ((b, n), np.uint32),
             "kinetic": ((b,), np.float64),
@@ -547,6 +594,7 @@ class Rerun(Observer):
             n,
             self.site_flat,
             self.arrow_scale,
+            self.quantum,
             (_LUT_SIZE - 1) / self.v_max,
             self.lut,
             blk["centres"][rows],
@@ -606,15 +654,10 @@ class Rerun(Observer):
         def offsets(each: int):
             return self.offsets[each].slice(0, m + 1)
 
-        centres = values("centres")
-        send(
-            "crystal/beads",
-            indexes=times,
-            columns=[
-                _column("Points2D:positions", centres, offsets(n)),
-                _column("Points2D:colors", values("colors"), offsets(n)),
-            ],
-        )
+        columns = [_column("Points2D:colors", values("colors"), offsets(n))]
+        if self.centres:
+            columns.insert(0, _column("Points2D:positions", values("centres"), offsets(n)))
+        send("crystal/beads", indexes=times, columns=columns)
         send(
             "crystal/velocity",
             indexes=times,
@@ -729,6 +772,19 @@ class Rerun(Observer):
             )
 
     def _scales_text(self, radius: float) -> str:
+        rounded = (
+            f", rounded so that each velocity is within "
+            f"{0.5 * self.quantum / self.arrow_scale:.3g} m/s of the solver's (option "
+            "`precision`)"
+            if self.quantum
+            else ""
+        )
+        centres = (
+            "- Bead centres: every sample's (option `displacement`).\n"
+            if self.centres
+            else "- Beads are drawn at their sites (t = 0): they move about a thousandth of a "
+            "radius, which no view shows; option `displacement` records their centres.\n"
+        )
         return (
             "## Scales\n\n"
             f"- Bead colour: |v| on the {COLORMAP} colormap, linear from 0 m/s (dark purple) "
@@ -736,7 +792,8 @@ class Rerun(Observer):
             "too.\n"
             f"- Velocity arrows: vector = v × {self.arrow_scale:.6g} s, so a bead at "
             f"{self.v_max:.6g} m/s has an arrow {self.opts['arrow']:.6g} radii "
-            f"({self.opts['arrow'] * radius:.6g} m) long.\n"
+            f"({self.opts['arrow'] * radius:.6g} m) long{rounded}.\n"
+            f"{centres}"
             f"- Bead radius: {radius:.6g} m. Coordinates in m; time `{TIMELINE}` in s.\n"
         )
 
@@ -803,21 +860,28 @@ def _components() -> dict[str, tuple[rr.ComponentDescriptor, type, pa.DataType]]
 
 
 @nb.njit(cache=True, nogil=True)
-def _bead_columns(u, nq, n, sites, scale, per_level, lut, centres, arrows, v2, colors):
-    """Per sample s and bead i of states ``u`` (m, ≥ 2 nq): float32 centre (sites + u) and
-    arrow (v × scale), float64 v² per component, and the colour ``lut[min(|v| per_level,
-    len(lut) − 1)]``, each rounded as numpy rounds them. Returns how many speeds are NaN
-    (those get no colour)."""
+def _bead_columns(u, nq, n, sites, scale, quantum, per_level, lut, centres, arrows, v2, colors):
+    """Per sample s and bead i of states ``u`` (m, ≥ 2 nq): float32 centre (sites + u; only
+    if ``centres`` has columns) and arrow (v × scale, first rounded to the nearest multiple of
+    ``quantum`` if that is > 0), float64 v² per component, and the colour ``lut[min(|v|
+    per_level, len(lut) − 1)]``, each rounded as numpy rounds them. Returns how many speeds
+    are NaN (those get no colour)."""
     top = float(lut.shape[0] - 1)
+    keep = centres.shape[1] > 0
     bad = 0
     for s in range(u.shape[0]):
         for i in range(n):
             x, y = 2 * i, 2 * i + 1
-            centres[s, x] = np.float32(u[s, x] + sites[x])
-            centres[s, y] = np.float32(u[s, y] + sites[y])
+            if keep:
+                centres[s, x] = np.float32(u[s, x] + sites[x])
+                centres[s, y] = np.float32(u[s, y] + sites[y])
             vx, vy = u[s, nq + x], u[s, nq + y]
-            arrows[s, x] = np.float32(vx * scale)
-            arrows[s, y] = np.float32(vy * scale)
+            if quantum > 0:
+                arrows[s, x] = np.float32(np.rint(vx * scale / quantum) * quantum)
+                arrows[s, y] = np.float32(np.rint(vy * scale / quantum) * quantum)
+            else:
+                arrows[s, x] = np.float32(vx * scale)
+                arrows[s, y] = np.float32(vy * scale)
             a, b = vx * vx, vy * vy
             v2[s, x], v2[s, y] = a, b
             level = math.sqrt(a + b) * per_level

@@ -208,7 +208,14 @@ class Kernels(NamedTuple):
     ``cvode`` holds ``rhs`` and ``jvp`` as CVODE callbacks and the moving walls' freeze
     conditions as a CVODE root function (:class:`granplug.ode.native.Callbacks`), cached on
     disk with the kernels; None in the parallel set (the native CVODE then compiles its
-    callbacks over ``rhs_parallel`` in memory)."""
+    callbacks over ``rhs_parallel`` in memory).
+
+    ``laws`` holds the six law functions the set was compiled for (pair force, potential,
+    stiffness, then the wall law's). A set with them pickles as those functions' import names
+    (or the functions themselves, for laws that are closures) and whether it is the parallel
+    set, a few hundred bytes: unpickled in another process (a Dask worker) it is
+    :func:`compile_kernels` there, which loads the machine code from the disk cache once per
+    process and hands the same set to every later unpickling (:func:`kernel_stats`)."""
 
     rhs: Any
     jvp: Any
@@ -218,10 +225,38 @@ class Kernels(NamedTuple):
     rhs_parallel: Any
     forces_parallel: Any
     cvode: Any = None
+    laws: tuple = ()
 
     def parallel(self) -> Kernels:
         """These kernels with ``rhs`` and ``forces`` running in parallel."""
         return self._replace(rhs=self.rhs_parallel, forces=self.forces_parallel, cvode=None)
+
+    def __reduce__(self):
+        if len(self.laws) != len(_LAW_NAMES):  # made by hand: pickled as it is
+            return Kernels, tuple(self)
+        refs = tuple(_import_path(fn) or fn for fn in self.laws)
+        return _kernels_from, (refs, self.rhs is self.rhs_parallel)
+
+
+def _kernels_from(refs: tuple, parallel: bool) -> Kernels:
+    """The kernels of the law functions ``refs`` (each ``(module, name)`` to import, or the
+    function itself) in this process: what a pickled :class:`Kernels` turns back into."""
+    _STATS["unpickled"] += 1
+    fns = tuple(
+        getattr(importlib.import_module(r[0]), r[1]) if isinstance(r, tuple) else r for r in refs
+    )
+    kernels = compile_kernels(fns[:3], fns[3:])
+    return kernels.parallel() if parallel else kernels
+
+
+_STATS = {"built": 0, "unpickled": 0}
+
+
+def kernel_stats() -> dict[str, int]:
+    """This process's counts: ``built``, kernel sets compiled or loaded from the disk cache
+    (once per law pair per process), and ``unpickled``, pickled sets turned back into kernels
+    here (each reusing the set already built)."""
+    return dict(_STATS)
 
 
 _CACHE: dict[tuple, Kernels] = {}
@@ -276,6 +311,7 @@ def compile_kernels(pair_fns: tuple, wall_fns: tuple) -> Kernels:
 
 
 def _build(fns: tuple, folder: Path | None) -> Kernels:
+    _STATS["built"] += 1
     head, body = _SOURCE.read_text(encoding="utf-8").split(_MARKER, 1)
     refs = [_import_path(fn) for fn in fns]
     if folder is not None and all(refs):
@@ -288,7 +324,7 @@ def _build(fns: tuple, folder: Path | None) -> Kernels:
         exec(compile("\n" * (head.count("\n") + 1) + body, str(_SOURCE), "exec"), ns)  # noqa: S102
 
     cvode = Callbacks(ns["cvode_rhs"], ns["cvode_jtimes"], ns["cvode_freeze"], _DATA_TYPE)
-    return Kernels(*(ns[name] for name in Kernels._fields[:-1]), cvode)
+    return Kernels(*(ns[name] for name in Kernels._fields[:-2]), cvode, tuple(fns))
 
 
 def _import_path(fn: Any) -> tuple[str, str] | None:

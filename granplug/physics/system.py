@@ -8,7 +8,7 @@ from __future__ import annotations
 
 import math
 from collections.abc import Sequence
-from dataclasses import dataclass, field, replace
+from dataclasses import dataclass, field, fields, replace
 from functools import cached_property, partial
 
 import numba as nb
@@ -18,7 +18,6 @@ from scipy.spatial import cKDTree
 
 from ..ode import ODEFunction, ODEProblem, PresetTimeCallback, VectorContinuousCallback
 from ..ode.callbacks import CallbackSet
-from ..ode.native import Condition
 from .geometry import Corner, Edge, Geometry
 from .kernels import KernelArrays, KernelData, Kernels, compile_kernels, pack, pair_chunks
 from .laws import PairLaw, WallLaw
@@ -448,6 +447,60 @@ def _start_striker(s: StrikerBody, nq: int, park: float) -> PresetTimeCallback:
     return PresetTimeCallback((s.at,), start, name="strike")
 
 
+@dataclass(frozen=True)
+class KernelFunction(ODEFunction):
+    """The :class:`~granplug.ode.ODEFunction` of a crystal: ``f``, ``jvp`` and ``native`` are
+    those of ``kernels``. It pickles as ``kernels`` (their law functions' names, see
+    :class:`~granplug.physics.kernels.Kernels`) plus ``jac`` and ``jac_prototype``: another
+    process (a Dask worker) loads the compiled kernels and their CVODE callbacks from the disk
+    cache, once, instead of receiving numba's functions and compiling them again in memory."""
+
+    kernels: Kernels | None = field(default=None, repr=False, compare=False)
+
+    def __reduce__(self):
+        k = self.kernels
+        mine = (self.f, self.jvp, self.pack, self.native)
+        own = k is not None and all(
+            a is b for a, b in zip(mine, (k.rhs, k.jvp, pack, k.cvode), strict=True)
+        )
+        if not own:  # its functions replaced (dataclasses.replace): pickled field by field
+            return _function_of_fields, ({x.name: getattr(self, x.name) for x in fields(self)},)
+        return _kernel_function, (k, self.jac, self.jac_prototype)
+
+
+def _kernel_function(kernels: Kernels, jac=None, jac_prototype=None) -> KernelFunction:
+    return KernelFunction(
+        kernels.rhs,
+        kernels.jvp,
+        pack=pack,
+        jac=jac,
+        jac_prototype=jac_prototype,
+        native=kernels.cvode,
+        kernels=kernels,
+    )
+
+
+def _function_of_fields(values: dict) -> KernelFunction:
+    return KernelFunction(**values)
+
+
+@dataclass(frozen=True)
+class _FreezeCondition:
+    """The moving walls' freeze conditions compiled with ``kernels`` (a
+    :class:`granplug.ode.native.Condition` by its fields ``cfunc`` and ``params_type``), which
+    pickles as those kernels, so another process gets the compiled conditions too."""
+
+    kernels: Kernels
+
+    @property
+    def cfunc(self):
+        return self.kernels.cvode.roots
+
+    @property
+    def params_type(self):
+        return self.kernels.cvode.params_type
+
+
 def _freeze_walls(walls: tuple | list, nq: int, kernels: Kernels) -> VectorContinuousCallback:
     """Each moving wall freezes where its displacement comes back to 0 moving inwards. The
     conditions are also compiled (``kernels.cvode.roots``, over the kernel data's moving-wall
@@ -466,8 +519,7 @@ def _freeze_walls(walls: tuple | list, nq: int, kernels: Kernels) -> VectorConti
         integ.u[nq + w.dof] = 0.0
         integ.p.inv_mass[w.dof] = 0.0
 
-    cv = kernels.cvode
-    compiled = Condition(cv.roots, cv.params_type) if cv is not None else None
+    compiled = _FreezeCondition(kernels) if kernels.cvode is not None else None
     return VectorContinuousCallback(
         condition, freeze, len(walls), direction=-1, name="freeze", native=compiled
     )
@@ -502,6 +554,89 @@ def _wall_contacts(g: Geometry, tree: cKDTree | None = None) -> tuple[np.ndarray
         np.asarray(normals, dtype=float).reshape(-1, 2),
         np.asarray(index, dtype=_INT),
     )
+
+
+@dataclass(frozen=True, eq=False)
+class CrystalScales:
+    """What a crystal's wave scales and default tolerances depend on (:meth:`System.scales`,
+    :meth:`System.default_atol`, :meth:`System.wave_fraction`), and nothing else: the
+    strikers' and moving walls' speeds (m/s), a bead's mass (kg), the median pair-law
+    coefficient, the precompression overlap and bead radius (m), the pair law, the bead sites
+    and the struck beads, the coordinate count ``nq`` and the sphere coordinates ``spheres``.
+    An ODE problem's ``tolerances`` holds this (a few kB pickled), not the whole System."""
+
+    speeds: tuple
+    mass: float
+    k: float
+    delta0: float
+    radius: float
+    pair_law: PairLaw
+    sites: np.ndarray
+    sources: tuple
+    nq: int
+    spheres: int
+
+    def scales(self, v0: float | None = None) -> tuple[float, float]:
+        """As :meth:`System.scales`."""
+        v = max(self.speeds, default=0.0)
+        if v0 is not None:
+            v = float(v0)
+        mass, k, delta0 = self.mass, self.k, self.delta0
+        if v == 0.0:
+            # a precompressed crystal at rest: velocity of the energy stored in one contact
+            e = float(self.pair_law.potential(delta0, k)) if delta0 > 0 else 0.0
+            v = np.sqrt(2.0 * e / mass) if e > 0 else 1e-3
+        energy = 0.25 * mass * v * v  # ½ μ v², μ = M/2
+        hi = self.radius
+        if self.pair_law.potential(hi, k) < energy:
+            # a law too soft to stop the strike within a radius: the radius is the scale
+            return max(hi, delta0), float(v)
+        delta = brentq(
+            lambda d: self.pair_law.potential(d, k) - energy, 0.0, hi, xtol=1e-20, rtol=1e-12
+        )
+        return max(delta, delta0), float(v)
+
+    def default_atol(
+        self, rtol: float, scale: float = DEFAULT_ATOL_SCALE, v0: float | None = None
+    ) -> np.ndarray:
+        """As :meth:`System.default_atol`."""
+        dq, dv = self.scales(v0)
+        nq = self.nq
+        atol = np.empty(2 * nq)
+        atol[:nq] = rtol * dq * scale
+        atol[nq:] = rtol * dv * scale
+        return atol
+
+    def wave_fraction(self, duration: float, v0: float | None = None) -> float:
+        """As :meth:`System.wave_fraction`."""
+        sources = list(self.sources)
+        dq, v = self.scales(v0)
+        if not sources or not dq > 0:  # no source, or a strike too weak to have a scale
+            return 1.0
+        reach = 2.0 * self.radius * v / dq * duration
+        tree = cKDTree(self.sites)
+        near = tree.query_ball_point(self.sites[sources], reach)
+        count = len(set().union(*near)) if len(near) else 0
+        return min(1.0, max(count, 1) / len(self.sites))
+
+    def tolerances(
+        self, rtol: float, atol_scale: float, local_error: bool, prob: ODEProblem
+    ) -> dict:
+        """The default tolerances of ``prob`` (see :meth:`System.ode_problem`), for its span
+        and its strike speed: the fastest initial speed of ``prob.u0``, when it differs from the
+        system's own (a v0 changed in ``u0``; a delayed strike, at rest in ``u0``, keeps the
+        system's v0)."""
+        t0, t1 = prob.tspan
+        rates = prob.u0[self.nq :]
+        spheres = self.spheres  # (x, y) of beads and strikers, then wall dofs
+        speeds = np.concatenate(
+            [np.hypot(*rates[:spheres].reshape(-1, 2).T), np.abs(rates[spheres:])]
+        )
+        v = float(np.max(speeds, initial=0.0))
+        own = self.scales()[1]
+        v0 = v if v > 0 and not np.isclose(v, own, rtol=1e-12, atol=0.0) else None
+        factor = np.sqrt(self.wave_fraction(t1 - t0, v0)) if local_error else 1.0
+        return {"rtol": rtol * factor, "atol": self.default_atol(rtol, atol_scale, v0) * factor}
 
 
 @dataclass
@@ -612,6 +747,23 @@ class System:
         return ke + pe.reshape(u.shape[:-1])
 
     # --- the ODE problem ------------------------------------------------------------------
+    def _scales(self) -> CrystalScales:
+        """What this crystal's scales and tolerances depend on (made each time: a System's
+        fields may be changed in place)."""
+        sources = [s.target for s in self.strikers] + [w.bead for w in self.moving_walls]
+        return CrystalScales(
+            speeds=tuple([s.v0 for s in self.strikers] + [w.v0 for w in self.moving_walls]),
+            mass=self.masses[0],
+            k=float(np.median(self.arrays.pair_k[self.arrays.pair_k > 0])),
+            delta0=self.precompression * self.geometry.radius,
+            radius=self.geometry.radius,
+            pair_law=self.pair_law,
+            sites=self.geometry.sites,
+            sources=tuple(sources),
+            nq=self.nq,
+            spheres=2 * len(self.sphere_sites),
+        )
+
     def scales(self, v0: float | None = None) -> tuple[float, float]:
         """Characteristic displacement (m) and velocity (m/s) of this crystal's waves.
 
@@ -619,25 +771,7 @@ class System:
         is the overlap at which the pair law stores the kinetic energy ½μv² of two colliding
         beads (for Hertz, (5μv²/4A)^{2/5}), or the precompression overlap if larger.
         """
-        v = max([s.v0 for s in self.strikers] + [w.v0 for w in self.moving_walls], default=0.0)
-        if v0 is not None:
-            v = float(v0)
-        mass = self.masses[0]
-        k = float(np.median(self.arrays.pair_k[self.arrays.pair_k > 0]))
-        delta0 = self.precompression * self.geometry.radius
-        if v == 0.0:
-            # a precompressed crystal at rest: velocity of the energy stored in one contact
-            e = float(self.pair_law.potential(delta0, k)) if delta0 > 0 else 0.0
-            v = np.sqrt(2.0 * e / mass) if e > 0 else 1e-3
-        energy = 0.25 * mass * v * v  # ½ μ v², μ = M/2
-        hi = self.geometry.radius
-        if self.pair_law.potential(hi, k) < energy:
-            # a law too soft to stop the strike within a radius: the radius is the scale
-            return max(hi, delta0), float(v)
-        delta = brentq(
-            lambda d: self.pair_law.potential(d, k) - energy, 0.0, hi, xtol=1e-20, rtol=1e-12
-        )
-        return max(delta, delta0), float(v)
+        return self._scales().scales(v0)
 
     def default_atol(
         self, rtol: float, scale: float = DEFAULT_ATOL_SCALE, v0: float | None = None
@@ -647,12 +781,7 @@ class System:
         (see :meth:`scales`). The default scale 0.1 keeps the energy drift of the paper's strike
         under 1e-4 over 2 ms at rtol 1e-6 (about 4e-5; at scale 1 it is several times
         1e-4, depending on the sample times). ``v0``: as for :meth:`scales`."""
-        dq, dv = self.scales(v0)
-        nq = self.nq
-        atol = np.empty(2 * nq)
-        atol[:nq] = rtol * dq * scale
-        atol[nq:] = rtol * dv * scale
-        return atol
+        return self._scales().default_atol(rtol, scale, v0)
 
     def wave_fraction(self, duration: float, v0: float | None = None) -> float:
         """Fraction of the beads a wave can reach within ``duration`` (s) of its sources.
@@ -663,15 +792,7 @@ class System:
         of the struck beads. Without a localised source (a precompressed crystal at rest) it
         is 1.
         """
-        sources = [s.target for s in self.strikers] + [w.bead for w in self.moving_walls]
-        dq, v = self.scales(v0)
-        if not sources or not dq > 0:  # no source, or a strike too weak to have a scale
-            return 1.0
-        reach = 2.0 * self.geometry.radius * v / dq * duration
-        tree = cKDTree(self.geometry.sites)
-        near = tree.query_ball_point(self.geometry.sites[sources], reach)
-        count = len(set().union(*near)) if len(near) else 0
-        return min(1.0, max(count, 1) / self.n_beads)
+        return self._scales().wave_fraction(duration, v0)
 
     def ode_problem(
         self,
@@ -696,9 +817,10 @@ class System:
         p = KernelArrays(*(np.array(a) for a in self.arrays))
         p.calls[:] = 0
         callbacks = [*self.callbacks, *([callback] if callback is not None else [])]
-        tolerances = partial(self._tolerances, rtol, atol_scale, local_error)
+        # a small object, not this system: the problem pickles without the crystal's arrays
+        tolerances = partial(self._scales().tolerances, rtol, atol_scale, local_error)
         prob = ODEProblem(
-            ODEFunction(self.kernels.rhs, self.kernels.jvp, pack=pack, native=self.kernels.cvode),
+            _kernel_function(self.kernels),
             self.u0.copy(),
             tspan,
             p,
@@ -706,25 +828,6 @@ class System:
             tolerances=tolerances,
         )
         return replace(prob, kwargs=tolerances(prob))
-
-    def _tolerances(
-        self, rtol: float, atol_scale: float, local_error: bool, prob: ODEProblem
-    ) -> dict:
-        """The default tolerances of ``prob`` (see :meth:`ode_problem`), for its span and its
-        strike speed: the fastest initial speed of ``prob.u0``, when it differs from the
-        system's own (a v0 changed in ``u0``; a delayed strike, at rest in ``u0``, keeps the
-        system's v0)."""
-        t0, t1 = prob.tspan
-        rates = prob.u0[self.nq :]
-        spheres = 2 * len(self.sphere_sites)  # (x, y) of beads and strikers, then wall dofs
-        speeds = np.concatenate(
-            [np.hypot(*rates[:spheres].reshape(-1, 2).T), np.abs(rates[spheres:])]
-        )
-        v = float(np.max(speeds, initial=0.0))
-        own = self.scales()[1]
-        v0 = v if v > 0 and not np.isclose(v, own, rtol=1e-12, atol=0.0) else None
-        factor = np.sqrt(self.wave_fraction(t1 - t0, v0)) if local_error else 1.0
-        return {"rtol": rtol * factor, "atol": self.default_atol(rtol, atol_scale, v0) * factor}
 
     def rows_from(self, target: int, direction: tuple[float, float]) -> np.ndarray:
         """Row number of every bead counted along ``direction`` from bead ``target``'s row

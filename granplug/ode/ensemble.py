@@ -34,7 +34,10 @@ from concurrent.futures import FIRST_COMPLETED, ThreadPoolExecutor, wait
 from dataclasses import dataclass, field
 from typing import Any
 
+import numpy as np
+
 from ..errors import NoWorkersError
+from .problem import ODEProblem
 from .solve import solve
 
 __all__ = [
@@ -185,11 +188,12 @@ class EnsembleAlgorithm:
         raise NotImplementedError
 
     def warm_up(self, prob: Any) -> None:
-        """Run ``prob.warm_up()`` (a scenario problem builds its crystal), if it has one,
-        wherever trajectories will run, so that numba's compilation is not charged to the first
-        trajectories."""
-        if hasattr(prob, "warm_up"):
-            prob.warm_up()
+        """Run ``prob.warm_up()`` (a scenario problem builds its crystal), if it has one, or
+        evaluate an :class:`~granplug.ode.ODEProblem`'s right-hand side once, wherever
+        trajectories will run, so that numba's compilation (or loading from its disk cache)
+        is not charged to the first trajectories."""
+        if _can_warm_up(prob):
+            _warm_up(prob)
 
 
 class EnsembleSerial(EnsembleAlgorithm):
@@ -284,13 +288,17 @@ class EnsembleDask(EnsembleAlgorithm):
         n_workers: int | None = None,
         *,
         client: Any = None,
-        scatter_over: int = 1_000_000,
+        scatter_over: int = 16_000,
         no_workers_timeout: float | None = 60.0,
     ):
         self.address = address
         self.no_workers_timeout = no_workers_timeout
         self.n_workers = n_workers
-        self.scatter_over = scatter_over  # bytes: bigger ensembles go to the workers once
+        # bytes: a task (the ensemble's problem and functions, the solver, the solve's options)
+        # that pickles bigger goes to every worker once per solve (broadcast) and each
+        # trajectory's task then only names it and its index: deserialized once per worker,
+        # the same objects serve all its trajectories, as one process serves them serially
+        self.scatter_over = scatter_over
         self._client = client
         self._own_client = client is None
         self._cluster = None
@@ -353,9 +361,10 @@ class EnsembleDask(EnsembleAlgorithm):
             self._cluster = None
 
     def warm_up(self, prob: Any) -> None:
-        """Run ``prob.warm_up()`` once on every worker (a scenario problem compiles its
-        kernels there)."""
-        if hasattr(prob, "warm_up"):
+        """Warm ``prob`` up once on every worker, as :meth:`EnsembleAlgorithm.warm_up` (a
+        scenario problem compiles its kernels there; an ODE problem is unpickled there, which
+        for a crystal's loads its compiled kernels, and its right-hand side evaluated)."""
+        if _can_warm_up(prob):
             self.client.run(_warm_up, prob)
 
     def imap(self, task: _Task, indices: Sequence[int]) -> Iterator[tuple[int, Any, dict]]:
@@ -437,8 +446,16 @@ class EnsembleDask(EnsembleAlgorithm):
                 )
 
 
+def _can_warm_up(prob: Any) -> bool:
+    return hasattr(prob, "warm_up") or isinstance(prob, ODEProblem)
+
+
 def _warm_up(prob: Any) -> None:
-    prob.warm_up()
+    if hasattr(prob, "warm_up"):
+        prob.warm_up()
+        return
+    du = np.empty_like(prob.u0)
+    prob.f(prob.tspan[0], prob.u0.copy(), du, copy.deepcopy(prob.p))
 
 
 # --- results --------------------------------------------------------------------------------

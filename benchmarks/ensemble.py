@@ -4,7 +4,13 @@ on its top edge, 1 ms, samples every 0.25 us) on a 2-worker Dask LocalCluster ag
 ``ProcessPoolExecutor`` of as many processes (no scheduler: what the machine itself gives two
 processes doing this work).
 
-    python benchmarks/ensemble.py [--runs 16] [--workers 2] [--repeats 2]
+    python benchmarks/ensemble.py [--runs 16] [--workers 2] [--repeats 2] [--ode]
+
+With ``--ode`` the ensemble is of the crystal's ``ODEProblem`` instead (the user's way:
+``system.with_strikers(v0).ode_problem(tspan)`` in ``prob_func``, the native ``cvode-adams``
+saving every 0.25 us, each trajectory keeping its final state and its RHS count): the problem,
+whose pickled form names the compiled kernels rather than holding them, goes to each worker
+once per solve, and each worker loads the kernels once.
 
 Both paths are timed warm (numba's kernels already compiled in every process: the cluster's
 workers are warmed up once, as is this process) and the median of ``--repeats`` is reported,
@@ -17,10 +23,12 @@ time on the workers) / runs: the time a worker spends per run on anything but th
 from __future__ import annotations
 
 import argparse
+import multiprocessing
 import os
 import statistics
 import time
 
+import granplug
 from granplug.app.scenario_problem import ScenarioProblem
 from granplug.ode.ensemble import (
     EnsembleDask,
@@ -43,6 +51,36 @@ class V0s:
         return prob.remake({"strikers.0.v0": round(0.4 + 0.08 * i, 6)})
 
 
+class SystemV0s:
+    """Trajectory i: the crystal struck at 0.4 + 0.08·i m/s, its ODEProblem made where the
+    trajectory runs (``prob_func`` runs on the worker, against the problem sent once)."""
+
+    def __init__(self, system):
+        self.system = system
+
+    def __call__(self, prob, i: int, repeat: int):
+        return self.system.with_strikers(round(0.4 + 0.08 * i, 6)).ode_problem(prob.tspan)
+
+
+def final_state(sol, i: int):
+    """What an ODE trajectory keeps: its final state (a copy, not a view keeping all the
+    samples alive) and the RHS evaluations it took."""
+    return (sol.u[-1].copy(), int(sol.stats["nfev"])), False
+
+
+ODE_SOLVE = {"saveat": PAPER["run"]["save_every"]}
+ODE_ALG = "cvode-adams"
+
+
+def ode_ensemble() -> EnsembleProblem:
+    """The ODEProblem ensemble of ``--ode``, built as a user builds it."""
+    from granplug import scenario_from_dict
+
+    system = scenario_from_dict(PAPER).build_system()
+    prob = system.ode_problem((0.0, PAPER["run"]["t_end"]))
+    return EnsembleProblem(prob, prob_func=SystemV0s(system), output_func=final_state)
+
+
 def timed(ens: EnsembleProblem, alg, runs: int) -> tuple[float, list[dict], float]:
     """Wall time of the ensemble (s), its results, and the summed time of the runs themselves
     where they ran (s)."""
@@ -51,7 +89,14 @@ def timed(ens: EnsembleProblem, alg, runs: int) -> tuple[float, list[dict], floa
     return time.perf_counter() - t0, sol.u, sol.stats["run_time"]
 
 
-def _pool_init() -> None:
+_POOL: dict = {}
+
+
+def _pool_init(ode: bool = False) -> None:
+    if ode:  # the pool's process builds the ensemble itself: nothing travels but i
+        _POOL["ens"] = ens = ode_ensemble()
+        EnsembleSerial().warm_up(ens.prob)
+        return
     EnsembleSerial().warm_up(ScenarioProblem(PAPER))
 
 
@@ -61,12 +106,105 @@ def _pool_run(i: int) -> float:
     return float(sol.metrics["max_kinetic_energy"])
 
 
-def timed_pool(pool, runs: int) -> float:
-    """Wall time (s) of the runs spread over an already warm ``ProcessPoolExecutor``: the
-    same work with no scheduler at all, i.e. what this machine gives two processes."""
+def _pool_run_ode(i: int):
+    """Trajectory ``i`` of the ODE ensemble in a worker of the process pool."""
+    ens = _POOL["ens"]
+    sol = granplug.solve(ens.prob_func(ens.prob, i, 1), ODE_ALG, progress=False, **ODE_SOLVE)
+    return ens.output_func(sol, i)[0]
+
+
+def timed_pool(pool, runs: int, fn=_pool_run) -> tuple[float, list]:
+    """Wall time (s) of the runs spread over an already warm ``ProcessPoolExecutor``, and
+    their results: the same work with no scheduler at all, i.e. what this machine gives two
+    processes."""
     t0 = time.perf_counter()
-    list(pool.map(_pool_run, range(runs)))
-    return time.perf_counter() - t0
+    out = list(pool.map(fn, range(runs)))
+    return time.perf_counter() - t0, out
+
+
+def timed_ode(ens: EnsembleProblem, alg, runs: int) -> tuple[float, list, float]:
+    t0 = time.perf_counter()
+    sol = solve_ensemble(ens, ODE_ALG, ensemble_alg=alg, trajectories=runs, **ODE_SOLVE)
+    return time.perf_counter() - t0, sol.u, sol.stats["run_time"]
+
+
+def main_ode(args) -> None:
+    """``--ode``: the ensemble of ODEProblems, serial, on Dask and on a plain process pool."""
+    import pickle
+    from concurrent.futures import ProcessPoolExecutor
+    from functools import partial
+
+    import numpy as np
+
+    from granplug.physics.kernels import kernel_stats
+
+    ens = ode_ensemble()
+    size = len(pickle.dumps(ens.prob))
+    serial_alg = EnsembleSerial()
+    t0 = time.perf_counter()
+    serial_alg.warm_up(ens.prob)
+    timed_ode(ens, serial_alg, 1)
+    compile_here = time.perf_counter() - t0
+    serial = [timed_ode(ens, serial_alg, args.runs) for _ in range(args.repeats)]
+
+    t0 = time.perf_counter()
+    with EnsembleDask(n_workers=args.workers) as dask_alg:
+        start = time.perf_counter() - t0
+        t1 = time.perf_counter()
+        dask_alg.warm_up(ens.prob)
+        warm = time.perf_counter() - t1
+        dist = [timed_ode(ens, dask_alg, args.runs) for _ in range(args.repeats)]
+        stats = dask_alg.client.run(kernel_stats)
+
+    ctx = multiprocessing.get_context("spawn")
+    init = partial(_pool_init, True)
+    with ProcessPoolExecutor(args.workers, mp_context=ctx, initializer=init) as pool:
+        list(pool.map(_pool_run_ode, range(args.workers)))  # every worker started and warm
+        pooled = [timed_pool(pool, args.runs, _pool_run_ode) for _ in range(args.repeats)]
+
+    def same(us) -> bool:
+        return all(
+            np.array_equal(a[0], b[0]) and a[1] == b[1]
+            for a, b in zip(serial[0][1], us, strict=True)
+        )
+
+    ts = statistics.median(t for t, _, _ in serial)
+    td = statistics.median(t for t, _, _ in dist)
+    tp = statistics.median(t for t, _ in pooled)
+    overhead = statistics.median((t * args.workers - run) / args.runs for t, _, run in dist)
+    print(
+        f"{args.runs} ODEProblem trajectories of the paper's hexagon (1 ms each, {ODE_ALG}), "
+        f"{os.cpu_count()} cores, median of {args.repeats}; the problem pickles to "
+        f"{size / 1e3:.0f} kB"
+    )
+    rows = [
+        ("serial, one process", ts, [t for t, _, _ in serial]),
+        (f"Dask LocalCluster, {args.workers} workers", td, [t for t, _, _ in dist]),
+        (f"ProcessPoolExecutor, {args.workers} processes", tp, [t for t, _ in pooled]),
+    ]
+    print(f"  {'':34s} {'median':>8s} {'/pool':>6s} {'/serial':>8s}  all")
+    for name, t, ts_all in rows:
+        print(
+            f"  {name:34s} {t:7.2f}s {t / tp:6.2f} {t / ts:8.2f}  "
+            f"{', '.join(f'{x:.2f}' for x in ts_all)} s"
+        )
+    print(
+        f"  Dask / pool = {td / tp:.2f}; distributed overhead {overhead * 1e3:.0f} ms per run "
+        "(worker time outside the runs)"
+    )
+    print(
+        f"  cold costs, not in the above: compile or load here {compile_here:.1f} s; cluster "
+        f"start {start:.1f} s, warm-up on every worker {warm:.1f} s"
+    )
+    print(
+        "  kernel sets built per worker process: "
+        f"{sorted(s['built'] for s in stats.values())}, problems unpickled: "
+        f"{sorted(s['unpickled'] for s in stats.values())}"
+    )
+    print(
+        f"  serial and Dask results identical: {same(dist[0][1])}; serial and pool: "
+        f"{same(pooled[0][1])}"
+    )
 
 
 def main() -> None:
@@ -74,7 +212,11 @@ def main() -> None:
     ap.add_argument("--runs", type=int, default=16)
     ap.add_argument("--workers", type=int, default=2)
     ap.add_argument("--repeats", type=int, default=3)
+    ap.add_argument("--ode", action="store_true", help="an ensemble of ODEProblems")
     args = ap.parse_args()
+    if args.ode:
+        main_ode(args)
+        return
     prob = ScenarioProblem(PAPER)
     ens = EnsembleProblem(prob, prob_func=V0s())
 
@@ -92,13 +234,12 @@ def main() -> None:
         warm = time.perf_counter() - t1
         dist = [timed(ens, dask_alg, args.runs) for _ in range(args.repeats)]
 
-    import multiprocessing
     from concurrent.futures import ProcessPoolExecutor
 
     ctx = multiprocessing.get_context("spawn")
     with ProcessPoolExecutor(args.workers, mp_context=ctx, initializer=_pool_init) as pool:
         list(pool.map(_pool_run, range(args.workers)))  # every worker started and warm
-        pooled = [timed_pool(pool, args.runs) for _ in range(args.repeats)]
+        pooled = [timed_pool(pool, args.runs)[0] for _ in range(args.repeats)]
 
     same = all(
         a["max_kinetic_energy"] == b["max_kinetic_energy"]

@@ -95,7 +95,7 @@ _POOL: dict = {}
 def _pool_init(ode: bool = False) -> None:
     if ode:  # the pool's process builds the ensemble itself: nothing travels but i
         _POOL["ens"] = ens = ode_ensemble()
-        EnsembleSerial().warm_up(ens.prob)
+        EnsembleSerial().warm_up(ens.prob, ODE_ALG)
         return
     EnsembleSerial().warm_up(ScenarioProblem(PAPER))
 
@@ -142,8 +142,7 @@ def main_ode(args) -> None:
     size = len(pickle.dumps(ens.prob))
     serial_alg = EnsembleSerial()
     t0 = time.perf_counter()
-    serial_alg.warm_up(ens.prob)
-    timed_ode(ens, serial_alg, 1)
+    serial_alg.warm_up(ens.prob, ODE_ALG)
     compile_here = time.perf_counter() - t0
     serial = [timed_ode(ens, serial_alg, args.runs) for _ in range(args.repeats)]
 
@@ -151,7 +150,7 @@ def main_ode(args) -> None:
     with EnsembleDask(n_workers=args.workers) as dask_alg:
         start = time.perf_counter() - t0
         t1 = time.perf_counter()
-        dask_alg.warm_up(ens.prob)
+        dask_alg.warm_up(ens.prob, ODE_ALG)
         warm = time.perf_counter() - t1
         dist = [timed_ode(ens, dask_alg, args.runs) for _ in range(args.repeats)]
         stats = dask_alg.client.run(kernel_stats)

@@ -80,8 +80,10 @@ def test_a_crystal_problem_pickles_as_its_own_arrays():
 def test_warm_up_leaves_an_ode_problem_as_it_was():
     system = _system(INTERIOR)
     prob = system.ode_problem((0.0, 5e-4))
-    EnsembleSerial().warm_up(prob)
-    assert not prob.p.calls.any(), "the warm-up evaluates a copy of the parameters"
+    before = [a.copy() for a in prob.p]
+    EnsembleSerial().warm_up(prob, "cvode-adams")  # evaluates it and solves it briefly
+    assert all(np.array_equal(a, b) for a, b in zip(before, prob.p, strict=True))
+    assert not prob.p.calls.any(), "the warm-up runs on a copy of the parameters"
 
 
 def test_an_ode_ensemble_on_dask_equals_serial_and_builds_kernels_once_per_worker():

@@ -37,7 +37,7 @@ from typing import Any
 import numpy as np
 
 from ..errors import NoWorkersError
-from .problem import ODEProblem
+from .problem import ODEProblem, remake
 from .solve import solve
 
 __all__ = [
@@ -187,13 +187,15 @@ class EnsembleAlgorithm:
     def imap(self, task: _Task, indices: Sequence[int]) -> Iterator[tuple[int, Any, dict]]:
         raise NotImplementedError
 
-    def warm_up(self, prob: Any) -> None:
+    def warm_up(self, prob: Any, alg: Any = None) -> None:
         """Run ``prob.warm_up()`` (a scenario problem builds its crystal), if it has one, or
-        evaluate an :class:`~granplug.ode.ODEProblem`'s right-hand side once, wherever
+        evaluate an :class:`~granplug.ode.ODEProblem`'s right-hand side once and, given the
+        ensemble's ``alg``, solve it over the first thousandth of its span, wherever
         trajectories will run, so that numba's compilation (or loading from its disk cache)
-        is not charged to the first trajectories."""
+        and the solver's set-up are not charged to the first trajectories. The problem itself
+        is left as it was (the short solve runs on a copy of its parameters)."""
         if _can_warm_up(prob):
-            _warm_up(prob)
+            _warm_up(prob, alg)
 
 
 class EnsembleSerial(EnsembleAlgorithm):
@@ -360,12 +362,12 @@ class EnsembleDask(EnsembleAlgorithm):
             self._cluster.close()
             self._cluster = None
 
-    def warm_up(self, prob: Any) -> None:
+    def warm_up(self, prob: Any, alg: Any = None) -> None:
         """Warm ``prob`` up once on every worker, as :meth:`EnsembleAlgorithm.warm_up` (a
         scenario problem compiles its kernels there; an ODE problem is unpickled there, which
-        for a crystal's loads its compiled kernels, and its right-hand side evaluated)."""
+        for a crystal's loads its compiled kernels, then evaluated and briefly solved)."""
         if _can_warm_up(prob):
-            self.client.run(_warm_up, prob)
+            self.client.run(_warm_up, prob, alg)
 
     def imap(self, task: _Task, indices: Sequence[int]) -> Iterator[tuple[int, Any, dict]]:
         import cloudpickle
@@ -450,12 +452,17 @@ def _can_warm_up(prob: Any) -> bool:
     return hasattr(prob, "warm_up") or isinstance(prob, ODEProblem)
 
 
-def _warm_up(prob: Any) -> None:
+def _warm_up(prob: Any, alg: Any = None) -> None:
     if hasattr(prob, "warm_up"):
         prob.warm_up()
         return
+    p = copy.deepcopy(prob.p)  # the right-hand side may count its calls in p
     du = np.empty_like(prob.u0)
-    prob.f(prob.tspan[0], prob.u0.copy(), du, copy.deepcopy(prob.p))
+    prob.f(prob.tspan[0], prob.u0.copy(), du, p)
+    if alg is not None:
+        t0, t1 = prob.tspan
+        short = remake(prob, tspan=(t0, t0 + 1e-3 * (t1 - t0)), p=p)
+        solve(short, alg, saveat=1e-4 * (t1 - t0), progress=False)
 
 
 # --- results --------------------------------------------------------------------------------

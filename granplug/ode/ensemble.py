@@ -297,9 +297,9 @@ class EnsembleDask(EnsembleAlgorithm):
         self.no_workers_timeout = no_workers_timeout
         self.n_workers = n_workers
         # bytes: a task (the ensemble's problem and functions, the solver, the solve's options)
-        # that pickles bigger goes to every worker once per solve (broadcast) and each
-        # trajectory's task then only names it and its index: deserialized once per worker,
-        # the same objects serve all its trajectories, as one process serves them serially
+        # that pickles bigger goes to the cluster once per solve, and each trajectory's task
+        # then only names it and its index: deserialized once per worker, the same objects
+        # serve all its trajectories, as one process serves them serially
         self.scatter_over = scatter_over
         self._client = client
         self._own_client = client is None
@@ -376,7 +376,12 @@ class EnsembleDask(EnsembleAlgorithm):
         client = self.client
         payload: Any = task
         if len(cloudpickle.dumps(task)) > self.scatter_over:
-            payload = client.scatter(task, broadcast=True, hash=False)
+            # a task of its own whose result every trajectory takes, rather than scattered
+            # data: a worker fetches it once, and a copy lost with its worker is computed
+            # again from what the scheduler keeps (scattered data would be gone for good)
+            payload = client.submit(
+                _hold, task, pure=False, key=f"granplug-ensemble-{os.urandom(6).hex()}"
+            )
         futures = {
             client.submit(
                 run_trajectory,
@@ -388,33 +393,39 @@ class EnsembleDask(EnsembleAlgorithm):
             for i in indices
         }
         try:
-            for fut in self._completed(client, list(futures), as_completed):
-                i = futures[fut]
-                if fut.status == "error":
-                    exc = fut.exception()
-                    if not task.catch:
-                        raise exc
-                    kind = type(exc).__name__
-                    message = str(exc)
-                    if kind == "KilledWorker":
-                        message = f"the worker process died while running it ({message})"
-                    yield i, TrajectoryFailure(i, kind, message), {"reruns": 0}
-                else:
-                    result, info = fut.result()
-                    yield i, result, info
-                fut.release()
+            for batch in self._completed(client, list(futures), as_completed):
+                # the results of a batch of finished trajectories in one request (one each
+                # cost the scheduler a round trip to the worker per trajectory)
+                ok = [fut for fut in batch if fut.status == "finished"]
+                got = dict(zip(ok, client.gather(ok), strict=True)) if ok else {}
+                for fut in batch:
+                    i = futures[fut]
+                    if fut.status == "error":
+                        exc = fut.exception()
+                        if not task.catch:
+                            raise exc
+                        kind = type(exc).__name__
+                        message = str(exc)
+                        if kind == "KilledWorker":
+                            message = f"the worker process died while running it ({message})"
+                        yield i, TrajectoryFailure(i, kind, message), {"reruns": 0}
+                    else:
+                        result, info = got[fut] if fut in got else fut.result()
+                        yield i, result, info
+                    fut.release()
         finally:
             for fut in futures:
                 if not fut.done():
                     fut.cancel()
 
-    def _completed(self, client, futures: list, as_completed) -> Iterator[Any]:
-        """The futures as they finish; raises :class:`NoWorkersError` when the scheduler has
-        had no worker for ``no_workers_timeout`` s with some still waiting."""
+    def _completed(self, client, futures: list, as_completed) -> Iterator[list]:
+        """The futures as they finish, in batches of those finished together; raises
+        :class:`NoWorkersError` when the scheduler has had no worker for
+        ``no_workers_timeout`` s with some still waiting."""
         finished = as_completed(futures, loop=client.loop)
         limit = self.no_workers_timeout
         if limit is None:
-            yield from finished
+            yield from finished.batches()
             return
         total, done = len(futures), 0
         alone_since: float | None = None
@@ -425,7 +436,7 @@ class EnsembleDask(EnsembleAlgorithm):
                 batch = finished.next_batch(block=False)
                 done += len(batch)
                 alone_since = None
-                yield from batch
+                yield batch
                 continue
             time.sleep(0.01)  # a result is taken within 10 ms of finishing
             now = time.monotonic()
@@ -446,6 +457,11 @@ class EnsembleDask(EnsembleAlgorithm):
                     done=done,
                     total=total,
                 )
+
+
+def _hold(task: _Task) -> _Task:
+    """The ensemble's task as a Dask result (what big ensembles' trajectories depend on)."""
+    return task
 
 
 def _can_warm_up(prob: Any) -> bool:

@@ -9,11 +9,13 @@ a 2-worker LocalCluster on 127.0.0.1 and closes it however it ends.
 
 from __future__ import annotations
 
+import os
 import pickle
 from collections import Counter
 
 import cloudpickle
 import numpy as np
+import pytest
 from conftest import hexagon_dict
 
 import granplug
@@ -111,3 +113,38 @@ def test_an_ode_ensemble_on_dask_equals_serial_and_builds_kernels_once_per_worke
         built = stats["built"] - before[worker]["built"]
         unpickled = stats["unpickled"] - before[worker]["unpickled"]
         assert built <= 1 and unpickled == 1, (worker, before[worker], stats, ran)
+
+
+class DieOnce:
+    """``prob_func`` that kills its worker process the first time it makes trajectory 1 (the
+    marker file says it already did), else ``inner``'s problem."""
+
+    def __init__(self, inner, marker: str):
+        self.inner, self.marker = inner, marker
+
+    def __call__(self, prob, i, repeat):
+        if i == 1 and not os.path.exists(self.marker):
+            open(self.marker, "w").close()  # noqa: SIM115 - an empty file, closed at once
+            os._exit(1)
+        return self.inner(prob, i, repeat)
+
+
+@pytest.mark.slow  # a worker restarted by its nanny (~10 s): make test-slow
+def test_an_ode_ensemble_survives_its_only_worker_dying(tmp_path):
+    """The ensemble (sent once, as a task of its own) lives on the one worker, which dies in a
+    trajectory: the restarted worker gets it again and every trajectory completes, equal to
+    the serial ones (a scattered copy would have been lost with the worker)."""
+    system = _system(INTERIOR)
+    prob = system.ode_problem((0.0, 2e-4))
+    plain = EnsembleProblem(prob, prob_func=WallSpeeds(system), output_func=keep)
+    serial = solve_ensemble(plain, "cvode-adams", trajectories=3, saveat=1e-6)
+    marker = str(tmp_path / "died")
+    ens = EnsembleProblem(prob, prob_func=DieOnce(WallSpeeds(system), marker), output_func=keep)
+    with EnsembleDask(n_workers=1) as alg:
+        dask = solve_ensemble(
+            ens, "cvode-adams", ensemble_alg=alg, trajectories=3, saveat=1e-6, catch=True
+        )
+    assert os.path.exists(marker), "the worker died once"
+    assert dask.success, dask.failures
+    for a, b in zip(serial.u, dask.u, strict=True):
+        assert np.array_equal(a[0], b[0]) and a[1] == b[1]

@@ -144,22 +144,27 @@ def main_ode(args) -> None:
     t0 = time.perf_counter()
     serial_alg.warm_up(ens.prob, ODE_ALG)
     compile_here = time.perf_counter() - t0
-    serial = [timed_ode(ens, serial_alg, args.runs) for _ in range(args.repeats)]
 
+    # the three take turns within each repeat, so that each repeat's ratios compare runs
+    # made under the same load (this machine is shared)
+    serial, dist, pooled = [], [], []
+    ctx = multiprocessing.get_context("spawn")
+    init = partial(_pool_init, True)
     t0 = time.perf_counter()
-    with EnsembleDask(n_workers=args.workers) as dask_alg:
+    with (
+        EnsembleDask(n_workers=args.workers) as dask_alg,
+        ProcessPoolExecutor(args.workers, mp_context=ctx, initializer=init) as pool,
+    ):
         start = time.perf_counter() - t0
         t1 = time.perf_counter()
         dask_alg.warm_up(ens.prob, ODE_ALG)
         warm = time.perf_counter() - t1
-        dist = [timed_ode(ens, dask_alg, args.runs) for _ in range(args.repeats)]
-        stats = dask_alg.client.run(kernel_stats)
-
-    ctx = multiprocessing.get_context("spawn")
-    init = partial(_pool_init, True)
-    with ProcessPoolExecutor(args.workers, mp_context=ctx, initializer=init) as pool:
         list(pool.map(_pool_run_ode, range(args.workers)))  # every worker started and warm
-        pooled = [timed_pool(pool, args.runs, _pool_run_ode) for _ in range(args.repeats)]
+        for _ in range(args.repeats):
+            serial.append(timed_ode(ens, serial_alg, args.runs))
+            dist.append(timed_ode(ens, dask_alg, args.runs))
+            pooled.append(timed_pool(pool, args.runs, _pool_run_ode))
+        stats = dask_alg.client.run(kernel_stats)
 
     def same(us) -> bool:
         return all(
@@ -187,13 +192,15 @@ def main_ode(args) -> None:
             f"  {name:34s} {t:7.2f}s {t / tp:6.2f} {t / ts:8.2f}  "
             f"{', '.join(f'{x:.2f}' for x in ts_all)} s"
         )
+    ratios = [d[0] / p[0] for d, p in zip(dist, pooled, strict=True)]
     print(
-        f"  Dask / pool = {td / tp:.2f}; distributed overhead {overhead * 1e3:.0f} ms per run "
-        "(worker time outside the runs)"
+        f"  Dask / pool = {td / tp:.2f} (medians); per repeat {statistics.median(ratios):.2f} "
+        f"median ({', '.join(f'{r:.2f}' for r in ratios)}); distributed overhead "
+        f"{overhead * 1e3:.0f} ms per run (worker time outside the runs)"
     )
     print(
         f"  cold costs, not in the above: compile or load here {compile_here:.1f} s; cluster "
-        f"start {start:.1f} s, warm-up on every worker {warm:.1f} s"
+        f"and pool start {start:.1f} s, warm-up on every Dask worker {warm:.1f} s"
     )
     print(
         "  kernel sets built per worker process: "

@@ -382,16 +382,17 @@ class EnsembleDask(EnsembleAlgorithm):
             payload = client.submit(
                 _hold, task, pure=False, key=f"granplug-ensemble-{os.urandom(6).hex()}"
             )
-        futures = {
-            client.submit(
-                run_trajectory,
-                payload,
-                i,
-                pure=False,
-                key=f"granplug-trajectory-{i}-{os.urandom(6).hex()}",
-            ): i
-            for i in indices
-        }
+        # every trajectory in one graph (a submit each is a message and an update each)
+        tag = os.urandom(6).hex()
+        indices = list(indices)
+        submitted = client.map(
+            run_trajectory,
+            [payload] * len(indices),
+            indices,
+            pure=False,
+            key=[f"granplug-trajectory-{i}-{tag}" for i in indices],
+        )
+        futures = dict(zip(submitted, indices, strict=True))
         try:
             for batch in self._completed(client, list(futures), as_completed):
                 # the results of a batch of finished trajectories in one request (one each

@@ -362,16 +362,34 @@ def test_sol_warns_when_the_samples_are_too_sparse_for_it(small_hexagon):
         sol(1e-4)
 
 
-def test_a_pickled_problem_solves_the_same_without_the_compiled_callbacks():
-    # a problem sent to another process (a Dask worker) leaves its compiled CVODE callbacks
-    # behind; there the stepper compiles its own RHS and calls the Python freeze condition
+def test_a_pickled_problem_keeps_its_compiled_callbacks_and_solves_the_same():
+    # a problem sent to another process (a Dask worker) names its kernels: unpickled, they are
+    # that process's, with their compiled CVODE callbacks and freeze condition, so the copy
+    # solves bit for bit as the original
     import cloudpickle
 
     system, prob = interior_problem(5, 1.5e-3, rtol=1e-8)
     copy = pickle.loads(cloudpickle.dumps(prob))
-    assert copy.f.native is None
+    assert copy.f.native is system.kernels.cvode
     here = solve(prob, saveat=[1.5e-3], progress=False)
     there = solve(copy, saveat=[1.5e-3], progress=False)
+    assert len(here.events) == len(there.events) == 6
+    assert [e.t for e in there.events] == [e.t for e in here.events]
+    np.testing.assert_array_equal(there.u, here.u)
+
+
+def test_without_its_compiled_callbacks_a_problem_solves_the_same():
+    # compiled callbacks pickled by themselves come back as None; a problem without them (made
+    # by hand, or its function replaced) has the stepper compile its own RHS
+    import cloudpickle
+
+    system, prob = interior_problem(5, 1.5e-3, rtol=1e-8)
+    assert pickle.loads(cloudpickle.dumps(system.kernels.cvode)) is None
+    bare = granplug.remake(prob, f=dataclasses.replace(prob.f, native=None))
+    bare = pickle.loads(cloudpickle.dumps(bare))
+    assert bare.f.native is None
+    here = solve(prob, saveat=[1.5e-3], progress=False)
+    there = solve(bare, saveat=[1.5e-3], progress=False)
     assert len(here.events) == len(there.events) == 6
     np.testing.assert_allclose([e.t for e in there.events], [e.t for e in here.events], atol=1e-12)
     np.testing.assert_allclose(there.u, here.u, rtol=0, atol=1e-12)

@@ -34,7 +34,10 @@ from concurrent.futures import FIRST_COMPLETED, ThreadPoolExecutor, wait
 from dataclasses import dataclass, field
 from typing import Any
 
+import numpy as np
+
 from ..errors import NoWorkersError
+from .problem import ODEProblem, remake
 from .solve import solve
 
 __all__ = [
@@ -184,12 +187,15 @@ class EnsembleAlgorithm:
     def imap(self, task: _Task, indices: Sequence[int]) -> Iterator[tuple[int, Any, dict]]:
         raise NotImplementedError
 
-    def warm_up(self, prob: Any) -> None:
-        """Run ``prob.warm_up()`` (a scenario problem builds its crystal), if it has one,
-        wherever trajectories will run, so that numba's compilation is not charged to the first
-        trajectories."""
-        if hasattr(prob, "warm_up"):
-            prob.warm_up()
+    def warm_up(self, prob: Any, alg: Any = None) -> None:
+        """Run ``prob.warm_up()`` (a scenario problem builds its crystal), if it has one, or
+        evaluate an :class:`~granplug.ode.ODEProblem`'s right-hand side once and, given the
+        ensemble's ``alg``, solve it over the first thousandth of its span, wherever
+        trajectories will run, so that numba's compilation (or loading from its disk cache)
+        and the solver's set-up are not charged to the first trajectories. The problem itself
+        is left as it was (the short solve runs on a copy of its parameters)."""
+        if _can_warm_up(prob):
+            _warm_up(prob, alg)
 
 
 class EnsembleSerial(EnsembleAlgorithm):
@@ -284,13 +290,17 @@ class EnsembleDask(EnsembleAlgorithm):
         n_workers: int | None = None,
         *,
         client: Any = None,
-        scatter_over: int = 1_000_000,
+        scatter_over: int = 16_000,
         no_workers_timeout: float | None = 60.0,
     ):
         self.address = address
         self.no_workers_timeout = no_workers_timeout
         self.n_workers = n_workers
-        self.scatter_over = scatter_over  # bytes: bigger ensembles go to the workers once
+        # bytes: a task (the ensemble's problem and functions, the solver, the solve's options)
+        # that pickles bigger goes to the cluster once per solve, and each trajectory's task
+        # then only names it and its index: deserialized once per worker, the same objects
+        # serve all its trajectories, as one process serves them serially
+        self.scatter_over = scatter_over
         self._client = client
         self._own_client = client is None
         self._cluster = None
@@ -352,11 +362,12 @@ class EnsembleDask(EnsembleAlgorithm):
             self._cluster.close()
             self._cluster = None
 
-    def warm_up(self, prob: Any) -> None:
-        """Run ``prob.warm_up()`` once on every worker (a scenario problem compiles its
-        kernels there)."""
-        if hasattr(prob, "warm_up"):
-            self.client.run(_warm_up, prob)
+    def warm_up(self, prob: Any, alg: Any = None) -> None:
+        """Warm ``prob`` up once on every worker, as :meth:`EnsembleAlgorithm.warm_up` (a
+        scenario problem compiles its kernels there; an ODE problem is unpickled there, which
+        for a crystal's loads its compiled kernels, then evaluated and briefly solved)."""
+        if _can_warm_up(prob):
+            self.client.run(_warm_up, prob, alg)
 
     def imap(self, task: _Task, indices: Sequence[int]) -> Iterator[tuple[int, Any, dict]]:
         import cloudpickle
@@ -365,45 +376,57 @@ class EnsembleDask(EnsembleAlgorithm):
         client = self.client
         payload: Any = task
         if len(cloudpickle.dumps(task)) > self.scatter_over:
-            payload = client.scatter(task, broadcast=True, hash=False)
-        futures = {
-            client.submit(
-                run_trajectory,
-                payload,
-                i,
-                pure=False,
-                key=f"granplug-trajectory-{i}-{os.urandom(6).hex()}",
-            ): i
-            for i in indices
-        }
+            # a task of its own whose result every trajectory takes, rather than scattered
+            # data: a worker fetches it once, and a copy lost with its worker is computed
+            # again from what the scheduler keeps (scattered data would be gone for good)
+            payload = client.submit(
+                _hold, task, pure=False, key=f"granplug-ensemble-{os.urandom(6).hex()}"
+            )
+        # every trajectory in one graph (a submit each is a message and an update each)
+        tag = os.urandom(6).hex()
+        indices = list(indices)
+        submitted = client.map(
+            run_trajectory,
+            [payload] * len(indices),
+            indices,
+            pure=False,
+            key=[f"granplug-trajectory-{i}-{tag}" for i in indices],
+        )
+        futures = dict(zip(submitted, indices, strict=True))
         try:
-            for fut in self._completed(client, list(futures), as_completed):
-                i = futures[fut]
-                if fut.status == "error":
-                    exc = fut.exception()
-                    if not task.catch:
-                        raise exc
-                    kind = type(exc).__name__
-                    message = str(exc)
-                    if kind == "KilledWorker":
-                        message = f"the worker process died while running it ({message})"
-                    yield i, TrajectoryFailure(i, kind, message), {"reruns": 0}
-                else:
-                    result, info = fut.result()
-                    yield i, result, info
-                fut.release()
+            for batch in self._completed(client, list(futures), as_completed):
+                # the results of a batch of finished trajectories in one request (one each
+                # cost the scheduler a round trip to the worker per trajectory)
+                ok = [fut for fut in batch if fut.status == "finished"]
+                got = dict(zip(ok, client.gather(ok), strict=True)) if ok else {}
+                for fut in batch:
+                    i = futures[fut]
+                    if fut.status == "error":
+                        exc = fut.exception()
+                        if not task.catch:
+                            raise exc
+                        kind = type(exc).__name__
+                        message = str(exc)
+                        if kind == "KilledWorker":
+                            message = f"the worker process died while running it ({message})"
+                        yield i, TrajectoryFailure(i, kind, message), {"reruns": 0}
+                    else:
+                        result, info = got[fut] if fut in got else fut.result()
+                        yield i, result, info
+                    fut.release()
         finally:
             for fut in futures:
                 if not fut.done():
                     fut.cancel()
 
-    def _completed(self, client, futures: list, as_completed) -> Iterator[Any]:
-        """The futures as they finish; raises :class:`NoWorkersError` when the scheduler has
-        had no worker for ``no_workers_timeout`` s with some still waiting."""
+    def _completed(self, client, futures: list, as_completed) -> Iterator[list]:
+        """The futures as they finish, in batches of those finished together; raises
+        :class:`NoWorkersError` when the scheduler has had no worker for
+        ``no_workers_timeout`` s with some still waiting."""
         finished = as_completed(futures, loop=client.loop)
         limit = self.no_workers_timeout
         if limit is None:
-            yield from finished
+            yield from finished.batches()
             return
         total, done = len(futures), 0
         alone_since: float | None = None
@@ -414,7 +437,7 @@ class EnsembleDask(EnsembleAlgorithm):
                 batch = finished.next_batch(block=False)
                 done += len(batch)
                 alone_since = None
-                yield from batch
+                yield batch
                 continue
             time.sleep(0.01)  # a result is taken within 10 ms of finishing
             now = time.monotonic()
@@ -437,8 +460,26 @@ class EnsembleDask(EnsembleAlgorithm):
                 )
 
 
-def _warm_up(prob: Any) -> None:
-    prob.warm_up()
+def _hold(task: _Task) -> _Task:
+    """The ensemble's task as a Dask result (what big ensembles' trajectories depend on)."""
+    return task
+
+
+def _can_warm_up(prob: Any) -> bool:
+    return hasattr(prob, "warm_up") or isinstance(prob, ODEProblem)
+
+
+def _warm_up(prob: Any, alg: Any = None) -> None:
+    if hasattr(prob, "warm_up"):
+        prob.warm_up()
+        return
+    p = copy.deepcopy(prob.p)  # the right-hand side may count its calls in p
+    du = np.empty_like(prob.u0)
+    prob.f(prob.tspan[0], prob.u0.copy(), du, p)
+    if alg is not None:
+        t0, t1 = prob.tspan
+        short = remake(prob, tspan=(t0, t0 + 1e-3 * (t1 - t0)), p=p)
+        solve(short, alg, saveat=1e-4 * (t1 - t0), progress=False)
 
 
 # --- results --------------------------------------------------------------------------------

@@ -125,7 +125,7 @@ def test_by_default_no_centres_and_a_key_error_that_says_why(default_run):
 def test_the_default_recording_is_smaller(tmp_path):
     """Without per-sample centres and with rounded arrows, the samples of a run (0.5 ms, the
     wave reflected all over the crystal) take well under two thirds of the room they take at
-    full precision with centres: the centres alone are two fifths of them."""
+    full precision with centres: the centres alone are a third of them."""
 
     def size(name: str, t_end: float, **opts) -> int:
         scenario(t_end=t_end, **opts).run(out=tmp_path / name, progress=False)

@@ -13,7 +13,7 @@ Entities (coordinates in m, as in the basin's geometry):
   :func:`granplug.app.recording.load_recording` gives exact displacements' reference). The
   centres are the static sites unless option ``displacement`` logs every sample's: a bead
   moves micrometres, about a thousandth of its radius in the paper's strikes, which no view
-  of the crystal shows, and the per-sample centres would be two fifths of the file;
+  of the crystal shows, and the per-sample centres would be a third of the file;
 - ``crystal/strikers``: the exterior strikers' centres (their own radii, orange), logged only
   if the system has strikers; a striker that starts later waits parked behind its target;
 - ``crystal/moving_walls``: one segment per moving wall (interior striker), two bead radii
@@ -203,8 +203,8 @@ class Rerun(Observer):
             bool,
             False,
             "also log every sample's bead centres, so that load_recording returns "
-            "displacements (off: beads are drawn at their sites, and the file is about two "
-            "fifths smaller)",
+            "displacements (off: beads are drawn at their sites, and the file is about a "
+            "third smaller)",
         ),
         "precision": Option(
             float,

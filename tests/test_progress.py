@@ -146,3 +146,58 @@ def test_cvode_error_lines_become_the_failures_message(capfd):
     # its text is in the one message granplug reports
     assert sol.message.startswith("CVODE: CV_TOO_MUCH_WORK (-1): CVode: At t = ")
     assert "mxstep steps taken before reaching tout" in sol.message
+
+
+class BatchEnds:
+    """An observer that notes the last time of every batch of samples it is handed."""
+
+    def __init__(self):
+        self.ends = []
+
+    def on_start(self, problem):
+        pass
+
+    def on_samples(self, ts, us):
+        self.ends.append(float(ts[-1]))
+
+    def on_sample(self, t, state):
+        self.ends.append(float(t))
+
+    def on_event(self, event):
+        pass
+
+    def on_finish(self, solution):
+        pass
+
+
+@pytest.mark.parametrize("observer_thread", [True, False])
+def test_the_bar_follows_each_batch_of_samples(monkeypatch, observer_thread):
+    """The bar is told the last time of each batch as it is integrated. (With the observers
+    on a thread the batches alternate between two blocks; the bar once read the block that had
+    just been handed over: the previous batch's times, or on the second block's first use
+    uninitialised memory, which could make a run without a terminal loop for ever.)"""
+    seen = []
+    monkeypatch.setattr(P.Bar, "update", lambda self, t: seen.append(t))
+    system = scenario_from_dict(hexagon_dict(5, t_end=2e-3, save_every=1e-6)).build_system()
+    observer = BatchEnds()
+    sol = granplug.solve(
+        system.ode_problem((0.0, 2e-3)),
+        "cvode-adams",
+        saveat=1e-6,
+        observers=[observer],
+        observer_thread=observer_thread,
+        progress=True,
+    )
+    # the first sample (t = 0) is handed over on its own, before the first batch
+    batches = observer.ends[1:]
+    assert sol.success and len(batches) == 8  # 2000 more samples in batches of 256
+    assert seen[: len(batches)] == batches
+    assert seen[-1] == sol.t[-1]  # and closed where the run ended
+
+
+@pytest.mark.parametrize("t", [np.inf, 1e300, np.nan])
+def test_a_wild_time_does_not_stop_the_bar(t):
+    bar = P.Bar(0.0, 1.0, delay=0.0, stream=io.StringIO())
+    bar.update(t)
+    bar.update(0.5)
+    bar.close(1.0)

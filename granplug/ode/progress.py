@@ -14,6 +14,7 @@ took.
 from __future__ import annotations
 
 import contextlib
+import math
 import sys
 import time
 from collections.abc import Iterator
@@ -125,10 +126,10 @@ class Bar:
             self.tqdm.update(step)
             return
         # no terminal: one line per tenth of the run, none before the delay
-        if f + 1e-12 < self.next_line:
+        if not f + 1e-12 >= self.next_line:  # (NaN too)
             return
-        while self.next_line <= f + 1e-12:
-            self.next_line += LINE_STEP
+        # the next tenth past f, computed (not stepped to: a wild f would take for ever)
+        self.next_line = (math.floor(min(f, 1.0) / LINE_STEP + 1e-11) + 1) * LINE_STEP
         elapsed = time.perf_counter() - self.start
         if elapsed < self.delay:
             return

@@ -174,12 +174,15 @@ def solve(
                 out = record.block(end - i, batch)
                 k, res = stepper.advance_batch(times, i, end, tstop, batch.t, out)
                 if k:
+                    reached = float(
+                        batch.t[k - 1]
+                    )  # read before the turn: then t is the other block
                     record.save_block(batch.t[:k], out[:k])
                     deliver.samples(batch.t[:k], out[:k])
                     batch.turn()
                     i += k
                     if bar is not None:
-                        bar.update(float(batch.t[k - 1]))
+                        bar.update(reached)
             else:
                 tout = min(times[i], tstop) if i < len(times) else tstop
                 res = stepper.advance(tout, tstop)

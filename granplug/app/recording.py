@@ -242,19 +242,15 @@ def load_recording(path: str | os.PathLike) -> RecordingArrays:
         position=position,
         velocity=velocity,
         velocity_precision=np.asarray(float(arrow_statics.get("velocity_precision_m_s", [0.0])[0])),
+        kinetic_energy=_scalars(kinetic, rows(KINETIC)),
+        total_energy=_scalars(total, rows(TOTAL)),
+        t_position=np.asarray(t_position),
+        status=np.asarray(status),
+        t_reached=np.asarray(t_reached),
+        truncated=np.asarray(truncated),
     )
     if positions is not None:
         out["displacement"] = positions.astype(np.float64) - position
-    out.update(
-        {
-            "kinetic_energy": _scalars(kinetic, rows(KINETIC)),
-            "total_energy": _scalars(total, rows(TOTAL)),
-            "t_position": np.asarray(t_position),
-            "status": np.asarray(status),
-            "t_reached": np.asarray(t_reached),
-            "truncated": np.asarray(truncated),
-        }
-    )
     return out
 
 

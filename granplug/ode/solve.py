@@ -174,9 +174,8 @@ def solve(
                 out = record.block(end - i, batch)
                 k, res = stepper.advance_batch(times, i, end, tstop, batch.t, out)
                 if k:
-                    reached = float(
-                        batch.t[k - 1]
-                    )  # read before the turn: then t is the other block
+                    # read before the turn, after which batch.t is the other block
+                    reached = float(batch.t[k - 1])
                     record.save_block(batch.t[:k], out[:k])
                     deliver.samples(batch.t[:k], out[:k])
                     batch.turn()

@@ -145,11 +145,20 @@ def _rounded(a: np.ndarray, dtype: str, precision: float) -> np.ndarray:
         rows = a.reshape(a.shape[0], -1) if a.ndim >= 2 else a.reshape(1, -1)
         peak = _finite_peak(rows)
         if peak > 0:
-            q = 2.0 ** math.floor(math.log2(2.0 * precision * peak))
+            q = quantum(precision, peak)
             out = np.empty(rows.shape, dtype=np.float32)
             _quantise(rows, q, out)
             return out.reshape(a.shape)
     return a.astype(np.float32)
+
+
+def quantum(precision: float, scale: float) -> float:
+    """The largest power of two at most 2 · ``precision`` · ``scale``: values rounded to
+    multiples of it are within ``precision`` · ``scale`` of where they were, and the low bits
+    of small ones are zeros, which compress (``solution.npz``'s samples, with ``scale`` their
+    largest magnitude; the ``rerun`` observer's arrows, with ``scale`` the colour scale's top
+    arrow)."""
+    return 2.0 ** math.floor(math.log2(2.0 * precision * scale))
 
 
 @nb.njit(cache=True, nogil=True)

@@ -69,6 +69,7 @@ import numpy as np
 
 from granplug import Observer, Option, ScenarioError, hookimpl
 from granplug.app.observers import batch_total_energy
+from granplug.app.store import quantum
 from granplug.options import positive
 from granplug.physics.measures import (
     FRONT_LAST_ROW,
@@ -248,15 +249,11 @@ class Rerun(Observer):
             self.v_max, self.v_max_why = wave_speed_scale(system)
         self.arrow_scale = self.opts["arrow"] * g.radius / self.v_max
         self.centres = self.opts["displacement"]
-        # Arrows rounded to multiples of q, the largest power of two at most 2 precision
-        # v_max arrow_scale: the velocities they stand for are within precision v_max of
-        # the solver's, and the low bits of slow beads' arrows are zeros, which compress.
+        # Arrows rounded to multiples of a power of two: the velocities they stand for are
+        # within precision v_max of the solver's (velocity_precision, m/s; 0 unrounded).
         precision = self.opts["precision"]
-        self.quantum = (
-            2.0 ** math.floor(math.log2(2.0 * precision * self.v_max * self.arrow_scale))
-            if precision > 0
-            else 0.0
-        )
+        self.quantum = quantum(precision, self.v_max * self.arrow_scale) if precision > 0 else 0.0
+        self.velocity_precision = 0.5 * self.quantum / self.arrow_scale
         self.front_members, self.front_rows, self.front_seen = _front_rows(system), 0, []
         if self.front_members is not None:
             self.front_rows = len(self.front_members[1]) - 1
@@ -357,7 +354,7 @@ class Rerun(Observer):
             rr.AnyValues(
                 arrow_scale_s=self.arrow_scale,
                 # 0: float32's own rounding only (option precision = 0)
-                velocity_precision_m_s=0.5 * self.quantum / self.arrow_scale,
+                velocity_precision_m_s=self.velocity_precision,
             ),
             static=True,
         )
@@ -774,7 +771,7 @@ class Rerun(Observer):
     def _scales_text(self, radius: float) -> str:
         rounded = (
             f", rounded so that each velocity is within "
-            f"{0.5 * self.quantum / self.arrow_scale:.3g} m/s of the solver's (option "
+            f"{self.velocity_precision:.3g} m/s of the solver's (option "
             "`precision`)"
             if self.quantum
             else ""

@@ -9,6 +9,7 @@ do the same with :func:`atomic_path`.
 
 from __future__ import annotations
 
+import contextlib
 import os
 from collections.abc import Iterator
 from contextlib import contextmanager
@@ -35,7 +36,10 @@ def atomic_path(path: str | os.PathLike) -> Iterator[Path]:
             os.close(fd)
         os.replace(tmp, path)
     finally:
-        tmp.unlink(missing_ok=True)  # gone already after the rename
+        # gone already after the rename; on a read-only file system removing a file that was
+        # never made fails too, and must not hide the error that stopped the write
+        with contextlib.suppress(OSError):
+            tmp.unlink(missing_ok=True)
 
 
 def write_text(path: str | os.PathLike, text: str) -> None:

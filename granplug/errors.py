@@ -93,18 +93,25 @@ class PhysicsWarning(UserWarning):
     """A run left the range its model holds in (an overlap beyond the Hertz law's range)."""
 
 
+class CacheWarning(UserWarning):
+    """A cache of compiled code on disk was damaged (a file cut short or garbled): it was
+    removed and its code compiled again."""
+
+
 class Interrupted(KeyboardInterrupt):
     """A run was stopped by SIGINT (Ctrl-C) or SIGTERM; it stopped at the next sample and kept
     every sample saved so far in ``solution`` (``retcode == "Interrupted"``, ``t_reached``).
-    A ``KeyboardInterrupt`` (not an ``Exception``), so that a script looping over runs stops
-    as it would anyway.
+    ``writing`` is true when the signal came after the integration had ended, while the
+    outputs were written (which then all finished). A ``KeyboardInterrupt`` (not an
+    ``Exception``), so that a script looping over runs stops as it would anyway.
     ``signal`` is the signal's number; a command-line tool exits with 128 + ``signal``."""
 
-    def __init__(self, signum: int, *, solution=None):
+    def __init__(self, signum: int, *, solution=None, writing: bool = False):
         import signal as _signal
 
         self.signal = signum
         self.solution = solution
+        self.writing = writing
         self.signal_name = _signal.Signals(signum).name
         t = f" at t = {solution.t_reached:.6g} s" if solution is not None else ""
         super().__init__(f"interrupted by {self.signal_name}{t}")

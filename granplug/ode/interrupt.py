@@ -1,9 +1,17 @@
 """Stopping a run cleanly on SIGINT (Ctrl-C) or SIGTERM.
 
-While :func:`granplug.ode.solve` integrates in the main thread, the first of these signals only
-asks the run to stop: the driver finishes at the next sample, with every sample so far, and
-raises :class:`granplug.errors.Interrupted`. Nothing is raised inside the integrator's compiled
-code or its callbacks. A second signal aborts at once, with the signal's default action.
+While :func:`granplug.ode.solve` runs in the main thread, the first of these signals only asks
+the run to stop: during the integration the driver finishes at the next sample (at the end of
+the compiled batch in progress), with every sample so far; after it, the observers still
+finish their files. Then :class:`granplug.errors.Interrupted` is raised. Nothing is raised
+inside the integrator's compiled code, its callbacks or an observer's writing. A second signal
+aborts at once, with the signal's default action, after the request's ``on_abort`` (if set)
+has said what is left undone.
+
+A caller that writes files of its own after the solve (the application's ``solution.npz`` and
+``metrics.json``) installs one request before :func:`solve`, hands it over with
+``solve(..., stop=request)`` and restores it once its writing is done, so that one request
+covers the whole run.
 """
 
 from __future__ import annotations
@@ -11,16 +19,19 @@ from __future__ import annotations
 import os
 import signal
 import threading
+from collections.abc import Callable
 
 SIGNALS = (signal.SIGINT, signal.SIGTERM)
 
 
 class StopRequest:
     """Set by the first SIGINT or SIGTERM between :meth:`install` and :meth:`restore`: true
-    once a signal asked the run to stop, ``signum`` being that signal."""
+    once a signal asked the run to stop, ``signum`` being that signal. ``on_abort(signum)``,
+    if set, is called on the second signal, just before the process ends by it."""
 
     def __init__(self) -> None:
         self.signum: int | None = None
+        self.on_abort: Callable[[int], None] | None = None
         self._previous: dict = {}
 
     def __bool__(self) -> bool:
@@ -48,9 +59,14 @@ class StopRequest:
         self._previous = {}
 
     def _handle(self, signum, frame) -> None:
-        if self:  # the second signal: abort now, as if granplug had not been there
-            for s in SIGNALS:
-                signal.signal(s, signal.SIG_DFL)
-            os.kill(os.getpid(), signum)
+        if not self:
+            self.signum = signum
             return
-        self.signum = signum
+        # the second signal: abort now, as if granplug had not been there
+        for s in SIGNALS:
+            signal.signal(s, signal.SIG_DFL)
+        try:
+            if self.on_abort is not None:
+                self.on_abort(signum)
+        finally:
+            os.kill(os.getpid(), signum)

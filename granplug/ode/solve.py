@@ -11,6 +11,7 @@ from __future__ import annotations
 import contextlib
 import copy
 import functools
+import math
 import time
 from collections.abc import Iterable
 from typing import Any
@@ -51,6 +52,7 @@ def solve(
     progress: bool | str = "auto",
     dense: bool = False,
     observer_thread: bool = True,
+    stop: StopRequest | None = None,
     **alg_options: Any,
 ) -> Solution:
     """Integrate ``prob`` with ``alg`` (an :class:`Algorithm`, a registered solver's name, or
@@ -84,12 +86,21 @@ def solve(
       ``on_finish`` run in the caller's thread. False calls them in the caller's thread, in
       turn with the integrator.
 
+    - ``stop``: a :class:`~granplug.ode.interrupt.StopRequest` the caller installed and will
+      restore, for signals to be handled alike over the caller's own writing after the solve;
+      by default the solve installs one for itself.
+
     A failure of the integrator returns a solution with ``retcode == "Failure"`` holding every
     sample saved so far; a failing observer raises :class:`~granplug.errors.ObserverError`
-    carrying that partial solution. In the main thread, SIGINT (Ctrl-C) or SIGTERM stops the
-    run at the next sample: the observers finish as after a failure, and
+    carrying that partial solution. Any other exception raised during the run (by a Python
+    right-hand side or a callback's ``affect``) comes out as it is, with the partial solution
+    as its ``solution`` attribute. Whatever ends the run, every observer whose ``on_start``
+    ran gets ``on_finish``. In the main thread, SIGINT (Ctrl-C) or SIGTERM stops the run at
+    the next sample (at the latest when the compiled batch in progress ends, the last one
+    included): the observers finish as after a failure, and
     :class:`~granplug.errors.Interrupted` is raised carrying the solution so far
-    (``retcode == "Interrupted"``); a second signal aborts at once.
+    (``retcode == "Interrupted"``); a signal while the observers write their files lets them
+    finish, then raises it too. A second signal aborts at once.
     """
     opts = {**prob.kwargs}
     if rtol is not None:
@@ -98,6 +109,7 @@ def solve(
         opts["atol"] = atol
     rtol_v = float(opts.pop("rtol", 1e-6))
     atol_v = opts.pop("atol", 1e-9)
+    _check_tolerances(rtol_v, atol_v)
     if isinstance(alg, str) or alg is None:
         alg = get_algorithm(alg or "cvode-adams")(**{**opts, **alg_options})
     elif alg_options or opts:
@@ -140,32 +152,73 @@ def solve(
                 "at the times wanted (saveat), or use cvode-adams, cvode-bdf or a scipy-* solver"
             )
         stepper.keep_dense()
-    for obs in observers:
-        _call(obs, "on_start", prob, sol=sol)
-    stepper.reset(t0, prob.u0)
-    batch = _Batch.make(stepper, n)
-    threaded = observer_thread and batch is not None and bool(observers)
-    if threaded:
-        batch.buffers = 2  # the observers read one block while the integrator fills the other
-    deliver = Delivery(observers, record, sol, threaded=threaded)
-    bar = _progress_bar(progress, t0, t1)
-
-    t = t0
-    i = 0
-    if len(times) and times[0] == t0:
-        record.save(t0, prob.u0)
-        i = 1
-    j = 0  # next preset
-    last_root: dict[int, float] = {}
-    root_tol = 1e-10 * (t1 - t0)
-    retcode, message = "Success", ""
-    stop = StopRequest.install()
+    own_stop = stop is None
+    if own_stop:
+        stop = StopRequest.install()
     try:
-        if i:
+        return _drive(
+            sol,
+            stepper,
+            record,
+            observers,
+            times,
+            (presets, callbacks, continuous),
+            wall0=wall0,
+            stop=stop,
+            progress=progress,
+            observer_thread=observer_thread,
+        )
+    finally:
+        if own_stop:
+            stop.restore()
+
+
+def _drive(
+    sol: Solution,
+    stepper: Any,
+    record: _Recorder,
+    observers: list,
+    times: np.ndarray,
+    callbacks: tuple[list, list, list],
+    *,
+    wall0: float,
+    stop: StopRequest,
+    progress: bool | str,
+    observer_thread: bool,
+) -> Solution:
+    """The driver loop of :func:`solve`, from the observers' start to their finish.
+    ``callbacks`` are the preset times (time, callback index), the callbacks and the
+    continuous callbacks' components."""
+    prob, p = sol.prob, sol.p
+    presets, callbacks, continuous = callbacks
+    t0, t1 = prob.tspan
+    n = prob.u0.size
+    started: list = []  # the observers whose on_start ran: those that get on_finish
+    deliver: Delivery | None = None
+    bar = None
+    t = t0
+    retcode, message = "Success", ""
+    try:
+        for obs in observers:
+            _call(obs, "on_start", prob, sol=sol)
+            started.append(obs)
+        stepper.reset(t0, prob.u0)
+        batch = _Batch.make(stepper, n)
+        threaded = observer_thread and batch is not None and bool(observers)
+        if threaded:
+            batch.buffers = 2  # the observers read one block while the integrator fills the other
+        deliver = Delivery(observers, record, sol, threaded=threaded)
+        bar = _progress_bar(progress, t0, t1)
+        i = 0
+        if len(times) and times[0] == t0:
+            record.save(t0, prob.u0)
+            i = 1
             deliver.sample(t0, prob.u0)
+        j = 0  # next preset
+        last_root: dict[int, float] = {}
+        root_tol = 1e-10 * (t1 - t0)
         while t < t1:
             if stop:  # SIGINT or SIGTERM: end here, at a sample, as after a failure
-                retcode, message = "Interrupted", f"interrupted by {stop.name}"
                 break
             tstop = presets[j][0] if j < len(presets) else t1
             if batch is not None and i < len(times) and times[i] <= tstop:
@@ -234,30 +287,58 @@ def solve(
                 stepper.reset(t, integ.u)
                 sol.segments.append((t, copy.deepcopy(p)))
         deliver.drain()  # the observers have seen every sample before they finish
-    except ObserverError as err:
-        deliver.close()
-        _finish(sol, record, stepper, wall0, "Failure", str(err), t)
+    except BaseException as err:
+        # whatever raised (an observer, the user's right-hand side or callback, a signal's
+        # KeyboardInterrupt outside granplug's handling): the observers still finish (a
+        # recording closes and says the run failed), and the exception carries the solution
+        if deliver is not None:
+            deliver.close()
+        if bar is not None:
+            bar.close(t)
+        failed = "Interrupted" if isinstance(err, KeyboardInterrupt) else "Failure"
+        why = str(err) if isinstance(err, ObserverError) else f"{type(err).__name__}: {err}"
+        _finish(sol, record, stepper, wall0, failed, why, t)
         _close(stepper)
-        err.solution = sol
-        # every observer still finishes (a recording closes and says the run failed); the
-        # first error is the one reported
-        for obs in observers:
+        for obs in started:  # the first error is the one reported
             with contextlib.suppress(Exception):
                 _call(obs, "on_finish", sol, sol=sol)
+        with contextlib.suppress(AttributeError, TypeError):  # an exception without __dict__
+            err.solution = sol
         raise
-    finally:
-        deliver.close()
-        stop.restore()
-        if bar is not None:
-            bar.close(t)  # the bar ends where the run did
+    deliver.close()
+    if bar is not None:
+        bar.close(t)  # the bar ends where the run did
+    if stop:
+        # asked to stop, in the middle or during the last batch: said so, never dropped
+        was = f" (the solver had failed: {message})" if retcode == "Failure" else ""
+        retcode, message = "Interrupted", f"interrupted by {stop.name}{was}"
     _finish(sol, record, stepper, wall0, retcode, message, t)
     _close(stepper)
-    # the observers' pictures and files: a phase line, not seconds of silence after the bar
+    stopped_before = bool(stop)
+    failure: ObserverError | None = None
+    # the observers' pictures and files: a phase line, not seconds of silence after the bar.
+    # A signal now lets every observer finish its files; a second one aborts.
     with phase("writing the observers' outputs", bool(bar and bar.shown and observers)):
         for obs in observers:
-            _call(obs, "on_finish", sol, sol=sol)
-    if retcode == "Interrupted":
-        raise Interrupted(stop.signum, solution=sol)
+            try:
+                _call(obs, "on_finish", sol, sol=sol)
+            except ObserverError as err:
+                failure = failure or err
+    if stop and not stopped_before:
+        sol.retcode = "Interrupted"
+        sol.message = (
+            f"interrupted by {stop.name} after the integration ended, while the observers "
+            "wrote their files (each finished)"
+        )
+    if failure is not None:
+        if sol.retcode == "Interrupted":
+            sol.message += f"; {failure}"
+        else:
+            sol.retcode, sol.message = "Failure", str(failure)
+    if stop:
+        raise Interrupted(stop.signum, solution=sol, writing=not stopped_before) from failure
+    if failure is not None:
+        raise failure
     return sol
 
 
@@ -399,19 +480,35 @@ def _call(obs, method, *args, sol, record=None) -> None:
         raise ObserverError(name, exc, solution=sol) from exc
 
 
+def _check_tolerances(rtol: float, atol: float | np.ndarray) -> None:
+    """Tolerances must be finite numbers ≥ 0 (a NaN would pass every comparison in CVODE and
+    come back as a failure in its words)."""
+    if not (math.isfinite(rtol) and rtol >= 0):
+        raise ValueError(f"rtol must be a finite number ≥ 0, got {rtol!r}")
+    a = np.asarray(atol, dtype=float)
+    if not (np.all(np.isfinite(a)) and np.all(a >= 0)):
+        bad = a if a.ndim == 0 else a[~(np.isfinite(a) & (a >= 0))][0]
+        raise ValueError(f"atol must hold finite numbers ≥ 0, got {float(bad)!r}")
+
+
 def _sample_times(saveat, t0: float, t1: float) -> np.ndarray:
     if saveat is None:
         return np.array([t0, t1])
     if np.ndim(saveat) == 0:
         dt = float(saveat)
-        if not dt > 0:
-            raise ValueError(f"saveat spacing must be > 0, got {saveat!r}")
+        if not (math.isfinite(dt) and dt > 0):
+            raise ValueError(f"saveat spacing must be a finite time > 0, got {saveat!r}")
         n = int(np.floor((t1 - t0) / dt * (1 + 1e-12))) + 1
         times = t0 + dt * np.arange(n)
         if t1 - times[-1] > 1e-9 * dt:
             times = np.append(times, t1)
         return times
-    times = np.unique(np.asarray(list(saveat), dtype=float))
+    # an array as it is (a list of it would be a Python float per sample), any other iterable
+    # read once
+    given = saveat if isinstance(saveat, np.ndarray | list | tuple) else np.fromiter(saveat, float)
+    times = np.unique(np.asarray(given, dtype=float))
+    if not np.all(np.isfinite(times)):
+        raise ValueError("saveat times must be finite numbers: got NaN or infinity")
     if times.size and (times[0] < t0 or times[-1] > t1):
         raise ValueError(f"saveat times must lie in [{t0}, {t1}]")
     return times

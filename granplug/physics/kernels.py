@@ -15,11 +15,13 @@ it for a pair of laws, cached on disk between processes where it can be (:func:`
 
 from __future__ import annotations
 
+import glob
 import hashlib
 import importlib.util
 import inspect
 import os
 import sys
+import warnings
 from pathlib import Path
 from typing import Any, NamedTuple
 
@@ -28,6 +30,7 @@ import numpy as np
 from numba import types
 from numba.experimental import structref
 
+from ..errors import CacheWarning
 from ..ode.native import Callbacks
 
 
@@ -369,6 +372,14 @@ def _generated_module(refs: list[tuple[str, str]], head: str, body: str, folder:
             pass
         finally:
             tmp.unlink(missing_ok=True)
+    elif path not in _MODULES and path.read_bytes() != text.encode():
+        # cut short or garbled: written again (a new modification time, so that numba compiles
+        # it afresh instead of trusting what it cached from the damaged file)
+        _damaged(name, f"{path} is not the source it was generated as")
+        tmp = folder / f".{name}.{os.getpid()}.tmp"
+        tmp.write_text(text, encoding="utf-8")
+        os.replace(tmp, path)
+    _heal_numba_cache()
     if path not in _MODULES:
         spec = importlib.util.spec_from_file_location(name, path)
         module = importlib.util.module_from_spec(spec)
@@ -376,6 +387,47 @@ def _generated_module(refs: list[tuple[str, str]], head: str, body: str, folder:
         spec.loader.exec_module(module)
         _MODULES[path] = module
     return _MODULES[path]
+
+
+_DAMAGED: set[str] = set()  # generated modules whose damaged cache this process warned about
+
+
+def _damaged(name: str, what: str) -> None:
+    if name not in _DAMAGED:
+        _DAMAGED.add(name)
+        warnings.warn(
+            f"the compiled kernels' cache was damaged ({what}): removed, compiling them again",
+            CacheWarning,
+            stacklevel=4,
+        )
+
+
+def _heal_numba_cache() -> None:
+    """Make numba take a damaged cache file of a generated kernel module (an index or data
+    file cut short or garbled) for a miss: warned once, the function's cache files removed,
+    the function compiled again and cached anew. Without this every later process fails
+    loading it (UnpicklingError). Other functions' caches are left to numba."""
+    from numba.core import caching
+
+    load = caching.Cache.load_overload
+    if getattr(load, "heals_granplug_kernels", False):
+        return
+
+    def load_overload(self, sig, target_context):
+        try:
+            return load(self, sig, target_context)
+        except Exception as err:
+            index = Path(getattr(getattr(self, "_cache_file", None), "_index_path", "") or "")
+            if not index.name.startswith("granplug_kernels_"):
+                raise
+            base = index.name.removesuffix(".nbi")
+            for f in index.parent.glob(f"{glob.escape(base)}.*"):  # its index and data
+                f.unlink(missing_ok=True)
+            _damaged(base.split(".")[0], f"{index}: {type(err).__name__}: {err}")
+            return None
+
+    load_overload.heals_granplug_kernels = True
+    caching.Cache.load_overload = load_overload
 
 
 def _module_source(module: str) -> str:

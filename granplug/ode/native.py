@@ -26,6 +26,13 @@ from numba.extending import intrinsic
 
 from . import sundials
 
+if nb.config.DISABLE_JIT:  # the callbacks below are compiled as the module is imported
+    raise ImportError(
+        "granplug cannot run with NUMBA_DISABLE_JIT set: CVODE's callbacks, the force kernels "
+        "and the contact laws are numba-compiled code, none of which runs uncompiled; unset "
+        "NUMBA_DISABLE_JIT"
+    )
+
 # CVODE's callback signatures (cvode.h, cvode_ls.h); N_Vector and user data as void*
 RHS_SIG = types.int32(types.float64, types.voidptr, types.voidptr, types.voidptr)
 ROOT_SIG = types.int32(types.float64, types.voidptr, types.CPointer(types.float64), types.voidptr)

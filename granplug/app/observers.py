@@ -26,6 +26,7 @@ import numpy as np
 
 from ..errors import ScenarioError
 from ..options import Option, resolve_options
+from .output_folder import output_name_problem
 
 if TYPE_CHECKING:
     from ..ode import Event, ODEProblem, Solution
@@ -152,20 +153,45 @@ class Observer:
     def __init__(self, out: str | Path = ".", **options: Any):
         self.out = Path(out)
         self.opts = resolve_options(self.options, options, prefix=self.name)
+        self.check_file_names(self.opts)
+
+    @classmethod
+    def file_options(cls) -> dict[str, Option]:
+        """The options naming files this observer writes: every ``str`` option marked
+        ``file=True`` or named ``...path``."""
+        return {
+            key: option
+            for key, option in cls.options.items()
+            if (option.file or key.endswith("path")) and option.kind is str
+        }
+
+    @classmethod
+    def check_file_names(cls, opts: dict) -> None:
+        """Raise a :class:`~granplug.errors.ScenarioError` (``key`` the option's name) for a
+        file option of ``opts`` that does not name a file inside the output folder: an
+        absolute path, ``..``, the folder itself, or an empty name where the option does not
+        take ``""`` for "none" (as an optional picture does). Called when a scenario is read,
+        so that nothing runs with a file that would land outside its folder."""
+        for key, option in cls.file_options().items():
+            value = opts.get(key)
+            if not isinstance(value, str):
+                continue
+            if value == "" and option.check is not None and option.check(""):
+                continue  # "" means no such file
+            problem = output_name_problem(value)
+            if problem is not None:
+                raise ScenarioError(f"{value!r}: {problem}", key=key)
 
     def path(self, key: str) -> Path:
         """The file named by option ``key``, inside the output folder."""
         return self.out / self.opts[key]
 
     def outputs(self) -> dict[str, Path]:
-        """The files this observer will write, by option name: every ``str`` option marked
-        ``file=True`` or named ``...path``, unless empty. The runner refuses two outputs on one
-        path before the run starts; override to leave out what a setting does not write."""
-        return {
-            key: self.path(key)
-            for key, option in self.options.items()
-            if (option.file or key.endswith("path")) and option.kind is str and self.opts.get(key)
-        }
+        """The files this observer will write, by option name: those of
+        :meth:`file_options`, unless empty. The runner refuses two outputs on one path, and a
+        path leading outside the output folder, before the run starts; override to leave out
+        what a setting does not write."""
+        return {key: self.path(key) for key in self.file_options() if self.opts.get(key)}
 
     def validate(self, system: System) -> None:
         """Raise a :class:`~granplug.errors.ScenarioError` (with ``key`` the option's name)

@@ -1,17 +1,22 @@
 """Running a scenario: build, integrate with the observers attached, measure, write outputs.
 
 Everything that can fail on bad input (plugin names, options, edges, the system itself) fails
-before the output folder is touched; a solver or observer failure mid-run still writes every
-sample saved so far.
+before the output folder is touched; a solver or observer failure mid-run, and a first signal
+at any time from the integration to the end of the writing, still writes every sample saved
+so far. The folder itself (its lock, the record of what granplug wrote there, the names a run
+may write) is :mod:`granplug.app.output_folder`'s.
 """
 
 from __future__ import annotations
 
+import contextlib
 import errno
+import functools
 import json
 import math
 import os
-import shutil
+import signal
+import sys
 import warnings
 from dataclasses import dataclass
 from pathlib import Path
@@ -20,19 +25,14 @@ from typing import Any
 import numpy as np
 
 from ..atomic import atomic_path, write_text
-from ..errors import (
-    Interrupted,
-    ObserverError,
-    OutputError,
-    PhysicsWarning,
-    ScenarioError,
-    SolverError,
-)
+from ..errors import Interrupted, OutputError, PhysicsWarning, ScenarioError, SolverError
 from ..ode import ODEProblem, Solution, solve
+from ..ode.interrupt import StopRequest
 from ..ode.progress import phase
 from ..physics import measures
 from ..physics.overlaps import largest_overlap
 from .observers import Observer, State
+from .output_folder import FolderLock, OutputRecord, claim, output_folder, planned_outputs
 from .store import round_samples, save_npz
 
 
@@ -122,7 +122,7 @@ def run_scenario(
     overwrite: bool = False,
 ):
     """See :meth:`granplug.app.scenario.Scenario.run`."""
-    out_dir = _output_folder(out) if out is not None else None
+    out_dir = output_folder(out) if out is not None else None
     system = scenario.build_system()
     check_overlaps(scenario, system)
     problem = scenario.problem(system)
@@ -132,40 +132,96 @@ def run_scenario(
     for n, observer in enumerate(observers):
         scenario.check_observer(n, observer, system)
     times = sample_times(scenario, observers)
-    keep = scenario.data["run"]["keep_samples"]
-    if out_dir is not None:
-        planned = _planned_outputs(scenario, out_dir, observers)
-        _claim(out_dir, planned, overwrite)
-        out_dir.mkdir(parents=True, exist_ok=True)
-    try:
-        sol = solve(
-            problem,
-            alg,
-            saveat=times,
-            observers=observe(system, observers),
-            save_samples=keep,
-            progress=progress,
+    run = _Run(scenario, system, problem, alg, observers, times, progress)
+    if out_dir is None:
+        return run.result(run.solve(), None)
+    planned = planned_outputs(out_dir, list(_outputs(out_dir, observers)), scenario.path)
+    with FolderLock(out_dir) as lock:
+        # From here to the end of the writing, the first SIGINT or SIGTERM stops the
+        # integration at the next sample, or lets the writing finish; a second one aborts,
+        # saying which files are missing.
+        stop = StopRequest.install()
+        stop.on_abort = functools.partial(_aborted, out_dir, list(planned), lock)
+        try:
+            claim(out_dir, planned, overwrite)
+            record = OutputRecord(out_dir, list(planned)).start()
+            try:
+                return run.into(out_dir, stop)
+            finally:
+                with contextlib.suppress(OSError):  # the record of the start still holds
+                    record.finish()
+        finally:
+            stop.restore()
+
+
+class _Run:
+    """One run's parts, solved and written (:func:`run_scenario`)."""
+
+    def __init__(self, scenario, system, problem, alg, observers, times, progress):
+        self.scenario, self.system, self.problem, self.alg = scenario, system, problem, alg
+        self.observers, self.times, self.progress = observers, times, progress
+
+    def solve(self, stop: StopRequest | None = None) -> Solution:
+        return solve(
+            self.problem,
+            self.alg,
+            saveat=self.times,
+            observers=observe(self.system, self.observers),
+            save_samples=self.scenario.data["run"]["keep_samples"],
+            progress=self.progress,
+            stop=stop,
         )
-    except (ObserverError, Interrupted) as err:
-        # every output of the samples so far, as after a solver failure
-        if out_dir is not None and err.solution is not None:
+
+    def result(self, sol: Solution, out_dir: Path | None, metrics: dict | None = None):
+        if metrics is None:
+            metrics = compute_metrics(self.scenario, self.system, sol, self.observers)
+        if not sol.success:
+            raise SolverError(sol.message, t_reached=sol.t_reached, solution=sol)
+        return RunResult(self.system, self.problem, sol, metrics, out_dir)
+
+    def into(self, out_dir: Path, stop: StopRequest):
+        """Solve and write every output into ``out_dir``, also after a failure or a signal."""
+        try:
+            sol = self.solve(stop)
+        except BaseException as err:
+            # every output of the samples so far, as after a solver failure
+            sol = getattr(err, "solution", None)
+            if sol is None:
+                raise
             cause = err.__cause__
             no_room = isinstance(cause, OSError) and cause.errno in _NO_ROOM
             try:
-                write_outputs(out_dir, scenario, system, err.solution, observers)
+                write_outputs(out_dir, self.scenario, self.system, sol, self.observers, stop)
             except OutputError:
                 if not no_room:
                     raise
             if no_room:  # the run stopped for want of room: say so, whatever else was kept
                 raise OutputError(cause.filename or out_dir, cause) from err
-        raise
-    shown = progress is True or (progress == "auto" and sol.stats.get("wall_time", 0.0) >= 2.0)
-    with phase("writing solution.npz and metrics.json", shown and out_dir is not None):
-        metrics = write_outputs(out_dir, scenario, system, sol, observers)
-    result = RunResult(system, problem, sol, metrics, out_dir)
-    if not sol.success:
-        raise SolverError(sol.message, t_reached=sol.t_reached, solution=sol)
-    return result
+            if stop and not isinstance(err, Interrupted):
+                raise Interrupted(stop.signum, solution=sol, writing=True) from err
+            raise
+        long = sol.stats.get("wall_time", 0.0) >= 2.0
+        shown = self.progress is True or (self.progress == "auto" and long)
+        with phase("writing solution.npz and metrics.json", shown):
+            metrics = write_outputs(out_dir, self.scenario, self.system, sol, self.observers, stop)
+        if stop:
+            raise Interrupted(stop.signum, solution=sol, writing=True)
+        return self.result(sol, out_dir, metrics)
+
+
+def _aborted(out_dir: Path, planned: list[Path], lock: FolderLock, signum: int) -> None:
+    """A second signal ends the run at once: say which outputs are not there."""
+    lock.release()
+    inside = out_dir.resolve()
+    missing = sorted(p.relative_to(inside).as_posix() for p in planned if not os.path.lexists(p))
+    name = signal.Signals(signum).name
+    what = f"not written: {', '.join(missing)}" if missing else "every output was there"
+    print(
+        f"granplug: aborted by {name} (a second signal); {what}; the files in {out_dir}/ are "
+        "whole (a recording ends where it was cut)",
+        file=sys.stderr,
+        flush=True,
+    )
 
 
 def check_overlaps(scenario, system) -> None:
@@ -213,43 +269,6 @@ def check_overlaps(scenario, system) -> None:
         )
 
 
-def _output_folder(out: str | Path) -> Path:
-    """``out`` as a folder a run can write into, or a ScenarioError saying why not."""
-    if not str(out).strip():
-        raise ScenarioError("the output folder is an empty name: give a folder (--out DIR)")
-    out_dir = Path(out)
-    if out_dir.exists() and not out_dir.is_dir():
-        raise ScenarioError(f"the output folder {out_dir} is a file, not a folder")
-    existing = out_dir
-    while not existing.exists():  # the nearest folder that exists, which mkdir writes into
-        existing = existing.parent
-    if not os.access(existing, os.W_OK | os.X_OK):
-        raise ScenarioError(
-            f"the output folder {out_dir} cannot be written ({existing} is read-only)"
-        )
-    return out_dir
-
-
-def _planned_outputs(scenario, out_dir: Path, observers: list[Observer]) -> dict[Path, str]:
-    """Every file the run will write, resolved, to who writes it; two on one path refused."""
-    planned: dict[Path, str] = {}
-
-    def claim(path: Path, who: str, key: str | None) -> None:
-        resolved = path.resolve()
-        if resolved in planned:
-            raise ScenarioError(
-                f"{path} would be written by both {planned[resolved]} and {who}: "
-                "give one of them another file name",
-                key=key,
-                path=scenario.path,
-            )
-        planned[resolved] = who
-
-    for path, who, key in _outputs(out_dir, observers):
-        claim(path, who, key)
-    return planned
-
-
 def _outputs(out_dir: Path, observers: list[Observer]):
     """``(path, who writes it, its key path or None)`` for every file of the run."""
     for name in CORE_OUTPUTS:
@@ -257,37 +276,6 @@ def _outputs(out_dir: Path, observers: list[Observer]):
     for n, observer in enumerate(observers):
         for key, path in observer.outputs().items():
             yield path, f"observers.{n}.{key} ({observer.name})", f"observers.{n}.{key}"
-
-
-def _claim(out_dir: Path, planned: dict[Path, str], overwrite: bool) -> None:
-    """An output folder holds one run: refuse one holding an earlier run's outputs, unless
-    ``overwrite``; then remove them first (what its metrics.json lists, and whatever this run
-    will write), so that nothing of the old run stays beside the new one."""
-    if not out_dir.is_dir():
-        return
-    old = set(planned)
-    metrics = out_dir / "metrics.json"
-    if metrics.is_file():
-        try:
-            listed = json.loads(metrics.read_text()).get("outputs", [])
-        except (OSError, ValueError, AttributeError):
-            listed = []
-        old |= {(out_dir / name).resolve() for name in listed if isinstance(name, str)}
-    present = sorted(p for p in old if p.exists() and p.is_relative_to(out_dir.resolve()))
-    if not present:
-        return
-    if not overwrite:
-        names = ", ".join(p.relative_to(out_dir.resolve()).as_posix() for p in present[:4])
-        more = f" and {len(present) - 4} more" if len(present) > 4 else ""
-        raise ScenarioError(
-            f"the output folder {out_dir} holds an earlier run's outputs ({names}{more}): "
-            "choose another folder, or overwrite them (--overwrite)"
-        )
-    for p in present:
-        if p.is_dir():
-            shutil.rmtree(p)
-        else:
-            p.unlink()
 
 
 def compute_metrics(
@@ -347,13 +335,17 @@ def compute_metrics(
         why = (
             "the run kept only its last sample (run.keep_samples = false): the energy and "
             "front observers measure it as the run goes"
-            if not scenario.data["run"]["keep_samples"]
+            if sol.stats.get("samples", len(sol.t)) > 1
             else "fewer than two samples"
         )
         for key in ("max_kinetic_energy", "energy_drift", "front_speed"):
             reasons[key] = why
+    # from a single sample, a drift or a front's speed is no measure, whoever computes it
+    unmeasured = {"energy_drift", "front_speed"} if sol.stats.get("samples", 2) < 2 else set()
     for o in observers:
         for key, value in o.result().items():
+            if key in unmeasured:
+                continue
             if m.get(key) is None or _nonfinite(m[key]):
                 m[key] = value
                 reasons.setdefault(key, f"not a finite number from observer {o.name!r}")
@@ -416,18 +408,12 @@ def _energies(system, sol: Solution) -> tuple[np.ndarray, np.ndarray]:
     return (np.atleast_1d(system.kinetic_energy(sol.u)), np.atleast_1d(system.total_energy(sol.u)))
 
 
-def write_outputs(out_dir, scenario, system, sol, observers) -> dict:
-    """Write ``solution.npz`` and ``metrics.json`` into ``out_dir`` (if not None)."""
+def write_outputs(out_dir, scenario, system, sol, observers, stop=None) -> dict:
+    """Write ``solution.npz`` and then ``metrics.json`` into ``out_dir``; returns the metrics.
+    A stop request ``stop`` (:class:`~granplug.ode.interrupt.StopRequest`) that fires while
+    they are written lets both finish, and ``metrics.json`` then says the run was
+    interrupted."""
     energies = _energies(system, sol)
-    metrics = compute_metrics(scenario, system, sol, observers, energies)
-    if out_dir is None:
-        return metrics
-    inside = out_dir.resolve()
-    metrics["outputs"] = [
-        p.resolve().relative_to(inside).as_posix()
-        for p, _, _ in _outputs(out_dir, observers)
-        if p.resolve().is_relative_to(inside)
-    ]
     rows = (
         system.rows_from(system.strikers[0].target, system.strikers[0].direction)
         if system.strikers
@@ -460,12 +446,32 @@ def write_outputs(out_dir, scenario, system, sol, observers) -> dict:
                 },
                 compress=run["compress"],
             )
-        text = json.dumps(metrics, indent=2, default=_json, allow_nan=False)
+        _stopped_while_writing(sol, stop)
+        metrics = compute_metrics(scenario, system, sol, observers, energies)
+        inside = out_dir.resolve()
+        metrics["outputs"] = [
+            p.resolve().relative_to(inside).as_posix() for p, _, _ in _outputs(out_dir, observers)
+        ]
         path = out_dir / "metrics.json"
-        write_text(path, text)
+        write_text(path, json.dumps(metrics, indent=2, default=_json, allow_nan=False))
+        if _stopped_while_writing(sol, stop):  # metrics.json says so too
+            metrics.update(retcode=sol.retcode, message=sol.message)
+            write_text(path, json.dumps(metrics, indent=2, default=_json, allow_nan=False))
     except OSError as err:
         raise OutputError(path, err) from None
     return metrics
+
+
+def _stopped_while_writing(sol: Solution, stop) -> bool:
+    """Mark ``sol`` interrupted if ``stop`` fired after it was last marked; True if so."""
+    if not stop or sol.retcode == "Interrupted":
+        return False
+    sol.retcode = "Interrupted"
+    sol.message = (
+        f"interrupted by {stop.name} after the integration ended, while the outputs were "
+        "written (each finished)"
+    )
+    return True
 
 
 def _json(obj):

@@ -170,7 +170,8 @@ def test_a_crystal_too_large_for_the_memory_is_refused_before_it_is_built():
         scenario_from_dict({"basin": {"shape": "hexagon", "size": 100_000}}).build_system()
     message = str(err.value)
     beads = 3 * 100_000 * 99_999 + 1
-    assert message.startswith(f"[basin.size] a run of {beads:,} beads needs about ")
+    samples = round(2e-3 / 2.5e-7) + 1  # the default t_end and save_every
+    assert message.startswith(f"[basin.size] a run of {beads:,} beads and {samples:,} samples ")
     assert re.search(r"more than the [0-9.]+ GB available: lower basin.size", message)
 
 

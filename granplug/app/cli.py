@@ -8,7 +8,6 @@ import json
 import os
 import signal
 import sys
-import tomllib
 import warnings
 from pathlib import Path
 
@@ -22,8 +21,10 @@ from ..errors import (
     SolverError,
 )
 from ..ode.ensemble import EnsembleDask, EnsembleSerial
+from .observers import picture_format
+from .output_folder import output_folder
 from .plugins import get_plugins
-from .scenario import load_scenario, parse_value
+from .scenario import load_scenario, parse_value, read_toml
 from .sweep import load_sweep, run_sweep
 
 
@@ -55,20 +56,18 @@ def _overrides(args: argparse.Namespace) -> dict:
 def cmd_run(args: argparse.Namespace) -> int:
     overrides = _overrides(args)
     if args.v0 is not None:
-        try:
-            n = len(tomllib.loads(Path(args.file).read_text()).get("strikers", []))
-        except (OSError, tomllib.TOMLDecodeError):
-            n = 0  # load_scenario reports the file's problem
-        if n == 0 and Path(args.file).exists():
+        strikers = read_toml(args.file).get("strikers", [])  # reports the file's problem
+        n = len(strikers) if isinstance(strikers, list) else 0
+        if n == 0:
             raise ScenarioError(
                 "--v0 given but the scenario has no [[strikers]]", key="strikers", path=args.file
             )
         overrides.update({f"strikers.{k}.v0": args.v0 for k in range(n)})
     scenario = load_scenario(args.file, overrides=overrides)
     progress = False if args.no_progress else ("auto" if not args.progress else True)
-    # While it integrates, the driver turns the first SIGINT/SIGTERM into a clean stop at the
-    # next sample; at any other moment (set-up, writing the outputs) a signal ends the process
-    # at once: there is nothing to save yet, or the files are being written atomically.
+    # From the moment the output folder is taken to the end of the writing, the run turns the
+    # first SIGINT/SIGTERM into a clean stop at the next sample (or lets the writing finish);
+    # before it (set-up) a signal ends the process at once: there is nothing to save yet.
     previous = {s: signal.signal(s, _abort) for s in (signal.SIGINT, signal.SIGTERM)}
     try:
         result = scenario.run(args.out, progress=progress, overwrite=args.overwrite)
@@ -104,6 +103,7 @@ def _abort(signum, frame) -> None:
 def cmd_sweep(args: argparse.Namespace) -> int:
     """Run a sweep file's combinations (see :mod:`granplug.app.sweep`) into ``args.out``."""
     sweep = load_sweep(args.file)
+    output_folder(args.out)
     if args.scheduler is not None and args.workers is not None:
         raise ScenarioError(
             "--scheduler and --workers exclude each other: an existing cluster has its own workers"
@@ -114,10 +114,12 @@ def cmd_sweep(args: argparse.Namespace) -> int:
         alg = EnsembleSerial()
     else:
         alg = EnsembleDask(address=args.scheduler, n_workers=args.workers)
-    stopped = [signal.SIGINT]
+    stopped: list[int] = []
 
     def on_signal(signum, frame):  # SIGTERM ends a sweep as Ctrl-C does
-        stopped[0] = signum
+        stopped.append(signum)
+        # raised to end a wait at once; a KeyboardInterrupt raised where Python ignores
+        # exceptions (a finalizer) is lost, and the sweep then stops at its next row
         raise KeyboardInterrupt
 
     # both taken over, as `granplug run` does: a process started in the background of a
@@ -126,10 +128,16 @@ def cmd_sweep(args: argparse.Namespace) -> int:
     try:
         with alg:
             result = run_sweep(
-                sweep, args.out, ensemble_alg=alg, resume=args.resume, progress=not args.no_progress
+                sweep,
+                args.out,
+                ensemble_alg=alg,
+                resume=args.resume,
+                progress=not args.no_progress,
+                stop=lambda: stopped[0] if stopped else None,
             )
     except KeyboardInterrupt as exc:
-        signum = getattr(exc, "signal", stopped[0])  # Interrupted: a run in this process
+        # Interrupted: a run in this process stopped, or the sweep between runs
+        signum = getattr(exc, "signal", stopped[0] if stopped else signal.SIGINT)
         print(
             f"granplug: sweep interrupted by {signal.Signals(signum).name}; the finished "
             f"runs are in {args.out}/results.csv (run again with --resume for the others)",
@@ -149,6 +157,11 @@ def cmd_sweep(args: argparse.Namespace) -> int:
             f"  re-ran {result.stale} runs whose rows were computed from an earlier version of "
             "the scenario (the base file or granplug's model changed)"
         )
+    if result.edited:
+        print(
+            f"  re-ran {result.edited} runs whose rows' swept values were not those of their "
+            "run id (edited by hand)"
+        )
     for row in result.failed:
         values = ", ".join(f"{k} = {row[k]!r}" for k in sweep.keys)
         print(f"  failed: {values}: {row['error']}")
@@ -164,6 +177,7 @@ def cmd_show(args: argparse.Namespace) -> int:
     from .pictures import draw_setup  # deferred for start-up time: matplotlib takes ~1 s
 
     scenario = load_scenario(args.file, overrides=_overrides(args))
+    _picture_file(args.output)
     system = scenario.build_system()
     title = args.title if args.title is not None else (scenario.title or Path(args.file).name)
     path = draw_setup(system, args.output, title=title)
@@ -179,6 +193,23 @@ def cmd_show(args: argparse.Namespace) -> int:
         parts.append(f"{n_moving} moving walls")
     print(f"{scenario.title or args.file}: {', '.join(parts)} -> {path}")
     return 0
+
+
+def _picture_file(name: str) -> None:
+    """``show -o``'s file: a picture suffix, a folder that exists and can be written, not a
+    folder itself (a ScenarioError, as ``run`` refuses a folder it cannot write into)."""
+    path = Path(name)
+    if path.is_dir():
+        raise ScenarioError(f"-o {name}: that is a folder; give a picture file (e.g. setup.png)")
+    try:
+        picture_format(path)
+    except ValueError as err:
+        raise ScenarioError(f"-o {name}: {err}") from None
+    folder = path.parent
+    if not folder.is_dir():
+        raise ScenarioError(f"-o {name}: the folder {folder} does not exist")
+    if not os.access(folder, os.W_OK | os.X_OK):
+        raise ScenarioError(f"-o {name}: the folder {folder} cannot be written")
 
 
 def cmd_view(args: argparse.Namespace) -> int:
@@ -371,6 +402,10 @@ def _main(args: argparse.Namespace) -> int:
     except GranplugError as err:
         print(f"granplug: error: {err}", file=sys.stderr)
         return 1
+    except OSError as err:  # a file granplug reads or writes outside a run's outputs
+        where = f"{err.filename}: " if err.filename else ""
+        print(f"granplug: error: {where}{err.strerror or err}", file=sys.stderr)
+        return 1
     except Interrupted as err:
         print(f"granplug: {_interrupted(err, args)}", file=sys.stderr)
         return 128 + err.signal
@@ -392,6 +427,12 @@ def _interrupted(err: Interrupted, args: argparse.Namespace) -> str:
     where = (
         f"; outputs for {len(sol.t):,} samples in {args.out}/" if getattr(args, "out", None) else ""
     )
+    if err.writing:
+        return (
+            f"interrupted by {err.signal_name} while the outputs were written, after the "
+            f"integration had reached {sol.t_reached * 1e3:.4g} ms of {t_end * 1e3:.4g} ms: "
+            f"each output was finished{where}"
+        )
     return (
         f"interrupted by {err.signal_name} at {sol.t_reached * 1e3:.4g} ms of "
         f"{t_end * 1e3:.4g} ms{where}"

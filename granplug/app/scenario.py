@@ -69,8 +69,8 @@ RUN = {
         list,
         None,
         "explicit sample times, s (instead of save_every)",
-        check=lambda v: all(isinstance(x, int | float) and x >= 0 for x in v),
-        expect="a list of times ≥ 0 (s)",
+        check=lambda v: len(v) > 0 and all(isinstance(x, int | float) and x >= 0 for x in v),
+        expect="a list of at least one time ≥ 0 (s)",
     ),
     "rtol": Option(
         float,
@@ -151,6 +151,8 @@ class Scenario:
         if count is not None:
             check_memory(count, d["run"], self.path)
         geometry = _at("basin", self.path, basin.geometry)
+        if count is None:
+            check_memory(geometry.n_beads, d["run"], self.path)
         check_geometry(geometry, _who(pl, "basin", b["shape"]))
         mats = d["materials"]
         beads = [pl.get("material", mats["beads"])] * geometry.n_beads
@@ -258,28 +260,41 @@ BYTES_PER_BEAD = 1500
 """Memory a bead costs besides its samples, bytes: the crystal's arrays (~300) and CVODE's
 vectors (up to 23 state-sized vectors of 4 numbers a bead for Adams at order 12)."""
 
+BYTES_PER_SAMPLE = 320
+"""Memory a sample costs whatever the crystal's size and ``keep_samples``, bytes: its time in
+the run's grid and the copies made while the observers' times are merged in (~40), the
+solution's list of times (~32), and the observers' series kept to the end (the energy
+observer's three numbers and the front observer's row maxima, ~220)."""
+
 
 def check_memory(n_beads: int, run: dict, path: str | None = None) -> None:
     """Refuse a run whose arrays would not fit in the memory available now, with the estimate:
-    :data:`BYTES_PER_BEAD` per bead, and with ``keep_samples`` twice 4 × 8 bytes per bead and
-    sample (the samples, and their copy while solution.npz is written)."""
+    :data:`BYTES_PER_BEAD` per bead, :data:`BYTES_PER_SAMPLE` per sample, and with
+    ``keep_samples`` twice 4 × 8 bytes per bead and sample (the samples, and their copy while
+    solution.npz is written)."""
     available = _available_memory()
     if available is None:
         return
-    if run.get("saveat") is not None:
+    explicit = run.get("saveat") is not None
+    if explicit:
         samples = len(run["saveat"])
     else:
         samples = int(min(run["t_end"] / run["save_every"], 1e18)) + 1
     base = n_beads * BYTES_PER_BEAD
+    per_sample = samples * BYTES_PER_SAMPLE
     kept = 2 * 32 * n_beads * samples if run.get("keep_samples", True) else 0
-    if base + kept <= available:
+    if base + per_sample + kept <= available:
         return
-    part = f" ({kept / 1e9:.3g} GB of it for {samples:,} samples)" if kept else ""
+    key = "run.saveat" if explicit else "run.save_every"
+    fewer = f"save fewer samples ({key})"
+    if kept:
+        fewer += " or set run.keep_samples = false"
     raise ScenarioError(
-        f"a run of {n_beads:,} beads needs about {(base + kept) / 1e9:.3g} GB of memory{part}, "
-        f"more than the {available / 1e9:.3g} GB available: lower basin.size"
-        + (", save fewer samples (run.save_every) or set run.keep_samples = false" if kept else ""),
-        key="basin.size" if base > available else "run.save_every",
+        f"a run of {n_beads:,} beads and {samples:,} samples needs about "
+        f"{(base + per_sample + kept) / 1e9:.3g} GB of memory ({(per_sample + kept) / 1e9:.3g} "
+        f"GB of it for the samples), more than the {available / 1e9:.3g} GB available: "
+        + ("lower basin.size" if base > available else fewer),
+        key="basin.size" if base > available else key,
         path=path,
     )
 
@@ -321,15 +336,57 @@ def load_scenario(
     ``overrides`` maps dotted key paths (``"strikers.0.v0"``) to values applied before
     checking."""
     path = str(path)
+    raw = read_toml(path)
+    return scenario_from_dict(raw, path=path, overrides=overrides, plugins=plugins)
+
+
+MAX_NESTING = 16
+"""How deep a scenario's tables and arrays may nest (every real one nests 4 at most)."""
+
+
+def read_toml(path: str | Path, what: str = "scenario") -> dict:
+    """The TOML file at ``path`` as nested dicts; a file that cannot be read, is not UTF-8
+    text, is not TOML or nests deeper than :data:`MAX_NESTING` is a one-line ScenarioError
+    (``what`` names the file's kind in it)."""
+    path = str(path)
     try:
-        text = Path(path).read_text()
+        text = Path(path).read_bytes().decode("utf-8")
     except OSError as err:
-        raise ScenarioError(f"cannot read the scenario: {err.strerror}", path=path) from None
+        raise ScenarioError(f"cannot read the {what}: {err.strerror}", path=path) from None
+    except UnicodeDecodeError as err:
+        raise ScenarioError(
+            f"not valid TOML: the file is not UTF-8 text (byte {err.start} is "
+            f"0x{err.object[err.start]:02x}); TOML files are UTF-8",
+            path=path,
+        ) from None
     try:
         raw = tomllib.loads(text)
     except tomllib.TOMLDecodeError as err:
         raise ScenarioError(f"not valid TOML: {err}", path=path) from None
-    return scenario_from_dict(raw, path=path, overrides=overrides, plugins=plugins)
+    except RecursionError:
+        raise ScenarioError(
+            f"not valid TOML here: arrays or tables nested too deeply to read (a scenario "
+            f"nests at most {MAX_NESTING} deep)",
+            path=path,
+        ) from None
+    _check_nesting(raw, path)
+    return raw
+
+
+def _check_nesting(raw: Any, path: str | None) -> None:
+    """Refuse tables and arrays nested deeper than :data:`MAX_NESTING` (walked without
+    recursion: the checks and copies after this one recurse)."""
+    stack = [(raw, 1)]
+    while stack:
+        value, depth = stack.pop()
+        children = value.values() if isinstance(value, dict) else value
+        if depth > MAX_NESTING:
+            raise ScenarioError(
+                f"tables or arrays nest deeper than {MAX_NESTING} levels: no scenario key "
+                "takes such a value",
+                path=path,
+            )
+        stack.extend((v, depth + 1) for v in children if isinstance(v, dict | list))
 
 
 TITLE_KEPT_FOR = ("title", "run", "observers")
@@ -371,6 +428,10 @@ def scenario_from_dict(
     plugins: Plugins | None = None,
 ) -> Scenario:
     """Check a scenario given as nested dicts (the TOML file's structure)."""
+    _check_nesting(raw, path)
+    for value in (overrides or {}).values():
+        if isinstance(value, dict | list):
+            _check_nesting(value, path)
     raw = copy.deepcopy(raw)
     for key, value in (overrides or {}).items():
         set_key(raw, key, value, path=path)
@@ -423,6 +484,9 @@ def scenario_from_dict(
         _plugin_table(pl, "observer", "kind", o, f"observers.{n}", path, required=True)
         for n, o in enumerate(_tables(d["observers"], "observers", path))
     ]
+    for n, o in enumerate(d["observers"]):
+        cls = pl.get("observer", o["kind"])
+        _at(f"observers.{n}", path, lambda cls=cls, o=o: cls.check_file_names(o))
     return Scenario(d, path=path, plugins=plugins)
 
 
@@ -481,7 +545,7 @@ def parse_value(text: str) -> Any:
     the text itself."""
     try:
         return tomllib.loads(f"v = {text}")["v"]
-    except tomllib.TOMLDecodeError:
+    except (tomllib.TOMLDecodeError, RecursionError):
         return text
 
 

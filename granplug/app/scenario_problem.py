@@ -14,17 +14,15 @@ layer.
 from __future__ import annotations
 
 import os
-import tomllib
 from dataclasses import dataclass, field
-from pathlib import Path
 from typing import Any
 
 import numpy as np
 
-from ..errors import GranplugError, ScenarioError
+from ..errors import GranplugError
 from ..ode import solve
 from .runner import RunResult
-from .scenario import Scenario, scenario_from_dict
+from .scenario import Scenario, read_toml, scenario_from_dict
 
 
 @dataclass(frozen=True)
@@ -47,14 +45,7 @@ class ScenarioProblem:
     @classmethod
     def from_file(cls, path: str | os.PathLike, overrides: dict | None = None) -> ScenarioProblem:
         """The scenario TOML file at ``path`` (a ``[sweep]`` table in it is left out)."""
-        try:
-            raw = tomllib.loads(Path(path).read_text(encoding="utf-8"))
-        except OSError as err:
-            raise ScenarioError(
-                f"cannot read the scenario: {err.strerror}", path=str(path)
-            ) from None
-        except tomllib.TOMLDecodeError as err:
-            raise ScenarioError(f"not valid TOML: {err}", path=str(path)) from None
+        raw = read_toml(path)
         raw.pop("sweep", None)
         return cls(raw, dict(overrides or {}), str(path))
 

@@ -35,6 +35,7 @@ import json
 import math
 import os
 import tomllib
+from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -42,7 +43,7 @@ from typing import Any
 import numpy as np
 
 from ..atomic import atomic_path
-from ..errors import ScenarioError
+from ..errors import Interrupted, ScenarioError
 from ..ode.ensemble import (
     EnsembleAlgorithm,
     EnsembleProblem,
@@ -50,7 +51,8 @@ from ..ode.ensemble import (
     TrajectoryFailure,
     iter_ensemble,
 )
-from .scenario import scenario_from_dict, set_key
+from .output_folder import FolderLock, output_folder
+from .scenario import read_toml, scenario_from_dict, set_key
 from .scenario_problem import ScenarioProblem
 
 RESULTS = "results.csv"
@@ -125,13 +127,15 @@ class SweepResult:
     """What :func:`run_sweep` did: the table's ``path``, its ``rows`` for this sweep's runs in
     product order (dicts of the CSV's columns, numbers as floats), how many runs it
     ``ran`` now and how many it ``skipped`` (already in the table), how many of those it ran
-    were ``stale`` (a row of an earlier scenario, re-run), and the ``pictures``."""
+    were ``stale`` (a row of an earlier scenario, re-run) or ``edited`` (a row whose swept
+    values are not those of its run id, re-run), and the ``pictures``."""
 
     path: Path
     rows: list[dict]
     ran: int = 0
     skipped: int = 0
     stale: int = 0
+    edited: int = 0
     pictures: list[Path] = field(default_factory=list)
 
     @property
@@ -168,13 +172,7 @@ def load_sweep(path: str | os.PathLike) -> Sweep:
     """Read a sweep file (a scenario with a ``[sweep]`` table) and check its ranges; see
     :func:`validate_sweep` for the check of every combination."""
     path = str(path)
-    try:
-        raw = tomllib.loads(Path(path).read_text(encoding="utf-8"))
-    except OSError as err:
-        raise ScenarioError(f"cannot read the sweep file: {err.strerror}", path=path) from None
-    except tomllib.TOMLDecodeError as err:
-        raise ScenarioError(f"not valid TOML: {err}", path=path) from None
-    return sweep_from_dict(raw, path=path)
+    return sweep_from_dict(read_toml(path, "sweep file"), path=path)
 
 
 def sweep_from_dict(raw: dict, *, path: str | None = None) -> Sweep:
@@ -398,22 +396,32 @@ def run_sweep(
     resume: bool = False,
     progress: bool = True,
     pictures: bool = True,
+    stop: Callable[[], int | None] | None = None,
 ) -> SweepResult:
     """Run every combination of ``sweep`` on ``ensemble_alg`` (default: serially here) and
     write ``out/results.csv`` row by row as runs finish, then the curves as PNG (see the
-    module's doc). A failing run is recorded with its error and the others go on.
+    module's doc). A failing run is recorded with its error and the others go on. The sweep
+    holds its folder's lock (:class:`~granplug.app.output_folder.FolderLock`) throughout: a
+    second sweep or run into it is refused.
 
     Without ``resume`` an existing table is an error (nothing is overwritten); with it, the
-    runs whose rows say ``ok`` and whose ``digest`` still matches the scenario are skipped,
-    the rest (failed, missing, or computed from an earlier version of the scenario) run again
-    and the table ends with one row per run."""
+    runs whose rows say ``ok``, whose swept values are those of their run id and whose
+    ``digest`` still matches the scenario are skipped, the rest (failed, missing, edited, or
+    computed from an earlier version of the scenario) run again and the table ends with one
+    row per run. ``stop``, if given, is asked after each row: a signal number it returns
+    ends the sweep there (:class:`~granplug.errors.Interrupted`)."""
     invalid = validate_sweep(sweep)
+    out = output_folder(out)
+    with FolderLock(out):
+        return _run_sweep(sweep, out, invalid, ensemble_alg, resume, progress, pictures, stop)
+
+
+def _run_sweep(sweep, out, invalid, ensemble_alg, resume, progress, pictures, stop):
     runs = sweep.runs()
-    out = Path(out)
     table_path = out / RESULTS
     columns = ["run_id", *sweep.keys, *METRIC_COLUMNS]
     done: dict[str, dict] = {}
-    stale = 0
+    stale = edited = 0
     digests = {r.id: _digest(sweep, r) for r in runs}  # once: each copies the base scenario
     if table_path.exists():
         if not resume:
@@ -423,10 +431,15 @@ def run_sweep(
                 path=str(table_path),
             )
         kept = [r for r in read_table(table_path, columns) if r["status"] == "ok"]
-        done = {r["run_id"]: r for r in kept if r.get("digest") == digests.get(r["run_id"])}
-        stale = sum(1 for r in kept if r["run_id"] in digests and r["run_id"] not in done)
+        # a row counts only for the run its swept values are (a value edited by hand is not
+        # the run that row's numbers came from)
+        ours = {r.id: r for r in runs}
+        mine = [r for r in kept if r["run_id"] in ours]
+        genuine = [r for r in mine if _cells(ours[r["run_id"]].values) == _cells(r, sweep.keys)]
+        edited = len(mine) - len(genuine)
+        done = {r["run_id"]: r for r in genuine if r.get("digest") == digests[r["run_id"]]}
+        stale = len(genuine) - len(done)
         _rewrite(table_path, columns, list(done.values()))
-    out.mkdir(parents=True, exist_ok=True)
     todo = [r for r in runs if r.id not in done]
     by_index = {r.index: r for r in runs}
     rows: dict[str, dict] = {}
@@ -466,6 +479,9 @@ def run_sweep(
                 bar.update(1)
                 if fields["status"] == "failed":
                     bar.write(f"run {run.id} {_describe(run.values)} failed: {fields['error']}")
+                signum = stop() if stop is not None else None
+                if signum is not None:  # a signal between runs: the rows so far are kept
+                    raise Interrupted(signum)
     finally:
         table.close()
         bar.close()
@@ -483,10 +499,16 @@ def run_sweep(
         ran=len(todo),
         skipped=len(runs) - len(todo),
         stale=stale,
+        edited=edited,
     )
     if pictures:
         result.pictures = draw_sweep(sweep, result.rows, out)
     return result
+
+
+def _cells(values: dict, keys: list[str] | None = None) -> list[str]:
+    """Swept values as the table's cells hold them (csv writes ``str`` of each)."""
+    return [v if isinstance(v, str) else str(v) for v in (values[k] for k in keys or values)]
 
 
 def _digest(sweep: Sweep, run: SweepRun) -> str:

@@ -26,6 +26,8 @@ GRPC_PORT = 9876
 """Rerun's default gRPC port: the web viewer page reads the recording from it."""
 WEB_PORT = 9090
 """Rerun's default port of the web viewer's page."""
+RRD_MAGIC = b"RRF"
+"""How every ``.rrd`` file Rerun writes begins (``RRF2`` today)."""
 
 
 def find_recording(path: str | os.PathLike) -> Path:
@@ -42,11 +44,19 @@ def find_recording(path: str | os.PathLike) -> Path:
         if len(found) > 1:
             names = ", ".join(f.name for f in found)
             raise GranplugError(f"{p}/ holds several recordings ({names}): name one of them")
-        return found[0]
-    if not p.exists():
+        p = found[0]
+    elif not p.exists():
         raise GranplugError(f"no such file or folder: {p}")
-    if p.suffix != ".rrd":
+    elif p.suffix != ".rrd":
         raise GranplugError(f"{p} is not a recording (.rrd file)")
+    try:
+        with p.open("rb") as f:
+            head = f.read(len(RRD_MAGIC))
+    except OSError as err:
+        raise GranplugError(f"cannot read {p}: {err.strerror}") from None
+    if head != RRD_MAGIC:
+        what = "is empty" if not head else "does not start as one does (RRF)"
+        raise GranplugError(f"{p} is not a Rerun recording: the file {what}")
     return p
 
 

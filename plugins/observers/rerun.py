@@ -823,7 +823,7 @@ def _check_space(path, need: int, flush=None) -> None:
         raise OSError(
             errno.ENOSPC,
             f"No space left on device: {free / 1e6:.2f} MB free, the recording's next batch "
-            f"needs about {need / 1e6:.2f} MB",
+            f"needs about {need / 1e6:.2f} MB and its end keeps {_RESERVE / 1e6:.2f} MB",
             str(path),
         )
 

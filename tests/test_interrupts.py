@@ -18,7 +18,9 @@ import numpy as np
 import pytest
 from test_atomic_outputs import check_whole
 
+from granplug.app.output_folder import FolderLock
 from granplug.app.recording import IncompleteRecordingWarning, load_recording
+from granplug.errors import ScenarioError
 
 SAVE_EVERY = 1e-5
 T_END = 0.05  # long enough (several seconds of integration) to be interrupted in the middle
@@ -210,3 +212,184 @@ def test_ctrl_c_to_a_dask_sweep_leaves_its_workers_quiet(tmp_path):
         f"granplug: sweep interrupted by SIGINT; the finished runs are in {out}/results.csv "
         "(run again with --resume for the others)"
     ]
+
+
+# --- a signal while the outputs are written -------------------------------------------------
+WRITING = SCENARIO.replace(f"t_end = {T_END}", "t_end = 0.01").replace(
+    f"save_every = {SAVE_EVERY}", "save_every = 1e-6"
+)
+N_WRITING = 10_001  # samples of WRITING: enough that solution.npz takes a while to write
+OUTPUTS = ["energy.csv", "energy.png", "metrics.json", "run.rrd", "solution.npz"]
+
+
+def run_until(tmp_path, line_part: str, signals: list[int]):
+    """Run WRITING with its phase lines shown; send ``signals`` (50 ms apart) once stderr shows
+    a line holding ``line_part``. Returns the process, its stderr and the output folder."""
+    scenario = tmp_path / "s.toml"
+    scenario.write_text(WRITING)
+    out = tmp_path / "out"
+    proc = subprocess.Popen(
+        [sys.executable, "-m", "granplug.app.cli", "run", str(scenario), "--out", str(out)]
+        + ["--progress"],
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+        env={**os.environ, "PYTHONWARNINGS": "ignore", "RUST_LOG": "off"},
+    )
+    seen = []
+    for line in proc.stderr:
+        seen.append(line)
+        if line.startswith(f"granplug: {line_part} ...") or line.endswith(f"{line_part} ...\n"):
+            for n, sig in enumerate(signals):
+                if n:
+                    time.sleep(0.05)
+                proc.send_signal(sig)
+            break
+    else:
+        raise AssertionError(f"no phase line {line_part!r} in {''.join(seen)}")
+    _, rest = proc.communicate(timeout=120)
+    return proc, "".join(seen) + rest, out
+
+
+@pytest.mark.parametrize(
+    ("phase", "sig"),
+    [
+        ("writing the observers' outputs", signal.SIGINT),
+        ("writing solution.npz and metrics.json", signal.SIGTERM),
+    ],
+    ids=["observers-SIGINT", "solution-SIGTERM"],
+)
+def test_a_signal_while_the_outputs_are_written_finishes_them(tmp_path, phase, sig):
+    proc, err, out = run_until(tmp_path, phase, [sig])
+    name = signal.Signals(sig).name
+    assert proc.returncode == 128 + sig, err
+    assert "Traceback" not in err
+    assert err.strip().splitlines()[-1] == (
+        f"granplug: interrupted by {name} while the outputs were written, after the "
+        f"integration had reached 10 ms of 10 ms: each output was finished; outputs for "
+        f"{N_WRITING:,} samples in {out}/"
+    )
+    # the finished run is all there, whole
+    assert sorted(check_whole(out)) == [n for n in OUTPUTS if n != "run.rrd"]
+    metrics = json.loads((out / "metrics.json").read_text())
+    assert metrics["retcode"] == "Interrupted"
+    assert metrics["message"].startswith(f"interrupted by {name} after the integration ended")
+    assert metrics["t_reached"] == 0.01
+    npz = np.load(out / "solution.npz")
+    assert len(npz["t"]) == N_WRITING and npz["t"][-1] == pytest.approx(0.01, rel=1e-12)
+    assert np.loadtxt(out / "energy.csv", delimiter=",", skiprows=1).shape == (N_WRITING, 3)
+    rec = load_recording(out / "run.rrd")
+    assert str(rec["status"]) == "complete" and len(rec["t"]) == N_WRITING
+    assert not (out / ".granplug.lock").exists()
+
+
+def test_a_second_signal_while_the_outputs_are_written_says_what_is_missing(tmp_path):
+    proc, err, out = run_until(
+        tmp_path, "writing the observers' outputs", [signal.SIGINT, signal.SIGINT]
+    )
+    assert proc.returncode == -signal.SIGINT
+    assert "Traceback" not in err
+    line = err.strip().splitlines()[-1]
+    match = re.fullmatch(
+        r"granplug: aborted by SIGINT \(a second signal\); not written: (.*); the files in "
+        rf"{re.escape(str(out))}/ are whole \(a recording ends where it was cut\)",
+        line,
+    )
+    assert match, line
+    missing = match.group(1).split(", ")
+    present = [n for n in OUTPUTS if (out / n).exists()]
+    assert sorted(missing + present) == OUTPUTS
+    assert {"metrics.json", "solution.npz"} <= set(missing)
+    assert set(check_whole(out)) == set(present) - {"run.rrd"}
+    assert not (out / ".granplug.lock").exists()
+
+
+def test_a_signal_during_the_last_batch_is_honoured(tmp_path):
+    """A run of one compiled batch (fewer than 256 samples): the signal arrives while it is
+    computed, and once it ends the run says it was interrupted, instead of dropping it."""
+    one_batch = SCENARIO.replace(f"save_every = {SAVE_EVERY}", f"save_every = {T_END / 200}")
+    scenario = tmp_path / "s.toml"
+    scenario.write_text(one_batch.replace("batch = 64", "batch = 256"))
+    out = tmp_path / "out"
+    proc = subprocess.Popen(
+        [sys.executable, "-m", "granplug.app.cli", "run", str(scenario), "--out", str(out)],
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+        env={**os.environ, "PYTHONWARNINGS": "ignore", "RUST_LOG": "off"},
+    )
+    deadline = time.monotonic() + 120
+    while not (out / "run.rrd").exists():  # the recording has started
+        assert proc.poll() is None, proc.communicate()
+        assert time.monotonic() < deadline
+        time.sleep(0.01)
+    time.sleep(1.0)  # well into the batch (which takes a few seconds)
+    assert proc.poll() is None
+    proc.send_signal(signal.SIGINT)
+    _, err = proc.communicate(timeout=120)
+    assert proc.returncode == 130, err
+    assert err.strip().splitlines()[-1] == (
+        f"granplug: interrupted by SIGINT at 50 ms of 50 ms; outputs for 201 samples in {out}/"
+    )
+    metrics = json.loads((out / "metrics.json").read_text())
+    assert (metrics["retcode"], metrics["message"]) == ("Interrupted", "interrupted by SIGINT")
+    assert metrics["t_reached"] == T_END
+    assert len(np.load(out / "solution.npz")["t"]) == 201
+
+
+TINY_SWEEP = textwrap.dedent(
+    """
+    title = "many tiny runs"
+    [basin]
+    shape = "hexagon"
+    size = 3
+    [[strikers]]
+    kind = "single"
+    edge = "top"
+    v0 = 0.4
+    [run]
+    t_end = 2e-5
+    save_every = 1e-6
+    [sweep]
+    "strikers.0.v0" = {start = 0.1, stop = 0.5, num = 400}
+    """
+)
+
+
+@pytest.mark.parametrize("delay", [0.0, 0.13], ids=["at-a-row", "between-rows"])
+def test_ctrl_c_to_a_serial_sweep_of_short_runs_is_never_lost(tmp_path, delay):
+    """Most of a short run is its set-up, outside the integration: a signal there, between
+    two runs or in a run's last (and only) batch ends the sweep at once."""
+    path = tmp_path / "sweep.toml"
+    path.write_text(TINY_SWEEP)
+    out = tmp_path / "out"
+    proc = subprocess.Popen(
+        [sys.executable, "-m", "granplug.app.cli", "sweep", str(path), "--out", str(out)]
+        + ["--workers", "0", "--no-progress"],
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+        env={**os.environ, "PYTHONWARNINGS": "ignore"},
+    )
+    table = out / "results.csv"
+    deadline = time.monotonic() + 120
+
+    def rows() -> int:
+        return len(table.read_text().splitlines()) - 1 if table.exists() else 0
+
+    while rows() < 3:
+        assert proc.poll() is None, proc.communicate()
+        assert time.monotonic() < deadline
+        time.sleep(0.005)
+    # the sweep's folder is its own while it runs: another run or sweep cannot take it
+    held = rf"in use by another granplug run \(process {proc.pid}, "
+    with pytest.raises(ScenarioError, match=held):
+        FolderLock(out).acquire()
+    time.sleep(delay)
+    at_signal = rows()
+    proc.send_signal(signal.SIGINT)
+    _, err = proc.communicate(timeout=60)
+    assert proc.returncode == 130, err
+    assert err.strip().splitlines()[-1].startswith("granplug: sweep interrupted by SIGINT")
+    assert rows() - at_signal <= 2  # the row in progress, and one written as it was sent
+    assert not (out / ".granplug.lock").exists()

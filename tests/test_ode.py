@@ -283,3 +283,106 @@ def test_a_preset_time_at_t0_is_not_run():
     sol = solve(prob, saveat=[0.0, 2.0], callback=cb, rtol=1e-10, atol=1e-12, progress=False)
     assert [e.t for e in sol.events] == [1.0]
     assert sol.u[-1, 0] == pytest.approx(1.0, abs=1e-9)  # one kick at 1: x(2) = 1
+
+
+class Watcher:
+    """An observer that notes what it was given: every on_start and on_finish call."""
+
+    name = "watcher"
+
+    def __init__(self):
+        self.started = self.finished = 0
+        self.solution = None
+
+    def on_start(self, prob):
+        self.started += 1
+
+    def on_finish(self, solution):
+        self.finished += 1
+        self.solution = solution
+
+
+def decaying(t, u, du, p):
+    """du/dt = -u, a Python right-hand side that breaks once t passes p[0]."""
+    if t > p[0]:
+        raise ZeroDivisionError("the user's model broke")
+    du[0] = -u[0]
+
+
+@pytest.mark.parametrize("alg", ["cvode-adams", "scipy-rk45"])
+def test_a_raising_rhs_still_finishes_the_observers_and_keeps_the_samples(alg):
+    watch = Watcher()
+    prob = ODEProblem(decaying, [1.0], (0.0, 2.0), np.array([1.0]))
+    with pytest.raises(ZeroDivisionError, match="the user's model broke") as err:
+        solve(prob, alg, saveat=0.1, rtol=1e-9, atol=1e-12, observers=[watch], progress=False)
+    sol = err.value.solution
+    assert (watch.started, watch.finished) == (1, 1) and watch.solution is sol
+    assert sol.retcode == "Failure"
+    assert sol.message == "ZeroDivisionError: the user's model broke"
+    # the samples before the break, each on the exact solution e^-t
+    assert 0.8 <= sol.t[-1] <= 1.0 and sol.t[0] == 0.0
+    np.testing.assert_allclose(sol.u[:, 0], np.exp(-sol.t), rtol=1e-6)
+
+
+@pytest.mark.parametrize(
+    "callback",
+    [
+        PresetTimeCallback([0.55], lambda integ: 1 / 0),
+        ContinuousCallback(lambda t, u, p: u[0] - 0.5, lambda integ: 1 / 0),
+    ],
+    ids=["preset", "continuous"],
+)
+def test_a_raising_callback_still_finishes_the_observers(callback):
+    watch = Watcher()
+    prob = ODEProblem(oscillator, [1.0, 0.0], (0.0, 2.0), np.array([1.0]))
+    with pytest.raises(ZeroDivisionError) as err:
+        solve(prob, saveat=0.1, callback=callback, observers=[watch], progress=False)
+    sol = err.value.solution
+    assert (watch.started, watch.finished) == (1, 1) and watch.solution is sol
+    assert sol.retcode == "Failure" and sol.message.startswith("ZeroDivisionError")
+    # cos t passes 0.5 at t = π/3 ≈ 1.047, the preset time is 0.55: nothing after
+    assert sol.t[-1] <= 1.05
+    np.testing.assert_allclose(sol.u[:, 0], np.cos(sol.t), atol=1e-5)
+
+
+def test_an_observer_failing_in_on_start_leaves_a_failed_solution():
+    class Broken(Watcher):
+        name = "broken"
+
+        def on_start(self, prob):
+            raise OSError("no room")
+
+    first, broken, last = Watcher(), Broken(), Watcher()
+    prob = ODEProblem(oscillator, [1.0, 0.0], (0.0, 1.0), np.array([1.0]))
+    with pytest.raises(ObserverError, match="'broken'.*no room") as err:
+        solve(prob, saveat=0.1, observers=[first, broken, last], progress=False)
+    sol = err.value.solution
+    assert sol.retcode == "Failure" and "no room" in sol.message
+    # the observer started before it finishes; the one never started is not finished
+    assert (first.finished, broken.finished, last.started, last.finished) == (1, 0, 0, 0)
+    assert first.solution is sol
+
+
+@pytest.mark.parametrize(
+    ("kwargs", "message"),
+    [
+        ({"saveat": [0.0, float("nan"), 1.0]}, "saveat times must be finite numbers"),
+        ({"saveat": float("inf")}, "saveat spacing must be a finite time > 0, got inf"),
+        ({"rtol": float("nan")}, "rtol must be a finite number ≥ 0, got nan"),
+        ({"atol": float("nan")}, "atol must hold finite numbers ≥ 0, got nan"),
+        ({"atol": np.array([1e-9, -1.0])}, "atol must hold finite numbers ≥ 0, got -1.0"),
+    ],
+)
+def test_impossible_sample_times_and_tolerances_are_value_errors_at_once(kwargs, message):
+    prob = ODEProblem(oscillator, [1.0, 0.0], (0.0, 1.0), np.array([1.0]))
+    with pytest.raises(ValueError, match=message):
+        solve(prob, progress=False, **kwargs)
+
+
+def test_saveat_from_a_generator_and_an_array_give_the_same_times():
+    prob = ODEProblem(oscillator, [1.0, 0.0], (0.0, 1.0), np.array([1.0]))
+    times = np.linspace(0.0, 1.0, 11)
+    a = solve(prob, saveat=times, progress=False)
+    b = solve(prob, saveat=(float(t) for t in times), progress=False)
+    np.testing.assert_array_equal(a.t, times)
+    np.testing.assert_array_equal(b.t, times)

@@ -569,3 +569,33 @@ def test_a_basin_of_many_walls_shows_their_names_on_hover_only(tmp_path):
     labels = static(tmp_path / "run.rrd", "/crystal/labels")
     assert labels["Points2D:labels"] == [w.name for w in walls]
     assert labels["Points2D:show_labels"] == [False]
+
+
+def test_a_callback_that_raises_leaves_a_recording_that_says_it_failed(tmp_path):
+    """A Python callback of the user's raising mid-run: the recording is still finished (its
+    status "failed", every sample before the break in it) and the exception carries them."""
+    from granplug.app.recording import IncompleteRecordingWarning, load_recording
+
+    sc = scenario(t_end=1e-4)
+    system = sc.build_system()
+    problem = sc.problem(system)
+    (observer,) = sc.observers(tmp_path)
+
+    def broken(integrator):
+        raise KeyError("the user's callback broke")
+
+    with pytest.raises(KeyError, match="the user's callback broke") as err:
+        solve(
+            problem,
+            saveat=SAVE_EVERY,
+            callback=PresetTimeCallback((3.05e-5,), broken, name="broken"),
+            observers=observe(system, [observer]),
+            progress=False,
+        )
+    sol = err.value.solution
+    assert sol.retcode == "Failure" and sol.message.startswith("KeyError")
+    assert len(sol.t) == 31 and sol.t[-1] == pytest.approx(3e-5, rel=1e-12)  # 0 ... 30 µs
+    with pytest.warns(IncompleteRecordingWarning, match="its run failed at t = 3.05e-05 s"):
+        rec = load_recording(tmp_path / "run.rrd")
+    assert str(rec["status"]) == "failed"
+    np.testing.assert_allclose(rec["t"], sol.t, rtol=0, atol=0.51e-9)

@@ -260,3 +260,54 @@ def test_killed_worker_then_killed_client_then_resume(tmp_path):
     )
     same = {r["run_id"]: r["max_kinetic_energy"] for r in serial.rows}
     assert {r["run_id"]: float(r["max_kinetic_energy"]) for r in rows} == same
+
+
+def test_resume_reruns_a_row_whose_swept_value_was_edited(tmp_path, capsys):
+    path = write(tmp_path, '"strikers.0.v0" = [0.2, 0.4]\n', size=3)
+    out = tmp_path / "out"
+    args = ["sweep", str(path), "--out", str(out), "--workers", "0", "--no-progress"]
+    assert main(args) == 0
+    table = (out / "results.csv").read_text()
+    assert table.count(",0.4,") == 1
+    (out / "results.csv").write_text(table.replace(",0.4,", ",9.9,"))  # by hand
+    capsys.readouterr()
+    assert main([*args, "--resume"]) == 0
+    printed = capsys.readouterr().out
+    assert "(1 run now, 1 already done)" in printed
+    assert "re-ran 1 runs whose rows' swept values were not those of their run id" in printed
+    assert sorted(float(r["strikers.0.v0"]) for r in rows_of(out)) == [0.2, 0.4]
+    # the row kept is the run at v0 = 0.4: a Hertzian crystal's largest kinetic energy
+    # grows as v0² (its motion at λ v0 is the one at v0, λ times faster in velocity)
+    energies = {float(r["strikers.0.v0"]): float(r["max_kinetic_energy"]) for r in rows_of(out)}
+    assert energies[0.4] / energies[0.2] == pytest.approx(4.0, rel=0.05)
+
+
+def test_sweep_out_must_be_a_folder_that_can_be_written(tmp_path, capsys):
+    path = write(tmp_path, '"strikers.0.v0" = [0.2]\n', size=3, t_end=2e-5)
+    (tmp_path / "f").write_text("a file")
+    assert main(["sweep", str(path), "--out", str(tmp_path / "f"), "--workers", "0"]) == 2
+    assert capsys.readouterr().err == (
+        f"granplug: error: the output folder {tmp_path / 'f'} is a file, not a folder\n"
+    )
+
+
+def test_resume_into_a_read_only_folder_is_one_line(tmp_path, capsys):
+    from test_output_folder import tmpfs
+
+    disk = tmpfs(tmp_path / "disk", "size=4m")
+    folder = next(disk)
+    try:
+        path = write(tmp_path, '"strikers.0.v0" = [0.2, 0.4]\n', size=3, t_end=2e-5)
+        out = folder / "out"
+        args = ["sweep", str(path), "--out", str(out), "--workers", "0", "--no-progress"]
+        assert main(args) == 0
+        table = (out / "results.csv").read_text()
+        subprocess.run(["mount", "-o", "remount,ro", str(folder)], check=True)
+        capsys.readouterr()
+        assert main([*args, "--resume"]) == 2
+        assert capsys.readouterr().err == (
+            f"granplug: error: the output folder {out} cannot be written ({out} is read-only)\n"
+        )
+        assert (out / "results.csv").read_text() == table
+    finally:
+        next(disk, None)

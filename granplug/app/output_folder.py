@@ -256,6 +256,7 @@ class OutputRecord:
         self.out_dir = out_dir
         self.inside = out_dir.resolve()
         self.planned = planned
+        self.finished = False
 
     def _name(self, path: Path) -> str:
         return path.relative_to(self.inside).as_posix()
@@ -274,6 +275,7 @@ class OutputRecord:
             for f in _files_under(p):
                 files[self._name(f)] = {"size": f.stat().st_size, "sha256": _digest(f)}
         self._write(files, complete=True)
+        self.finished = True
 
     def _write(self, files: dict, *, complete: bool) -> None:
         record = {"granplug_outputs": 1, "complete": complete, "pid": os.getpid(), "files": files}

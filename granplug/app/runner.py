@@ -146,10 +146,11 @@ def run_scenario(
             claim(out_dir, planned, overwrite)
             record = OutputRecord(out_dir, list(planned)).start()
             try:
-                return run.into(out_dir, stop)
+                return run.into(out_dir, stop, record)
             finally:
-                with contextlib.suppress(OSError):  # the record of the start still holds
-                    record.finish()
+                if not record.finished:
+                    with contextlib.suppress(OSError):  # the record of the start still holds
+                        record.finish()
         finally:
             stop.restore()
 
@@ -179,8 +180,9 @@ class _Run:
             raise SolverError(sol.message, t_reached=sol.t_reached, solution=sol)
         return RunResult(self.system, self.problem, sol, metrics, out_dir)
 
-    def into(self, out_dir: Path, stop: StopRequest):
-        """Solve and write every output into ``out_dir``, also after a failure or a signal."""
+    def into(self, out_dir: Path, stop: StopRequest, record: OutputRecord):
+        """Solve and write every output into ``out_dir``, also after a failure or a signal;
+        the ``record`` of what was written last."""
         try:
             sol = self.solve(stop)
         except BaseException as err:
@@ -191,22 +193,36 @@ class _Run:
             cause = err.__cause__
             no_room = isinstance(cause, OSError) and cause.errno in _NO_ROOM
             try:
-                write_outputs(out_dir, self.scenario, self.system, sol, self.observers, stop)
+                self.write(out_dir, sol, stop, record)
             except OutputError:
                 if not no_room:
                     raise
             if no_room:  # the run stopped for want of room: say so, whatever else was kept
                 raise OutputError(cause.filename or out_dir, cause) from err
             if stop and not isinstance(err, Interrupted):
+                stop.honoured = True
                 raise Interrupted(stop.signum, solution=sol, writing=True) from err
             raise
         long = sol.stats.get("wall_time", 0.0) >= 2.0
         shown = self.progress is True or (self.progress == "auto" and long)
         with phase("writing solution.npz and metrics.json", shown):
-            metrics = write_outputs(out_dir, self.scenario, self.system, sol, self.observers, stop)
+            metrics = self.write(out_dir, sol, stop, record)
         if stop:
+            stop.honoured = True
             raise Interrupted(stop.signum, solution=sol, writing=True)
         return self.result(sol, out_dir, metrics)
+
+    def write(self, out_dir: Path, sol: Solution, stop: StopRequest, record: OutputRecord):
+        """``solution.npz``, ``metrics.json``, then the record of every file written; a signal
+        while the record is written is said in ``metrics.json`` too (and recorded again)."""
+        metrics = write_outputs(out_dir, self.scenario, self.system, sol, self.observers, stop)
+        with contextlib.suppress(OSError):  # the record of the start still holds
+            record.finish()
+            if _stopped_while_writing(sol, stop):
+                metrics.update(retcode=sol.retcode, message=sol.message)
+                write_text(out_dir / "metrics.json", _metrics_text(metrics))
+                record.finish()
+        return metrics
 
 
 def _aborted(out_dir: Path, planned: list[Path], lock: FolderLock, signum: int) -> None:
@@ -453,13 +469,17 @@ def write_outputs(out_dir, scenario, system, sol, observers, stop=None) -> dict:
             p.resolve().relative_to(inside).as_posix() for p, _, _ in _outputs(out_dir, observers)
         ]
         path = out_dir / "metrics.json"
-        write_text(path, json.dumps(metrics, indent=2, default=_json, allow_nan=False))
+        write_text(path, _metrics_text(metrics))
         if _stopped_while_writing(sol, stop):  # metrics.json says so too
             metrics.update(retcode=sol.retcode, message=sol.message)
-            write_text(path, json.dumps(metrics, indent=2, default=_json, allow_nan=False))
+            write_text(path, _metrics_text(metrics))
     except OSError as err:
         raise OutputError(path, err) from None
     return metrics
+
+
+def _metrics_text(metrics: dict) -> str:
+    return json.dumps(metrics, indent=2, default=_json, allow_nan=False)
 
 
 def _stopped_while_writing(sol: Solution, stop) -> bool:

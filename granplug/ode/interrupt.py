@@ -26,11 +26,15 @@ SIGNALS = (signal.SIGINT, signal.SIGTERM)
 
 class StopRequest:
     """Set by the first SIGINT or SIGTERM between :meth:`install` and :meth:`restore`: true
-    once a signal asked the run to stop, ``signum`` being that signal. ``on_abort(signum)``,
-    if set, is called on the second signal, just before the process ends by it."""
+    once a signal asked the run to stop, ``signum`` being that signal. Whoever acts on it (by
+    raising :class:`~granplug.errors.Interrupted`) sets ``honoured``; a signal that came too
+    late for that is sent again when the handlers are restored, to whoever handles it then,
+    so that no signal is dropped. ``on_abort(signum)``, if set, is called on the second
+    signal, just before the process ends by it."""
 
     def __init__(self) -> None:
         self.signum: int | None = None
+        self.honoured = False
         self.on_abort: Callable[[int], None] | None = None
         self._previous: dict = {}
 
@@ -53,10 +57,14 @@ class StopRequest:
         return request
 
     def restore(self) -> None:
-        """Give SIGINT and SIGTERM back their previous handlers."""
-        for s, h in self._previous.items():
+        """Give SIGINT and SIGTERM back their previous handlers (and a signal no one acted on
+        to the handler now in place)."""
+        previous, self._previous = self._previous, {}
+        for s, h in previous.items():
             signal.signal(s, h if h is not None else signal.SIG_DFL)
-        self._previous = {}
+        if previous and self and not self.honoured:
+            self.honoured = True
+            os.kill(os.getpid(), self.signum)
 
     def _handle(self, signum, frame) -> None:
         if not self:

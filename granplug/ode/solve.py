@@ -13,7 +13,7 @@ import copy
 import functools
 import math
 import time
-from collections.abc import Iterable
+from collections.abc import Iterable, Iterator
 from typing import Any
 
 import numpy as np
@@ -292,6 +292,11 @@ def _drive(
         # KeyboardInterrupt outside granplug's handling): the observers still finish (a
         # recording closes and says the run failed), and the exception carries the solution
         if deliver is not None:
+            if not isinstance(err, ObserverError):
+                # the observers see every sample the solution keeps (one that fails on them
+                # ends the solution there, and the first error is still the one raised)
+                with contextlib.suppress(Exception):
+                    deliver.drain()
             deliver.close()
         if bar is not None:
             bar.close(t)
@@ -304,6 +309,13 @@ def _drive(
                 _call(obs, "on_finish", sol, sol=sol)
         with contextlib.suppress(AttributeError, TypeError):  # an exception without __dict__
             err.solution = sol
+        if stop and not isinstance(err, KeyboardInterrupt):
+            # asked to stop as well: said so, for a caller that would carry on after a failure
+            stop.honoured = True
+            sol.retcode, sol.message = "Interrupted", f"interrupted by {stop.name}; {why}"
+            raise Interrupted(stop.signum, solution=sol) from err
+        if stop:
+            stop.honoured = True
         raise
     deliver.close()
     if bar is not None:
@@ -336,6 +348,7 @@ def _drive(
         else:
             sol.retcode, sol.message = "Failure", str(failure)
     if stop:
+        stop.honoured = True
         raise Interrupted(stop.signum, solution=sol, writing=not stopped_before) from failure
     if failure is not None:
         raise failure
@@ -494,7 +507,7 @@ def _check_tolerances(rtol: float, atol: float | np.ndarray) -> None:
 def _sample_times(saveat, t0: float, t1: float) -> np.ndarray:
     if saveat is None:
         return np.array([t0, t1])
-    if np.ndim(saveat) == 0:
+    if np.ndim(saveat) == 0 and not isinstance(saveat, Iterator):
         dt = float(saveat)
         if not (math.isfinite(dt) and dt > 0):
             raise ValueError(f"saveat spacing must be a finite time > 0, got {saveat!r}")

@@ -72,3 +72,16 @@ def hexagon_dict(size: int, v0: float = 0.4, t_end: float = 2e-3, **run) -> dict
         "strikers": [{"kind": "single", "edge": "top", "v0": v0}],
         "run": {"t_end": t_end, **run},
     }
+
+
+@pytest.fixture
+def faulty(monkeypatch):
+    """The plugin manager, with the faulty observer registered (for the CLI too)."""
+    from faulty_plugin import FaultyPlugin
+
+    import granplug.app.plugins as plugins
+
+    pl = plugins.Plugins()
+    pl.add(FaultyPlugin(), name="faulty-plugin", distribution="test-faulty")
+    monkeypatch.setattr(plugins, "_PLUGINS", pl)
+    return pl

@@ -1,15 +1,22 @@
 """metrics.json is strict JSON: a number that is not finite (NaN, inf) is written as null with
 the reason beside it, and a figure that means nothing for a run (the drift of a crystal with no
-energy, the front speed of a run without a front) is null with the reason why."""
+energy, the front speed of a run without a front, anything measured on one sample) is null
+with the reason why. Its retcode and message tell how the run ended, as the exit status does."""
 
 from __future__ import annotations
 
 import json
+import re
+import textwrap
+import warnings
 
 import numpy as np
+import pytest
 
 from granplug import Observer, hookimpl
+from granplug.app.cli import main
 from granplug.app.plugins import Plugins
+from granplug.app.recording import IncompleteRecordingWarning, RecordingError, load_recording
 from granplug.app.scenario import scenario_from_dict
 from granplug.physics import measures
 
@@ -125,3 +132,97 @@ def test_a_run_that_kept_one_sample_says_why_its_figures_are_null(tmp_path):
     )
     for key in ("max_kinetic_energy", "energy_drift", "front_speed"):
         assert m[key] is None and m[f"{key}_reason"] == why
+
+
+def test_one_sample_gives_no_drift_and_no_front_whoever_measures_them(tmp_path):
+    # saveat = [t_end]: the run's only sample is its last
+    m = run(
+        tmp_path,
+        {
+            "strikers": [{"kind": "single", "edge": "top", "v0": 0.4}],
+            "run": {"t_end": 2e-5, "saveat": [2e-5]},
+            "observers": [{"kind": "energy", "plot": ""}, {"kind": "front", "plot": ""}],
+        },
+    )
+    assert m["solver"]["samples"] == 1
+    for key in ("energy_drift", "front_speed"):
+        assert m[key] is None and m[f"{key}_reason"] == "fewer than two samples"
+
+
+ENDINGS = {
+    # how the run ends: (its extra observers, what the exit status is, metrics.json's
+    # retcode, the start of its message)
+    "complete": ([], 0, "Success", ""),
+    "an observer failing in on_start": (
+        [{"kind": "faulty", "at": "on_start"}],
+        1,
+        "Failure",
+        "observer 'faulty' failed: RuntimeError: broken in on_start",
+    ),
+    "an observer failing in on_finish": (
+        [{"kind": "faulty", "at": "on_finish"}],
+        1,
+        "Failure",
+        "observer 'faulty' failed: RuntimeError: broken in on_finish",
+    ),
+    "SIGINT mid-run": (
+        [{"kind": "faulty", "at": "on_sample", "signal": True}],
+        130,
+        "Interrupted",
+        "interrupted by SIGINT",
+    ),
+    "SIGINT while the files are written": (
+        [{"kind": "faulty", "at": "on_finish", "signal": True}],
+        130,
+        "Interrupted",
+        "interrupted by SIGINT after the integration ended",
+    ),
+}
+
+
+@pytest.mark.parametrize("ending", list(ENDINGS))
+def test_metrics_json_and_the_exit_status_tell_the_same_story(tmp_path, faulty, ending):
+    extra, status, retcode, message = ENDINGS[ending]
+    observers = [{"kind": "rerun", "path": "run.rrd"}, *extra]
+    lines = "".join(
+        "[[observers]]\n" + "".join(f"{k} = {json.dumps(v)}\n" for k, v in o.items())
+        for o in observers
+    )
+    scenario = tmp_path / "s.toml"
+    scenario.write_text(
+        textwrap.dedent(
+            """
+            [basin]
+            shape = "hexagon"
+            size = 3
+            [[strikers]]
+            kind = "single"
+            edge = "top"
+            v0 = 0.4
+            [run]
+            t_end = 2e-5
+            save_every = 1e-6
+            """
+        )
+        + lines
+    )
+    out = tmp_path / "out"
+    assert main(["run", str(scenario), "--out", str(out), "--no-progress"]) == status
+    m = strict((out / "metrics.json").read_text())
+    assert m["retcode"] == retcode and m["message"].startswith(message)
+    assert bool(message) == bool(m["message"])
+    # the recording, finished whatever happened, says the same
+    if ending == "an observer failing in on_start":  # before the first sample
+        before = f"its run failed before its first sample: {re.escape(message)}"
+        with pytest.raises(RecordingError, match=before):
+            load_recording(out / "run.rrd")
+        return
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        rec = load_recording(out / "run.rrd")
+    recorded = {0: "complete", 1: "failed", 130: "interrupted"}[status]
+    if ending in ("an observer failing in on_finish", "SIGINT while the files are written"):
+        recorded = "complete"  # the recording had finished when the other observer stopped
+    assert str(rec["status"]) == recorded
+    incomplete = [w for w in caught if w.category is IncompleteRecordingWarning]
+    assert len(incomplete) == (recorded != "complete")

@@ -22,7 +22,6 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from granplug import Observer, Option, Plugins, hookimpl
 from granplug.app.cli import main
 from granplug.app.output_folder import LOCK, RECORD, FolderLock
 from granplug.app.recording import load_recording
@@ -573,51 +572,6 @@ def test_a_run_killed_with_sigkill_leaves_a_folder_the_next_run_can_take(tmp_pat
     rec = load_recording(out / "run.rrd")
     assert str(rec["status"]) == "complete"
     assert not (out / LOCK).exists()
-
-
-class Faulty(Observer):
-    """A third-party observer with a fault: it raises ``at`` its first call of that method,
-    or (``signal``) sends this process SIGINT there instead."""
-
-    name = "faulty"
-    options = {
-        "at": Option(str, "on_sample", "where it fails"),
-        "signal": Option(bool, False, "send SIGINT instead of raising"),
-    }
-
-    def fail(self, where: str) -> None:
-        if where != self.opts["at"]:
-            return
-        if self.opts["signal"]:
-            os.kill(os.getpid(), signal.SIGINT)
-        else:
-            raise RuntimeError(f"broken in {where}")
-
-    def on_start(self, system, problem):
-        self.fail("on_start")
-
-    def on_sample(self, t, state):
-        self.fail("on_sample")
-
-    def on_finish(self, solution):
-        self.fail("on_finish")
-
-
-class FaultyPlugin:
-    @hookimpl
-    def register_observers(self, register):
-        register(Faulty)
-
-
-@pytest.fixture
-def faulty(monkeypatch):
-    """The plugin manager, with the faulty observer registered (for the CLI too)."""
-    import granplug.app.plugins as plugins
-
-    pl = Plugins()
-    pl.add(FaultyPlugin(), name="faulty-plugin", distribution="test-faulty")
-    monkeypatch.setattr(plugins, "_PLUGINS", pl)
-    return pl
 
 
 @pytest.mark.parametrize(

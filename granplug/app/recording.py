@@ -162,6 +162,11 @@ def load_recording(path: str | os.PathLike) -> RecordingArrays:
         if not batches:
             if status == "running" or truncated:
                 raise _no_whole_sample(p)
+            if status in ("failed", "interrupted"):
+                why = run.get("message", [""])[0]
+                raise RecordingError(
+                    f"{p}: its run {status} before its first sample" + (f": {why}" if why else "")
+                )
             raise RecordingError(
                 f"{p} is not a granplug recording of a run: it has no samples "
                 f"of {entity} on the {TIMELINE!r} timeline"

@@ -85,3 +85,22 @@ def faulty(monkeypatch):
     pl.add(FaultyPlugin(), name="faulty-plugin", distribution="test-faulty")
     monkeypatch.setattr(plugins, "_PLUGINS", pl)
     return pl
+
+
+def tmpfs(folder: Path, options: str):
+    """Mount a tmpfs at ``folder`` for a test (root can mount one here; else skip, saying why),
+    and unmount it afterwards."""
+    folder.mkdir()
+    done = subprocess.run(
+        ["mount", "-t", "tmpfs", "-o", options, "tmpfs", str(folder)], capture_output=True
+    )
+    if done.returncode != 0:
+        pytest.skip(f"cannot mount a tmpfs here: {done.stderr.decode().strip()}")
+    yield folder
+    subprocess.run(["umount", str(folder)], check=True)
+
+
+@pytest.fixture
+def read_only(tmp_path):
+    """A read-only file system (a tmpfs mounted ro): denied even to root."""
+    yield from tmpfs(tmp_path / "ro", "size=1m,ro")

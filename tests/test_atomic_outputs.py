@@ -139,3 +139,15 @@ def test_sigkill_at_random_moments_leaves_no_truncated_file(tmp_path):
         proc.wait(timeout=60)
         if out.exists():
             assert set(check_whole(out)) <= set(every)
+
+
+def test_a_write_refused_by_a_read_only_disk_raises_that_error_alone(read_only):
+    """On a read-only file system removing the temporary that was never made fails too: that
+    must not hide (or chain onto) the error that stopped the write."""
+    import errno
+
+    with pytest.raises(OSError) as err, atomic_path(read_only / "results.csv") as tmp:
+        tmp.write_text("run_id\n")
+    assert err.value.errno == errno.EROFS
+    assert err.value.__context__ is None and err.value.__cause__ is None
+    assert list(read_only.iterdir()) == []

@@ -12,6 +12,7 @@ import math
 import os
 import subprocess
 import sys
+from pathlib import Path
 
 import numba as nb
 import numpy as np
@@ -151,3 +152,85 @@ def test_the_cache_folder_follows_the_environment(tmp_path, monkeypatch):
     monkeypatch.delenv("GRANPLUG_CACHE_DIR")
     monkeypatch.setenv("XDG_CACHE_HOME", str(tmp_path / "xdg"))
     assert kernels.cache_dir() == tmp_path / "xdg" / "granplug" / "kernels"
+
+
+# In a later process: the hexagon's kernels from the disk cache (GRANPLUG_CACHE_DIR), then
+# the force and energy of two beads pressed together by ``gap``, through them.
+_DAMAGED_CHILD = """
+import json, sys, warnings
+import numpy as np
+warnings.simplefilter("always")
+from granplug.app.scenario import scenario_from_dict
+from granplug.physics import kernels
+k, radius, gap = json.loads(sys.argv[2])
+system = scenario_from_dict(json.loads(sys.argv[1])).build_system()
+f1, i1, f2 = np.zeros(0), np.zeros(0, dtype=np.int64), np.zeros((0, 2))
+data = kernels.pack(kernels.KernelArrays(
+    np.ones(4), np.array([0]), np.array([1]), np.array([[2 * radius - gap, 0.0]]),
+    np.array([2 * radius]), np.array([k]), i1, f2, f1, f1, f1, i1, i1, f2, f1, f1, f1,
+    np.zeros(2, dtype=np.int64), np.zeros(1, dtype=np.int64)))
+out = np.zeros(4)
+system.kernels.forces(np.zeros(4), out, data)
+energy = system.kernels.potential(np.zeros(4), data)
+stats = {name: [len(getattr(system.kernels, name).stats.cache_hits),
+                len(getattr(system.kernels, name).stats.cache_misses)]
+         for name in ("forces", "potential")}
+print(json.dumps({"forces": out.tolist(), "energy": energy, "stats": stats}))
+"""
+
+
+def _later_process(cache: Path) -> tuple[dict, list[str]]:
+    """Run _DAMAGED_CHILD with ``cache`` as granplug's cache folder: what it computed, and the
+    CacheWarning lines it printed."""
+    k, radius, gap = 5.0e9, 4.0e-3, 1.0e-5
+    done = subprocess.run(
+        [sys.executable, "-c", _DAMAGED_CHILD, json.dumps(PAPER), json.dumps([k, radius, gap])],
+        env={**os.environ, "GRANPLUG_CACHE_DIR": str(cache)},
+        capture_output=True,
+        text=True,
+        timeout=300,
+    )
+    assert done.returncode == 0, done.stderr
+    child = json.loads(done.stdout.splitlines()[-1])
+    # Hertz: F = k δ^{3/2} pushing the beads apart, U = 2/5 k δ^{5/2} (δ/R ≈ 1e-3 loses ~3
+    # digits to the cancellation in δ = 2R − |centre distance|)
+    f = k * gap**1.5
+    np.testing.assert_allclose(child["forces"], [-f, 0.0, f, 0.0], rtol=1e-11)
+    assert math.isclose(child["energy"], 0.4 * k * gap**2.5, rel_tol=1e-11)
+    warned = [line for line in done.stderr.splitlines() if "CacheWarning" in line]
+    return child, warned
+
+
+def test_a_damaged_kernel_cache_is_warned_about_once_and_compiled_again(tmp_path):
+    system = scenario_from_dict(PAPER).build_system()
+    fns = (*system.pair_law.functions(), *system.wall_law.functions())
+    built = kernels._build(fns, tmp_path / "kernels")  # compiled, and cached on disk
+    data = kernels.pack(_two_beads(5.0e9, 4.0e-3, 1.0e-5))
+    built.forces(np.zeros(4), np.zeros(4), data)
+    built.potential(np.zeros(4), data)
+    numba_cache = Path(built.forces._cache._cache_path)
+
+    # cut short: the forces' index, the energy's machine code
+    (index,) = numba_cache.glob(f"{built.forces.__module__}.forces-*.nbi")
+    (code,) = numba_cache.glob(f"{built.potential.__module__}.potential-*.nbc")
+    for damaged in (index, code):
+        damaged.write_bytes(damaged.read_bytes()[: damaged.stat().st_size // 2])
+    child, warned = _later_process(tmp_path)
+    assert len(warned) == 1 and "the compiled kernels' cache was damaged: " in warned[0]
+    warned_first = warned[0]
+    assert child["stats"] == {"forces": [0, 1], "potential": [0, 1]}  # compiled again
+    child, warned = _later_process(tmp_path)  # and cached again
+    assert warned == [] and child["stats"] == {"forces": [1, 0], "potential": [1, 0]}
+
+    assert f"{index} (" in warned_first and "): removed, compiled again" in warned_first
+
+    # the generated module garbled (a SyntaxError to import): written again as it was made
+    module = tmp_path / "kernels" / f"{built.forces.__module__}.py"
+    source = module.read_text()
+    module.write_text("def forces(:\n" + source[: len(source) // 3])
+    child, warned = _later_process(tmp_path)
+    assert warned == [
+        f"{kernels.__file__}:{warned[0].split(':')[1]}: CacheWarning: the compiled kernels' "
+        f"cache was damaged: {module} is not the source it was generated as: written again"
+    ]
+    assert module.read_text() == source

@@ -21,6 +21,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from conftest import tmpfs
 
 from granplug.app.cli import main
 from granplug.app.output_folder import LOCK, RECORD, FolderLock
@@ -152,25 +153,6 @@ def test_out_naming_a_file_or_nothing(tmp_path, capsys):
     assert capsys.readouterr().err == (
         "granplug: error: the output folder is an empty name: give a folder (--out DIR)\n"
     )
-
-
-def tmpfs(folder: Path, options: str):
-    """Mount a tmpfs at ``folder`` for a test (root can mount one here; else skip, saying why),
-    and unmount it afterwards."""
-    folder.mkdir()
-    done = subprocess.run(
-        ["mount", "-t", "tmpfs", "-o", options, "tmpfs", str(folder)], capture_output=True
-    )
-    if done.returncode != 0:
-        pytest.skip(f"cannot mount a tmpfs here: {done.stderr.decode().strip()}")
-    yield folder
-    subprocess.run(["umount", str(folder)], check=True)
-
-
-@pytest.fixture
-def read_only(tmp_path):
-    """A read-only file system (a tmpfs mounted ro): denied even to root."""
-    yield from tmpfs(tmp_path / "ro", "size=1m,ro")
 
 
 def test_a_read_only_output_folder_is_refused_up_front(read_only):

@@ -3,12 +3,16 @@
 from __future__ import annotations
 
 import json
+import os
+import re
 
 import numpy as np
 import pytest
 
 from granplug.app.cli import main
 from granplug.app.plugins import get_plugins
+from granplug.app.scenario import scenario_from_dict
+from granplug.errors import ScenarioError
 
 GOOD = """
 [basin]
@@ -212,3 +216,147 @@ def test_summary_copes_with_unmeasured_metrics(tmp_path, capsys):
     )
     assert rc == 0
     assert "not measured" in capsys.readouterr().out
+
+
+# --- files that are not scenarios, and outputs that cannot be: one line each, exit 2 ----------
+NOT_SCENARIOS = {
+    "Latin-1": (
+        b'title = "caf\xe9"\n' + GOOD.encode(),
+        "not valid TOML: the file is not UTF-8 text (byte 12 is 0xe9); TOML files are UTF-8",
+    ),
+    "binary": (
+        b"\x89PNG\r\n\x1a\n\x00\x00\x00\rIHDR",
+        "not valid TOML: the file is not UTF-8 text (byte 0 is 0x89); TOML files are UTF-8",
+    ),
+    "2000-deep arrays": (
+        b"x = " + b"[" * 2000 + b"]" * 2000 + b"\n",
+        "not valid TOML here: arrays or tables nested too deeply to read (a scenario nests at "
+        "most 16 deep)",
+    ),
+    "500 nested tables": (
+        ("[" + ".".join(["a"] * 500) + "]\nx = 1\n").encode(),
+        "tables or arrays nest deeper than 16 levels: no scenario key takes such a value",
+    ),
+}
+
+
+@pytest.mark.parametrize("kind", list(NOT_SCENARIOS))
+@pytest.mark.parametrize("command", ["run", "run --v0 0.3", "show", "sweep"])
+def test_a_file_that_is_not_a_scenario_is_one_line(tmp_path, capsys, kind, command):
+    content, message = NOT_SCENARIOS[kind]
+    f = tmp_path / "s.toml"
+    f.write_bytes(content)
+    out = tmp_path / "out"
+    name, *flags = command.split()
+    outputs = ["-o", str(tmp_path / "x.png")] if name == "show" else ["--out", str(out)]
+    assert main([name, str(f), *outputs, *flags]) == 2
+    assert capsys.readouterr().err == f"granplug: error: {f}: {message}\n"
+    assert list(tmp_path.iterdir()) == [f]
+
+
+def test_a_nested_dict_from_python_is_refused_before_it_is_copied():
+    deep: dict = {}
+    node = deep
+    for _ in range(2000):
+        node["a"] = {}
+        node = node["a"]
+    with pytest.raises(ScenarioError, match="nest deeper than 16 levels"):
+        scenario_from_dict({"basin": {"shape": "hexagon", "size": 3}, "deep": deep})
+
+
+@pytest.mark.parametrize(
+    ("flags", "message"),
+    [
+        (
+            ["--saveat", ","],
+            "{f}: [run.saveat] [] is not allowed: expected a list of at least one time ≥ 0 (s)",
+        ),
+        (
+            ["--out", "/dev/full/x"],
+            "the output folder /dev/full/x cannot be made: /dev/full is a file, not a folder",
+        ),
+    ],
+    ids=["empty saveat", "out under a file"],
+)
+def test_run_flags_that_cannot_work_are_one_line(tmp_path, capsys, flags, message):
+    rc, out = _run(tmp_path, GOOD, *flags)
+    assert rc == 2
+    f = tmp_path / "s.toml"
+    assert capsys.readouterr().err == f"granplug: error: {message.format(f=f)}\n"
+    assert not out.exists()
+
+
+def test_a_sample_count_too_large_for_the_memory_is_refused_keep_samples_or_not(tmp_path, capsys):
+    # 2e9 samples: their times and the observers' series alone would take 640 GB
+    flags = ["--t-end", "2e-3", "--save-every", "1e-12", "--set", "run.keep_samples=false"]
+    rc, out = _run(tmp_path, GOOD, *flags)
+    assert rc == 2
+    err = capsys.readouterr().err
+    samples = round(2e-3 / 1e-12) + 1
+    assert err.startswith(
+        f"granplug: error: {tmp_path}/s.toml: [run.save_every] a run of 37 beads and "
+        f"{samples:,} samples needs about "
+    )
+    fewer = r"more than the [0-9.]+ GB available: save fewer samples \(run\.save_every\)\n$"
+    assert re.search(fewer, err)
+    assert not out.exists()
+
+
+def test_explicit_sample_times_too_many_for_the_memory_are_named_as_such(monkeypatch):
+    import granplug.app.scenario as scenario
+
+    monkeypatch.setattr(scenario, "_available_memory", lambda: 10**9)  # 1 GB free
+    run = {"t_end": 1.0, "saveat": [0.0] * 10_000_000, "keep_samples": True}
+    with pytest.raises(ScenarioError) as err:
+        scenario.check_memory(37, run)
+    # 37 beads: 1500 B each, 320 B a sample, and 2 × 32 B a bead and sample kept
+    need = 37 * 1500 + 320 * 10**7 + 64 * 37 * 10**7
+    assert str(err.value) == (
+        f"[run.saveat] a run of 37 beads and 10,000,000 samples needs about {need / 1e9:.3g} GB "
+        f"of memory ({(need - 37 * 1500) / 1e9:.3g} GB of it for the samples), more than the "
+        "1 GB available: save fewer samples (run.saveat) or set run.keep_samples = false"
+    )
+
+
+@pytest.mark.parametrize(
+    ("output", "message"),
+    [
+        (
+            "x.jpg",
+            "-o {dir}/x.jpg: '{dir}/x.jpg' has suffix '.jpg': a picture is written as "
+            ".png, .pdf or .svg, chosen by its file name",
+        ),
+        ("", "-o {dir}: that is a folder; give a picture file (e.g. setup.png)"),
+        (
+            "missing/dir/x.png",
+            "-o {dir}/missing/dir/x.png: the folder {dir}/missing/dir does not exist",
+        ),
+    ],
+    ids=["jpg", "folder", "missing folder"],
+)
+def test_show_output_that_cannot_be_written_is_one_line(tmp_path, capsys, output, message):
+    f = tmp_path / "s.toml"
+    f.write_text(GOOD)
+    target = str(tmp_path / output) if output else str(tmp_path)
+    assert main(["show", str(f), "-o", target]) == 2
+    assert capsys.readouterr().err == f"granplug: error: {message.format(dir=tmp_path)}\n"
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["s.toml"]  # no folder made either
+
+
+def test_numba_disable_jit_says_granplug_needs_the_compiler():
+    import subprocess
+    import sys
+
+    done = subprocess.run(
+        [sys.executable, "-c", "import granplug"],
+        capture_output=True,
+        text=True,
+        env={**os.environ, "NUMBA_DISABLE_JIT": "1"},
+    )
+    assert done.returncode == 1
+    assert done.stderr.strip().splitlines()[-1] == (
+        "ImportError: granplug cannot run with NUMBA_DISABLE_JIT set: CVODE's callbacks, the "
+        "force kernels and the contact laws are numba-compiled code, none of which runs "
+        "uncompiled; unset NUMBA_DISABLE_JIT"
+    )
+    assert "decorate" not in done.stderr

@@ -15,6 +15,7 @@ import time
 from pathlib import Path
 
 import pytest
+from conftest import tmpfs
 
 from granplug.app.cli import main
 from granplug.app.pictures import power_law_fit
@@ -292,8 +293,6 @@ def test_sweep_out_must_be_a_folder_that_can_be_written(tmp_path, capsys):
 
 
 def test_resume_into_a_read_only_folder_is_one_line(tmp_path, capsys):
-    from test_output_folder import tmpfs
-
     disk = tmpfs(tmp_path / "disk", "size=4m")
     folder = next(disk)
     try:

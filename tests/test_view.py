@@ -192,3 +192,20 @@ def test_the_web_viewer_really_serves_a_recording(tmp_path):
     finally:
         proc.terminate()
         proc.wait(timeout=10)
+
+
+@pytest.mark.parametrize(
+    ("content", "what"),
+    [(b"", "is empty"), (b"just some text\n", "does not start as one does (RRF)")],
+    ids=["empty", "text"],
+)
+def test_a_file_that_is_not_a_recording_is_refused_before_serving(
+    tmp_path, capsys, fake_rerun, no_display, content, what
+):
+    fake = tmp_path / "notes.rrd"
+    fake.write_bytes(content)
+    assert main(["view", str(fake)]) == 1
+    assert capsys.readouterr().err == (
+        f"granplug: error: {fake} is not a Rerun recording: the file {what}\n"
+    )
+    assert fake_rerun == []  # nothing was served

@@ -373,9 +373,9 @@ def _generated_module(refs: list[tuple[str, str]], head: str, body: str, folder:
         finally:
             tmp.unlink(missing_ok=True)
     elif path not in _MODULES and path.read_bytes() != text.encode():
-        # cut short or garbled: written again (a new modification time, so that numba compiles
-        # it afresh instead of trusting what it cached from the damaged file)
-        _damaged(name, f"{path} is not the source it was generated as")
+        # cut short or garbled: written again as it was generated (numba's cache, keyed on
+        # the source, or on its time and size in older numba, is valid or missed then)
+        _damaged(name, f"{path} is not the source it was generated as: written again")
         tmp = folder / f".{name}.{os.getpid()}.tmp"
         tmp.write_text(text, encoding="utf-8")
         os.replace(tmp, path)
@@ -396,7 +396,7 @@ def _damaged(name: str, what: str) -> None:
     if name not in _DAMAGED:
         _DAMAGED.add(name)
         warnings.warn(
-            f"the compiled kernels' cache was damaged ({what}): removed, compiling them again",
+            f"the compiled kernels' cache was damaged: {what}",
             CacheWarning,
             stacklevel=4,
         )
@@ -423,7 +423,8 @@ def _heal_numba_cache() -> None:
             base = index.name.removesuffix(".nbi")
             for f in index.parent.glob(f"{glob.escape(base)}.*"):  # its index and data
                 f.unlink(missing_ok=True)
-            _damaged(base.split(".")[0], f"{index}: {type(err).__name__}: {err}")
+            why = f"{type(err).__name__}: {err}"
+            _damaged(base.split(".")[0], f"{index} ({why}): removed, compiled again")
             return None
 
     load_overload.heals_granplug_kernels = True

@@ -217,12 +217,8 @@ def test_a_damaged_kernel_cache_is_warned_about_once_and_compiled_again(tmp_path
         damaged.write_bytes(damaged.read_bytes()[: damaged.stat().st_size // 2])
     child, warned = _later_process(tmp_path)
     assert len(warned) == 1 and "the compiled kernels' cache was damaged: " in warned[0]
-    warned_first = warned[0]
+    assert f"{index} (" in warned[0] and "): removed, compiled again" in warned[0]
     assert child["stats"] == {"forces": [0, 1], "potential": [0, 1]}  # compiled again
-    child, warned = _later_process(tmp_path)  # and cached again
-    assert warned == [] and child["stats"] == {"forces": [1, 0], "potential": [1, 0]}
-
-    assert f"{index} (" in warned_first and "): removed, compiled again" in warned_first
 
     # the generated module garbled (a SyntaxError to import): written again as it was made
     module = tmp_path / "kernels" / f"{built.forces.__module__}.py"

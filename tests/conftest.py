@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import json
 import os
 import shutil
 import subprocess
@@ -64,6 +65,29 @@ def paper_hexagon():
     from granplug.app.scenario import scenario_from_dict
 
     return scenario_from_dict(hexagon_dict(11))
+
+
+def hexagon_toml(
+    size: int,
+    *,
+    v0: float | str = 0.4,
+    t_end: float = 2e-5,
+    save_every: float = 1e-6,
+    observers: tuple[dict, ...] = (),
+    more: str = "",
+) -> str:
+    """A scenario file: the hexagon of ``size`` struck on its top edge at ``v0`` (m/s), run to
+    ``t_end`` saving every ``save_every`` (s), with one ``[[observers]]`` table per dict of
+    ``observers``, then the text ``more`` (a ``[sweep]`` table, say)."""
+    tables = [
+        f'[basin]\nshape = "hexagon"\nsize = {size}',
+        f'[[strikers]]\nkind = "single"\nedge = "top"\nv0 = {v0}',
+        f"[run]\nt_end = {t_end}\nsave_every = {save_every}",
+    ]
+    for table in observers:
+        keys = "".join(f"\n{k} = {json.dumps(v)}" for k, v in table.items())
+        tables.append(f"[[observers]]{keys}")
+    return "\n".join(tables) + "\n" + more
 
 
 def hexagon_dict(size: int, v0: float = 0.4, t_end: float = 2e-3, **run) -> dict:

@@ -16,6 +16,7 @@ import warnings
 
 import numpy as np
 import pytest
+from conftest import hexagon_toml
 from test_atomic_outputs import check_whole
 
 from granplug.app.output_folder import FolderLock
@@ -47,24 +48,35 @@ SCENARIO = textwrap.dedent(
 )
 
 
-def start_run(tmp_path):
+def launch(tmp_path, text: str = SCENARIO, *flags: str):
+    """``granplug run`` of the scenario ``text`` into tmp_path/out, in a process of its own."""
     scenario = tmp_path / "s.toml"
-    scenario.write_text(SCENARIO)
+    scenario.write_text(text)
     out = tmp_path / "out"
     proc = subprocess.Popen(
-        [sys.executable, "-m", "granplug.app.cli", "run", str(scenario), "--out", str(out)],
+        [sys.executable, "-m", "granplug.app.cli", "run", str(scenario), "--out", str(out)]
+        + list(flags),
         stdout=subprocess.PIPE,
         stderr=subprocess.PIPE,
         text=True,
         env={**os.environ, "PYTHONWARNINGS": "ignore", "RUST_LOG": "off"},
     )
+    return proc, out
+
+
+def wait_until(proc, ready, what: str) -> None:
+    deadline = time.monotonic() + 120
+    while not ready():
+        assert proc.poll() is None, proc.communicate()
+        assert time.monotonic() < deadline, what
+        time.sleep(0.01)
+
+
+def start_run(tmp_path):
+    proc, out = launch(tmp_path)
     # integrating: the recording grows by a batch of samples at a time
     rrd = out / "run.rrd"
-    deadline = time.monotonic() + 120
-    while not (rrd.exists() and rrd.stat().st_size > 300_000):
-        assert proc.poll() is None, proc.communicate()
-        assert time.monotonic() < deadline, "the run never started recording"
-        time.sleep(0.05)
+    wait_until(proc, lambda: rrd.exists() and rrd.stat().st_size > 300_000, "no recording")
     return proc, out
 
 
@@ -225,17 +237,7 @@ OUTPUTS = ["energy.csv", "energy.png", "metrics.json", "run.rrd", "solution.npz"
 def run_until(tmp_path, line_part: str, signals: list[int]):
     """Run WRITING with its phase lines shown; send ``signals`` (50 ms apart) once stderr shows
     a line holding ``line_part``. Returns the process, its stderr and the output folder."""
-    scenario = tmp_path / "s.toml"
-    scenario.write_text(WRITING)
-    out = tmp_path / "out"
-    proc = subprocess.Popen(
-        [sys.executable, "-m", "granplug.app.cli", "run", str(scenario), "--out", str(out)]
-        + ["--progress"],
-        stdout=subprocess.PIPE,
-        stderr=subprocess.PIPE,
-        text=True,
-        env={**os.environ, "PYTHONWARNINGS": "ignore", "RUST_LOG": "off"},
-    )
+    proc, out = launch(tmp_path, WRITING, "--progress")
     seen = []
     for line in proc.stderr:
         seen.append(line)
@@ -308,21 +310,8 @@ def test_a_signal_during_the_last_batch_is_honoured(tmp_path):
     """A run of one compiled batch (fewer than 256 samples): the signal arrives while it is
     computed, and once it ends the run says it was interrupted, instead of dropping it."""
     one_batch = SCENARIO.replace(f"save_every = {SAVE_EVERY}", f"save_every = {T_END / 200}")
-    scenario = tmp_path / "s.toml"
-    scenario.write_text(one_batch.replace("batch = 64", "batch = 256"))
-    out = tmp_path / "out"
-    proc = subprocess.Popen(
-        [sys.executable, "-m", "granplug.app.cli", "run", str(scenario), "--out", str(out)],
-        stdout=subprocess.PIPE,
-        stderr=subprocess.PIPE,
-        text=True,
-        env={**os.environ, "PYTHONWARNINGS": "ignore", "RUST_LOG": "off"},
-    )
-    deadline = time.monotonic() + 120
-    while not (out / "run.rrd").exists():  # the recording has started
-        assert proc.poll() is None, proc.communicate()
-        assert time.monotonic() < deadline
-        time.sleep(0.01)
+    proc, out = launch(tmp_path, one_batch.replace("batch = 64", "batch = 256"))
+    wait_until(proc, (out / "run.rrd").exists, "the recording never started")
     time.sleep(1.0)  # well into the batch (which takes a few seconds)
     assert proc.poll() is None
     proc.send_signal(signal.SIGINT)
@@ -337,22 +326,8 @@ def test_a_signal_during_the_last_batch_is_honoured(tmp_path):
     assert len(np.load(out / "solution.npz")["t"]) == 201
 
 
-TINY_SWEEP = textwrap.dedent(
-    """
-    title = "many tiny runs"
-    [basin]
-    shape = "hexagon"
-    size = 3
-    [[strikers]]
-    kind = "single"
-    edge = "top"
-    v0 = 0.4
-    [run]
-    t_end = 2e-5
-    save_every = 1e-6
-    [sweep]
-    "strikers.0.v0" = {start = 0.1, stop = 0.5, num = 400}
-    """
+TINY_SWEEP = hexagon_toml(
+    3, more='[sweep]\n"strikers.0.v0" = {start = 0.1, stop = 0.5, num = 400}\n'
 )
 
 
@@ -372,15 +347,11 @@ def test_ctrl_c_to_a_serial_sweep_of_short_runs_is_never_lost(tmp_path, delay):
         env={**os.environ, "PYTHONWARNINGS": "ignore"},
     )
     table = out / "results.csv"
-    deadline = time.monotonic() + 120
 
     def rows() -> int:
         return len(table.read_text().splitlines()) - 1 if table.exists() else 0
 
-    while rows() < 3:
-        assert proc.poll() is None, proc.communicate()
-        assert time.monotonic() < deadline
-        time.sleep(0.005)
+    wait_until(proc, lambda: rows() >= 3, "no rows")
     # the sweep's folder is its own while it runs: another run or sweep cannot take it
     held = rf"in use by another granplug run \(process {proc.pid}, "
     with pytest.raises(ScenarioError, match=held):

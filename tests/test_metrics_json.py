@@ -7,11 +7,11 @@ from __future__ import annotations
 
 import json
 import re
-import textwrap
 import warnings
 
 import numpy as np
 import pytest
+from conftest import hexagon_toml
 
 from granplug import Observer, hookimpl
 from granplug.app.cli import main
@@ -183,29 +183,9 @@ ENDINGS = {
 @pytest.mark.parametrize("ending", list(ENDINGS))
 def test_metrics_json_and_the_exit_status_tell_the_same_story(tmp_path, faulty, ending):
     extra, status, retcode, message = ENDINGS[ending]
-    observers = [{"kind": "rerun", "path": "run.rrd"}, *extra]
-    lines = "".join(
-        "[[observers]]\n" + "".join(f"{k} = {json.dumps(v)}\n" for k, v in o.items())
-        for o in observers
-    )
     scenario = tmp_path / "s.toml"
-    scenario.write_text(
-        textwrap.dedent(
-            """
-            [basin]
-            shape = "hexagon"
-            size = 3
-            [[strikers]]
-            kind = "single"
-            edge = "top"
-            v0 = 0.4
-            [run]
-            t_end = 2e-5
-            save_every = 1e-6
-            """
-        )
-        + lines
-    )
+    observers = ({"kind": "rerun", "path": "run.rrd"}, *extra)
+    scenario.write_text(hexagon_toml(3, observers=observers))
     out = tmp_path / "out"
     assert main(["run", str(scenario), "--out", str(out), "--no-progress"]) == status
     m = strict((out / "metrics.json").read_text())

@@ -21,7 +21,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from conftest import tmpfs
+from conftest import hexagon_toml, tmpfs
 
 from granplug.app.cli import main
 from granplug.app.output_folder import LOCK, RECORD, FolderLock
@@ -420,26 +420,12 @@ def test_a_users_file_in_a_store_folder_of_granplugs_stays(tmp_path, capsys):
 
 
 # --- one run per folder at a time -----------------------------------------------------------
-LONG = textwrap.dedent(
-    """
-    [basin]
-    shape = "hexagon"
-    size = 5
-    [[strikers]]
-    kind = "single"
-    edge = "top"
-    v0 = V0
-    [run]
-    t_end = 0.02
-    save_every = 1e-5
-    [[observers]]
-    kind = "energy"
-    plot = ""
-    [[observers]]
-    kind = "rerun"
-    path = "run.rrd"
-    batch = 64
-    """
+LONG = hexagon_toml(
+    5,
+    v0="V0",
+    t_end=0.02,
+    save_every=1e-5,
+    observers=({"kind": "energy", "plot": ""}, {"kind": "rerun", "path": "run.rrd", "batch": 64}),
 )
 
 

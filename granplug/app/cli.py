@@ -22,7 +22,7 @@ from ..errors import (
 )
 from ..ode.ensemble import EnsembleDask, EnsembleSerial
 from .observers import picture_format
-from .output_folder import output_folder
+from .output_folder import output_folder, recorded_outputs
 from .plugins import get_plugins
 from .scenario import load_scenario, parse_value, read_toml
 from .sweep import load_sweep, run_sweep
@@ -412,10 +412,11 @@ def _main(args: argparse.Namespace) -> int:
 
 
 def _whole_outputs(out: str | None) -> list[str]:
-    """The files under their final names in ``out`` (each whole: see granplug.atomic)."""
+    """The run's files under their final names in ``out`` (each whole: see granplug.atomic),
+    as the folder's record lists them (the user's files beside them are not the run's)."""
     if not out or not Path(out).is_dir():
         return []
-    return sorted(p.name for p in Path(out).iterdir() if not p.name.startswith("."))
+    return sorted({name.split("/")[0] for name in recorded_outputs(Path(out))})
 
 
 def _interrupted(err: Interrupted, args: argparse.Namespace) -> str:

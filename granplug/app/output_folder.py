@@ -306,6 +306,11 @@ def _recorded(out_dir: Path) -> dict[str, dict]:
     return out
 
 
+def recorded_outputs(out_dir: Path) -> list[str]:
+    """The names the folder's record lists that are there, relative to the folder."""
+    return [name for name in _recorded(out_dir) if os.path.lexists(out_dir / name)]
+
+
 def _is_ours(path: Path, entry: dict | None) -> bool | None:
     """Whether the file or folder at ``path`` is granplug's as its record ``entry`` says:
     True, False (there, but not what granplug wrote), None (not there)."""

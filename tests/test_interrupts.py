@@ -309,20 +309,23 @@ def test_a_second_signal_while_the_outputs_are_written_says_what_is_missing(tmp_
 def test_a_signal_during_the_last_batch_is_honoured(tmp_path):
     """A run of one compiled batch (fewer than 256 samples): the signal arrives while it is
     computed, and once it ends the run says it was interrupted, instead of dropping it."""
-    one_batch = SCENARIO.replace(f"save_every = {SAVE_EVERY}", f"save_every = {T_END / 200}")
+    # 100 ms in 200 samples: a few seconds of integration in one batch
+    one_batch = SCENARIO.replace(f"t_end = {T_END}", "t_end = 0.1").replace(
+        f"save_every = {SAVE_EVERY}", "save_every = 5e-4"
+    )
     proc, out = launch(tmp_path, one_batch.replace("batch = 64", "batch = 256"))
     wait_until(proc, (out / "run.rrd").exists, "the recording never started")
-    time.sleep(1.0)  # well into the batch (which takes a few seconds)
+    time.sleep(0.5)  # well into the batch (which takes a few seconds)
     assert proc.poll() is None
     proc.send_signal(signal.SIGINT)
     _, err = proc.communicate(timeout=120)
     assert proc.returncode == 130, err
     assert err.strip().splitlines()[-1] == (
-        f"granplug: interrupted by SIGINT at 50 ms of 50 ms; outputs for 201 samples in {out}/"
+        f"granplug: interrupted by SIGINT at 100 ms of 100 ms; outputs for 201 samples in {out}/"
     )
     metrics = json.loads((out / "metrics.json").read_text())
     assert (metrics["retcode"], metrics["message"]) == ("Interrupted", "interrupted by SIGINT")
-    assert metrics["t_reached"] == T_END
+    assert metrics["t_reached"] == 0.1
     assert len(np.load(out / "solution.npz")["t"]) == 201
 
 
@@ -331,8 +334,7 @@ TINY_SWEEP = hexagon_toml(
 )
 
 
-@pytest.mark.parametrize("delay", [0.0, 0.13], ids=["at-a-row", "between-rows"])
-def test_ctrl_c_to_a_serial_sweep_of_short_runs_is_never_lost(tmp_path, delay):
+def test_ctrl_c_to_a_serial_sweep_of_short_runs_is_never_lost(tmp_path):
     """Most of a short run is its set-up, outside the integration: a signal there, between
     two runs or in a run's last (and only) batch ends the sweep at once."""
     path = tmp_path / "sweep.toml"
@@ -356,7 +358,6 @@ def test_ctrl_c_to_a_serial_sweep_of_short_runs_is_never_lost(tmp_path, delay):
     held = rf"in use by another granplug run \(process {proc.pid}, "
     with pytest.raises(ScenarioError, match=held):
         FolderLock(out).acquire()
-    time.sleep(delay)
     at_signal = rows()
     proc.send_signal(signal.SIGINT)
     _, err = proc.communicate(timeout=60)

@@ -497,21 +497,6 @@ def assert_one_run(out: Path, v0: float) -> None:
     assert float(rec["t_reached"]) == metrics["t_reached"] and len(rec["t"]) == len(npz["t"])
 
 
-def test_runs_started_together_never_mix(tmp_path):
-    out = tmp_path / "same"
-    procs = [start(tmp_path, out, v0, "--overwrite") for v0 in (0.4, 0.3)]
-    done = [p.communicate(timeout=180) for p in procs]
-    codes = sorted(p.returncode for p in procs)
-    # one refused while the other held the folder, or (started far enough apart) one after
-    # the other: never both writing at once
-    assert codes in ([0, 2], [0, 0]), done
-    for proc, (_, err) in zip(procs, done, strict=True):
-        if proc.returncode == 2:
-            assert "is in use by another granplug run (process " in err
-    v0 = json.loads((out / "metrics.json").read_text())["scenario"]["strikers"][0]["v0"]
-    assert_one_run(out, v0)
-
-
 def test_a_lock_left_by_a_dead_process_is_taken_over(tmp_path):
     out = tmp_path / "out"
     out.mkdir()

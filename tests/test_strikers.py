@@ -268,6 +268,7 @@ def test_show_writes_a_png_and_prints_the_summary(tmp_path, capsys):
     f = tmp_path / "s.toml"
     f.write_text(SHOW)
     png = tmp_path / "pics" / "basin.png"
+    png.parent.mkdir()  # show makes no folder, as run makes no folder for an observer's file
     assert main(["show", str(f), "-o", str(png)]) == 0
     out = capsys.readouterr().out
     assert (

@@ -570,3 +570,23 @@ def test_the_lock_is_released_on_every_way_out(tmp_path, faulty, how):
         metrics = json.loads((out / "metrics.json").read_text())
         retcode = {ObserverError: "Failure", SolverError: "Failure", Interrupted: "Interrupted"}
         assert metrics["retcode"] == retcode.get(expected, "Success")
+
+
+def test_without_flock_the_lock_files_process_id_decides(tmp_path, monkeypatch):
+    """On a file system (or system) without flock, a lock file naming a live process holds
+    the folder, one naming a dead process does not."""
+    import granplug.app.output_folder as output_folder
+
+    monkeypatch.setattr(output_folder, "fcntl", None)
+    first = FolderLock(tmp_path).acquire()  # names this process, which is alive
+    with pytest.raises(
+        ScenarioError, match=rf"in use by another granplug run \(process {os.getpid()}"
+    ):
+        FolderLock(tmp_path).acquire()
+    first.release()
+    dead = subprocess.Popen([sys.executable, "-c", "pass"])
+    dead.wait()
+    (tmp_path / LOCK).write_text(json.dumps({"pid": dead.pid, "host": os.uname().nodename}))
+    with FolderLock(tmp_path):
+        assert json.loads((tmp_path / LOCK).read_text())["pid"] == os.getpid()
+    assert not (tmp_path / LOCK).exists()

@@ -22,7 +22,6 @@ from __future__ import annotations
 
 import contextlib
 import errno
-import fcntl
 import hashlib
 import json
 import os
@@ -33,6 +32,11 @@ from pathlib import Path, PurePosixPath
 
 from ..atomic import write_text
 from ..errors import ScenarioError
+
+try:
+    import fcntl
+except ImportError:  # not on this system: a lock file's process id decides alone
+    fcntl = None
 
 LOCK = ".granplug.lock"
 """The lock file a run or a sweep holds in its output folder."""
@@ -113,9 +117,6 @@ def planned_outputs(
 
 
 # --- one run at a time ------------------------------------------------------------------------
-_HELD: set[FolderLock] = set()
-
-
 class FolderLock:
     """``.granplug.lock`` in ``folder`` (created, with its parents), held from :meth:`acquire`
     (or entering a ``with`` block) to :meth:`release`. The file says who holds it: process
@@ -125,6 +126,7 @@ class FolderLock:
         self.folder = Path(folder)
         self.path = self.folder / LOCK
         self._fd: int | None = None
+        self.held = False
 
     def __enter__(self) -> FolderLock:
         return self.acquire()
@@ -138,13 +140,14 @@ class FolderLock:
         while True:
             fd = os.open(self.path, os.O_RDWR | os.O_CREAT, 0o644)
             try:
+                if fcntl is None:
+                    raise OSError(errno.ENOLCK, "no flock here")
                 fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
             except OSError as err:
                 holder = _read_holder(fd)
                 os.close(fd)
-                if err.errno not in (errno.EWOULDBLOCK, errno.EAGAIN) and not _alive(holder):
+                if not isinstance(err, BlockingIOError) and not _alive(holder):
                     # no flock on this file system: the process id decides
-                    self._fd = None
                     self._write_holder_unlocked()
                     return self
                 raise ScenarioError(
@@ -162,30 +165,23 @@ class FolderLock:
             os.close(fd)
         os.ftruncate(fd, 0)
         os.write(fd, json.dumps(_holder()).encode())
-        self._fd = fd
-        _HELD.add(self)
+        self._fd, self.held = fd, True
         return self
 
     def _write_holder_unlocked(self) -> None:
         self.path.write_text(json.dumps(_holder()))
-        _HELD.add(self)
+        self.held = True
 
     def release(self) -> None:
         """Remove the lock file and let go (nothing if not held)."""
-        if self not in _HELD:
+        if not self.held:
             return
-        _HELD.discard(self)
+        self.held = False
         with contextlib.suppress(OSError):
             self.path.unlink()  # still holding it: a run waiting on the old file tries again
         if self._fd is not None:
             os.close(self._fd)
             self._fd = None
-
-
-def release_all() -> None:
-    """Release every lock this process holds (before it ends by a signal)."""
-    for lock in list(_HELD):
-        lock.release()
 
 
 def _holder() -> dict:

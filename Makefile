@@ -14,8 +14,8 @@ STAMP  := $(VENV)/.installed
 DEMO_OUT ?= demo-out
 UV_VERSION := 0.13.15
 PYTEST_ARGS ?=
-TESTS  := tests examples/plugins/granplug-square/tests
-PROJECTS := pyproject.toml examples/plugins/granplug-square/pyproject.toml
+TESTS  := tests examples/plugins/granplug-square/tests examples/plugins/granplug-labkit/tests
+PROJECTS := pyproject.toml examples/plugins/granplug-square/pyproject.toml examples/plugins/granplug-labkit/pyproject.toml
 
 export NUMBA_CACHE_DIR ?= $(CURDIR)/$(VENV)/numba-cache
 export GRANPLUG_CACHE_DIR ?= $(CURDIR)/$(VENV)/granplug-cache
@@ -63,7 +63,7 @@ test-oldest test-latest: $(UV)
 	rm -rf .venv-$(RESOLUTION)
 	$(UV) venv --quiet --python $(BIN)/python .venv-$(RESOLUTION)
 	VIRTUAL_ENV=$(CURDIR)/.venv-$(RESOLUTION) $(UV) pip install --resolution $(RESOLUTION) \
-		-e ".[test]" -e examples/plugins/granplug-square
+		-e ".[test]" -e examples/plugins/granplug-square -e examples/plugins/granplug-labkit
 	VIRTUAL_ENV=$(CURDIR)/.venv-$(RESOLUTION) $(UV) pip list --format freeze \
 		> .venv-$(RESOLUTION)/versions.txt
 	@echo "installed ($(RESOLUTION)):"; grep -iE "^(scikit-sundae|numpy|scipy|numba|pluggy|rerun-sdk|matplotlib|tqdm|dask|distributed|pyarrow|cloudpickle|pytest|ruff|pillow)==" .venv-$(RESOLUTION)/versions.txt | tr '\n' ' '; echo

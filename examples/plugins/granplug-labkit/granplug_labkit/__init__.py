@@ -1,0 +1,1 @@
+"""granplug-labkit: an example third-party granplug plugin package for the open model."""

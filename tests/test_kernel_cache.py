@@ -52,8 +52,7 @@ print(json.dumps({"dy": dy.tolist(), "energy": energy, "stats": stats, "module":
 def test_a_second_process_loads_the_kernels_from_disk(tmp_path):
     sc = scenario_from_dict(PAPER)
     system = sc.build_system()
-    fns = (*system.pair_law.functions(), *system.wall_law.functions())
-    built = kernels._build(fns, tmp_path / "kernels")  # compiled here, into tmp_path
+    built = kernels._build(system.kernels.laws, tmp_path / "kernels")  # compiled here, into tmp_path
     rng = np.random.default_rng(1)
     y = np.concatenate([rng.normal(scale=2e-6, size=system.nq), rng.normal(size=system.nq)])
     dy = np.zeros_like(y)
@@ -111,17 +110,20 @@ def _two_beads(k: float, radius: float, gap: float) -> kernels.KernelArrays:
         pair_rest=np.array([[2 * radius - gap, 0.0]]),
         pair_reach=np.array([2 * radius]),
         pair_k=np.array([k]),
+        pair_c=f1,
         wall_bead=i1,
         wall_normal=f2,
         wall_gap=f1,
         wall_radius=f1,
         wall_k=f1,
+        wall_c=f1,
         mwall_dof=i1,
         mwall_bead=i1,
         mwall_normal=f2,
         mwall_gap=f1,
         mwall_radius=f1,
         mwall_k=f1,
+        mwall_c=f1,
         calls=np.zeros(2, dtype=np.int64),
         pair_chunks=np.zeros(1, dtype=np.int64),
     )
@@ -130,7 +132,7 @@ def _two_beads(k: float, radius: float, gap: float) -> kernels.KernelArrays:
 def test_closure_laws_compile_in_memory_and_give_the_hand_computed_force(tmp_path):
     fns = _closure_law(1.5)
     assert kernels._import_path(fns[0]) is None
-    built = kernels._build((*fns, *fns), tmp_path)
+    built = kernels._build((*fns, None, None, *fns, None, None), tmp_path)
     assert not list(tmp_path.glob("*.py")), "nothing is written for closure laws"
     k, radius, gap = 5.0e9, 4.0e-3, 1.0e-5
     data = kernels.pack(_two_beads(k, radius, gap))

@@ -1,14 +1,19 @@
-"""The kernels' source, compiled once per pair of contact laws (see
+"""The kernels' source, compiled once per set of contact laws (see
 :mod:`granplug.physics.kernels`).
 
 This file is a template, not a module to import: :func:`granplug.physics.kernels.compile_kernels`
 takes the text below the ``# --- kernels ---`` line and compiles it either as a generated
-module (whose header imports the laws' functions under the six names used here, so that numba
-caches the kernels on disk) or in a namespace holding the laws' functions (laws whose functions
-are closures). The placeholders above the line only keep linters and readers oriented; the
-contact geometry comes from :mod:`granplug.physics.overlaps` in both cases. The last three functions
-are CVODE's callbacks over these kernels (:mod:`granplug.ode.native`), reading the kernel data
-from CVODE's user data.
+module (whose header imports the laws' functions under the ten names used here and sets the
+switches below, so that numba caches the kernels on disk) or in a namespace holding the laws'
+functions (laws whose functions are closures). The placeholders above the line only keep linters
+and readers oriented; the contact geometry comes from :mod:`granplug.physics.overlaps` in both
+cases. The last three functions are CVODE's callbacks over these kernels
+(:mod:`granplug.ode.native`), reading the kernel data from CVODE's user data.
+
+The switches are compile-time constants: with a conservative law the branches of its overlap
+rates are pruned, and the kernels are, operation for operation, those of a model without rates.
+With a dissipative law the state ends with W, the work its dissipative forces have done
+(J), whose rate ``rhs`` sets (``dy[2 nq]``).
 """
 
 import numba as nb
@@ -19,61 +24,100 @@ from granplug.physics.overlaps import moving_wall_overlap, pair_overlap, wall_ov
 
 CACHE = False  # the generated header sets True
 pair_force = pair_potential = pair_stiffness = None  # the pair law's (delta, k) functions
+pair_damping = pair_damping_gradient = None  # its (delta, rate, k, c) functions, or stubs
 wall_force = wall_potential = wall_stiffness = None  # the wall law's
+wall_damping = wall_damping_gradient = None
+PAIR_RATES = WALL_RATES = RATES = False  # which contacts have a dissipative part
 
 
 # --- kernels ---
 @nb.njit(inline="always")
-def pair_forces(q, out, p, lo, hi):
+def clipped(total):
+    """A contact's normal force never pulls (LAMMPS's limit_damping)."""
+    return total if total > 0.0 else 0.0
+
+
+@nb.njit(inline="always")
+def pair_forces(y, out, p, lo, hi):
+    """Bead-bead contacts lo..hi of state ``y`` into ``out``; returns their dissipated power."""
+    nq = p.inv_mass.shape[0]
+    power = 0.0
     for c in range(lo, hi):
         k = p.pair_k[c]
         if k == 0.0:
             continue
-        i, j, lx, ly, r, delta = pair_overlap(q, p, c)
+        i, j, lx, ly, r, delta = pair_overlap(y, p, c)
         if delta > 0.0:
-            s = pair_force(delta, k) / r
+            f = pair_force(delta, k)
+            if PAIR_RATES:
+                # δ̇ = −n·(v_j − v_i)
+                dvx = y[nq + 2 * j] - y[nq + 2 * i]
+                dvy = y[nq + 2 * j + 1] - y[nq + 2 * i + 1]
+                rate = -(lx * dvx + ly * dvy) / r
+                total = clipped(f + pair_damping(delta, rate, k, p.pair_c[c]))
+                power += (total - f) * rate
+                f = total
+            s = f / r
             fx = s * lx
             fy = s * ly
             out[2 * i] -= fx
             out[2 * i + 1] -= fy
             out[2 * j] += fx
             out[2 * j + 1] += fy
+    return power
 
 
 @nb.njit(inline="always")
-def wall_forces(q, out, p, lo, hi):
+def wall_forces(y, out, p, lo, hi):
+    nq = p.inv_mass.shape[0]
+    power = 0.0
     for c in range(lo, hi):
-        i, nx, ny, delta = wall_overlap(q, p, c)
+        i, nx, ny, delta = wall_overlap(y, p, c)
         if delta > 0.0:
             f = wall_force(delta, p.wall_k[c])
+            if WALL_RATES:
+                rate = -(nx * y[nq + 2 * i] + ny * y[nq + 2 * i + 1])
+                total = clipped(f + wall_damping(delta, rate, p.wall_k[c], p.wall_c[c]))
+                power += (total - f) * rate
+                f = total
             out[2 * i] += f * nx
             out[2 * i + 1] += f * ny
+    return power
 
 
 @nb.njit(inline="always")
-def moving_wall_forces(q, out, p):
+def moving_wall_forces(y, out, p):
+    nq = p.inv_mass.shape[0]
+    power = 0.0
     for c in range(p.mwall_bead.shape[0]):
-        i, w, nx, ny, delta = moving_wall_overlap(q, p, c)
+        i, w, nx, ny, delta = moving_wall_overlap(y, p, c)
         if delta > 0.0:
             f = wall_force(delta, p.mwall_k[c])
+            if WALL_RATES:
+                rate = y[nq + w] - (nx * y[nq + 2 * i] + ny * y[nq + 2 * i + 1])
+                total = clipped(f + wall_damping(delta, rate, p.mwall_k[c], p.mwall_c[c]))
+                power += (total - f) * rate
+                f = total
             out[2 * i] += f * nx
             out[2 * i + 1] += f * ny
             out[w] -= f
+    return power
 
 
 @nb.njit(cache=CACHE, nogil=True)
-def forces_serial(q, out, p):
+def forces_serial(y, out, p):
     out[:] = 0.0
-    pair_forces(q, out, p, 0, p.pair_i.shape[0])
-    wall_forces(q, out, p, 0, p.wall_bead.shape[0])
-    moving_wall_forces(q, out, p)
+    power = pair_forces(y, out, p, 0, p.pair_i.shape[0])
+    power += wall_forces(y, out, p, 0, p.wall_bead.shape[0])
+    power += moving_wall_forces(y, out, p)
+    return power
 
 
 # Never cached: numba's disk cache mishandles parallel functions called from cached ones (a
 # process that loads a second overload, say rhs with an int t, crashed). The parallel
 # variants compile in memory, only for systems that ask for them.
 @nb.njit(cache=False, nogil=True, parallel=True)
-def forces_parallel(q, out, p):
+def forces_parallel(y, out, p):
     # The first pair_chunks[-1] contacts come in chunks whose beads do not overlap those of
     # the chunk after next (see granplug.physics.kernels.pair_chunks): the even chunks run at once,
     # then the odd ones, each writing straight into ``out``. No two threads write the same
@@ -83,19 +127,28 @@ def forces_parallel(q, out, p):
         out[a] = 0.0
     ch = p.pair_chunks
     half = (ch.shape[0] - 1) // 2
-    for c in nb.prange(half):
-        pair_forces(q, out, p, ch[2 * c], ch[2 * c + 1])
-    for c in nb.prange(half):
-        pair_forces(q, out, p, ch[2 * c + 1], ch[2 * c + 2])
-    pair_forces(q, out, p, ch[2 * half], p.pair_i.shape[0])
-    wall_forces(q, out, p, 0, p.wall_bead.shape[0])
-    moving_wall_forces(q, out, p)
+    power = 0.0
+    if RATES:
+        for c in nb.prange(half):
+            power += pair_forces(y, out, p, ch[2 * c], ch[2 * c + 1])
+        for c in nb.prange(half):
+            power += pair_forces(y, out, p, ch[2 * c + 1], ch[2 * c + 2])
+    else:
+        for c in nb.prange(half):
+            pair_forces(y, out, p, ch[2 * c], ch[2 * c + 1])
+        for c in nb.prange(half):
+            pair_forces(y, out, p, ch[2 * c + 1], ch[2 * c + 2])
+    power += pair_forces(y, out, p, ch[2 * half], p.pair_i.shape[0])
+    power += wall_forces(y, out, p, 0, p.wall_bead.shape[0])
+    power += moving_wall_forces(y, out, p)
+    return power
 
 
 @nb.njit(cache=CACHE, nogil=True)
-def forces(q, out, p):
-    """Generalised forces at displacements ``q`` into ``out`` (N), overwritten."""
-    forces_serial(q, out, p)
+def forces(y, out, p):
+    """Generalised forces at state ``y`` into ``out`` (N), overwritten (a conservative law's
+    read only the coordinates, so ``y`` may be just them)."""
+    forces_serial(y, out, p)
 
 
 @nb.njit(inline="always")
@@ -118,27 +171,33 @@ def accelerations(acc, p):
 @nb.njit(cache=CACHE, nogil=True)
 def rhs(t, y, dy, p):
     nq = velocities(y, dy, p)
-    forces_serial(y[:nq], dy[nq:], p)
-    accelerations(dy[nq:], p)
+    power = forces_serial(y, dy[nq : 2 * nq], p)
+    accelerations(dy[nq : 2 * nq], p)
+    if RATES:
+        dy[2 * nq] = power
 
 
 @nb.njit(cache=False, nogil=True)
 def rhs_parallel(t, y, dy, p):
     """:func:`rhs` with the forces from :func:`forces_parallel`."""
     nq = velocities(y, dy, p)
-    forces_parallel(y[:nq], dy[nq:], p)
-    accelerations(dy[nq:], p)
+    power = forces_parallel(y, dy[nq : 2 * nq], p)
+    accelerations(dy[nq : 2 * nq], p)
+    if RATES:
+        dy[2 * nq] = power
 
 
 @nb.njit(cache=CACHE, nogil=True)
 def jvp(t, y, dy, v, jv, p):
-    """J·v for J = ∂(rhs)/∂y: [v_dot; M⁻¹ (∂F/∂q) v_q]."""
+    """J·v for J = ∂(rhs)/∂y: [v_dot; M⁻¹ ((∂F/∂q) v_q + (∂F/∂v) v_v); (∂P/∂y) v], P the
+    dissipated power (the last row only with a dissipative law)."""
     nq = p.inv_mass.shape[0]
     p.calls[1] += 1
     for a in range(nq):
         jv[a] = v[nq + a]
         jv[nq + a] = 0.0
-    out = jv[nq:]
+    out = jv[nq : 2 * nq]
+    dpower = 0.0
     for c in range(p.pair_i.shape[0]):
         k = p.pair_k[c]
         if k == 0.0:
@@ -153,9 +212,33 @@ def jvp(t, y, dy, v, jv, p):
             dlx = v[2 * j] - v[2 * i]
             dly = v[2 * j + 1] - v[2 * i + 1]
             ndl = nx * dlx + ny * dly
-            g = f / r
-            fx = -kk * ndl * nx + g * (dlx - ndl * nx)
-            fy = -kk * ndl * ny + g * (dly - ndl * ny)
+            if PAIR_RATES:
+                # F = (f + d(δ, δ̇))₊ with δ̇ = −n·Δv: dδ = −n·dl and
+                # dδ̇ = −(Δv·dl − (n·Δv)(n·dl))/r − n·dΔv
+                dvx = y[nq + 2 * j] - y[nq + 2 * i]
+                dvy = y[nq + 2 * j + 1] - y[nq + 2 * i + 1]
+                rate = -(nx * dvx + ny * dvy)
+                dux = v[nq + 2 * j] - v[nq + 2 * i]
+                duy = v[nq + 2 * j + 1] - v[nq + 2 * i + 1]
+                drate = -(dvx * dlx + dvy * dly + rate * ndl) / r - (nx * dux + ny * duy)
+                kd = p.pair_c[c]
+                fd = pair_damping(delta, rate, k, kd)
+                total = f + fd
+                if total > 0.0:
+                    gd, gr = pair_damping_gradient(delta, rate, k, kd)
+                    dtotal = -(kk + gd) * ndl + gr * drate
+                    g = total / r
+                    fx = dtotal * nx + g * (dlx - ndl * nx)
+                    fy = dtotal * ny + g * (dly - ndl * ny)
+                    dpower += (-gd * ndl + gr * drate) * rate + fd * drate
+                else:  # clipped: no force, and the power is −f δ̇
+                    fx = 0.0
+                    fy = 0.0
+                    dpower += kk * ndl * rate - f * drate
+            else:
+                g = f / r
+                fx = -kk * ndl * nx + g * (dlx - ndl * nx)
+                fy = -kk * ndl * ny + g * (dly - ndl * ny)
             out[2 * j] += fx
             out[2 * j + 1] += fy
             out[2 * i] -= fx
@@ -163,18 +246,56 @@ def jvp(t, y, dy, v, jv, p):
     for c in range(p.wall_bead.shape[0]):
         i, nx, ny, delta = wall_overlap(y, p, c)
         if delta > 0.0:
-            s = -wall_stiffness(delta, p.wall_k[c]) * (nx * v[2 * i] + ny * v[2 * i + 1])
+            if WALL_RATES:
+                k = p.wall_k[c]
+                kd = p.wall_c[c]
+                f = wall_force(delta, k)
+                kk = wall_stiffness(delta, k)
+                rate = -(nx * y[nq + 2 * i] + ny * y[nq + 2 * i + 1])
+                ddelta = -(nx * v[2 * i] + ny * v[2 * i + 1])
+                drate = -(nx * v[nq + 2 * i] + ny * v[nq + 2 * i + 1])
+                fd = wall_damping(delta, rate, k, kd)
+                if f + fd > 0.0:
+                    gd, gr = wall_damping_gradient(delta, rate, k, kd)
+                    s = (kk + gd) * ddelta + gr * drate
+                    dpower += (gd * ddelta + gr * drate) * rate + fd * drate
+                else:
+                    s = 0.0
+                    dpower -= kk * ddelta * rate + f * drate
+            else:
+                s = -wall_stiffness(delta, p.wall_k[c]) * (nx * v[2 * i] + ny * v[2 * i + 1])
             out[2 * i] += s * nx
             out[2 * i + 1] += s * ny
     for c in range(p.mwall_bead.shape[0]):
         i, w, nx, ny, delta = moving_wall_overlap(y, p, c)
         if delta > 0.0:
-            s = -wall_stiffness(delta, p.mwall_k[c]) * (nx * v[2 * i] + ny * v[2 * i + 1] - v[w])
+            if WALL_RATES:
+                k = p.mwall_k[c]
+                kd = p.mwall_c[c]
+                f = wall_force(delta, k)
+                kk = wall_stiffness(delta, k)
+                rate = y[nq + w] - (nx * y[nq + 2 * i] + ny * y[nq + 2 * i + 1])
+                ddelta = v[w] - (nx * v[2 * i] + ny * v[2 * i + 1])
+                drate = v[nq + w] - (nx * v[nq + 2 * i] + ny * v[nq + 2 * i + 1])
+                fd = wall_damping(delta, rate, k, kd)
+                if f + fd > 0.0:
+                    gd, gr = wall_damping_gradient(delta, rate, k, kd)
+                    s = (kk + gd) * ddelta + gr * drate
+                    dpower += (gd * ddelta + gr * drate) * rate + fd * drate
+                else:
+                    s = 0.0
+                    dpower -= kk * ddelta * rate + f * drate
+            else:
+                s = -wall_stiffness(delta, p.mwall_k[c]) * (
+                    nx * v[2 * i] + ny * v[2 * i + 1] - v[w]
+                )
             out[2 * i] += s * nx
             out[2 * i + 1] += s * ny
             out[w] -= s
     for a in range(nq):
         out[a] *= p.inv_mass[a]
+    if RATES:
+        jv[2 * nq] = dpower
 
 
 @nb.njit(cache=CACHE, nogil=True)
@@ -207,7 +328,7 @@ def potentials(states, nq, out, p):
 
 
 # CVODE's callbacks (granplug.ode.native): the kernel data come through CVODE's user data, so
-# these serve every system of this pair of laws. Compiled (or loaded from the disk cache) when
+# these serve every system of these laws. Compiled (or loaded from the disk cache) when
 # this module is imported.
 @nb.cfunc(RHS_SIG, cache=CACHE)
 def cvode_rhs(t, y, ydot, ud):

@@ -41,17 +41,20 @@ class KernelArrays(NamedTuple):
     pair_rest: np.ndarray  # (P, 2) (R_i + R_j − δ0)·e_ij: centre i → centre j at u = 0
     pair_reach: np.ndarray  # (P,) R_i + R_j
     pair_k: np.ndarray  # (P,) pair-law coefficient; 0 switches the contact off
+    pair_c: np.ndarray  # (P,) pair-law dissipative coefficient; (0,) for a conservative law
     wall_bead: np.ndarray  # (W,) int64 sphere index
     wall_normal: np.ndarray  # (W, 2) unit normal from the wall into the basin
     wall_gap: np.ndarray  # (W,) centre-to-wall distance at u = 0
     wall_radius: np.ndarray  # (W,) bead radius
     wall_k: np.ndarray  # (W,) wall-law coefficient
+    wall_c: np.ndarray  # (W,) wall-law dissipative coefficient; (0,) for a conservative law
     mwall_dof: np.ndarray  # (M,) int64 index into q of the moving wall's coordinate
     mwall_bead: np.ndarray  # (M,) int64 sphere index of the bead it pushes
     mwall_normal: np.ndarray  # (M, 2) the wall's direction of motion, towards the bead
     mwall_gap: np.ndarray  # (M,) centre-to-wall distance at zero displacements
     mwall_radius: np.ndarray  # (M,) bead radius
     mwall_k: np.ndarray  # (M,) wall-law coefficient
+    mwall_c: np.ndarray  # (M,) wall-law dissipative coefficient; (0,) for a conservative law
     calls: np.ndarray  # (2,) int64 counters: rhs calls, jvp calls
     pair_chunks: np.ndarray  # (K+1,) int64 offsets of contact chunks (pair_chunks()); K < 2: serial
 
@@ -64,17 +67,20 @@ _FIELD_TYPES = {
     "pair_rest": _F2,
     "pair_reach": _F1,
     "pair_k": _F1,
+    "pair_c": _F1,
     "wall_bead": _I1,
     "wall_normal": _F2,
     "wall_gap": _F1,
     "wall_radius": _F1,
     "wall_k": _F1,
+    "wall_c": _F1,
     "mwall_dof": _I1,
     "mwall_bead": _I1,
     "mwall_normal": _F2,
     "mwall_gap": _F1,
     "mwall_radius": _F1,
     "mwall_k": _F1,
+    "mwall_c": _F1,
     "calls": _I1,
     "pair_chunks": _I1,
 }
@@ -93,7 +99,7 @@ class KernelDataType(types.StructRef):
 
 class KernelData(structref.StructRefProxy):
     """The kernel arrays as one compiled object: handing it to a kernel unboxes one pointer
-    instead of nineteen arrays (about 0.7 µs per call instead of 2–5 µs). It shares memory
+    instead of twenty-two arrays (about 0.7 µs per call instead of 2–5 µs). It shares memory
     with the :class:`KernelArrays` it was made from; make one with :func:`pack`. In Python its
     fields read as that tuple's (``d.calls``)."""
 
@@ -117,17 +123,20 @@ def _new_data(
     pair_rest,
     pair_reach,
     pair_k,
+    pair_c,
     wall_bead,
     wall_normal,
     wall_gap,
     wall_radius,
     wall_k,
+    wall_c,
     mwall_dof,
     mwall_bead,
     mwall_normal,
     mwall_gap,
     mwall_radius,
     mwall_k,
+    mwall_c,
     calls,
     pair_chunks,
 ):
@@ -138,17 +147,20 @@ def _new_data(
     d.pair_rest = pair_rest
     d.pair_reach = pair_reach
     d.pair_k = pair_k
+    d.pair_c = pair_c
     d.wall_bead = wall_bead
     d.wall_normal = wall_normal
     d.wall_gap = wall_gap
     d.wall_radius = wall_radius
     d.wall_k = wall_k
+    d.wall_c = wall_c
     d.mwall_dof = mwall_dof
     d.mwall_bead = mwall_bead
     d.mwall_normal = mwall_normal
     d.mwall_gap = mwall_gap
     d.mwall_radius = mwall_radius
     d.mwall_k = mwall_k
+    d.mwall_c = mwall_c
     d.calls = calls
     d.pair_chunks = pair_chunks
     return d
@@ -194,11 +206,28 @@ def pair_chunks(pair_i: np.ndarray, pair_j: np.ndarray, n_threads: int) -> np.nd
     return np.zeros(1, dtype=np.int64)
 
 
+@nb.njit(cache=True, inline="always")
+def no_damping(delta, rate, k, c):  # pragma: no cover - compiled
+    """The dissipative force of a conservative law: none (what the kernels' source holds for
+    a law without a dissipative part; never called)."""
+    return 0.0
+
+
+@nb.njit(cache=True, inline="always")
+def no_damping_gradient(delta, rate, k, c):  # pragma: no cover - compiled
+    return 0.0, 0.0
+
+
 class Kernels(NamedTuple):
     """Compiled functions for one pair of laws, taking a :class:`KernelData` ``d``:
     ``rhs(t, y, dy, d)`` and ``jvp(t, y, dy, v, jv, d)`` fill their output in place;
     ``potential(q, d)`` returns J; ``potentials(states, nq, out, d)`` fills the energy of each
-    row of a (T, n) stack; ``forces(q, out, d)`` fills generalised forces (N).
+    row of a (T, n) stack; ``forces(y, out, d)`` fills the generalised forces (N) at state
+    ``y`` (the kernels of conservative laws read only its coordinates, so ``y`` may be just
+    ``q``).
+
+    With a dissipative law (:attr:`dissipative`), the state is ``[q, dq/dt, W]``: W (J) is the
+    work the dissipative forces have taken out of the motion, and ``rhs`` sets its rate.
 
     ``rhs_parallel`` and ``forces_parallel`` are the same on every numba thread, over the
     chunks in ``d.pair_chunks`` (serially if it has none); they are compiled in memory on
@@ -210,12 +239,13 @@ class Kernels(NamedTuple):
     disk with the kernels; None in the parallel set (the native CVODE then compiles its
     callbacks over ``rhs_parallel`` in memory).
 
-    ``laws`` holds the six law functions the set was compiled for (pair force, potential,
-    stiffness, then the wall law's). A set with them pickles as those functions' import names
-    (or the functions themselves, for laws that are closures) and whether it is the parallel
-    set, a few hundred bytes: unpickled in another process (a Dask worker) it is
-    :func:`compile_kernels` there, which loads the machine code from the disk cache once per
-    process and hands the same set to every later unpickling (:func:`kernel_stats`)."""
+    ``laws`` holds the ten law functions the set was compiled for (:data:`LAW_FUNCTIONS`: the
+    pair law's elastic three and dissipative two, then the wall law's; None for a part a law
+    does not have). A set with them pickles as those functions' import names (or the functions
+    themselves, for laws that are closures) and whether it is the parallel set, a few hundred
+    bytes: unpickled in another process (a Dask worker) it is :func:`compile_kernels` there,
+    which loads the machine code from the disk cache once per process and hands the same set
+    to every later unpickling (:func:`kernel_stats`)."""
 
     rhs: Any
     jvp: Any
@@ -227,25 +257,31 @@ class Kernels(NamedTuple):
     cvode: Any = None
     laws: tuple = ()
 
+    @property
+    def dissipative(self) -> bool:
+        """Whether a law of the set has a dissipative part (the state then ends with W)."""
+        return any(fn is not None for fn in self.laws[3:5] + self.laws[8:10])
+
     def parallel(self) -> Kernels:
         """These kernels with ``rhs`` and ``forces`` running in parallel."""
         return self._replace(rhs=self.rhs_parallel, forces=self.forces_parallel, cvode=None)
 
     def __reduce__(self):
-        if len(self.laws) != len(_LAW_NAMES):  # made by hand: pickled as it is
+        if len(self.laws) != len(LAW_FUNCTIONS):  # made by hand: pickled as it is
             return Kernels, tuple(self)
-        refs = tuple(_import_path(fn) or fn for fn in self.laws)
+        refs = tuple(None if fn is None else _import_path(fn) or fn for fn in self.laws)
         return _kernels_from, (refs, self.rhs is self.rhs_parallel)
 
 
 def _kernels_from(refs: tuple, parallel: bool) -> Kernels:
-    """The kernels of the law functions ``refs`` (each ``(module, name)`` to import, or the
-    function itself) in this process: what a pickled :class:`Kernels` turns back into."""
+    """The kernels of the law functions ``refs`` (each ``(module, name)`` to import, the
+    function itself, or None) in this process: what a pickled :class:`Kernels` turns back
+    into."""
     _STATS["unpickled"] += 1
     fns = tuple(
         getattr(importlib.import_module(r[0]), r[1]) if isinstance(r, tuple) else r for r in refs
     )
-    kernels = compile_kernels(fns[:3], fns[3:])
+    kernels = compile_kernels(fns[0:3], fns[5:8], fns[3:5], fns[8:10])
     return kernels.parallel() if parallel else kernels
 
 
@@ -263,14 +299,20 @@ _CACHE: dict[tuple, Kernels] = {}
 _MODULES: dict[Path, Any] = {}  # generated kernel modules, by file
 _SOURCE = Path(__file__).with_name("_kernel_source.py")
 _MARKER = "# --- kernels ---\n"
-_LAW_NAMES = (
+LAW_FUNCTIONS = (
     "pair_force",
     "pair_potential",
     "pair_stiffness",
+    "pair_damping",
+    "pair_damping_gradient",
     "wall_force",
     "wall_potential",
     "wall_stiffness",
+    "wall_damping",
+    "wall_damping_gradient",
 )
+"""The names the kernels' source gives the laws' functions, in the order of ``Kernels.laws``."""
+_STUBS = {3: no_damping, 4: no_damping_gradient, 8: no_damping, 9: no_damping_gradient}
 _OFF = ("", "0", "off", "none")
 
 
@@ -293,34 +335,52 @@ def cache_dir() -> Path | None:
     return folder if os.access(folder, os.W_OK) else None
 
 
-def compile_kernels(pair_fns: tuple, wall_fns: tuple) -> Kernels:
-    """Kernels specialised on ``pair_fns`` and ``wall_fns`` (each ``(force, potential,
-    stiffness)`` numba functions of ``(delta, k)``), built once per process per law pair.
+def compile_kernels(
+    pair_fns: tuple,
+    wall_fns: tuple,
+    pair_damping: tuple | None = None,
+    wall_damping: tuple | None = None,
+) -> Kernels:
+    """Kernels specialised on ``pair_fns`` and ``wall_fns`` (each the elastic ``(force,
+    potential, stiffness)`` numba functions of ``(delta, k)``) and, for dissipative laws, on
+    ``pair_damping`` and ``wall_damping`` (each ``(damping, damping_gradient)``, numba
+    functions of ``(delta, rate, k, c)``; None for a conservative law, whose kernels then
+    compute nothing of the overlap rates), built once per process per set of functions.
 
-    When all six functions are module-level ``@njit`` functions (importable by name), the
+    When all the functions are module-level ``@njit`` functions (importable by name), the
     kernels are compiled as a generated module in :func:`cache_dir` and numba caches them on
     disk: a later process (a new ``granplug run``, a Dask worker) loads them in well under a
     second instead of compiling for about 5 s. A change to a law's module, to the kernels'
     source (or this module) or to numba's version makes a new module. Laws whose functions
     are closures (built per instance from options) are compiled in memory, once per
     process."""
-    key = (*pair_fns, *wall_fns)
+    key = (*pair_fns, *(pair_damping or (None, None)), *wall_fns, *(wall_damping or (None, None)))
     if key not in _CACHE:
         _CACHE[key] = _build(key, cache_dir())
     return _CACHE[key]
 
 
+def _flags(fns: tuple) -> dict[str, bool]:
+    """The kernels' source's switches for the law functions ``fns`` (in LAW_FUNCTIONS order):
+    which contacts have a dissipative part."""
+    pair, wall = fns[3] is not None, fns[8] is not None
+    return {"PAIR_RATES": pair, "WALL_RATES": wall, "RATES": pair or wall}
+
+
 def _build(fns: tuple, folder: Path | None) -> Kernels:
     _STATS["built"] += 1
     head, body = _SOURCE.read_text(encoding="utf-8").split(_MARKER, 1)
-    refs = [_import_path(fn) for fn in fns]
+    # a part a law does not have is the stub, whose kernels' branches are never taken
+    full = tuple(_STUBS[n] if fn is None else fn for n, fn in enumerate(fns))
+    refs = [_import_path(fn) for fn in full]
     if folder is not None and all(refs):
-        ns = vars(_generated_module(refs, head, body, folder))
+        ns = vars(_generated_module(refs, _flags(fns), head, body, folder))
     else:
         # the template's own imports and placeholders, the laws' functions over the latter
         ns: dict[str, Any] = {}
         exec(compile(head, str(_SOURCE), "exec"), ns)  # noqa: S102
-        ns.update(zip(_LAW_NAMES, fns, strict=True))
+        ns.update(zip(LAW_FUNCTIONS, full, strict=True))
+        ns.update(_flags(fns))
         exec(compile("\n" * (head.count("\n") + 1) + body, str(_SOURCE), "exec"), ns)  # noqa: S102
 
     cvode = Callbacks(ns["cvode_rhs"], ns["cvode_jtimes"], ns["cvode_freeze"], _DATA_TYPE)
@@ -337,16 +397,23 @@ def _import_path(fn: Any) -> tuple[str, str] | None:
     return (module, qualname) if getattr(mod, qualname, None) is fn else None
 
 
-def _generated_module(refs: list[tuple[str, str]], head: str, body: str, folder: Path):
+def _generated_module(
+    refs: list[tuple[str, str]], flags: dict[str, bool], head: str, body: str, folder: Path
+):
     """The kernels' source as a module in ``folder`` that imports the laws' functions by
     name: numba can cache what it compiles from a real file. The file's name is a digest of
     everything the compiled code depends on, and an existing file is never rewritten (numba
     keys its cache on the file's modification time)."""
     # the template as it is, with the laws' functions imported over its placeholders
-    laws = [f"from {m} import {q} as {n}" for (m, q), n in zip(refs, _LAW_NAMES, strict=True)]
+    laws = [f"from {m} import {q} as {n}" for (m, q), n in zip(refs, LAW_FUNCTIONS, strict=True)]
+    switches = [f"{name} = {value}" for name, value in flags.items()]
     text = (
         "# generated by granplug.physics.kernels from granplug/physics/_kernel_source.py; "
-        "do not edit\n" + head + "\n".join([*laws, "CACHE = True", "", ""]) + _MARKER + body
+        "do not edit\n"
+        + head
+        + "\n".join([*laws, *switches, "CACHE = True", "", ""])
+        + _MARKER
+        + body
     )
     digest = hashlib.sha256(text.encode())
     digest.update(nb.__version__.encode())

@@ -1,15 +1,32 @@
-"""Contact laws: what a law plugin states (its force, potential and stiffness) and its coefficient.
+"""Contact laws: what a law plugin states, its elastic part and (optionally) its dissipative part.
 
-A law acts on the overlap δ > 0 (m) of a contact through one coefficient ``k`` per contact (the
-paper's A_ij or B_il). The three functions are numba-compiled (``@numba.njit``) functions of
-``(delta, k)``; the core calls them only for δ > 0, inside its compiled right-hand side:
+A law acts on a contact's overlap δ > 0 (m) and, if it is dissipative, on the overlap's rate
+δ̇ (m/s, > 0 while the contact closes), through per-contact coefficients: ``k`` for the elastic
+part (the paper's A_ij or B_il) and ``c`` for the dissipative part. Every function is a
+numba-compiled (``@numba.njit``) function; the core calls them only for δ > 0, inside its
+compiled right-hand side.
 
-- ``force(delta, k)``: magnitude of the repulsive force, N;
+The elastic part, functions of ``(delta, k)``:
+
+- ``force(delta, k)``: magnitude of the repulsive elastic force, N;
 - ``potential(delta, k)``: elastic energy stored in the contact, J (with force = dU/dδ);
 - ``stiffness(delta, k)``: dF/dδ, N/m (for the Jacobian–vector products).
 
-Law-wide parameters (an exponent, say) are options of the law; a law whose functions depend on
-them builds its functions in ``__init__`` (closures over the option values).
+The dissipative part, functions of ``(delta, rate, k, c)``, both None for a conservative law:
+
+- ``damping(delta, rate, k, c)``: the dissipative normal force, N (repulsive while the contact
+  closes, attractive while it opens: it must do negative work, damping · rate ≥ 0);
+- ``damping_gradient(delta, rate, k, c)``: its derivatives ``(∂/∂δ, ∂/∂δ̇)`` in N/m and N·s/m
+  (for the Jacobian–vector products).
+
+The core adds the two parts and clips the sum at zero, so a contact never pulls (LAMMPS's
+``limit_damping``); what the dissipative part takes out of the motion is the run's dissipated
+energy (``System.dissipated_energy``), integrated with the motion.
+
+Law-wide parameters (an exponent, a damping constant) are options of the law. A law whose
+functions depend on them builds its functions in ``__init__`` (closures over the option values);
+a damping constant is better folded into the coefficient ``c`` (:meth:`PairLaw.damping_coefficient`),
+so that the functions stay module-level and their kernels are cached on disk.
 """
 
 from __future__ import annotations
@@ -19,15 +36,22 @@ from typing import Any, ClassVar
 from ..options import Option, resolve_options
 from .materials import Material
 
-_FUNCTIONS = ("force", "potential", "stiffness")
+ELASTIC = ("force", "potential", "stiffness")
+DISSIPATIVE = ("damping", "damping_gradient")
+_FUNCTIONS = ELASTIC + DISSIPATIVE
 
 
 def check_functions(law) -> None:
-    """Raise ValueError unless the law's force, potential and stiffness are numba-compiled
-    functions (checked on the class when it sets them, else on the instance at build time)."""
+    """Raise ValueError unless the law's functions are numba-compiled: the three elastic ones
+    always, the two dissipative ones when either is given (checked on the class when it sets
+    them, else on the instance at build time)."""
     from numba.core.dispatcher import Dispatcher
 
-    for attr in _FUNCTIONS:
+    given = [a for a in DISSIPATIVE if getattr(law, a, None) is not None]
+    if given and len(given) != len(DISSIPATIVE):
+        missing = next(a for a in DISSIPATIVE if a not in given)
+        raise ValueError(f"has a {given[0]} function but no {missing}: give both or neither")
+    for attr in ELASTIC + tuple(given):
         fn = getattr(law, attr, None)
         if fn is None:
             if isinstance(law, type):
@@ -47,6 +71,8 @@ class ContactLaw:
     force: Any = None
     potential: Any = None
     stiffness: Any = None
+    damping: Any = None
+    damping_gradient: Any = None
 
     def __init_subclass__(cls, **kwargs: Any) -> None:
         super().__init_subclass__(**kwargs)
@@ -60,24 +86,48 @@ class ContactLaw:
     def __init__(self, **options: Any):
         self.opts = resolve_options(self.options, options, prefix=self.name)
 
+    @property
+    def dissipative(self) -> bool:
+        """Whether the law has a dissipative part (a force of the overlap rate)."""
+        return self.damping is not None
+
     def functions(self) -> tuple[Any, Any, Any]:
-        """The compiled ``(force, potential, stiffness)`` triple the kernel specialises on."""
+        """The compiled elastic ``(force, potential, stiffness)`` the kernels specialise on."""
         check_functions(self)
         return (self.force, self.potential, self.stiffness)
+
+    def damping_functions(self) -> tuple[Any, Any] | None:
+        """The compiled ``(damping, damping_gradient)``, or None for a conservative law."""
+        check_functions(self)
+        return (self.damping, self.damping_gradient) if self.dissipative else None
 
 
 class PairLaw(ContactLaw):
     """A bead–bead law."""
 
     def coefficient(self, mat_i: Material, r_i: float, mat_j: Material, r_j: float) -> float:
-        """The contact's coefficient k from both beads' materials and radii (m)."""
+        """The contact's elastic coefficient k from both beads' materials and radii (m)."""
         raise NotImplementedError
+
+    def damping_coefficient(
+        self, mat_i: Material, r_i: float, mat_j: Material, r_j: float
+    ) -> float:
+        """The contact's dissipative coefficient c (a dissipative law's own unit). The masses
+        are the spheres' (``mat.sphere_mass(r)``). A conservative law's is 0; a dissipative law
+        whose coefficients are all 0 is run as its elastic part alone (the same numbers as
+        that conservative law, bit for bit)."""
+        return 0.0
 
 
 class WallLaw(ContactLaw):
     """A bead–wall law."""
 
     def coefficient(self, mat_bead: Material, r_bead: float, mat_wall: Material) -> float:
-        """The contact's coefficient k from the bead's material and radius and the wall's
-        material."""
+        """The contact's elastic coefficient k from the bead's material and radius and the
+        wall's material."""
         raise NotImplementedError
+
+    def damping_coefficient(self, mat_bead: Material, r_bead: float, mat_wall: Material) -> float:
+        """The contact's dissipative coefficient c; a wall is immovable, so the mass is the
+        bead's own (``mat_bead.sphere_mass(r_bead)``), for fixed and moving walls alike."""
+        return 0.0

@@ -243,13 +243,11 @@ class SystemBuilder:
         e /= np.linalg.norm(e, axis=1)[:, None]
         reach = radius[pairs[:, 0]] + radius[pairs[:, 1]]
         rest = (reach - delta0)[:, None] * e
-        k_pair = self._pair_coefficients(pairs, radius, mats)
+        k_pair = self._pair_coefficients(pairs, radius, mats, self.pair_law.coefficient)
 
         # Bead-wall contacts: beads one radius from a wall's line, over its segment.
         wall_bead, wall_normal, wall_index = _wall_contacts(g, tree)
-        k_wall = np.array(
-            [self.wall_law.coefficient(mats[b], g.radius, self.wall_material) for b in wall_bead]
-        )
+        k_wall = self._wall_coefficients(wall_bead, g.radius, mats, self.wall_law.coefficient)
         wall_overlap = self._balancing_wall_overlap(k_pair, k_wall) if delta0 > 0 else 0.0
         wall_gap = np.full(len(wall_bead), g.radius) - wall_overlap
 
@@ -271,12 +269,10 @@ class SystemBuilder:
         ]
         sphere_sites = np.vstack([g.sites, *s_sites]) if s_sites else g.sites.copy()
         sphere_radius = np.concatenate([radius, [s.radius for s in strikers]])
-        s_k = np.array(
-            [
-                self.pair_law.coefficient(s.material, s.radius, mats[s.target], g.radius)
-                for s in strikers
-            ]
-        )
+        def striker_values(fn) -> np.ndarray:
+            return np.array([fn(s.material, s.radius, mats[s.target], g.radius) for s in strikers])
+
+        s_k = striker_values(self.pair_law.coefficient)
         if strikers:
             pairs = np.vstack([pairs, [[s.sphere, s.target] for s in strikers]]).astype(_INT)
             s_reach = np.array([s.radius + g.radius for s in strikers])
@@ -304,6 +300,34 @@ class SystemBuilder:
         ]
         dof_mass = np.concatenate([np.repeat(masses, 2), [w.mass for w in walls]])
         nq = len(dof_mass)
+        # the laws' dissipative coefficients: a law whose coefficients are all 0 runs as its
+        # elastic part alone, with the conservative kernels (today's numbers, bit for bit)
+        c_pair = c_wall = c_mwall = np.zeros(0)
+        pair_damping = wall_damping = None
+        if self.pair_law.dissipative:
+            c_pair = self._pair_coefficients(
+                pairs[: len(pairs) - len(strikers)], radius, mats, self.pair_law.damping_coefficient
+            )
+            c_pair = np.concatenate([c_pair, striker_values(self.pair_law.damping_coefficient)])
+            if np.any(c_pair != 0.0):
+                pair_damping = self.pair_law.damping_functions()
+            else:
+                c_pair = np.zeros(0)
+        if self.wall_law.dissipative:
+            c_wall = self._wall_coefficients(
+                wall_bead, g.radius, mats, self.wall_law.damping_coefficient
+            )
+            c_mwall = np.array(
+                [
+                    self.wall_law.damping_coefficient(mats[w.bead], g.radius, w.material)
+                    for w in walls
+                ],
+                dtype=float,
+            )
+            if np.any(c_wall != 0.0) or np.any(c_mwall != 0.0):
+                wall_damping = self.wall_law.damping_functions()
+            else:
+                c_wall = c_mwall = np.zeros(0)
         arrays = KernelArrays(
             inv_mass=1.0 / dof_mass,
             pair_i=np.ascontiguousarray(pairs[:, 0]),
@@ -311,11 +335,13 @@ class SystemBuilder:
             pair_rest=np.ascontiguousarray(rest),
             pair_reach=reach,
             pair_k=k_pair,
+            pair_c=c_pair,
             wall_bead=wall_bead,
             wall_normal=wall_normal,
             wall_gap=wall_gap,
             wall_radius=np.full(len(wall_bead), g.radius),
             wall_k=k_wall,
+            wall_c=c_wall,
             mwall_dof=np.array([w.dof for w in walls], dtype=_INT),
             mwall_bead=np.array([w.bead for w in walls], dtype=_INT),
             mwall_normal=np.array([w.normal for w in walls], dtype=float).reshape(-1, 2),
@@ -325,11 +351,14 @@ class SystemBuilder:
                 [self.wall_law.coefficient(mats[w.bead], g.radius, w.material) for w in walls],
                 dtype=float,
             ),
+            mwall_c=c_mwall,
             calls=np.zeros(2, dtype=_INT),
             pair_chunks=pair_chunks(pairs[:, 0], pairs[:, 1], _threads(self.parallel)),
         )
         if kernels is None:
-            kernels = compile_kernels(self.pair_law.functions(), self.wall_law.functions())
+            kernels = compile_kernels(
+                self.pair_law.functions(), self.wall_law.functions(), pair_damping, wall_damping
+            )
         if len(arrays.pair_chunks) > 2:
             kernels = kernels.parallel()
         u0, callbacks = _motion(strikers, walls, nq, g.radius, kernels)
@@ -353,9 +382,18 @@ class SystemBuilder:
             callbacks=tuple(callbacks),
         )
 
-    def _pair_coefficients(
-        self, pairs: np.ndarray, radius: np.ndarray, mats: list[Material]
+    def _wall_coefficients(
+        self, wall_bead: np.ndarray, radius: float, mats: list[Material], fn
     ) -> np.ndarray:
+        """``fn(mat_bead, r_bead, mat_wall)`` (a wall law's coefficient or damping
+        coefficient) of every bead–wall contact."""
+        return np.array([fn(mats[b], radius, self.wall_material) for b in wall_bead], dtype=float)
+
+    def _pair_coefficients(
+        self, pairs: np.ndarray, radius: np.ndarray, mats: list[Material], fn
+    ) -> np.ndarray:
+        """``fn(mat_i, r_i, mat_j, r_j)`` (a pair law's coefficient or damping coefficient) of
+        every contact of ``pairs``."""
         # one coefficient per distinct (material, material) couple: the basin's beads share
         # one radius, so a small table indexed by material replaces a loop over the contacts
         names = sorted({m.name for m in mats})
@@ -368,7 +406,7 @@ class SystemBuilder:
         r = float(radius[0]) if len(radius) else self.geometry.radius
         table = np.array(
             [
-                [self.pair_law.coefficient(by_name[a], r, by_name[b], r) for b in names]
+                [fn(by_name[a], r, by_name[b], r) for b in names]
                 for a in names
             ]
         )
@@ -419,9 +457,9 @@ def _without(g: Geometry, keep: np.ndarray, new_index: np.ndarray) -> Geometry:
 
 def _motion(strikers, walls, nq: int, radius: float, kernels: Kernels) -> tuple[np.ndarray, tuple]:
     """The initial state (the strikers that start at t = 0 and the moving walls at their v0,
-    everything else at rest) and the callbacks that start the later strikers (waiting one
+    everything else at rest, no work dissipated) and the callbacks that start the later strikers (waiting one
     bead ``radius`` further back) and freeze the moving walls."""
-    u0 = np.zeros(2 * nq)
+    u0 = np.zeros(2 * nq + (1 if kernels.dissipative else 0))  # [q, dq/dt, W]
     for s in strikers:
         if s.at == 0:
             u0[nq + 2 * s.sphere : nq + 2 * s.sphere + 2] = s.v0 * np.asarray(s.direction)
@@ -575,6 +613,13 @@ class CrystalScales:
     sources: tuple
     nq: int
     spheres: int
+    n_work: int = 0
+
+    def energy(self, v0: float | None = None) -> float:
+        """The energy scale, J: ½ μ v² of two colliding beads (μ = M/2, v from :meth:`scales`),
+        what the dissipated work's absolute tolerance is a fraction of."""
+        v = self.scales(v0)[1]
+        return 0.25 * self.mass * v * v
 
     def scales(self, v0: float | None = None) -> tuple[float, float]:
         """As :meth:`System.scales`."""
@@ -602,9 +647,10 @@ class CrystalScales:
         """As :meth:`System.default_atol`."""
         dq, dv = self.scales(v0)
         nq = self.nq
-        atol = np.empty(2 * nq)
+        atol = np.empty(2 * nq + self.n_work)
         atol[:nq] = rtol * dq * scale
-        atol[nq:] = rtol * dv * scale
+        atol[nq : 2 * nq] = rtol * dv * scale
+        atol[2 * nq :] = rtol * self.energy(v0) * scale
         return atol
 
     def wave_fraction(self, duration: float, v0: float | None = None) -> float:
@@ -627,7 +673,7 @@ class CrystalScales:
         system's own (a v0 changed in ``u0``; a delayed strike, at rest in ``u0``, keeps the
         system's v0)."""
         t0, t1 = prob.tspan
-        rates = prob.u0[self.nq :]
+        rates = prob.u0[self.nq : 2 * self.nq]
         spheres = self.spheres  # (x, y) of beads and strikers, then wall dofs
         speeds = np.concatenate(
             [np.hypot(*rates[:spheres].reshape(-1, 2).T), np.abs(rates[spheres:])]
@@ -700,8 +746,20 @@ class System:
 
     @property
     def nq(self) -> int:
-        """Number of generalised coordinates (the state has twice as many)."""
+        """Number of generalised coordinates (the state has twice as many, plus
+        :attr:`n_work`)."""
         return len(self.arrays.inv_mass)
+
+    @property
+    def n_work(self) -> int:
+        """Components at the end of the state after the velocities: 1 (the work W done by
+        the dissipative forces, J) when a law of the crystal is dissipative, else 0."""
+        return 1 if self.kernels.dissipative else 0
+
+    @property
+    def dissipative(self) -> bool:
+        """Whether a contact law of this crystal takes energy out of the motion."""
+        return self.kernels.dissipative
 
     @property
     def n_contacts(self) -> int:
@@ -735,8 +793,19 @@ class System:
     def _bead_masses(self) -> np.ndarray:
         return np.ascontiguousarray(self.masses[: 2 * self.n_beads])
 
+    def dissipated_energy(self, u: np.ndarray) -> np.ndarray | float:
+        """Work the dissipative forces have taken out of the motion since t = 0 (J; ≥ 0), of
+        ``u`` (n,) or (..., n): the state's last component with a dissipative law, else 0.
+        The energy ledger is ``total_energy(u) + dissipated_energy(u)`` = the initial
+        energy."""
+        if not self.n_work:
+            return np.zeros(u.shape[:-1]) if u.ndim > 1 else 0.0
+        w = u[..., 2 * self.nq]
+        return float(w) if u.ndim == 1 else w
+
     def total_energy(self, u: np.ndarray) -> np.ndarray | float:
-        """Kinetic energy of every body plus the elastic energy of every contact, J."""
+        """Kinetic energy of every body plus the elastic energy of every contact, J (the
+        mechanical energy; a dissipative law's work is :meth:`dissipated_energy`)."""
         nq = self.nq
         ke = _kinetic(u, nq, np.ascontiguousarray(self.masses))
         if u.ndim == 1:
@@ -762,6 +831,7 @@ class System:
             sources=tuple(sources),
             nq=self.nq,
             spheres=2 * len(self.sphere_sites),
+            n_work=self.n_work,
         )
 
     def scales(self, v0: float | None = None) -> tuple[float, float]:
@@ -777,8 +847,9 @@ class System:
         self, rtol: float, scale: float = DEFAULT_ATOL_SCALE, v0: float | None = None
     ) -> np.ndarray:
         """Absolute tolerance per component: ``scale`` × rtol × the characteristic displacement
-        for the coordinates and ``scale`` × rtol × the characteristic velocity for their rates
-        (see :meth:`scales`). The default scale 0.1 keeps the energy drift of the paper's strike
+        for the coordinates, ``scale`` × rtol × the characteristic velocity for their rates
+        (see :meth:`scales`) and, with a dissipative law, ``scale`` × rtol × the energy ½μv²
+        of two colliding beads for the dissipated work. The default scale 0.1 keeps the energy drift of the paper's strike
         under 1e-4 over 2 ms at rtol 1e-6 (about 4e-5; at scale 1 it is several times
         1e-4, depending on the sample times). ``v0``: as for :meth:`scales`."""
         return self._scales().default_atol(rtol, scale, v0)

@@ -52,7 +52,8 @@ print(json.dumps({"dy": dy.tolist(), "energy": energy, "stats": stats, "module":
 def test_a_second_process_loads_the_kernels_from_disk(tmp_path):
     sc = scenario_from_dict(PAPER)
     system = sc.build_system()
-    built = kernels._build(system.kernels.laws, tmp_path / "kernels")  # compiled here, into tmp_path
+    # compiled here, into tmp_path
+    built = kernels._build(system.kernels.laws, tmp_path / "kernels")
     rng = np.random.default_rng(1)
     y = np.concatenate([rng.normal(scale=2e-6, size=system.nq), rng.normal(size=system.nq)])
     dy = np.zeros_like(y)

@@ -24,9 +24,10 @@ The core adds the two parts and clips the sum at zero, so a contact never pulls 
 energy (``System.dissipated_energy``), integrated with the motion.
 
 Law-wide parameters (an exponent, a damping constant) are options of the law. A law whose
-functions depend on them builds its functions in ``__init__`` (closures over the option values);
-a damping constant is better folded into the coefficient ``c`` (:meth:`PairLaw.damping_coefficient`),
-so that the functions stay module-level and their kernels are cached on disk.
+functions depend on them builds its functions in ``__init__`` (closures over the option
+values); a damping constant is better folded into the coefficient ``c``
+(:meth:`PairLaw.damping_coefficient`), so that the functions stay module-level and their
+kernels are cached on disk.
 """
 
 from __future__ import annotations

@@ -457,8 +457,8 @@ def _without(g: Geometry, keep: np.ndarray, new_index: np.ndarray) -> Geometry:
 
 def _motion(strikers, walls, nq: int, radius: float, kernels: Kernels) -> tuple[np.ndarray, tuple]:
     """The initial state (the strikers that start at t = 0 and the moving walls at their v0,
-    everything else at rest, no work dissipated) and the callbacks that start the later strikers (waiting one
-    bead ``radius`` further back) and freeze the moving walls."""
+    everything else at rest, no work dissipated) and the callbacks that start the later
+    strikers (waiting one bead ``radius`` further back) and freeze the moving walls."""
     u0 = np.zeros(2 * nq + (1 if kernels.dissipative else 0))  # [q, dq/dt, W]
     for s in strikers:
         if s.at == 0:
@@ -849,9 +849,9 @@ class System:
         """Absolute tolerance per component: ``scale`` × rtol × the characteristic displacement
         for the coordinates, ``scale`` × rtol × the characteristic velocity for their rates
         (see :meth:`scales`) and, with a dissipative law, ``scale`` × rtol × the energy ½μv²
-        of two colliding beads for the dissipated work. The default scale 0.1 keeps the energy drift of the paper's strike
-        under 1e-4 over 2 ms at rtol 1e-6 (about 4e-5; at scale 1 it is several times
-        1e-4, depending on the sample times). ``v0``: as for :meth:`scales`."""
+        of two colliding beads for the dissipated work. The default scale 0.1 keeps the
+        energy drift of the paper's strike under 1e-4 over 2 ms at rtol 1e-6 (about 4e-5; at
+        scale 1 it is several times 1e-4, depending on the sample times). ``v0``: as for :meth:`scales`."""
         return self._scales().default_atol(rtol, scale, v0)
 
     def wave_fraction(self, duration: float, v0: float | None = None) -> float:

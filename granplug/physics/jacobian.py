@@ -146,9 +146,7 @@ def sparse_jacobian(
         return v, w
 
     extra = (*more(pair_dofs, 4), *more(wall_dofs, 2), *more(mwall_dofs, 3))
-    rate_fn = _compile_rate_fill(
-        tuple(pair_fns), tuple(wall_fns), pair_damping, wall_damping
-    )
+    rate_fn = _compile_rate_fill(tuple(pair_fns), tuple(wall_fns), pair_damping, wall_damping)
 
     def rate_fill(t, y, dy, values, d):
         rate_fn(y, values, d, ident_pos, pair_pos, wall_pos, mwall_pos, *extra)

@@ -269,6 +269,7 @@ class SystemBuilder:
         ]
         sphere_sites = np.vstack([g.sites, *s_sites]) if s_sites else g.sites.copy()
         sphere_radius = np.concatenate([radius, [s.radius for s in strikers]])
+
         def striker_values(fn) -> np.ndarray:
             return np.array([fn(s.material, s.radius, mats[s.target], g.radius) for s in strikers])
 
@@ -404,12 +405,7 @@ class SystemBuilder:
             else np.zeros(len(mats), dtype=_INT)
         )
         r = float(radius[0]) if len(radius) else self.geometry.radius
-        table = np.array(
-            [
-                [fn(by_name[a], r, by_name[b], r) for b in names]
-                for a in names
-            ]
-        )
+        table = np.array([[fn(by_name[a], r, by_name[b], r) for b in names] for a in names])
         return table[code[pairs[:, 0]], code[pairs[:, 1]]]
 
     def _balancing_wall_overlap(self, k_pair: np.ndarray, k_wall: np.ndarray) -> float:
@@ -851,7 +847,8 @@ class System:
         (see :meth:`scales`) and, with a dissipative law, ``scale`` × rtol × the energy ½μv²
         of two colliding beads for the dissipated work. The default scale 0.1 keeps the
         energy drift of the paper's strike under 1e-4 over 2 ms at rtol 1e-6 (about 4e-5; at
-        scale 1 it is several times 1e-4, depending on the sample times). ``v0``: as for :meth:`scales`."""
+        scale 1 it is several times 1e-4, depending on the sample times). ``v0``: as for
+        :meth:`scales`."""
         return self._scales().default_atol(rtol, scale, v0)
 
     def wave_fraction(self, duration: float, v0: float | None = None) -> float:

@@ -23,8 +23,7 @@ from granplug.options import non_negative
 DAMPING = Option(
     float,
     0.0,
-    "Kuwabara–Kono damping η of the hertz-viscoelastic laws, 1/(m·s) (LAMMPS's η_n0; "
-    "0: elastic)",
+    "Kuwabara–Kono damping η of the hertz-viscoelastic laws, 1/(m·s) (LAMMPS's η_n0; 0: elastic)",
     check=non_negative,
     expect="a damping ≥ 0 (1/(m·s))",
 )

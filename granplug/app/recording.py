@@ -10,7 +10,8 @@ be analysed without re-running the simulation and without the viewer. The arrays
   recording made with the ``rerun`` observer's option ``displacement = true`` (by default it
   logs no centres: the beads are drawn at their sites);
 - ``velocity`` (T, N, 2): bead velocities, m/s;
-- ``kinetic_energy`` (T,) and ``total_energy`` (T,): J.
+- ``kinetic_energy`` (T,), ``total_energy`` (T,) and ``dissipated_energy`` (T,): J (the last
+  zero for a crystal of conservative laws, whose recording logs none).
 
 Precision: velocities are the arrows the recording stores, float32 numbers first rounded as
 the observer's option ``precision`` says: each is within the recording's
@@ -40,6 +41,7 @@ BEADS = "/crystal/beads"
 VELOCITY = "/crystal/velocity"
 KINETIC = "/energy/kinetic"
 TOTAL = "/energy/total"
+DISSIPATED = "/energy/dissipated"
 RUN = "/info/run"
 TIMELINE = "sim_time"
 
@@ -72,12 +74,12 @@ def load_recording(path: str | os.PathLike) -> RecordingArrays:
     """The samples of the granplug recording at ``path`` as ``solution.npz``'s arrays.
 
     Returns a dict (:class:`RecordingArrays`) with ``t`` (T,) in s, ``position`` (N, 2) bead
-    centres at t = 0 in m, ``velocity`` (T, N, 2) in m/s, ``kinetic_energy`` (T,) and
-    ``total_energy`` (T,) in J, ``velocity_precision`` (0-d, m/s: how far a velocity may be from
-    the solver's; 0 for float32's rounding only), ``displacement`` (T, N, 2) in m only if the
-    recording holds every sample's bead centres (the ``rerun`` observer's option
-    ``displacement = true``: asking for it otherwise raises a ``KeyError`` saying so), plus
-    ``t_position`` (a 0-d array, s): the time at which
+    centres at t = 0 in m, ``velocity`` (T, N, 2) in m/s, ``kinetic_energy`` (T,),
+    ``total_energy`` (T,) and ``dissipated_energy`` (T,) in J, ``velocity_precision`` (0-d,
+    m/s: how far a velocity may be from the solver's; 0 for float32's rounding only),
+    ``displacement`` (T, N, 2) in m only if the recording holds every sample's bead centres
+    (the ``rerun`` observer's option ``displacement = true``: asking for it otherwise raises a
+    ``KeyError`` saying so), plus ``t_position`` (a 0-d array, s): the time at which
     ``position`` holds. That is 0 for every recording granplug writes (the bead sites at t = 0
     are stored in it as static values); a recording made without them (an older granplug)
     falls back to its first sample's centres, which are the t = 0 sites when that sample is
@@ -156,9 +158,11 @@ def load_recording(path: str | os.PathLike) -> RecordingArrays:
     run = statics(RUN)
     status = run.get("status", ["unknown"])[0]
 
-    def temporal(entity: str) -> pa.Table:
+    def temporal(entity: str, optional: bool = False) -> pa.Table | None:
         batches = [c.to_record_batch() for c in chunks(entity, False)]
         batches = [b for b in batches if TIMELINE in b.schema.names]
+        if not batches and optional:
+            return None
         if not batches:
             if status == "running" or truncated:
                 raise _no_whole_sample(p)
@@ -176,6 +180,9 @@ def load_recording(path: str | os.PathLike) -> RecordingArrays:
     kinetic = temporal(KINETIC)
     total = temporal(TOTAL)
     tables = {BEADS: beads, VELOCITY: arrows, KINETIC: kinetic, TOTAL: total}
+    dissipated = temporal(DISSIPATED, optional=True)  # logged only by dissipative crystals
+    if dissipated is not None:
+        tables[DISSIPATED] = dissipated
     times = {name: _ns(table) for name, table in tables.items()}
     common = times[BEADS]
     for ns in times.values():
@@ -244,6 +251,9 @@ def load_recording(path: str | os.PathLike) -> RecordingArrays:
         velocity_precision=np.asarray(float(arrow_statics.get("velocity_precision_m_s", [0.0])[0])),
         kinetic_energy=_scalars(kinetic, rows(KINETIC)),
         total_energy=_scalars(total, rows(TOTAL)),
+        dissipated_energy=(
+            _scalars(dissipated, rows(DISSIPATED)) if dissipated is not None else np.zeros(len(t))
+        ),
         t_position=np.asarray(t_position),
         status=np.asarray(status),
         t_reached=np.asarray(t_reached),

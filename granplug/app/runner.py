@@ -295,10 +295,11 @@ def compute_metrics(
     system,
     sol: Solution,
     observers: list[Observer],
-    energies: tuple[np.ndarray, np.ndarray] | None = None,
+    energies: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None,
 ) -> dict:
     """``metrics.json``'s content: front speed, energies, drift, solver statistics, scenario.
-    ``energies`` are the kinetic and total energy per sample, if already computed."""
+    ``energies`` are the kinetic, total and dissipated energy per sample, if already
+    computed. The drift is the energy ledger's, total + dissipated."""
     calls = system_calls(sol)
     m: dict[str, Any] = {
         "title": scenario.title,
@@ -311,14 +312,16 @@ def compute_metrics(
         "front_speed": None,
         "max_kinetic_energy": None,
         "energy_drift": None,
+        "energy_dissipated": None,
         "solver": {"name": sol.alg, **sol.stats, **calls},
         "events": [{"t": e.t, "name": e.name, "index": e.index, **e.info} for e in sol.events],
     }
     reasons = {}
     if len(sol.t) > 1:
-        ke, te = energies if energies is not None else _energies(system, sol)
+        ke, te, we = energies if energies is not None else _energies(system, sol)
         m["max_kinetic_energy"] = float(np.max(ke))
-        m["energy_drift"] = measures.energy_drift(te, sol.t, [e.t for e in sol.events])
+        m["energy_drift"] = measures.energy_drift(te + we, sol.t, [e.t for e in sol.events])
+        m["energy_dissipated"] = float(we[-1])
         if not np.max(np.abs(te)) > measures.ENERGY_FLOOR:
             reasons["energy_drift"] = (
                 f"no energy to speak of: the total energy never exceeds {measures.ENERGY_FLOOR:g} J"
@@ -350,7 +353,7 @@ def compute_metrics(
             if not scenario.data["run"]["keep_samples"]
             else "fewer than two samples"
         )
-        for key in ("max_kinetic_energy", "energy_drift", "front_speed"):
+        for key in ("max_kinetic_energy", "energy_drift", "energy_dissipated", "front_speed"):
             reasons[key] = why
     for o in observers:
         for key, value in o.result().items():
@@ -410,10 +413,14 @@ def system_calls(sol: Solution) -> dict:
     return {"rhs_calls": int(calls[0]), "jvp_calls": int(calls[1])}
 
 
-def _energies(system, sol: Solution) -> tuple[np.ndarray, np.ndarray]:
+def _energies(system, sol: Solution) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """The beads' kinetic, the total and the dissipated energy (J) of every sample."""
     if not len(sol.t):
-        return np.zeros(0), np.zeros(0)
-    return (np.atleast_1d(system.kinetic_energy(sol.u)), np.atleast_1d(system.total_energy(sol.u)))
+        return np.zeros(0), np.zeros(0), np.zeros(0)
+    return tuple(
+        np.atleast_1d(f(sol.u))
+        for f in (system.kinetic_energy, system.total_energy, system.dissipated_energy)
+    )
 
 
 def write_outputs(out_dir, scenario, system, sol, observers) -> dict:
@@ -455,6 +462,7 @@ def write_outputs(out_dir, scenario, system, sol, observers) -> dict:
                     ),
                     "kinetic_energy": energies[0],
                     "total_energy": energies[1],
+                    "dissipated_energy": energies[2],
                     "material": np.array([m.name for m in system.bead_materials]),
                     "row": rows,
                 },

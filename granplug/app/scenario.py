@@ -176,17 +176,20 @@ class Scenario:
         pair_law = pl.get("contact law", c["law"])(**c["law_options"])
         wall_law = pl.get("contact law", c["wall_law"])(**c["wall_law_options"])
         r = geometry.radius
+        walls = pl.get("material", mats["walls"])
         check_law(
             pair_law,
             pair_law.coefficient(beads[0], r, beads[0], r),
             r,
             _who(pl, "contact law", c["law"]),
+            pair_law.damping_coefficient(beads[0], r, beads[0], r),
         )
         check_law(
             wall_law,
-            wall_law.coefficient(beads[0], r, pl.get("material", mats["walls"])),
+            wall_law.coefficient(beads[0], r, walls),
             r,
             _who(pl, "contact law", c["wall_law"]),
+            wall_law.damping_coefficient(beads[0], r, walls),
         )
         builder = SystemBuilder(
             geometry,

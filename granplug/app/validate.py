@@ -82,9 +82,56 @@ def _beads_behind(g: Geometry, wall, tree: cKDTree) -> int:
     return int(np.count_nonzero(on & (np.abs(dist + g.radius) < tol)))
 
 
-def check_law(law, k: float, radius: float, who: str) -> None:
+_SAMPLE_RATES = (1e-3, 1e-1, 1.0)  # m/s, either sign
+
+
+def check_law(law, k: float, radius: float, who: str, c: float = 0.0) -> None:
     """The law's force must be dU/dδ and its stiffness dF/dδ (central differences at sample
-    overlaps), for the coefficient ``k`` it gets in this system."""
+    overlaps), for the coefficient ``k`` it gets in this system; a dissipative law's damping
+    (with coefficient ``c``) must do negative work (damping · δ̇ ≥ 0) and its gradient must
+    be the damping's derivatives in δ and δ̇."""
+    _check_elastic(law, k, radius, who)
+    if law.dissipative and c != 0.0:
+        _check_damping(law, k, c, radius, who)
+
+
+def _differs(a: float, b: float) -> bool:
+    return not np.isfinite(a) or abs(a - b) > 1e-5 * max(abs(a), abs(b), 1e-300)
+
+
+def _check_damping(law, k: float, c: float, radius: float, who: str) -> None:
+    damping, gradient = law.damping_functions()
+    for frac in _SAMPLE_OVERLAPS:
+        d = frac * radius
+        h = 1e-4 * d
+        for speed in _SAMPLE_RATES:
+            for rate in (speed, -speed):
+                fd = float(damping(d, rate, k, c))
+                gd, gr = (float(x) for x in gradient(d, rate, k, c))
+                at = f"at overlap {d:.3g} m and rate {rate:.3g} m/s"
+                if not np.isfinite(fd) or fd * rate < 0.0:
+                    raise PluginError(
+                        f"{who}: contact law {law.name!r}: its damping {fd:.6g} N {at} does "
+                        "positive work (damping · rate < 0): a dissipative force opposes the "
+                        "overlap's rate"
+                    )
+                dd = (float(damping(d + h, rate, k, c)) - float(damping(d - h, rate, k, c))) / (
+                    2 * h
+                )
+                hr = 1e-4 * abs(rate)
+                dr = (float(damping(d, rate + hr, k, c)) - float(damping(d, rate - hr, k, c))) / (
+                    2 * hr
+                )
+                for name, got, want in (("δ", gd, dd), ("δ̇", gr, dr)):
+                    if _differs(got, want):
+                        raise PluginError(
+                            f"{who}: contact law {law.name!r}: its damping gradient's "
+                            f"∂/∂{name} {got:.6g} {at} is not the derivative of its damping "
+                            f"({want:.6g})"
+                        )
+
+
+def _check_elastic(law, k: float, radius: float, who: str) -> None:
     force, potential, stiffness = law.functions()
     for frac in _SAMPLE_OVERLAPS:
         d = frac * radius

@@ -202,7 +202,8 @@ class Probes(Observer):
 
     def on_sample(self, t: float, state: State) -> None:
         s = self.system
-        s.kernels.forces(np.ascontiguousarray(state.u[: self.nq]), self.force, s.data)
+        # the whole state: a dissipative law's forces depend on the velocities too
+        s.kernels.forces(np.ascontiguousarray(state.u), self.force, s.data)
         f = self.force.reshape(-1)[: 2 * s.n_beads].reshape(-1, 2)[self.beads]
         accel = (f @ self.eta) * self.inv_mass
         v = state.velocity[self.beads]

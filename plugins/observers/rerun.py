@@ -23,7 +23,8 @@ Entities (coordinates in m, as in the basin's geometry):
   for the same reason), its velocity times ``arrow_scale_s`` (s), rounded as option
   ``precision`` says (static ``velocity_precision_m_s``: every recorded velocity is within it
   of the solver's);
-- ``energy/kinetic`` and ``energy/total``: the energies, J;
+- ``energy/kinetic`` and ``energy/total``: the energies, J; with a dissipative law also
+  ``energy/dissipated``, the energy its dissipative forces have taken out, J;
 - ``probes/bead_<i>/speed``: |v| of each bead ``i`` of option ``probe_beads``, m/s, so one
   bead can be plotted over time;
 - ``front/row_max``: m_k(t), the largest |v| in row k (m/s) for the front-speed rows k = 1..10
@@ -97,6 +98,7 @@ _WALL_COLOR = 0x808080FF  # packed 0xRRGGBBAA
 _ARROW_COLOR = 0xFFFFFFFF
 _KINETIC_COLOR = 0x1F77B4FF
 _TOTAL_COLOR = 0xD62728FF
+_DISSIPATED_COLOR = 0x2CA02CFF
 _STRIKER_COLOR = 0xFF7F0EFF
 _MOVING_WALL_COLOR = 0xE377C2FF
 _LABEL_COLOR = 0xC8C8C8FF
@@ -240,6 +242,7 @@ class Rerun(Observer):
         self.system = system
         self.n_beads = g.n_beads
         self.nq = system.nq
+        self.dissipative = system.dissipative
         self.bead_masses = system.masses[: 2 * g.n_beads]
         self._strikers_and_walls(system)
         self.probes = _probe_beads(self.opts["probe_beads"], g.n_beads)
@@ -380,6 +383,12 @@ class Rerun(Observer):
             rr.SeriesLines(names="total energy (J)", colors=_TOTAL_COLOR),
             static=True,
         )
+        if self.dissipative:
+            log(
+                "energy/dissipated",
+                rr.SeriesLines(names="dissipated energy (J)", colors=_DISSIPATED_COLOR),
+                static=True,
+            )
         for i in self.probes:
             log(f"probes/bead_{i}/speed", rr.SeriesLines(names=f"bead {i} |v| (m/s)"), static=True)
         if self.front_rows:
@@ -545,6 +554,8 @@ class Rerun(Observer):
             "kinetic": ((b,), np.float64),
             "total": ((b,), np.float64),
         }
+        if self.dissipative:
+            shapes["dissipated"] = ((b,), np.float64)
         if s := len(self.striker_sphere):
             shapes["strikers"] = ((b, s, 2), np.float32)
         if w := len(self.mwall_dof):
@@ -602,6 +613,8 @@ class Rerun(Observer):
         if bad:
             raise ValueError(f"{bad} bead speeds are not a number: no colour for them")
         blk["total"][rows] = self.system.total_energy(u) if total is None else total
+        if self.dissipative:
+            blk["dissipated"][rows] = self.system.dissipated_energy(u)
         if s := len(self.striker_sphere):
             np.add(
                 self.striker_site,
@@ -672,8 +685,13 @@ class Rerun(Observer):
                 indexes=times,
                 columns=[_column("LineStrips2D:strips", values("segments"), offsets(w))],
             )
-        for entity, name in (("energy/kinetic", "kinetic"), ("energy/total", "total")):
-            send(entity, indexes=times, columns=[_column(_SCALARS, values(name), offsets(1))])
+        energies = ["kinetic", "total", *(["dissipated"] if self.dissipative else [])]
+        for name in energies:
+            send(
+                f"energy/{name}",
+                indexes=times,
+                columns=[_column(_SCALARS, values(name), offsets(1))],
+            )
         for bead in self.probes:
             send(
                 f"probes/bead_{bead}/speed",

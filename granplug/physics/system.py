@@ -629,7 +629,7 @@ class CrystalScales:
             v = np.sqrt(2.0 * e / mass) if e > 0 else 1e-3
         energy = 0.25 * mass * v * v  # ½ μ v², μ = M/2
         hi = self.radius
-        if self.pair_law.potential(hi, k) < energy:
+        if not self.pair_law.potential(hi, k) >= energy:  # NaN k: no contact at all
             # a law too soft to stop the strike within a radius: the radius is the scale
             return max(hi, delta0), float(v)
         delta = brentq(
@@ -816,13 +816,18 @@ class System:
         """What this crystal's scales and tolerances depend on (made each time: a System's
         fields may be changed in place)."""
         sources = [s.target for s in self.strikers] + [w.bead for w in self.moving_walls]
+        # the pair law sets the scales; a crystal with no bead pair (one bead on a wall)
+        # takes its wall law's
+        law, ks = self.pair_law, self.arrays.pair_k[self.arrays.pair_k > 0]
+        if not len(ks):
+            law, ks = self.wall_law, self.arrays.wall_k[self.arrays.wall_k > 0]
         return CrystalScales(
             speeds=tuple([s.v0 for s in self.strikers] + [w.v0 for w in self.moving_walls]),
             mass=self.masses[0],
-            k=float(np.median(self.arrays.pair_k[self.arrays.pair_k > 0])),
+            k=float(np.median(ks)) if len(ks) else float("nan"),
             delta0=self.precompression * self.geometry.radius,
             radius=self.geometry.radius,
-            pair_law=self.pair_law,
+            pair_law=law,
             sites=self.geometry.sites,
             sources=tuple(sources),
             nq=self.nq,

@@ -1,3 +1,13 @@
 """The entry-point module: granplug imports it and calls its registration hooks."""
 
 from __future__ import annotations
+
+from granplug import hookimpl
+
+from .law import HertzDashpot, WallHertzDashpot
+
+
+@hookimpl
+def register_contact_laws(register):
+    register(HertzDashpot)
+    register(WallHertzDashpot)

@@ -389,3 +389,16 @@ def test_a_broken_dissipative_law_is_named_before_the_run(damping, gradient, wor
     with pytest.raises(PluginError, match=words) as err:
         sc.build_system()
     assert "bad-plugin" in str(err.value) and "bad-dist" in str(err.value)
+
+
+def test_the_viscoelastic_example_has_the_restitution_it_states():
+    """examples/open-model/hexagon_viscoelastic.toml says its η gives a two-bead collision at
+    0.4 m/s a restitution of 0.90: a collision with that η, integrated, rebounds at 0.90 to
+    5e-3 (measured: 0.9000, η rounded to three digits)."""
+    import tomllib
+    from pathlib import Path
+
+    path = Path(__file__).resolve().parents[1] / "examples/open-model/hexagon_viscoelastic.toml"
+    eta = tomllib.loads(path.read_text())["contact"]["damping"]
+    e = _collision("hertz-viscoelastic", "wall-hertz-viscoelastic", 0.4, damping=eta)
+    assert e == pytest.approx(0.90, abs=5e-3)

@@ -20,7 +20,12 @@ What it makes, by the paper's figure labels (Hua & Van Gorder, cited in ``docs/m
   (2 ms each, samples every 0.25 us): kinetic energy over time for v0 = 0.1, 0.2, 0.4, 0.8 and
   1.6 m/s, the largest kinetic energy against v0 with its power-law fit, the front speed against
   v0 with the v0^(1/5) law, and the crystal when the front reaches row 10;
-- Fig. VaryingAngle: the front speed against the strike angle, 0 to 60° in steps of 10°.
+- Fig. VaryingAngle: the front speed against the strike angle, 0 to 60° in steps of 10°;
+- beyond the paper: every scenario file of ``examples/open-model/`` (the physics the paper
+  leaves for future work: dissipative contacts, beads of their own size, materials in any
+  shape), run as it is, its snapshot PNG copied to ``docs/figures/<file name>.png`` and any
+  other PNG it writes to ``docs/figures/<file name>_<picture>.png``; the gallery shows them
+  after the paper's figures with the file's opening comment as the caption.
 
 ``docs/gallery.md`` shows each figure next to the paper's caption (from
 ``examples/paper/captions.json``, label -> caption; ``--paper FILE`` re-reads them from the
@@ -62,6 +67,8 @@ ANGLED = HERE / "WaveHexAngle_30.toml"
 """The same hexagon struck by the angled striker: the angle sweep's base scenario."""
 INTERFACES = {"a": "WaveHexInter1", "b": "WaveHexInter3", "c": "WaveHexInter4"}
 """Fig. IntGeom's panels and the scenario files whose set-ups they show."""
+OPEN_MODEL = ROOT / "examples" / "open-model"
+"""Scenario files of the physics beyond the paper, one figure each."""
 
 SWEEP_T_END = 2.0e-3  # s
 SWEEP_SAVE_EVERY = 2.5e-7  # s
@@ -121,6 +128,7 @@ class Figure:
     job: Callable[[Context], None]
     command: str
     note: str = ""
+    caption: str | None = None  # for a figure that is not the paper's: what it shows
 
 
 def scenario_files() -> dict[str, list[Path]]:
@@ -187,6 +195,48 @@ def snapshot_job(paths: list[Path], *, animation: bool = False) -> Callable[[Con
                 make_animation(ctx, res, path.stem)
 
     return job
+
+
+def open_model_job(path: Path) -> Callable[[Context], None]:
+    """Run ``path`` as it is (``--quick``: shortened like the paper's files) and copy its
+    snapshots to ``<stem>.png`` and its other pictures to ``<stem>_<picture>.png``."""
+
+    def job(ctx: Context) -> None:
+        over = quick_overrides(path) if ctx.quick else {}
+        res = ctx.run(path.stem, path, over)
+        pictures = sorted(res.out.glob("*.png"))
+        if not pictures:
+            raise RuntimeError(f"{path.name} drew no picture")
+        for src in pictures:
+            name = path.stem if src.stem == "snapshots" else f"{path.stem}_{src.stem}"
+            shutil.copyfile(src, ctx.figures / f"{name}.png")
+
+    return job
+
+
+def open_model_caption(path: Path) -> str:
+    """The title and opening comment of scenario file ``path`` (without its ``# Beyond the
+    paper:``)."""
+    lines = []
+    for line in path.read_text().splitlines():
+        if not line.startswith("#"):
+            break
+        lines.append(line.lstrip("#").strip())
+    text = re.sub(r"^Beyond the paper:\s*", "", " ".join(lines)).strip()
+    title = tomllib.loads(path.read_text()).get("title", path.stem)
+    return f"**{title}.** {text[:1].upper()}{text[1:]}"
+
+
+def open_model_files(path: Path) -> list[str]:
+    """The pictures a file of examples/open-model/ gives the gallery (its observers' PNG
+    outputs, renamed as :func:`open_model_job` copies them): the snapshots first."""
+    names = [
+        path.stem if file.stem == "snapshots" else f"{path.stem}_{file.stem}"
+        for observer in granplug.load_scenario(path).observers(out=Path("."))
+        for file in observer.outputs().values()
+        if file.suffix == ".png"
+    ]
+    return [f"{n}.png" for n in sorted(names, key=lambda n: n != path.stem)]
 
 
 def make_animation(ctx: Context, res: Any, stem: str) -> None:
@@ -419,6 +469,18 @@ def figures() -> list[Figure]:
             "angles, which is what is plotted: front speed against angle.",
         )
     )
+    for path in sorted(OPEN_MODEL.glob("*.toml")):
+        rel = path.relative_to(ROOT).as_posix()
+        out.append(
+            Figure(
+                path.stem,
+                open_model_files(path),
+                open_model_job(path),
+                f"`{script} {path.stem}` (or `granplug run {rel} --out out/{path.stem}`)",
+                f"{rel} as it is.",
+                caption=open_model_caption(path),
+            )
+        )
     return out
 
 
@@ -484,7 +546,7 @@ def write_gallery(
     and the command that made it, in the paper's order; ``timings`` (label -> seconds, runs,
     date, quick) gives the wall times. A ``quick`` gallery says so at the top."""
     order = {label: n for n, label in enumerate(captions)}
-    figs = sorted(figs, key=lambda f: order.get(f.label, len(order)))
+    figs = sorted(figs, key=lambda f: (f.caption is not None, order.get(f.label, len(order))))
     rel = Path(_relpath(figs_dir, path.parent))
     total = sum(t["seconds"] for t in timings.values())
     lines = [
@@ -509,14 +571,24 @@ def write_gallery(
             "the script, not the paper's figures.",
             "",
         ]
+    beyond = False
     for f in figs:
-        lines += [f"## Fig. {f.label}", ""]
+        if f.caption is not None and not beyond:
+            beyond = True
+            lines += [
+                "# Beyond the paper",
+                "",
+                "The physics the paper leaves for future work, each from one scenario file of "
+                "`examples/open-model/`, made by the same script.",
+                "",
+            ]
+        lines += [f"## {f.label}" if f.caption is not None else f"## Fig. {f.label}", ""]
         made = [name for name in f.files if (figs_dir / name).is_file()]
         for name in made:
             lines += [f"![{f.label}: {name}]({(rel / name).as_posix()})", ""]
         if not made:
             lines += ["*(not made yet: run the command below)*", ""]
-        cap = captions.get(f.label)
+        cap = f.caption if f.caption is not None else captions.get(f.label)
         lines += [f"> {cap}" if cap else "> (no caption in examples/paper/captions.json)", ""]
         lines += [f"- Command: {f.command}"]
         if f.note:
@@ -647,7 +719,7 @@ def main(argv: list[str] | None = None) -> int:
     bar.close()
     timings_path.write_text(json.dumps(timings, indent=1) + "\n")
     captions = load_captions(args.paper)
-    missing = [f.label for f in every if f.label not in captions]
+    missing = [f.label for f in every if f.caption is None and f.label not in captions]
     if missing:
         print(f"warning: no caption for {', '.join(missing)} in {CAPTIONS}", file=sys.stderr)
     write_gallery(gallery, figs_dir, every, captions, timings, quick=args.quick)

@@ -80,6 +80,14 @@ def _run_and_check(scenario, out: Path):
     metrics = json.loads((out / "metrics.json").read_text())
     assert metrics["t_reached"] == pytest.approx(T_END)
     assert metrics["n_beads"] == result.system.n_beads
+    # the energy ledger: nothing dissipated by elastic laws, and kinetic + elastic +
+    # dissipated kept to 1e-5 of the largest energy over the short run (measured: ≤ 3.2e-7)
+    if result.system.dissipative:
+        assert metrics["energy_dissipated"] > 0
+    else:
+        assert metrics["energy_dissipated"] == 0.0
+    if metrics["energy_drift"] is not None:
+        assert metrics["energy_drift"] < 1e-5
     with np.load(out / "solution.npz") as sol:
         # keep_samples = false keeps only the last state (the million-bead example)
         expected = SAVEAT if scenario.data["run"]["keep_samples"] else SAVEAT[-1:]

@@ -35,7 +35,14 @@ from .ode.ensemble import (
 )
 from .options import Option
 from .physics.geometry import Basin, Corner, Edge, Geometry, Wall, lattice_rows
-from .physics.laws import ContactLaw, PairLaw, WallLaw
+from .physics.laws import (
+    ContactLaw,
+    PairLaw,
+    PairTangentialLaw,
+    TangentialLaw,
+    WallLaw,
+    WallTangentialLaw,
+)
 from .physics.materials import Material
 from .physics.strikers import Striker
 from .physics.system import System, SystemBuilder
@@ -66,6 +73,7 @@ __all__ = [
     "ObserverError",
     "Option",
     "PairLaw",
+    "PairTangentialLaw",
     "Plugins",
     "PluginError",
     "PresetTimeCallback",
@@ -77,10 +85,12 @@ __all__ = [
     "State",
     "Striker",
     "System",
+    "TangentialLaw",
     "SystemBuilder",
     "VectorContinuousCallback",
     "Wall",
     "WallLaw",
+    "WallTangentialLaw",
     "get_plugins",
     "hookimpl",
     "lattice_rows",

@@ -31,6 +31,11 @@ def register_contact_laws(register: Callable) -> None:
 
 
 @hookspec
+def register_tangential_laws(register: Callable) -> None:
+    """Register friction laws: ``register(PairTangentialLaw or WallTangentialLaw subclass)``."""
+
+
+@hookspec
 def register_strikers(register: Callable) -> None:
     """Register striker kinds: ``register(StrikerSubclass)``."""
 

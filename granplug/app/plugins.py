@@ -21,7 +21,12 @@ from ..errors import PluginError
 from ..ode.algorithm import Algorithm
 from ..ode.registry import use_algorithms
 from ..physics.geometry import Basin
-from ..physics.laws import ContactLaw, check_functions
+from ..physics.laws import (
+    ContactLaw,
+    TangentialLaw,
+    check_functions,
+    check_tangential_functions,
+)
 from ..physics.materials import Material
 from ..physics.strikers import Striker
 from ..registry import Registry
@@ -39,6 +44,8 @@ DEFAULT_PLUGINS = (
     "granplug_plugins.laws.wall_hertz_viscoelastic",
     "granplug_plugins.laws.hertz_restitution",
     "granplug_plugins.laws.wall_hertz_restitution",
+    "granplug_plugins.laws.coulomb",
+    "granplug_plugins.laws.wall_coulomb",
     "granplug_plugins.strikers.single",
     "granplug_plugins.strikers.angled",
     "granplug_plugins.strikers.corner",
@@ -61,6 +68,7 @@ KINDS = {
     "register_basins": ("basin", Basin),
     "register_materials": ("material", Material),
     "register_contact_laws": ("contact law", ContactLaw),
+    "register_tangential_laws": ("tangential law", TangentialLaw),
     "register_strikers": ("striker", Striker),
     "register_observers": ("observer", Observer),
     "register_solvers": ("solver", Algorithm),
@@ -89,7 +97,7 @@ class Plugins:
                 kind,
                 base,
                 instances=kind in INSTANCE_KINDS,
-                check=_check_law if kind == "contact law" else None,
+                check=_CHECKS.get(kind),
             )
             for kind, base in KINDS.values()
         }
@@ -215,6 +223,9 @@ class Plugins:
 
 def _check_law(law: type) -> None:
     check_functions(law)
+
+
+_CHECKS = {"contact law": _check_law, "tangential law": check_tangential_functions}
 
 
 def _version(dist: str) -> str:

@@ -20,11 +20,11 @@ from ..errors import ScenarioError
 from ..ode import ODEProblem
 from ..options import Option, is_point, non_negative, positive, resolve_options
 from ..physics.jacobian import with_sparse_jacobian
-from ..physics.laws import PairLaw, WallLaw
+from ..physics.laws import PairLaw, PairTangentialLaw, WallLaw, WallTangentialLaw
 from ..physics.system import DEFAULT_ATOL_SCALE, DEFAULT_RTOL, SystemBuilder
 from .plugins import Plugins, get_plugins
 from .runner import run_scenario
-from .validate import check_geometry, check_law
+from .validate import check_geometry, check_law, check_tangential_law
 
 TOP = {
     "title": Option(str, "", "a one-line description"),
@@ -56,6 +56,12 @@ CONTACT = {
     "wall_law": Option(str, "wall-hertz", "bead-wall contact law"),
     "precompression": Option(
         float, 0.0, "δ0/R for touching bead pairs", check=non_negative, expect="a number ≥ 0"
+    ),
+    "tangential": Option(
+        str, "", "bead-bead friction law (a registered tangential law; '' for none)"
+    ),
+    "wall_tangential": Option(
+        str, "", "bead-wall friction law (a registered tangential law; '' for none)"
     ),
 }
 RUN = {
@@ -191,14 +197,29 @@ class Scenario:
             _who(pl, "contact law", c["wall_law"]),
             wall_law.damping_coefficient(beads[0], r, walls),
         )
+        friction = {
+            key: pl.get("tangential law", c[key])(**c[f"{key}_options"]) if c[key] else None
+            for key in ("tangential", "wall_tangential")
+        }
+        for key, law in friction.items():
+            if law is not None:
+                check_tangential_law(
+                    law,
+                    law.coefficients(beads[0], r, beads[0], r)
+                    if key == "tangential"
+                    else law.coefficients(beads[0], r, walls),
+                    _who(pl, "tangential law", c[key]),
+                )
         builder = SystemBuilder(
             geometry,
             beads,
-            pl.get("material", mats["walls"]),
+            walls,
             pair_law,
             wall_law,
             precompression=c["precompression"],
             parallel=d["run"]["parallel"],
+            pair_tangential=friction["tangential"],
+            wall_tangential=friction["wall_tangential"],
         )
         for n, s in enumerate(d["strikers"]):
             cls = pl.get("striker", s["kind"])
@@ -472,10 +493,27 @@ def _contact(pl, table, path):
         raise ScenarioError(
             f"{base['wall_law']!r} is not a bead-wall law", key="contact.wall_law", path=path
         )
-    declared = {**CONTACT, **law_cls.options, **wall_cls.options}
+    tangential = []
+    for key, base_cls, what in (
+        ("tangential", PairTangentialLaw, "bead-bead"),
+        ("wall_tangential", WallTangentialLaw, "bead-wall"),
+    ):
+        if not base[key]:
+            tangential.append(None)
+            continue
+        cls = _known(pl, "tangential law", base[key], f"contact.{key}", path)
+        if not issubclass(cls, base_cls):
+            raise ScenarioError(
+                f"{base[key]!r} is not a {what} tangential law", key=f"contact.{key}", path=path
+            )
+        tangential.append(cls)
+    laws = [law_cls, wall_cls, *(cls for cls in tangential if cls is not None)]
+    declared = {**CONTACT, **{k: o for cls in laws for k, o in cls.options.items()}}
     out = resolve_options(declared, table, prefix="contact", path=path)
     out["law_options"] = {k: out[k] for k in law_cls.options}
     out["wall_law_options"] = {k: out[k] for k in wall_cls.options}
+    for key, cls in zip(("tangential", "wall_tangential"), tangential, strict=True):
+        out[f"{key}_options"] = {k: out[k] for k in cls.options} if cls is not None else {}
     return out
 
 

@@ -151,3 +151,46 @@ def _check_elastic(law, k: float, radius: float, who: str) -> None:
                 f"overlap {d:.3g} m is not the derivative of its force "
                 f"({df:.6g} N/m)"
             )
+
+
+_SAMPLE_SLIPS = (1e-6, 1e-3, 1e-1, 1.0)  # m/s, either sign
+_SAMPLE_LOADS = (1e-3, 1.0, 1e2)  # N
+
+
+def check_tangential_law(law, coefficients: tuple, who: str) -> None:
+    """A tangential law's force must oppose the slip (force · slip ≥ 0) and its gradient be
+    the force's derivatives in slip and normal force (central differences at sample slips and
+    loads, away from where the law switches regime), for the ``coefficients`` it gets."""
+    force, gradient = law.functions()
+    a, b = coefficients
+    for speed in _SAMPLE_SLIPS:
+        for slip in (speed, -speed):
+            for load in _SAMPLE_LOADS:
+                f = float(force(slip, load, a, b))
+                at = f"at slip {slip:.3g} m/s and load {load:.3g} N"
+                if not np.isfinite(f) or f * slip < 0.0:
+                    raise PluginError(
+                        f"{who}: tangential law {law.name!r}: its force {f:.6g} N {at} does not "
+                        "oppose the slip (force · slip < 0)"
+                    )
+                gs, gn = (float(x) for x in gradient(slip, load, a, b))
+                hs, hn = 1e-6 * abs(slip), 1e-6 * load
+                ds = (float(force(slip + hs, load, a, b)) - float(force(slip - hs, load, a, b))) / (
+                    2 * hs
+                )
+                dn = (float(force(slip, load + hn, a, b)) - float(force(slip, load - hn, a, b))) / (
+                    2 * hn
+                )
+                one_sided = (
+                    float(force(slip + hs, load, a, b)) - f,
+                    f - float(force(slip - hs, load, a, b)),
+                )
+                if abs(one_sided[0] - one_sided[1]) > 1e-3 * max(abs(one_sided[0]), 1e-300):
+                    continue  # at a switch of regime: no derivative to check
+                for name, got, want in (("slip", gs, ds), ("normal force", gn, dn)):
+                    if _differs(got, want) and abs(got - want) > 1e-9 * max(abs(f) / speed, 1.0):
+                        raise PluginError(
+                            f"{who}: tangential law {law.name!r}: its force gradient's "
+                            f"∂/∂{name} {got:.6g} {at} is not the derivative of its force "
+                            f"({want:.6g})"
+                        )

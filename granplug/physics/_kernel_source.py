@@ -3,17 +3,27 @@
 
 This file is a template, not a module to import: :func:`granplug.physics.kernels.compile_kernels`
 takes the text below the ``# --- kernels ---`` line and compiles it either as a generated
-module (whose header imports the laws' functions under the ten names used here and sets the
-switches below, so that numba caches the kernels on disk) or in a namespace holding the laws'
-functions (laws whose functions are closures). The placeholders above the line only keep linters
-and readers oriented; the contact geometry comes from :mod:`granplug.physics.overlaps` in both
-cases. The last three functions are CVODE's callbacks over these kernels
+module (whose header imports the laws' functions under the fourteen names used here and sets
+the switches below, so that numba caches the kernels on disk) or in a namespace holding the
+laws' functions (laws whose functions are closures). The placeholders above the line only keep
+linters and readers oriented; the contact geometry comes from :mod:`granplug.physics.overlaps`
+in both cases. The last three functions are CVODE's callbacks over these kernels
 (:mod:`granplug.ode.native`), reading the kernel data from CVODE's user data.
 
-The switches are compile-time constants: with a conservative law the branches of its overlap
-rates are pruned, and the kernels are, operation for operation, those of a model without rates.
-With a dissipative law the state ends with W, the work its dissipative forces have done
-(J), whose rate ``rhs`` sets (``dy[2 nq]``).
+The switches are compile-time constants: without a dissipative law the branches of the
+overlap rates are pruned, without a tangential law those of slip and spin, and the kernels are,
+operation for operation, those of the elastic, frictionless model. With a dissipative law the
+state holds W, the work its dissipative forces have done (J, at ``2 nq``); with a tangential
+law every sphere s has an angle ``q[rot_dof[s]]`` and the state holds the friction's work
+(after W, if any); ``rhs`` sets their rates.
+
+Friction acts at the contact point, the middle of the overlap: d_i = R_i − δ/2 along n from
+centre i (n from i to j) and d_j = R_j − δ/2 back from centre j, so that d_i + d_j is the
+centres' distance and the contact's forces and torques leave the angular momentum as it is.
+With t = (−n_y, n_x) the slip of i's surface against j's is (v_i − v_j)·t + d_i ω_i + d_j ω_j,
+and the tangential law's force f pushes i by −f t and j by +f t, turning each by −d f. At a
+wall (n into the basin) the bead's slip is v_i·t − d ω_i with d = R_i − δ/2, the force −f t
+and the torque +d f. The power they take out is f · slip.
 """
 
 import numba as nb
@@ -27,10 +37,16 @@ pair_force = pair_potential = pair_stiffness = None  # the pair law's (delta, k)
 pair_damping = pair_damping_gradient = None  # its (delta, rate, k, c) functions, or stubs
 wall_force = wall_potential = wall_stiffness = None  # the wall law's
 wall_damping = wall_damping_gradient = None
+pair_friction = pair_friction_gradient = None  # tangential laws' (slip, normal, a, b), or stubs
+wall_friction = wall_friction_gradient = None
 PAIR_RATES = WALL_RATES = RATES = False  # which contacts have a dissipative part
+PAIR_TANGENTIAL = WALL_TANGENTIAL = TANGENTIAL = False  # which have friction
 
 
 # --- kernels ---
+FRICTION_WORK = 1 if RATES else 0  # the friction's work at 2 nq + FRICTION_WORK
+
+
 @nb.njit(inline="always")
 def clipped(total):
     """A contact's normal force never pulls (LAMMPS's limit_damping)."""
@@ -39,9 +55,11 @@ def clipped(total):
 
 @nb.njit(inline="always")
 def pair_forces(y, out, p, lo, hi):
-    """Bead-bead contacts lo..hi of state ``y`` into ``out``; returns their dissipated power."""
+    """Bead-bead contacts lo..hi of state ``y`` into ``out``; returns the power their
+    dissipative normal forces and their friction take out."""
     nq = p.inv_mass.shape[0]
     power = 0.0
+    fpower = 0.0
     for c in range(lo, hi):
         k = p.pair_k[c]
         if k == 0.0:
@@ -60,17 +78,54 @@ def pair_forces(y, out, p, lo, hi):
             s = f / r
             fx = s * lx
             fy = s * ly
+            if PAIR_TANGENTIAL:
+                tx = -ly / r
+                ty = lx / r
+                ri = p.sphere_radius[i] - 0.5 * delta
+                rj = p.sphere_radius[j] - 0.5 * delta
+                ai = p.rot_dof[i]
+                aj = p.rot_dof[j]
+                slip = (
+                    (y[nq + 2 * i] - y[nq + 2 * j]) * tx
+                    + (y[nq + 2 * i + 1] - y[nq + 2 * j + 1]) * ty
+                    + ri * y[nq + ai]
+                    + rj * y[nq + aj]
+                )
+                ft = pair_friction(slip, f, p.pair_t[c, 0], p.pair_t[c, 1])
+                fpower += ft * slip
+                fx += ft * tx
+                fy += ft * ty
+                out[ai] -= ri * ft
+                out[aj] -= rj * ft
             out[2 * i] -= fx
             out[2 * i + 1] -= fy
             out[2 * j] += fx
             out[2 * j + 1] += fy
-    return power
+    return power, fpower
+
+
+@nb.njit(inline="always")
+def wall_friction_on(y, out, p, i, nx, ny, arm, normal, a, b):
+    """The friction of a wall (normal n into the basin) on bead i pressed on it by
+    ``normal`` N, acting ``arm`` m from its centre: force and torque into ``out``; returns
+    the power it takes out."""
+    nq = p.inv_mass.shape[0]
+    tx = -ny
+    ty = nx
+    rot = p.rot_dof[i]
+    slip = y[nq + 2 * i] * tx + y[nq + 2 * i + 1] * ty - arm * y[nq + rot]
+    ft = wall_friction(slip, normal, a, b)
+    out[2 * i] -= ft * tx
+    out[2 * i + 1] -= ft * ty
+    out[rot] += arm * ft
+    return ft * slip
 
 
 @nb.njit(inline="always")
 def wall_forces(y, out, p, lo, hi):
     nq = p.inv_mass.shape[0]
     power = 0.0
+    fpower = 0.0
     for c in range(lo, hi):
         i, nx, ny, delta = wall_overlap(y, p, c)
         if delta > 0.0:
@@ -82,13 +137,19 @@ def wall_forces(y, out, p, lo, hi):
                 f = total
             out[2 * i] += f * nx
             out[2 * i + 1] += f * ny
-    return power
+            if WALL_TANGENTIAL:
+                arm = p.wall_radius[c] - 0.5 * delta
+                fpower += wall_friction_on(
+                    y, out, p, i, nx, ny, arm, f, p.wall_t[c, 0], p.wall_t[c, 1]
+                )
+    return power, fpower
 
 
 @nb.njit(inline="always")
 def moving_wall_forces(y, out, p):
     nq = p.inv_mass.shape[0]
     power = 0.0
+    fpower = 0.0
     for c in range(p.mwall_bead.shape[0]):
         i, w, nx, ny, delta = moving_wall_overlap(y, p, c)
         if delta > 0.0:
@@ -101,16 +162,23 @@ def moving_wall_forces(y, out, p):
             out[2 * i] += f * nx
             out[2 * i + 1] += f * ny
             out[w] -= f
-    return power
+            if WALL_TANGENTIAL:  # the wall moves along n only: the slip is the bead's
+                arm = p.mwall_radius[c] - 0.5 * delta
+                fpower += wall_friction_on(
+                    y, out, p, i, nx, ny, arm, f, p.mwall_t[c, 0], p.mwall_t[c, 1]
+                )
+    return power, fpower
 
 
 @nb.njit(cache=CACHE, nogil=True)
 def forces_serial(y, out, p):
     out[:] = 0.0
-    power = pair_forces(y, out, p, 0, p.pair_i.shape[0])
-    power += wall_forces(y, out, p, 0, p.wall_bead.shape[0])
-    power += moving_wall_forces(y, out, p)
-    return power
+    power, fpower = pair_forces(y, out, p, 0, p.pair_i.shape[0])
+    pw, fw = wall_forces(y, out, p, 0, p.wall_bead.shape[0])
+    power += pw
+    fpower += fw
+    pw, fw = moving_wall_forces(y, out, p)
+    return power + pw, fpower + fw
 
 
 # Never cached: numba's disk cache mishandles parallel functions called from cached ones (a
@@ -128,26 +196,36 @@ def forces_parallel(y, out, p):
     ch = p.pair_chunks
     half = (ch.shape[0] - 1) // 2
     power = 0.0
-    if RATES:
+    fpower = 0.0
+    if RATES or TANGENTIAL:
         for c in nb.prange(half):
-            power += pair_forces(y, out, p, ch[2 * c], ch[2 * c + 1])
+            pw, fw = pair_forces(y, out, p, ch[2 * c], ch[2 * c + 1])
+            power += pw
+            fpower += fw
         for c in nb.prange(half):
-            power += pair_forces(y, out, p, ch[2 * c + 1], ch[2 * c + 2])
+            pw, fw = pair_forces(y, out, p, ch[2 * c + 1], ch[2 * c + 2])
+            power += pw
+            fpower += fw
     else:
         for c in nb.prange(half):
             pair_forces(y, out, p, ch[2 * c], ch[2 * c + 1])
         for c in nb.prange(half):
             pair_forces(y, out, p, ch[2 * c + 1], ch[2 * c + 2])
-    power += pair_forces(y, out, p, ch[2 * half], p.pair_i.shape[0])
-    power += wall_forces(y, out, p, 0, p.wall_bead.shape[0])
-    power += moving_wall_forces(y, out, p)
-    return power
+    for pw, fw in (
+        pair_forces(y, out, p, ch[2 * half], p.pair_i.shape[0]),
+        wall_forces(y, out, p, 0, p.wall_bead.shape[0]),
+        moving_wall_forces(y, out, p),
+    ):
+        power += pw
+        fpower += fw
+    return power, fpower
 
 
 @nb.njit(cache=CACHE, nogil=True)
 def forces(y, out, p):
-    """Generalised forces at state ``y`` into ``out`` (N), overwritten (a conservative law's
-    read only the coordinates, so ``y`` may be just them)."""
+    """Generalised forces (N; N·m on the angles) at state ``y`` into ``out``, overwritten (the
+    kernels of elastic, frictionless laws read only the coordinates, so ``y`` may be just
+    them)."""
     forces_serial(y, out, p)
 
 
@@ -163,34 +241,62 @@ def velocities(y, dy, p):
 
 @nb.njit(inline="always")
 def accelerations(acc, p):
-    """Forces in ``acc`` divided by the masses, in place."""
+    """Forces in ``acc`` divided by the masses (moments of inertia for angles), in place."""
     for a in range(acc.shape[0]):
         acc[a] *= p.inv_mass[a]
+
+
+@nb.njit(inline="always")
+def works(dy, nq, power, fpower):
+    """The rates of the work components at the end of ``dy``."""
+    if RATES:
+        dy[2 * nq] = power
+    if TANGENTIAL:
+        dy[2 * nq + FRICTION_WORK] = fpower
 
 
 @nb.njit(cache=CACHE, nogil=True)
 def rhs(t, y, dy, p):
     nq = velocities(y, dy, p)
-    power = forces_serial(y, dy[nq : 2 * nq], p)
+    power, fpower = forces_serial(y, dy[nq : 2 * nq], p)
     accelerations(dy[nq : 2 * nq], p)
-    if RATES:
-        dy[2 * nq] = power
+    works(dy, nq, power, fpower)
 
 
 @nb.njit(cache=False, nogil=True)
 def rhs_parallel(t, y, dy, p):
     """:func:`rhs` with the forces from :func:`forces_parallel`."""
     nq = velocities(y, dy, p)
-    power = forces_parallel(y, dy[nq : 2 * nq], p)
+    power, fpower = forces_parallel(y, dy[nq : 2 * nq], p)
     accelerations(dy[nq : 2 * nq], p)
-    if RATES:
-        dy[2 * nq] = power
+    works(dy, nq, power, fpower)
+
+
+@nb.njit(inline="always")
+def wall_friction_jvp(y, v, out, p, i, nx, ny, arm, ddelta, normal, dnormal, a, b):
+    """The differential of a wall's friction on bead i (:func:`wall_friction_on`, at ``arm``
+    = R − δ/2) along ``v``, ``ddelta`` and ``dnormal`` the overlap's and the normal force's,
+    into ``out``; returns the differential of its power."""
+    nq = p.inv_mass.shape[0]
+    tx = -ny
+    ty = nx
+    rot = p.rot_dof[i]
+    omega = y[nq + rot]
+    slip = y[nq + 2 * i] * tx + y[nq + 2 * i + 1] * ty - arm * omega
+    dslip = v[nq + 2 * i] * tx + v[nq + 2 * i + 1] * ty - arm * v[nq + rot] + 0.5 * omega * ddelta
+    ft = wall_friction(slip, normal, a, b)
+    gs, gn = wall_friction_gradient(slip, normal, a, b)
+    dft = gs * dslip + gn * dnormal
+    out[2 * i] -= dft * tx
+    out[2 * i + 1] -= dft * ty
+    out[rot] += arm * dft - 0.5 * ft * ddelta
+    return dft * slip + ft * dslip
 
 
 @nb.njit(cache=CACHE, nogil=True)
 def jvp(t, y, dy, v, jv, p):
     """J·v for J = ∂(rhs)/∂y: [v_dot; M⁻¹ ((∂F/∂q) v_q + (∂F/∂v) v_v); (∂P/∂y) v], P the
-    dissipated power (the last row only with a dissipative law)."""
+    powers taken out (those rows only with a dissipative or tangential law)."""
     nq = p.inv_mass.shape[0]
     p.calls[1] += 1
     for a in range(nq):
@@ -198,6 +304,7 @@ def jvp(t, y, dy, v, jv, p):
         jv[nq + a] = 0.0
     out = jv[nq : 2 * nq]
     dpower = 0.0
+    dfpower = 0.0
     for c in range(p.pair_i.shape[0]):
         k = p.pair_k[c]
         if k == 0.0:
@@ -231,14 +338,55 @@ def jvp(t, y, dy, v, jv, p):
                     fx = dtotal * nx + g * (dlx - ndl * nx)
                     fy = dtotal * ny + g * (dly - ndl * ny)
                     dpower += (-gd * ndl + gr * drate) * rate + fd * drate
+                    normal = total
+                    dnormal = dtotal
                 else:  # clipped: no force, and the power is −f δ̇
                     fx = 0.0
                     fy = 0.0
                     dpower += kk * ndl * rate - f * drate
+                    normal = 0.0
+                    dnormal = 0.0
             else:
                 g = f / r
                 fx = -kk * ndl * nx + g * (dlx - ndl * nx)
                 fy = -kk * ndl * ny + g * (dly - ndl * ny)
+                normal = f
+                dnormal = -kk * ndl
+            if PAIR_TANGENTIAL:
+                # slip = (v_i − v_j)·t + R_i ω_i + R_j ω_j, t = (−n_y, n_x); the force on j is
+                # f_t t, so d(f_t t) = df_t t + f_t dt with dt the turn of dn = (I − n nᵀ) dl/r
+                # the arms d = R − δ/2 shorten as the overlap grows: dd = n·dl/2
+                tx = -ny
+                ty = nx
+                ri = p.sphere_radius[i] - 0.5 * delta
+                rj = p.sphere_radius[j] - 0.5 * delta
+                ai = p.rot_dof[i]
+                aj = p.rot_dof[j]
+                spin = y[nq + ai] + y[nq + aj]
+                wx = y[nq + 2 * i] - y[nq + 2 * j]
+                wy = y[nq + 2 * i + 1] - y[nq + 2 * j + 1]
+                dtx = -(dly - ny * ndl) / r
+                dty = (dlx - nx * ndl) / r
+                slip = wx * tx + wy * ty + ri * y[nq + ai] + rj * y[nq + aj]
+                dslip = (
+                    (v[nq + 2 * i] - v[nq + 2 * j]) * tx
+                    + (v[nq + 2 * i + 1] - v[nq + 2 * j + 1]) * ty
+                    + wx * dtx
+                    + wy * dty
+                    + ri * v[nq + ai]
+                    + rj * v[nq + aj]
+                    + 0.5 * ndl * spin
+                )
+                ta = p.pair_t[c, 0]
+                tb = p.pair_t[c, 1]
+                ft = pair_friction(slip, normal, ta, tb)
+                gs, gn = pair_friction_gradient(slip, normal, ta, tb)
+                dft = gs * dslip + gn * dnormal
+                fx += dft * tx + ft * dtx
+                fy += dft * ty + ft * dty
+                out[ai] -= ri * dft + 0.5 * ft * ndl
+                out[aj] -= rj * dft + 0.5 * ft * ndl
+                dfpower += dft * slip + ft * dslip
             out[2 * j] += fx
             out[2 * j + 1] += fy
             out[2 * i] -= fx
@@ -259,13 +407,23 @@ def jvp(t, y, dy, v, jv, p):
                     gd, gr = wall_damping_gradient(delta, rate, k, kd)
                     s = (kk + gd) * ddelta + gr * drate
                     dpower += (gd * ddelta + gr * drate) * rate + fd * drate
+                    normal = f + fd
                 else:
                     s = 0.0
                     dpower -= kk * ddelta * rate + f * drate
+                    normal = 0.0
             else:
                 s = -wall_stiffness(delta, p.wall_k[c]) * (nx * v[2 * i] + ny * v[2 * i + 1])
+                if WALL_TANGENTIAL:
+                    normal = wall_force(delta, p.wall_k[c])
             out[2 * i] += s * nx
             out[2 * i + 1] += s * ny
+            if WALL_TANGENTIAL:
+                dfpower += wall_friction_jvp(
+                    y, v, out, p, i, nx, ny, p.wall_radius[c] - 0.5 * delta,
+                    -(nx * v[2 * i] + ny * v[2 * i + 1]), normal, s,
+                    p.wall_t[c, 0], p.wall_t[c, 1],
+                )  # fmt: skip
     for c in range(p.mwall_bead.shape[0]):
         i, w, nx, ny, delta = moving_wall_overlap(y, p, c)
         if delta > 0.0:
@@ -282,20 +440,29 @@ def jvp(t, y, dy, v, jv, p):
                     gd, gr = wall_damping_gradient(delta, rate, k, kd)
                     s = (kk + gd) * ddelta + gr * drate
                     dpower += (gd * ddelta + gr * drate) * rate + fd * drate
+                    normal = f + fd
                 else:
                     s = 0.0
                     dpower -= kk * ddelta * rate + f * drate
+                    normal = 0.0
             else:
                 s = -wall_stiffness(delta, p.mwall_k[c]) * (
                     nx * v[2 * i] + ny * v[2 * i + 1] - v[w]
                 )
+                if WALL_TANGENTIAL:
+                    normal = wall_force(delta, p.mwall_k[c])
             out[2 * i] += s * nx
             out[2 * i + 1] += s * ny
             out[w] -= s
+            if WALL_TANGENTIAL:
+                dfpower += wall_friction_jvp(
+                    y, v, out, p, i, nx, ny, p.mwall_radius[c] - 0.5 * delta,
+                    v[w] - (nx * v[2 * i] + ny * v[2 * i + 1]), normal, s,
+                    p.mwall_t[c, 0], p.mwall_t[c, 1],
+                )  # fmt: skip
     for a in range(nq):
         out[a] *= p.inv_mass[a]
-    if RATES:
-        jv[2 * nq] = dpower
+    works(jv, nq, dpower, dfpower)
 
 
 @nb.njit(cache=CACHE, nogil=True)

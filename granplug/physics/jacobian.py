@@ -412,7 +412,12 @@ def _build_rate_fill(pair_fns, wall_fns, pair_damping, wall_damping):
 def system_jacobian(system) -> SparseJacobian:
     """The :class:`SparseJacobian` of a built :class:`~granplug.physics.system.System`."""
     laws = system.kernels.laws
-    if len(laws) == 10:
+    if system.kernels.tangential:
+        raise ValueError(
+            "the sparse Jacobian holds no friction terms: with a tangential law use "
+            "cvode-bdf (Newton on the analytic J·v, which has them) or cvode-adams"
+        )
+    if len(laws) == 14:
         return sparse_jacobian(system.arrays, laws[0:3], laws[5:8], *_damping_of(laws))
     return sparse_jacobian(system.arrays, system.pair_law.functions(), system.wall_law.functions())
 

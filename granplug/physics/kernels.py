@@ -55,6 +55,11 @@ class KernelArrays(NamedTuple):
     mwall_radius: np.ndarray  # (M,) bead radius
     mwall_k: np.ndarray  # (M,) wall-law coefficient
     mwall_c: np.ndarray  # (M,) wall-law dissipative coefficient; (0,) for a conservative law
+    pair_t: np.ndarray  # (P, 2) tangential-law coefficients; (0, 2) without friction
+    wall_t: np.ndarray  # (W, 2) wall tangential-law coefficients; (0, 2) without friction
+    mwall_t: np.ndarray  # (M, 2) the same for the moving walls; (0, 2) without friction
+    sphere_radius: np.ndarray  # (S,) radius of each sphere (bead or striker); (0,) without
+    rot_dof: np.ndarray  # (S,) int64 index into q of each sphere's angle; (0,) without friction
     calls: np.ndarray  # (2,) int64 counters: rhs calls, jvp calls
     pair_chunks: np.ndarray  # (K+1,) int64 offsets of contact chunks (pair_chunks()); K < 2: serial
 
@@ -81,6 +86,11 @@ _FIELD_TYPES = {
     "mwall_radius": _F1,
     "mwall_k": _F1,
     "mwall_c": _F1,
+    "pair_t": _F2,
+    "wall_t": _F2,
+    "mwall_t": _F2,
+    "sphere_radius": _F1,
+    "rot_dof": _I1,
     "calls": _I1,
     "pair_chunks": _I1,
 }
@@ -99,7 +109,7 @@ class KernelDataType(types.StructRef):
 
 class KernelData(structref.StructRefProxy):
     """The kernel arrays as one compiled object: handing it to a kernel unboxes one pointer
-    instead of twenty-two arrays (about 0.7 µs per call instead of 2–5 µs). It shares memory
+    instead of twenty-seven arrays (about 0.7 µs per call instead of 2–5 µs). It shares memory
     with the :class:`KernelArrays` it was made from; make one with :func:`pack`. In Python its
     fields read as that tuple's (``d.calls``)."""
 
@@ -137,6 +147,11 @@ def _new_data(
     mwall_radius,
     mwall_k,
     mwall_c,
+    pair_t,
+    wall_t,
+    mwall_t,
+    sphere_radius,
+    rot_dof,
     calls,
     pair_chunks,
 ):
@@ -161,6 +176,11 @@ def _new_data(
     d.mwall_radius = mwall_radius
     d.mwall_k = mwall_k
     d.mwall_c = mwall_c
+    d.pair_t = pair_t
+    d.wall_t = wall_t
+    d.mwall_t = mwall_t
+    d.sphere_radius = sphere_radius
+    d.rot_dof = rot_dof
     d.calls = calls
     d.pair_chunks = pair_chunks
     return d
@@ -218,6 +238,17 @@ def no_damping_gradient(delta, rate, k, c):  # pragma: no cover - compiled
     return 0.0, 0.0
 
 
+@nb.njit(cache=True, inline="always")
+def no_friction(slip, normal, a, b):  # pragma: no cover - compiled
+    """The tangential force of a frictionless contact: none (never called)."""
+    return 0.0
+
+
+@nb.njit(cache=True, inline="always")
+def no_friction_gradient(slip, normal, a, b):  # pragma: no cover - compiled
+    return 0.0, 0.0
+
+
 class Kernels(NamedTuple):
     """Compiled functions for one pair of laws, taking a :class:`KernelData` ``d``:
     ``rhs(t, y, dy, d)`` and ``jvp(t, y, dy, v, jv, d)`` fill their output in place;
@@ -227,7 +258,10 @@ class Kernels(NamedTuple):
     ``q``).
 
     With a dissipative law (:attr:`dissipative`), the state is ``[q, dq/dt, W]``: W (J) is the
-    work the dissipative forces have taken out of the motion, and ``rhs`` sets its rate.
+    work the dissipative forces have taken out of the motion, and ``rhs`` sets its rate. With a
+    tangential law (:attr:`tangential`) every sphere has an angle among the coordinates q, and
+    the state ends with the work of the friction forces too: ``[q, dq/dt, W, W_friction]``
+    (or ``[q, dq/dt, W_friction]`` with elastic normal laws).
 
     ``rhs_parallel`` and ``forces_parallel`` are the same on every numba thread, over the
     chunks in ``d.pair_chunks`` (serially if it has none); they are compiled in memory on
@@ -239,11 +273,11 @@ class Kernels(NamedTuple):
     disk with the kernels; None in the parallel set (the native CVODE then compiles its
     callbacks over ``rhs_parallel`` in memory).
 
-    ``laws`` holds the ten law functions the set was compiled for (:data:`LAW_FUNCTIONS`: the
-    pair law's elastic three and dissipative two, then the wall law's; None for a part a law
-    does not have). A set with them pickles as those functions' import names (or the functions
-    themselves, for laws that are closures) and whether it is the parallel set, a few hundred
-    bytes: unpickled in another process (a Dask worker) it is :func:`compile_kernels` there,
+    ``laws`` holds the fourteen law functions the set was compiled for (:data:`LAW_FUNCTIONS`:
+    the pair law's elastic three and dissipative two, then the wall law's, then the pair and
+    wall tangential laws' two each; None for a part the crystal does not have). A set with
+    them pickles as those functions' import names (or the functions themselves, for laws that
+    are closures) and whether it is the parallel set, a few hundred bytes: unpickled in another process (a Dask worker) it is :func:`compile_kernels` there,
     which loads the machine code from the disk cache once per process and hands the same set
     to every later unpickling (:func:`kernel_stats`)."""
 
@@ -259,8 +293,20 @@ class Kernels(NamedTuple):
 
     @property
     def dissipative(self) -> bool:
-        """Whether a law of the set has a dissipative part (the state then ends with W)."""
+        """Whether a normal law of the set has a dissipative part (the state then holds W)."""
         return any(fn is not None for fn in self.laws[3:5] + self.laws[8:10])
+
+    @property
+    def tangential(self) -> bool:
+        """Whether the set has a tangential law (the spheres then turn, and the state holds
+        the friction's work)."""
+        return any(fn is not None for fn in self.laws[10:14])
+
+    @property
+    def n_work(self) -> int:
+        """Work components at the end of the state: one for the normal laws' dissipation, one
+        for the friction's, each only if there is any."""
+        return int(self.dissipative) + int(self.tangential)
 
     def parallel(self) -> Kernels:
         """These kernels with ``rhs`` and ``forces`` running in parallel."""
@@ -281,7 +327,7 @@ def _kernels_from(refs: tuple, parallel: bool) -> Kernels:
     fns = tuple(
         getattr(importlib.import_module(r[0]), r[1]) if isinstance(r, tuple) else r for r in refs
     )
-    kernels = compile_kernels(fns[0:3], fns[5:8], fns[3:5], fns[8:10])
+    kernels = compile_kernels(*_parts(fns))
     return kernels.parallel() if parallel else kernels
 
 
@@ -310,9 +356,22 @@ LAW_FUNCTIONS = (
     "wall_stiffness",
     "wall_damping",
     "wall_damping_gradient",
+    "pair_friction",
+    "pair_friction_gradient",
+    "wall_friction",
+    "wall_friction_gradient",
 )
 """The names the kernels' source gives the laws' functions, in the order of ``Kernels.laws``."""
-_STUBS = {3: no_damping, 4: no_damping_gradient, 8: no_damping, 9: no_damping_gradient}
+_STUBS = {
+    3: no_damping,
+    4: no_damping_gradient,
+    8: no_damping,
+    9: no_damping_gradient,
+    10: no_friction,
+    11: no_friction_gradient,
+    12: no_friction,
+    13: no_friction_gradient,
+}
 _OFF = ("", "0", "off", "none")
 
 
@@ -340,12 +399,17 @@ def compile_kernels(
     wall_fns: tuple,
     pair_damping: tuple | None = None,
     wall_damping: tuple | None = None,
+    pair_friction: tuple | None = None,
+    wall_friction: tuple | None = None,
 ) -> Kernels:
     """Kernels specialised on ``pair_fns`` and ``wall_fns`` (each the elastic ``(force,
-    potential, stiffness)`` numba functions of ``(delta, k)``) and, for dissipative laws, on
+    potential, stiffness)`` numba functions of ``(delta, k)``), for dissipative laws on
     ``pair_damping`` and ``wall_damping`` (each ``(damping, damping_gradient)``, numba
     functions of ``(delta, rate, k, c)``; None for a conservative law, whose kernels then
-    compute nothing of the overlap rates), built once per process per set of functions.
+    compute nothing of the overlap rates), and for friction on ``pair_friction`` and
+    ``wall_friction`` (each a tangential law's ``(force, force_gradient)`` of ``(slip, normal,
+    a, b)``; None for frictionless contacts, whose kernels compute no slip and no torque),
+    built once per process per set of functions.
 
     When all the functions are module-level ``@njit`` functions (importable by name), the
     kernels are compiled as a generated module in :func:`cache_dir` and numba caches them on
@@ -354,17 +418,42 @@ def compile_kernels(
     source (or this module) or to numba's version makes a new module. Laws whose functions
     are closures (built per instance from options) are compiled in memory, once per
     process."""
-    key = (*pair_fns, *(pair_damping or (None, None)), *wall_fns, *(wall_damping or (None, None)))
+    none = (None, None)
+    key = (
+        *pair_fns,
+        *(pair_damping or none),
+        *wall_fns,
+        *(wall_damping or none),
+        *(pair_friction or none),
+        *(wall_friction or none),
+    )
     if key not in _CACHE:
         _CACHE[key] = _build(key, cache_dir())
     return _CACHE[key]
 
 
+def _parts(fns: tuple) -> tuple:
+    """``compile_kernels``'s arguments from the law functions ``fns`` (LAW_FUNCTIONS order)."""
+
+    def part(a: int, b: int):
+        return None if fns[a] is None else tuple(fns[a:b])
+
+    return (tuple(fns[0:3]), tuple(fns[5:8]), part(3, 5), part(8, 10), part(10, 12), part(12, 14))
+
+
 def _flags(fns: tuple) -> dict[str, bool]:
     """The kernels' source's switches for the law functions ``fns`` (in LAW_FUNCTIONS order):
-    which contacts have a dissipative part."""
+    which contacts have a dissipative part, which have friction."""
     pair, wall = fns[3] is not None, fns[8] is not None
-    return {"PAIR_RATES": pair, "WALL_RATES": wall, "RATES": pair or wall}
+    pair_t, wall_t = fns[10] is not None, fns[12] is not None
+    return {
+        "PAIR_RATES": pair,
+        "WALL_RATES": wall,
+        "RATES": pair or wall,
+        "PAIR_TANGENTIAL": pair_t,
+        "WALL_TANGENTIAL": wall_t,
+        "TANGENTIAL": pair_t or wall_t,
+    }
 
 
 def _build(fns: tuple, folder: Path | None) -> Kernels:

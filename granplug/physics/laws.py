@@ -34,6 +34,8 @@ from __future__ import annotations
 
 from typing import Any, ClassVar
 
+import numpy as np
+
 from ..options import Option, resolve_options
 from .materials import Material
 
@@ -132,3 +134,93 @@ class WallLaw(ContactLaw):
         """The contact's dissipative coefficient c; a wall is immovable, so the mass is the
         bead's own (``mat_bead.sphere_mass(r_bead)``), for fixed and moving walls alike."""
         return 0.0
+
+
+TANGENTIAL = ("force", "force_gradient")
+
+
+class TangentialLaw:
+    """Base class of tangential (friction) laws. Subclass :class:`PairTangentialLaw` or
+    :class:`WallTangentialLaw`.
+
+    A tangential law acts on a touching contact through its slip velocity ``slip`` (m/s: the
+    velocity of the first body's surface relative to the second's at the contact, along the
+    contact's tangent, spins included) and the contact's normal force ``normal`` (N, ≥ 0), with
+    two coefficients per contact ``a``, ``b`` (:meth:`coefficients`). Its functions are
+    numba-compiled (``@numba.njit``):
+
+    - ``force(slip, normal, a, b)``: the friction force, N, with the sign of the slip (the
+      first body is pushed by −force along the tangent, the second by +force): it must oppose
+      the slip, force · slip ≥ 0;
+    - ``force_gradient(slip, normal, a, b)``: its derivatives ``(∂/∂slip, ∂/∂normal)`` in
+      N·s/m and 1 (for the Jacobian–vector products).
+
+    A law with no history: the force depends on the present slip and load only. Using one
+    gives every bead and exterior striker an angle and an angular velocity (moment of inertia
+    2/5 m R², a solid sphere's); a law whose coefficients are all zero adds nothing (the
+    frictionless model, bit for bit).
+    """
+
+    name: ClassVar[str] = ""
+    options: ClassVar[dict[str, Option]] = {}
+    force: Any = None
+    force_gradient: Any = None
+
+    def __init_subclass__(cls, **kwargs: Any) -> None:
+        super().__init_subclass__(**kwargs)
+        for attr in TANGENTIAL:  # static, as ContactLaw's functions
+            value = cls.__dict__.get(attr)
+            if value is not None and not isinstance(value, staticmethod):
+                setattr(cls, attr, staticmethod(value))
+
+    def __init__(self, **options: Any):
+        self.opts = resolve_options(self.options, options, prefix=self.name)
+
+    def functions(self) -> tuple[Any, Any]:
+        """The compiled ``(force, force_gradient)`` the kernels specialise on."""
+        check_tangential_functions(self)
+        return (self.force, self.force_gradient)
+
+    def frictionless(self, coefficients: np.ndarray) -> bool:
+        """Whether contacts with these coefficients ((C, 2), one row per contact) feel no
+        tangential force at all, so that the crystal is built without friction and without
+        turning. The base class: when every coefficient is 0; a law whose force vanishes with
+        one coefficient (Coulomb's with μ) says so here."""
+        return not np.any(coefficients)
+
+
+class PairTangentialLaw(TangentialLaw):
+    """A bead–bead tangential law."""
+
+    def coefficients(
+        self, mat_i: Material, r_i: float, mat_j: Material, r_j: float
+    ) -> tuple[float, float]:
+        """The contact's two coefficients ``(a, b)`` from both beads' materials and radii."""
+        raise NotImplementedError
+
+
+class WallTangentialLaw(TangentialLaw):
+    """A bead–wall tangential law (for fixed and moving walls; a wall does not turn)."""
+
+    def coefficients(
+        self, mat_bead: Material, r_bead: float, mat_wall: Material
+    ) -> tuple[float, float]:
+        """The contact's two coefficients ``(a, b)`` from the bead's material and radius and
+        the wall's material."""
+        raise NotImplementedError
+
+
+def check_tangential_functions(law) -> None:
+    """Raise ValueError unless the law's force and force_gradient are numba-compiled."""
+    from numba.core.dispatcher import Dispatcher
+
+    for attr in TANGENTIAL:
+        fn = getattr(law, attr, None)
+        if fn is None:
+            if isinstance(law, type):
+                continue
+            raise ValueError(f"has no {attr} function")
+        if not isinstance(fn, Dispatcher):
+            raise ValueError(
+                f"its {attr} is {fn!r}, not a numba-compiled function: decorate it with @numba.njit"
+            )

@@ -20,7 +20,7 @@ from ..ode import ODEFunction, ODEProblem, PresetTimeCallback, VectorContinuousC
 from ..ode.callbacks import CallbackSet
 from .geometry import Corner, Edge, Geometry
 from .kernels import KernelArrays, KernelData, Kernels, compile_kernels, pack, pair_chunks
-from .laws import PairLaw, WallLaw
+from .laws import PairLaw, PairTangentialLaw, WallLaw, WallTangentialLaw
 from .materials import Material
 
 _INT = np.int64
@@ -121,6 +121,8 @@ class SystemBuilder:
         wall_law: WallLaw,
         precompression: float = 0.0,
         parallel: bool = False,
+        pair_tangential: PairTangentialLaw | None = None,
+        wall_tangential: WallTangentialLaw | None = None,
     ):
         if len(bead_materials) != geometry.n_beads:
             raise ValueError("need one material per bead site")
@@ -131,6 +133,8 @@ class SystemBuilder:
         self.wall_law = wall_law
         self.precompression = precompression
         self.parallel = parallel
+        self.pair_tangential = pair_tangential
+        self.wall_tangential = wall_tangential
         self._strikers: list[StrikerBody] = []
         self._walls: list[_PendingWall] = []
         self._removed: set[int] = set()
@@ -248,7 +252,9 @@ class SystemBuilder:
         # Bead-wall contacts: beads one radius from a wall's line, over its segment.
         wall_bead, wall_normal, wall_index = _wall_contacts(g, tree)
         k_wall = self._wall_coefficients(wall_bead, g.radius, mats, self.wall_law.coefficient)
-        wall_overlap = self._balancing_wall_overlap(k_pair, k_wall) if delta0 > 0 else 0.0
+        wall_overlap = (
+            self._balancing_wall_overlap(k_pair, k_wall) if delta0 > 0 and len(k_wall) else 0.0
+        )
         wall_gap = np.full(len(wall_bead), g.radius) - wall_overlap
 
         # Strikers: extra spheres in contact with their target only.
@@ -329,6 +335,39 @@ class SystemBuilder:
                 wall_damping = self.wall_law.damping_functions()
             else:
                 c_wall = c_mwall = np.zeros(0)
+        # friction: the laws' tangential coefficients; all zero (μ = 0) is no friction at all,
+        # and then nothing turns (the frictionless model, bit for bit)
+        t_pair, t_wall, t_mwall = (np.zeros((0, 2)),) * 3
+        pair_friction = wall_friction = None
+        if self.pair_tangential is not None:
+            fn = self.pair_tangential.coefficients
+            basin = self._pair_coefficients(pairs[: len(pairs) - len(strikers)], radius, mats, fn)
+            t_pair = np.vstack([basin.reshape(-1, 2), striker_values(fn).reshape(-1, 2)])
+            if not self.pair_tangential.frictionless(t_pair):
+                pair_friction = self.pair_tangential.functions()
+            else:
+                t_pair = np.zeros((0, 2))
+        if self.wall_tangential is not None:
+            fn = self.wall_tangential.coefficients
+            t_wall = self._wall_coefficients(wall_bead, g.radius, mats, fn).reshape(-1, 2)
+            t_mwall = np.array(
+                [fn(mats[w.bead], g.radius, w.material) for w in walls], dtype=float
+            ).reshape(-1, 2)
+            if not self.wall_tangential.frictionless(np.vstack([t_wall, t_mwall])):
+                wall_friction = self.wall_tangential.functions()
+            else:
+                t_wall = t_mwall = np.zeros((0, 2))
+        rot_dof = np.zeros(0, dtype=_INT)
+        if pair_friction is not None or wall_friction is not None:
+            # every sphere turns: its angle after the walls' coordinates, I = 2/5 m R²
+            rot_dof = np.arange(nq, nq + n_spheres, dtype=_INT)
+            dof_mass = np.concatenate([dof_mass, 0.4 * masses * sphere_radius**2])
+            nq = len(dof_mass)
+            # the wall contacts' friction arrays must cover every contact of a friction run
+            if wall_friction is None:
+                t_wall, t_mwall = np.zeros((len(wall_bead), 2)), np.zeros((len(walls), 2))
+            if pair_friction is None:
+                t_pair = np.zeros((len(pairs), 2))
         arrays = KernelArrays(
             inv_mass=1.0 / dof_mass,
             pair_i=np.ascontiguousarray(pairs[:, 0]),
@@ -353,12 +392,22 @@ class SystemBuilder:
                 dtype=float,
             ),
             mwall_c=c_mwall,
+            pair_t=np.ascontiguousarray(t_pair, dtype=float),
+            wall_t=np.ascontiguousarray(t_wall, dtype=float),
+            mwall_t=np.ascontiguousarray(t_mwall, dtype=float),
+            sphere_radius=sphere_radius.astype(float) if len(rot_dof) else np.zeros(0),
+            rot_dof=rot_dof,
             calls=np.zeros(2, dtype=_INT),
             pair_chunks=pair_chunks(pairs[:, 0], pairs[:, 1], _threads(self.parallel)),
         )
         if kernels is None:
             kernels = compile_kernels(
-                self.pair_law.functions(), self.wall_law.functions(), pair_damping, wall_damping
+                self.pair_law.functions(),
+                self.wall_law.functions(),
+                pair_damping,
+                wall_damping,
+                pair_friction,
+                wall_friction,
             )
         if len(arrays.pair_chunks) > 2:
             kernels = kernels.parallel()
@@ -370,6 +419,8 @@ class SystemBuilder:
             pair_law=self.pair_law,
             wall_law=self.wall_law,
             precompression=self.precompression,
+            pair_tangential=self.pair_tangential if pair_friction is not None else None,
+            wall_tangential=self.wall_tangential if wall_friction is not None else None,
             strikers=tuple(strikers),
             moving_walls=tuple(walls),
             removed_sites=g0.sites[~keep].copy(),
@@ -455,7 +506,7 @@ def _motion(strikers, walls, nq: int, radius: float, kernels: Kernels) -> tuple[
     """The initial state (the strikers that start at t = 0 and the moving walls at their v0,
     everything else at rest, no work dissipated) and the callbacks that start the later
     strikers (waiting one bead ``radius`` further back) and freeze the moving walls."""
-    u0 = np.zeros(2 * nq + (1 if kernels.dissipative else 0))  # [q, dq/dt, W]
+    u0 = np.zeros(2 * nq + kernels.n_work)  # [q, dq/dt, work components]
     for s in strikers:
         if s.at == 0:
             u0[nq + 2 * s.sphere : nq + 2 * s.sphere + 2] = s.v0 * np.asarray(s.direction)
@@ -610,6 +661,7 @@ class CrystalScales:
     nq: int
     spheres: int
     n_work: int = 0
+    n_rot: int = 0
 
     def energy(self, v0: float | None = None) -> float:
         """The energy scale, J: ½ μ v² of two colliding beads (μ = M/2, v from :meth:`scales`),
@@ -646,6 +698,9 @@ class CrystalScales:
         atol = np.empty(2 * nq + self.n_work)
         atol[:nq] = rtol * dq * scale
         atol[nq : 2 * nq] = rtol * dv * scale
+        if self.n_rot:  # the angles and spins: the displacement and velocity over a radius
+            atol[nq - self.n_rot : nq] = rtol * dq / self.radius * scale
+            atol[2 * nq - self.n_rot : 2 * nq] = rtol * dv / self.radius * scale
         atol[2 * nq :] = rtol * self.energy(v0) * scale
         return atol
 
@@ -669,7 +724,7 @@ class CrystalScales:
         system's own (a v0 changed in ``u0``; a delayed strike, at rest in ``u0``, keeps the
         system's v0)."""
         t0, t1 = prob.tspan
-        rates = prob.u0[self.nq : 2 * self.nq]
+        rates = prob.u0[self.nq : 2 * self.nq - self.n_rot]  # no spins: they are no speeds
         spheres = self.spheres  # (x, y) of beads and strikers, then wall dofs
         speeds = np.concatenate(
             [np.hypot(*rates[:spheres].reshape(-1, 2).T), np.abs(rates[spheres:])]
@@ -703,6 +758,8 @@ class System:
     moving_walls: tuple[MovingWall, ...] = ()
     removed_sites: np.ndarray = field(default_factory=lambda: np.zeros((0, 2)))
     callbacks: tuple = ()
+    pair_tangential: PairTangentialLaw | None = None
+    wall_tangential: WallTangentialLaw | None = None
 
     @property
     def n_beads(self) -> int:
@@ -748,14 +805,54 @@ class System:
 
     @property
     def n_work(self) -> int:
-        """Components at the end of the state after the velocities: 1 (the work W done by
-        the dissipative forces, J) when a law of the crystal is dissipative, else 0."""
-        return 1 if self.kernels.dissipative else 0
+        """Components at the end of the state after the velocities: the work done by the
+        normal laws' dissipative forces (J) when one is dissipative, then the work of the
+        friction forces (J) when the crystal has friction; 0 to 2."""
+        return self.kernels.n_work
 
     @property
     def dissipative(self) -> bool:
-        """Whether a contact law of this crystal takes energy out of the motion."""
-        return self.kernels.dissipative
+        """Whether a contact law of this crystal (normal or tangential) takes energy out of
+        the motion."""
+        return self.kernels.n_work > 0
+
+    @property
+    def n_rot(self) -> int:
+        """Angles among the coordinates: one per sphere (beads, then exterior strikers) when
+        the crystal has friction, else 0. Sphere s's angle is ``q[arrays.rot_dof[s]]``."""
+        return len(self.arrays.rot_dof)
+
+    def angle(self, u: np.ndarray) -> np.ndarray:
+        """Bead angles (…, N) in rad (counter-clockwise), a view into ``u``; zeros (a new
+        array) for a frictionless crystal, whose beads do not turn."""
+        if not self.n_rot:
+            return np.zeros((*u.shape[:-1], self.n_beads))
+        start = int(self.arrays.rot_dof[0])
+        return u[..., start : start + self.n_beads]
+
+    def angular_velocity(self, u: np.ndarray) -> np.ndarray:
+        """Bead angular velocities (…, N) in rad/s (counter-clockwise), a view into ``u``;
+        zeros for a frictionless crystal."""
+        if not self.n_rot:
+            return np.zeros((*u.shape[:-1], self.n_beads))
+        start = self.nq + int(self.arrays.rot_dof[0])
+        return u[..., start : start + self.n_beads]
+
+    def rotational_energy(self, u: np.ndarray) -> np.ndarray | float:
+        """½ Σ I ω² over every sphere (beads and exterior strikers), J; 0 without friction."""
+        if not self.n_rot:
+            return np.zeros(u.shape[:-1]) if u.ndim > 1 else 0.0
+        start = int(self.arrays.rot_dof[0])
+        inertia = np.ascontiguousarray(self.masses[start : start + self.n_rot])
+        return _kinetic(u, self.nq + start, inertia)
+
+    def friction_work(self, u: np.ndarray) -> np.ndarray | float:
+        """Work the friction forces have taken out of the motion since t = 0 (J; ≥ 0), part of
+        :meth:`dissipated_energy`; 0 without friction."""
+        if not self.kernels.tangential:
+            return np.zeros(u.shape[:-1]) if u.ndim > 1 else 0.0
+        w = u[..., 2 * self.nq + self.n_work - 1]
+        return float(w) if u.ndim == 1 else w
 
     @property
     def n_contacts(self) -> int:
@@ -790,13 +887,17 @@ class System:
         return np.ascontiguousarray(self.masses[: 2 * self.n_beads])
 
     def dissipated_energy(self, u: np.ndarray) -> np.ndarray | float:
-        """Work the dissipative forces have taken out of the motion since t = 0 (J; ≥ 0), of
-        ``u`` (n,) or (..., n): the state's last component with a dissipative law, else 0.
+        """Work the dissipative forces (normal and friction) have taken out of the motion since
+        t = 0 (J; ≥ 0), of ``u`` (n,) or (..., n): the state's work components, 0 without.
         The energy ledger is ``total_energy(u) + dissipated_energy(u)`` = the initial
         energy."""
         if not self.n_work:
             return np.zeros(u.shape[:-1]) if u.ndim > 1 else 0.0
-        w = u[..., 2 * self.nq]
+        start = 2 * self.nq
+        if self.n_work == 1:
+            w = u[..., start]
+        else:
+            w = u[..., start] + u[..., start + 1]
         return float(w) if u.ndim == 1 else w
 
     def total_energy(self, u: np.ndarray) -> np.ndarray | float:
@@ -833,6 +934,7 @@ class System:
             nq=self.nq,
             spheres=2 * len(self.sphere_sites),
             n_work=self.n_work,
+            n_rot=self.n_rot,
         )
 
     def scales(self, v0: float | None = None) -> tuple[float, float]:

@@ -277,9 +277,10 @@ class Kernels(NamedTuple):
     the pair law's elastic three and dissipative two, then the wall law's, then the pair and
     wall tangential laws' two each; None for a part the crystal does not have). A set with
     them pickles as those functions' import names (or the functions themselves, for laws that
-    are closures) and whether it is the parallel set, a few hundred bytes: unpickled in another process (a Dask worker) it is :func:`compile_kernels` there,
-    which loads the machine code from the disk cache once per process and hands the same set
-    to every later unpickling (:func:`kernel_stats`)."""
+    are closures) and whether it is the parallel set, a few hundred bytes: unpickled in
+    another process (a Dask worker) it is :func:`compile_kernels` there, which loads the
+    machine code from the disk cache once per process and hands the same set to every later
+    unpickling (:func:`kernel_stats`)."""
 
     rhs: Any
     jvp: Any

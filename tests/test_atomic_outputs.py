@@ -17,6 +17,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from granplug_plugins.observers.energy import COLUMNS
 from PIL import Image
 
 from granplug.app.recording import IncompleteRecordingWarning, RecordingError, load_recording
@@ -82,7 +83,7 @@ def check_whole(folder: Path) -> list[str]:
         elif path.suffix == ".json":
             json.loads(path.read_text())
         elif path.suffix == ".csv":
-            assert np.loadtxt(path, delimiter=",", skiprows=1, ndmin=2).shape[1] == 3
+            assert np.loadtxt(path, delimiter=",", skiprows=1, ndmin=2).shape[1] == len(COLUMNS)
         elif path.suffix == ".png":
             with Image.open(path) as im:
                 im.load()

@@ -16,6 +16,7 @@ import warnings
 
 import numpy as np
 import pytest
+from granplug_plugins.observers.energy import COLUMNS
 from test_atomic_outputs import check_whole
 
 from granplug.app.recording import IncompleteRecordingWarning, load_recording
@@ -105,7 +106,7 @@ def test_a_signal_mid_run_keeps_every_sample(tmp_path, sig):
         f"recovered {nt} samples, t = 0 … {rec['t'][-1]:.6g} s"
     ]
     energy = np.loadtxt(out / "energy.csv", delimiter=",", skiprows=1)
-    assert energy.shape == (nt, 3)
+    assert energy.shape == (nt, len(COLUMNS))
 
 
 def test_a_second_signal_aborts_at_once(tmp_path):

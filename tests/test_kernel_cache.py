@@ -125,6 +125,11 @@ def _two_beads(k: float, radius: float, gap: float) -> kernels.KernelArrays:
         mwall_radius=f1,
         mwall_k=f1,
         mwall_c=f1,
+        pair_t=f2,
+        wall_t=f2,
+        mwall_t=f2,
+        sphere_radius=f1,
+        rot_dof=i1,
         calls=np.zeros(2, dtype=np.int64),
         pair_chunks=np.zeros(1, dtype=np.int64),
     )
@@ -133,7 +138,7 @@ def _two_beads(k: float, radius: float, gap: float) -> kernels.KernelArrays:
 def test_closure_laws_compile_in_memory_and_give_the_hand_computed_force(tmp_path):
     fns = _closure_law(1.5)
     assert kernels._import_path(fns[0]) is None
-    built = kernels._build((*fns, None, None, *fns, None, None), tmp_path)
+    built = kernels._build((*fns, None, None, *fns, None, None, None, None, None, None), tmp_path)
     assert not list(tmp_path.glob("*.py")), "nothing is written for closure laws"
     k, radius, gap = 5.0e9, 4.0e-3, 1.0e-5
     data = kernels.pack(_two_beads(k, radius, gap))

@@ -15,6 +15,7 @@ import warnings
 import numpy as np
 import pytest
 from conftest import hexagon_dict
+from granplug_plugins.observers.energy import COLUMNS
 from independent import STEEL, hexagon, reference_velocities, worst_error
 
 import granplug
@@ -410,7 +411,7 @@ def test_the_built_in_observers_measure_the_same_from_batches_as_sample_by_sampl
     assert a["max_kinetic_energy"] == pytest.approx(b["max_kinetic_energy"], rel=1e-9)
     ea = np.loadtxt(tmp_path / "cvode-adams" / "energy.csv", delimiter=",", skiprows=1)
     eb = np.loadtxt(tmp_path / "sksundae-adams" / "energy.csv", delimiter=",", skiprows=1)
-    assert ea.shape == eb.shape == (601, 3)
+    assert ea.shape == eb.shape == (601, len(COLUMNS))
     np.testing.assert_array_equal(ea[:, 0], eb[:, 0])
     np.testing.assert_allclose(ea[:, 1:], eb[:, 1:], rtol=1e-8, atol=1e-20)
 

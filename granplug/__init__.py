@@ -1,5 +1,5 @@
 """granplug: waves in two-dimensional granular crystals, with pluggable basins, contact laws,
-strikers, observers and solvers, integrated by SUNDIALS CVODE.
+material regions, strikers, observers and solvers, integrated by SUNDIALS CVODE.
 
 The public API: the plugin base classes and hooks, the ODE layer (``ODEProblem``, ``solve``,
 ``Solution``, callbacks, ``remake``), system assembly, and scenarios (``load_scenario``).
@@ -37,6 +37,7 @@ from .options import Option
 from .physics.geometry import Basin, Corner, Edge, Geometry, Wall, lattice_rows
 from .physics.laws import ContactLaw, PairLaw, WallLaw
 from .physics.materials import Material
+from .physics.regions import Region
 from .physics.strikers import Striker
 from .physics.system import System, SystemBuilder
 
@@ -69,6 +70,7 @@ __all__ = [
     "Plugins",
     "PluginError",
     "PresetTimeCallback",
+    "Region",
     "Scenario",
     "ScenarioError",
     "ScenarioProblem",

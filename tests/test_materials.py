@@ -7,7 +7,6 @@ import math
 
 import numpy as np
 import pytest
-from conftest import exact
 from independent import (
     POLYCARBONATE,
     STEEL,
@@ -117,28 +116,6 @@ def test_triangle_matches_dop853_on_independent_equations():
     target = int(np.argmin(np.abs(x[:n, 0] + R)))
     v_ref = reference_velocities(x, [STEEL] * len(x), walls, target, (0.0, 1.0), v0, times)
     assert worst_error(system, sol, x, v_ref) <= 1e-5  # measured 7.7e-7
-
-
-def test_overlapping_regions_are_refused():
-    sc = scenario_from_dict(
-        {
-            "basin": {"shape": "hexagon", "size": 4},
-            "materials": {
-                "regions": [
-                    {"material": "polycarbonate", "normal": [0.0, -1.0], "offset": 0.0},
-                    {"material": "polycarbonate", "normal": [1.0, 0.0], "offset": 0.0},
-                ]
-            },
-            "run": {"t_end": 1e-4},
-        }
-    )
-    # the region y < 0 (the three bottom rows, 15 beads) and x > 0 share 7 beads
-    msg = (
-        "[materials.regions.1] regions 0 and 1 overlap: 7 beads would have two materials (e.g. "
-        "the bead at [ 0.009025   -0.04689528] m)"
-    )
-    with pytest.raises(granplug.ScenarioError, match=exact(msg)):
-        sc.build_system()
 
 
 def test_solution_npz_names_each_beads_material(tmp_path):

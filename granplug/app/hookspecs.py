@@ -26,6 +26,11 @@ def register_materials(register: Callable) -> None:
 
 
 @hookspec
+def register_regions(register: Callable) -> None:
+    """Register shapes of material regions: ``register(RegionSubclass)``."""
+
+
+@hookspec
 def register_contact_laws(register: Callable) -> None:
     """Register bead–bead and bead–wall laws: ``register(PairLawSubclass | WallLawSubclass)``."""
 

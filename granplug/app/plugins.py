@@ -23,6 +23,7 @@ from ..ode.registry import use_algorithms
 from ..physics.geometry import Basin
 from ..physics.laws import ContactLaw, check_functions
 from ..physics.materials import Material
+from ..physics.regions import Region
 from ..physics.strikers import Striker
 from ..registry import Registry
 from . import hookspecs
@@ -33,6 +34,11 @@ DEFAULT_PLUGINS = (
     "granplug_plugins.basins.triangle",
     "granplug_plugins.basins.circle",
     "granplug_plugins.materials",
+    "granplug_plugins.regions.half_plane",
+    "granplug_plugins.regions.band",
+    "granplug_plugins.regions.disc",
+    "granplug_plugins.regions.annulus",
+    "granplug_plugins.regions.polygon",
     "granplug_plugins.laws.hertz",
     "granplug_plugins.laws.wall_hertz",
     "granplug_plugins.strikers.single",
@@ -56,6 +62,7 @@ DEFAULT_PLUGINS = (
 KINDS = {
     "register_basins": ("basin", Basin),
     "register_materials": ("material", Material),
+    "register_regions": ("region", Region),
     "register_contact_laws": ("contact law", ContactLaw),
     "register_strikers": ("striker", Striker),
     "register_observers": ("observer", Observer),
@@ -188,8 +195,8 @@ class Plugins:
         self.info[name] = PluginInfo(name, distribution, version)
 
     def get(self, kind: str, name: str) -> Any:
-        """The object of ``kind`` (basin, material, contact law, striker, observer, solver)
-        registered as ``name``; an unknown name lists the known ones."""
+        """The object of ``kind`` (basin, material, region, contact law, striker, observer,
+        solver) registered as ``name``; an unknown name lists the known ones."""
         return self.registries[kind].get(name)
 
     def describe(self) -> list[dict]:

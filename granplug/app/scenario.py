@@ -10,6 +10,7 @@ from __future__ import annotations
 import copy
 import math
 import tomllib
+from collections.abc import Sequence
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -18,9 +19,12 @@ import numpy as np
 
 from ..errors import ScenarioError
 from ..ode import ODEProblem
-from ..options import Option, is_point, non_negative, positive, resolve_options
+from ..options import REQUIRED, Option, non_negative, positive, resolve_options
+from ..physics.geometry import Geometry
 from ..physics.jacobian import with_sparse_jacobian
 from ..physics.laws import PairLaw, WallLaw
+from ..physics.materials import Material
+from ..physics.regions import Region, assign_materials
 from ..physics.system import DEFAULT_ATOL_SCALE, DEFAULT_RTOL, SystemBuilder
 from .plugins import Plugins, get_plugins
 from .runner import run_scenario
@@ -38,19 +42,15 @@ TOP = {
 MATERIALS = {
     "beads": Option(str, "steel", "material of the beads (a registered material)"),
     "walls": Option(str, "steel", "material of the walls"),
-    "regions": Option(list, [], "[[materials.regions]]: half-planes of another bead material"),
+    "regions": Option(
+        list, [], "[[materials.regions]]: shapes of another bead material, the later winning"
+    ),
 }
 REGION = {
-    "material": Option(str, None, "the region's bead material"),
-    "normal": Option(
-        list,
-        None,
-        "unit normal [nx, ny] of the interface",
-        check=lambda v: is_point(v) and math.hypot(*v) > 0,
-        expect="a non-zero vector [nx, ny]",
-    ),
-    "offset": Option(float, 0.0, "beads with dot(centre, normal) > offset are in the region, m"),
+    "material": Option(str, REQUIRED, "the region's bead material (a registered material)"),
 }
+"""The keys of every ``[[materials.regions]]`` table besides ``shape`` (default "half-plane")
+and the shape's own options."""
 CONTACT = {
     "law": Option(str, "hertz", "bead-bead contact law (a registered law)"),
     "wall_law": Option(str, "wall-hertz", "bead-wall contact law"),
@@ -139,39 +139,53 @@ class Scenario:
         return self.plugins or get_plugins()
 
     # --- building ------------------------------------------------------------------------
-    def build_system(self):
-        """Assemble the crystal: basin, materials, laws and strikers (no integration yet)."""
+    def geometry(self) -> Geometry:
+        """The basin's geometry (bead sites, walls, edges, corners), checked; a basin too
+        large for the memory available is refused before it is made."""
         pl = self._plugins()
-        d = self.data
-        b = d["basin"]
+        b = self.data["basin"]
         basin_cls = pl.get("basin", b["shape"])
         opts = {k: v for k, v in b.items() if k != "shape"}
         basin = _at("basin", self.path, lambda: basin_cls(**opts))
         count = basin.bead_count()
         if count is not None:
-            check_memory(count, d["run"], self.path)
+            check_memory(count, self.data["run"], self.path)
         geometry = _at("basin", self.path, basin.geometry)
         check_geometry(geometry, _who(pl, "basin", b["shape"]))
+        return geometry
+
+    def regions(self) -> list[Region]:
+        """One :class:`~granplug.Region` per ``[[materials.regions]]`` table, in order."""
+        pl = self._plugins()
+        return [
+            _region(pl, table, n, self.path)
+            for n, table in enumerate(self.data["materials"]["regions"])
+        ]
+
+    def build_system(self, bead_materials: Sequence[Material | str] | None = None):
+        """Assemble the crystal: basin, materials, laws and strikers (no integration yet).
+
+        ``bead_materials``: one material per site of the basin (before an interior striker
+        removes its bead), each a :class:`~granplug.Material` or a registered material's
+        name, instead of ``materials.beads`` and ``materials.regions`` (a scenario with
+        regions refuses it)."""
+        pl = self._plugins()
+        d = self.data
+        geometry = self.geometry()
         mats = d["materials"]
-        beads = [pl.get("material", mats["beads"])] * geometry.n_beads
-        owner = np.full(geometry.n_beads, -1)
-        for n, region in enumerate(mats["regions"]):
-            normal = np.asarray(region["normal"], dtype=float)
-            normal /= np.hypot(*normal)
-            inside = geometry.sites @ normal > region["offset"]
-            clash = inside & (owner >= 0)
-            if clash.any():
-                other = int(owner[np.argmax(clash)])
-                raise ScenarioError(
-                    f"regions {other} and {n} overlap: {int(clash.sum())} beads would have two "
-                    f"materials (e.g. the bead at {geometry.sites[np.argmax(clash)]} m)",
-                    key=f"materials.regions.{n}",
-                    path=self.path,
-                )
-            owner[inside] = n
-            mat = pl.get("material", region["material"])
-            for i in np.nonzero(inside)[0]:
-                beads[i] = mat
+        if bead_materials is None:
+            regions = self.regions()
+            region_materials = [pl.get("material", t["material"]) for t in mats["regions"]]
+            beads = _at(
+                "materials",
+                self.path,
+                lambda: assign_materials(
+                    geometry.sites, pl.get("material", mats["beads"]), regions, region_materials
+                ),
+            )
+        else:
+            regions = []
+            beads = _bead_materials(pl, bead_materials, geometry.n_beads, mats["regions"])
         c = d["contact"]
         pair_law = pl.get("contact law", c["law"])(**c["law_options"])
         wall_law = pl.get("contact law", c["wall_law"])(**c["wall_law_options"])
@@ -203,7 +217,9 @@ class Scenario:
             striker = cls(**kwargs)
             _at(f"strikers.{n}", self.path, lambda striker=striker: striker.apply(builder))
         # the laws' functions are checked (and the kernels compiled) here
-        return _at("contact", self.path, builder.build)
+        system = _at("contact", self.path, builder.build)
+        system.regions = tuple(regions)
+        return system
 
     def sample_times(self) -> np.ndarray | float:
         r = self.data["run"]
@@ -296,6 +312,30 @@ def _available_memory() -> int | None:
     return None
 
 
+def _region(pl: Plugins, table: dict, n: int, path: str | None) -> Region:
+    """The region of the checked ``[[materials.regions]]`` table number ``n``."""
+    cls = pl.get("region", table["shape"])
+    opts = {k: v for k, v in table.items() if k not in ("shape", *REGION)}
+    return _at(f"materials.regions.{n}", path, lambda: cls(**opts))
+
+
+def _bead_materials(
+    pl: Plugins, given: Sequence[Material | str], n_beads: int, regions: list
+) -> list[Material]:
+    """``build_system(bead_materials=...)``: one Material per site, names looked up."""
+    if regions:
+        raise ValueError(
+            "build_system: bead_materials replaces materials.beads and materials.regions; "
+            f"this scenario has {len(regions)} regions: leave them out or the array"
+        )
+    beads = [m if isinstance(m, Material) else pl.get("material", str(m)) for m in given]
+    if len(beads) != n_beads:
+        raise ValueError(
+            f"build_system: got {len(beads)} bead materials for the basin's {n_beads} sites"
+        )
+    return beads
+
+
 def _who(pl: Plugins, kind: str, name: str) -> str:
     entry = pl.registries[kind].entry(name)
     return f"plugin {entry.plugin!r} (distribution {entry.distribution!r})"
@@ -385,13 +425,13 @@ def scenario_from_dict(
     for name_key in ("beads", "walls"):
         _known(pl, "material", m[name_key], f"materials.{name_key}", path)
     regions = []
-    for n, region in enumerate(_tables(m["regions"], "materials.regions", path)):
-        reg = resolve_options(REGION, region, prefix=f"materials.regions.{n}", path=path)
-        if reg["material"] is None or reg["normal"] is None:
-            raise ScenarioError(
-                "a region needs `material` and `normal`", key=f"materials.regions.{n}", path=path
-            )
-        _known(pl, "material", reg["material"], f"materials.regions.{n}.material", path)
+    for n, table in enumerate(_tables(m["regions"], "materials.regions", path)):
+        key = f"materials.regions.{n}"
+        reg = _plugin_table(
+            pl, "region", "shape", table, key, path, default="half-plane", common=REGION
+        )
+        _known(pl, "material", reg["material"], f"{key}.material", path)
+        _region(pl, reg, n, path)  # the shape's own checks, now
         regions.append(reg)
     m["regions"] = regions
     d["materials"] = m
@@ -440,7 +480,9 @@ def _known(pl: Plugins, kind: str, name: str, key: str, path: str | None):
         raise ScenarioError(str(err), key=key, path=path) from None
 
 
-def _plugin_table(pl, kind, name_key, table, prefix, path, *, required=False, default=None):
+def _plugin_table(
+    pl, kind, name_key, table, prefix, path, *, required=False, default=None, common=None
+):
     if name_key not in table:
         if required or default is None:
             raise ScenarioError(f"`{name_key}` is required", key=f"{prefix}.{name_key}", path=path)
@@ -451,7 +493,9 @@ def _plugin_table(pl, kind, name_key, table, prefix, path, *, required=False, de
             f"expected a string, got {name!r}", key=f"{prefix}.{name_key}", path=path
         )
     cls = _known(pl, kind, name, f"{prefix}.{name_key}", path)
-    declared = {**getattr(cls, "common_options", {}), **cls.options}
+    if common is None:
+        common = getattr(cls, "common_options", {})
+    declared = {**common, **cls.options}
     out = resolve_options(declared, table, prefix=prefix, path=path, ignore=(name_key,))
     out[name_key] = name
     return out

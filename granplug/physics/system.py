@@ -661,6 +661,7 @@ class System:
     moving_walls: tuple[MovingWall, ...] = ()
     removed_sites: np.ndarray = field(default_factory=lambda: np.zeros((0, 2)))
     callbacks: tuple = ()
+    regions: tuple = ()  # the Regions the bead materials came from, in order (for pictures)
 
     @property
     def n_beads(self) -> int:

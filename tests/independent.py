@@ -284,3 +284,27 @@ def field_error(system, sol, x, v_ref, skip=1) -> float:
     return max(
         np.linalg.norm(v[k] - v_ref[k]) / np.linalg.norm(v_ref[k]) for k in range(skip, len(v_ref))
     )
+
+
+# --- material regions: each bead's material from shapes applied in order, the later winning --
+
+
+def in_disc(x, centre, radius) -> np.ndarray:
+    """Which sites of ``x`` lie strictly within ``radius`` of ``centre``."""
+    return np.array([math.dist(p, centre) < radius for p in x])
+
+
+def in_annulus(x, centre, inner, outer) -> np.ndarray:
+    """Which sites of ``x`` lie strictly between the circles of radii ``inner`` and ``outer``
+    about ``centre``."""
+    return np.array([inner < math.dist(p, centre) < outer for p in x])
+
+
+def region_materials(base, regions) -> list:
+    """One material per site: ``base``, then each (mask, material) of ``regions`` in turn
+    over the sites where its mask is true, so a later region wins where two overlap."""
+    mats = [base] * len(regions[0][0])
+    for mask, mat in regions:
+        for i in np.flatnonzero(mask):
+            mats[i] = mat
+    return mats

@@ -1,5 +1,7 @@
-"""Two-material crystals: coefficients mixed from both sides (paper eq. (3) and (5)) and a
-two-material hexagon against an independently written model on scipy's DOP853."""
+"""Crystals of several materials: coefficients mixed from both sides (paper eq. (3) and (5)), and
+against an independently written model on scipy's DOP853 (tests/independent.py): a hexagon of
+two half-planes, a steel disc inside a polycarbonate annulus (nested regions, the later
+winning), and materials given bead by bead from Python."""
 
 from __future__ import annotations
 
@@ -12,8 +14,13 @@ from independent import (
     STEEL,
     R,
     compliance,
+    field_error,
     hexagon,
+    in_annulus,
+    in_disc,
     reference_velocities,
+    region_materials,
+    simulate,
     touching_walls,
     worst_error,
 )
@@ -85,6 +92,85 @@ def test_two_material_hexagon_matches_dop853_on_independent_equations():
     assert sum(m is POLYCARBONATE for m in mats) == 15
     v_ref = reference_velocities(x, mats, walls, top, (0.0, -1.0), v0, times)
     assert worst_error(system, sol, x, v_ref) <= 1e-5  # measured 7.1e-7
+
+
+def test_a_disc_inside_an_annulus_matches_dop853_on_independent_equations():
+    """Hexagon 5 struck on its top edge: steel beads, a polycarbonate annulus from 1.5R to
+    5.5R about the centre and, listed after it, a steel disc of 2.5R that wins where the two
+    overlap. By 0.6 ms the wave has crossed the steel rim and the polycarbonate ring into the
+    steel core (which then holds about a third of the kinetic energy)."""
+    n, v0, t_end = 5, 0.4, 6e-4
+    regions = [
+        {
+            "shape": "annulus",
+            "material": "polycarbonate",
+            "inner_radius": 1.5 * R,
+            "outer_radius": 5.5 * R,
+        },
+        {"shape": "disc", "material": "steel", "radius": 2.5 * R},
+    ]
+    sc = scenario_from_dict(
+        {
+            "basin": {"shape": "hexagon", "size": n},
+            "materials": {"regions": regions},
+            "strikers": [{"kind": "single", "edge": "top", "v0": v0}],
+            "run": {"t_end": t_end},
+        }
+    )
+    system, sol, times = _solve(sc, t_end)
+    x, walls, top = hexagon(n)
+    ring = in_annulus(x, (0.0, 0.0), 1.5 * R, 5.5 * R)
+    core = in_disc(x, (0.0, 0.0), 2.5 * R)
+    mats = region_materials(STEEL, [(ring, PC), (core, STEEL)])
+    assert sum(m is PC for m in mats) == 24  # the rings at 2√3R, 4R and √28R
+    strike = [dict(target=top, eta=(0.0, -1.0), v0=v0)]
+    v, _, _ = simulate(x, mats, walls, times, strikers=strike)
+    assert field_error(system, sol, x, v) <= 1e-5  # measured 7.5e-7
+    # the earlier region winning instead (the disc's inner ring polycarbonate) is another
+    # wave (measured 0.74)
+    earlier = region_materials(STEEL, [(core, STEEL), (ring, PC)])
+    v, _, _ = simulate(x, earlier, walls, times, strikers=strike)
+    assert field_error(system, sol, x, v) > 0.1
+
+
+def test_materials_given_bead_by_bead_match_dop853_on_independent_equations():
+    """A hexagon of 4 whose beads are steel or polycarbonate at random (a seeded draw), given
+    from Python as one material name per site."""
+    n, v0, t_end = 4, 0.4, 3e-4
+    sc = scenario_from_dict(
+        {
+            "basin": {"shape": "hexagon", "size": n},
+            "strikers": [{"kind": "single", "edge": "top", "v0": v0}],
+            "run": {"t_end": t_end},
+        }
+    )
+    sites = sc.geometry().sites
+    pc = np.random.default_rng(22).random(len(sites)) < 0.5
+    names = np.where(pc, "polycarbonate", "steel")
+    system, sol, times = _solve(sc.with_bead_materials(names.tolist()), t_end)
+    assert [m.name for m in system.bead_materials] == names.tolist()
+    x, walls, top = hexagon(n)
+    order = [int(np.argmin(np.hypot(*(sites - p).T))) for p in x]
+    mats = [PC if pc[k] else STEEL for k in order]
+    v, _, _ = simulate(x, mats, walls, times, strikers=[dict(target=top, eta=(0.0, -1.0), v0=v0)])
+    assert field_error(system, sol, x, v) <= 1e-5  # measured 5.7e-7
+
+
+def test_materials_given_bead_by_bead_are_checked():
+    sc = scenario_from_dict({"basin": {"shape": "hexagon", "size": 4}})
+    steel = get_plugins().get("material", "steel")
+    with pytest.raises(granplug.PluginError, match="unknown material 'gold'; known materials"):
+        sc.with_bead_materials(["gold"] * 37)
+    with pytest.raises(ValueError, match="36 materials for the 37 sites of this hexagon basin"):
+        sc.with_bead_materials([steel] * 36).build_system()
+    regions = scenario_from_dict(
+        {
+            "basin": {"shape": "hexagon", "size": 4},
+            "materials": {"regions": [{"material": "polycarbonate", "normal": [0, 1]}]},
+        }
+    )
+    with pytest.raises(ValueError, match="this scenario has 1 region"):
+        regions.with_bead_materials([steel] * 37)
 
 
 def test_triangle_matches_dop853_on_independent_equations():

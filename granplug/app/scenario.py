@@ -11,7 +11,7 @@ import copy
 import math
 import tomllib
 from collections.abc import Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from pathlib import Path
 from typing import Any
 
@@ -130,6 +130,9 @@ class Scenario:
     data: dict
     path: str | None = None
     plugins: Plugins | None = None
+    bead_materials: tuple[Material, ...] | None = None
+    """One material per site of the basin instead of ``materials.beads`` and
+    ``materials.regions`` (:meth:`with_bead_materials`); None: from those keys."""
 
     @property
     def title(self) -> str:
@@ -162,19 +165,31 @@ class Scenario:
             for n, table in enumerate(self.data["materials"]["regions"])
         ]
 
-    def build_system(self, bead_materials: Sequence[Material | str] | None = None):
-        """Assemble the crystal: basin, materials, laws and strikers (no integration yet).
+    def with_bead_materials(self, materials: Sequence[Material | str]) -> Scenario:
+        """This scenario with one material per site of its basin, in the order of
+        ``geometry().sites`` (before an interior striker removes its bead), instead of
+        ``materials.beads`` and ``materials.regions``: each a :class:`~granplug.Material` or
+        a registered material's name. :meth:`build_system` and :meth:`run` use them; a
+        scenario with regions refuses them (ValueError), and so does :meth:`build_system`
+        if their number is not the basin's."""
+        regions = self.data["materials"]["regions"]
+        if regions:
+            raise ValueError(
+                "with_bead_materials replaces materials.beads and materials.regions; this "
+                f"scenario has {len(regions)} region(s): leave them out, or the materials"
+            )
+        pl = self._plugins()
+        beads = tuple(m if isinstance(m, Material) else pl.get("material", m) for m in materials)
+        return replace(self, bead_materials=beads)
 
-        ``bead_materials``: one material per site of the basin (before an interior striker
-        removes its bead), each a :class:`~granplug.Material` or a registered material's
-        name, instead of ``materials.beads`` and ``materials.regions`` (a scenario with
-        regions refuses it)."""
+    def build_system(self):
+        """Assemble the crystal: basin, materials, laws and strikers (no integration yet)."""
         pl = self._plugins()
         d = self.data
         geometry = self.geometry()
         mats = d["materials"]
-        if bead_materials is None:
-            regions = self.regions()
+        regions = self.regions()
+        if self.bead_materials is None:
             region_materials = [pl.get("material", t["material"]) for t in mats["regions"]]
             beads = _at(
                 "materials",
@@ -183,9 +198,13 @@ class Scenario:
                     geometry.sites, pl.get("material", mats["beads"]), regions, region_materials
                 ),
             )
+        elif len(self.bead_materials) == geometry.n_beads:
+            beads = list(self.bead_materials)
         else:
-            regions = []
-            beads = _bead_materials(pl, bead_materials, geometry.n_beads, mats["regions"])
+            raise ValueError(
+                f"with_bead_materials: {len(self.bead_materials)} materials for the "
+                f"{geometry.n_beads} sites of this {geometry.basin} basin"
+            )
         c = d["contact"]
         pair_law = pl.get("contact law", c["law"])(**c["law_options"])
         wall_law = pl.get("contact law", c["wall_law"])(**c["wall_law_options"])
@@ -317,23 +336,6 @@ def _region(pl: Plugins, table: dict, n: int, path: str | None) -> Region:
     cls = pl.get("region", table["shape"])
     opts = {k: v for k, v in table.items() if k not in ("shape", *REGION)}
     return _at(f"materials.regions.{n}", path, lambda: cls(**opts))
-
-
-def _bead_materials(
-    pl: Plugins, given: Sequence[Material | str], n_beads: int, regions: list
-) -> list[Material]:
-    """``build_system(bead_materials=...)``: one Material per site, names looked up."""
-    if regions:
-        raise ValueError(
-            "build_system: bead_materials replaces materials.beads and materials.regions; "
-            f"this scenario has {len(regions)} regions: leave them out or the array"
-        )
-    beads = [m if isinstance(m, Material) else pl.get("material", str(m)) for m in given]
-    if len(beads) != n_beads:
-        raise ValueError(
-            f"build_system: got {len(beads)} bead materials for the basin's {n_beads} sites"
-        )
-    return beads
 
 
 def _who(pl: Plugins, kind: str, name: str) -> str:

@@ -26,6 +26,14 @@ class Polygon(Region):
     def __init__(self, **options):
         super().__init__(**options)
         self.vertices = np.asarray(self.opts["vertices"], dtype=float)
+        n = len(self.vertices)
+        for k in range(n):
+            if np.all(self.vertices[k] == self.vertices[(k + 1) % n]):
+                raise ScenarioError(
+                    f"vertices {k} and {(k + 1) % n} are the same point: expected the corners "
+                    "of a simple polygon, in order around it",
+                    key="vertices",
+                )
         crossing = _crossing_edges(self.vertices)
         if crossing is not None:
             i, j = crossing
@@ -54,14 +62,12 @@ class Polygon(Region):
 
 
 def _crossing_edges(v: np.ndarray) -> tuple[int, int] | None:
-    """The first pair of edges of the closed polygon ``v`` that touch, other than neighbours at
-    their shared corner (a zero-length edge touches its neighbours), or None if it is
-    simple. Edge k runs from v[k] to v[k + 1]."""
+    """The first pair of edges of the closed polygon ``v`` (no two consecutive corners the
+    same) that touch, other than neighbours at their shared corner, or None if it is simple.
+    Edge k runs from v[k] to v[k + 1]."""
     n = len(v)
     a, b = v, np.roll(v, -1, axis=0)
     for i in range(n):
-        if np.all(a[i] == b[i]):
-            return (i - 1) % n, i
         for j in range(i + 1, n):
             if j == i + 1 or (i == 0 and j == n - 1):
                 # neighbours share one corner; they meet elsewhere only if they fold back

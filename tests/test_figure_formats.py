@@ -139,21 +139,48 @@ def test_letters_and_per_panel_or_shared_scales(tmp_path, saved):
     assert len(figs["panel.png"].axes) == 3 + 3
 
 
-def test_the_line_between_two_materials_is_drawn(tmp_path, saved):
-    res = _run(tmp_path, [{"kind": "snapshots", "times": [0.275e-3], "path": "s.png"}], two=True)
-    ((fig, _),) = saved
+def _outline_collections(fig):
     (ax,) = [a for a in fig.axes if _discs_of(a)]
     lines = [c for c in ax.collections if isinstance(c, LineCollection)]
-    outline = [c for c in lines if c.get_zorder() > 2]  # over the beads (walls lie beneath)
-    assert len(outline) == 1
-    segments = np.array(outline[0].get_segments()) / 1e3  # mm -> m
-    g, names = res.system.geometry, [m.name for m in res.system.bead_materials]
-    names = np.array(names)
-    radius = g.radius
+    return [c for c in lines if c.get_zorder() > 2]  # over the beads (walls lie beneath)
+
+
+def test_a_half_plane_region_is_outlined_by_its_line_cut_at_the_crystal(tmp_path, saved):
+    res = _run(tmp_path, [{"kind": "snapshots", "times": [0.275e-3], "path": "s.png"}], two=True)
+    ((fig, _),) = saved
+    (outline,) = _outline_collections(fig)
+    (line,) = [np.asarray(seg) / 1e3 for seg in outline.get_segments()]  # one polyline, mm -> m
+    radius = res.system.geometry.radius
+    # the region's boundary y = -7.8 mm, between the middle row (y = 0, beads out to x = ±20R)
+    # and the row below it
+    np.testing.assert_allclose(line[:, 1], -7.8e-3, rtol=1e-12)
+    # cut where it leaves the hexagonal cells (circumradius 2R/√3) of the crystal: the last
+    # bead it passes is the middle row's end bead at (±20R, 0), 7.8 mm below whose centre a
+    # cell reaches out to x = 20R + sqrt(4R²/3 − (7.8 mm)²); the points are at most R/4 apart
+    reach = 20 * radius + np.sqrt(4 * radius**2 / 3 - 7.8e-3**2)
+    for end in (line[:, 0].max(), -line[:, 0].min()):
+        assert reach - 0.25 * radius <= end <= reach
+    assert any(
+        "outlines of the material regions" in t.get_text() for leg in fig.legends for t in leg.texts
+    )
+
+
+def test_materials_given_bead_by_bead_are_outlined_between_the_beads(tmp_path, saved):
+    d = hexagon_dict(11, t_end=T_END, save_every=2e-6)
+    d["observers"] = [{"kind": "snapshots", "times": [0.275e-3], "path": "s.png"}]
+    sc = scenario_from_dict(d)
+    sites = sc.geometry().sites
+    names = np.where(sites[:, 1] < -7.8e-3, "polycarbonate", "steel")  # WaveHexInter1's halves
+    res = sc.with_bead_materials(names.tolist()).run(tmp_path / "out", progress=False)
+    assert [m.name for m in res.system.bead_materials] == names.tolist()
+    ((fig, _),) = saved
+    (outline,) = _outline_collections(fig)
+    segments = np.array(outline.get_segments()) / 1e3  # mm -> m
+    radius = res.system.geometry.radius
     assert len(segments) > 0
     for seg in segments:
         mid = seg.mean(axis=0)
-        d = np.hypot(*(g.sites - mid).T)
+        d = np.hypot(*(sites - mid).T)
         near = np.flatnonzero(d < radius * 1.03)
         # each segment sits between two touching beads, one of each material
         assert len(near) == 2 and names[near[0]] != names[near[1]]

@@ -32,10 +32,10 @@ def _us(t: float) -> str:
 class Snapshots(Observer):
     """Keeps |v| (m/s) of every bead at the panel ``times`` and draws them, one panel per time
     reached (the paper's Fig. WaveHexUpOnestriker by default), on one shared colour scale or
-    one per panel (``scale``), lettered (a), (b), ... (``letters``), with the line between two
-    materials drawn where a crystal has more than one. The format (PNG, PDF, SVG) follows the
-    file's suffix. Times beyond the run's end are left out; if none was reached, nothing is
-    written."""
+    one per panel (``scale``), lettered (a), (b), ... (``letters``), with the outline of every
+    material region drawn over the beads (or, for a crystal of several materials given bead by
+    bead, the line where they meet). The format (PNG, PDF, SVG) follows the file's suffix.
+    Times beyond the run's end are left out; if none was reached, nothing is written."""
 
     name = "snapshots"
     options = {
@@ -64,7 +64,10 @@ class Snapshots(Observer):
             expect="'shared' or 'panel'",
         ),
         "outline": Option(
-            bool, True, "draw the line between beads of different materials (if any)"
+            bool,
+            True,
+            "draw the outline of every material region, clipped to the crystal (without "
+            "regions: the line between beads of different materials, if any)",
         ),
     }
 
@@ -84,11 +87,16 @@ class Snapshots(Observer):
         names = [m.name for m in system.bead_materials]
         self.outlines = np.zeros((0, 2, 2))
         self.outline_label = None
-        if self.opts["outline"] and len(set(names)) > 1:
+        kinds = " | ".join(dict.fromkeys(names))
+        if self.opts["outline"] and system.regions:
+            from granplug.app.pictures import region_outlines
+
+            self.outlines = region_outlines(system.regions, g.sites, g.radius)
+            self.outline_label = f"outlines of the material regions ({kinds})"
+        elif self.opts["outline"] and len(set(names)) > 1:
             from granplug.app.pictures import material_outlines
 
             self.outlines = material_outlines(g.sites, g.radius, names)
-            kinds = " | ".join(dict.fromkeys(names))
             self.outline_label = f"where the materials meet ({kinds})"
         self.targets = self.times
         # panel index -> (|t - target|, speeds): a sample saved twice within the tolerance

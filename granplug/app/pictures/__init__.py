@@ -17,6 +17,7 @@ from .crystal import (
     draw_outlines,
     draw_setup,
     material_outlines,
+    region_outlines,
 )
 from .series import (
     ENERGY_FIGSIZE,
@@ -86,6 +87,7 @@ __all__ = [
     "panel_letter",
     "power_law_fit",
     "probe_panels",
+    "region_outlines",
     "relative_drift",
     "save",
     "snapshot_figsize",

@@ -142,15 +142,62 @@ def material_outlines(sites: np.ndarray, radius: float, materials: Sequence[str]
     return np.stack([mid - half * along, mid + half * along], axis=1)
 
 
-def draw_outlines(ax: Axes, segments: Sequence[Any]) -> LineCollection:
-    """Draw ``segments`` ((K, 2, 2) end points in m, e.g. :func:`material_outlines`) on
-    ``ax`` in mm, over the beads, as :data:`OUTLINE_COLOR` lines; returns the collection."""
-    seg = np.asarray(segments, dtype=float).reshape(-1, 2, 2) * _MM
-    lines = LineCollection(
-        seg, colors=OUTLINE_COLOR, linewidths=OUTLINE_WIDTH, capstyle="round", zorder=2.6
+def region_outlines(regions: Iterable[Any], sites: np.ndarray, radius: float) -> list[np.ndarray]:
+    """The outlines of material ``regions`` (:class:`granplug.Region` instances, in the
+    scenario's order) clipped to the crystal of bead centres ``sites`` (N, 2, m) and bead
+    ``radius`` (m): polylines, each a (K, 2) array of points in m, at most R/4 apart.
+
+    Each region's boundary (its ``outline``) is kept where it lies within 2R/√3 of a bead
+    centre (in the hexagonal cell of some bead of a hexagonal packing; the cells tile the
+    crystal without gaps), so that a line stops at the basin's edge and a circle inside the
+    crystal is drawn whole, and where no later region contains it: the later region wins
+    there, so that part of the boundary separates nothing."""
+    from scipy.spatial import cKDTree
+
+    xy = np.asarray(sites, dtype=float).reshape(-1, 2)
+    r = float(radius)
+    if not len(xy):
+        return []
+    extent = (tuple(xy.min(axis=0) - 2.0 * r), tuple(xy.max(axis=0) + 2.0 * r))
+    tree = cKDTree(xy)
+    reach = 2.0 * r / math.sqrt(3.0) * (1.0 + 1e-9)
+    regions = list(regions)
+    out = []
+    for k, region in enumerate(regions):
+        for line in region.outline(extent):
+            pts = _densify(np.asarray(line, dtype=float).reshape(-1, 2), 0.25 * r)
+            near = tree.query(pts, distance_upper_bound=reach)[0] <= reach
+            for later in regions[k + 1 :]:
+                near &= ~np.asarray(later.contains(pts), dtype=bool)
+            cuts = np.flatnonzero(np.diff(near.astype(np.int8))) + 1
+            for run in np.split(np.arange(len(pts)), cuts):
+                if len(run) >= 2 and near[run[0]]:
+                    out.append(pts[run])
+    return out
+
+
+def _densify(line: np.ndarray, step: float) -> np.ndarray:
+    """The polyline ``line`` (K, 2) with points added along each segment, at most ``step``
+    apart."""
+    if len(line) < 2:
+        return line
+    parts = [line[:1]]
+    for a, b in zip(line[:-1], line[1:], strict=True):
+        n = max(1, math.ceil(float(np.hypot(*(b - a))) / step))
+        parts.append(a + np.outer(np.arange(1, n + 1) / n, b - a))
+    return np.vstack(parts)
+
+
+def draw_outlines(ax: Axes, lines: Sequence[Any]) -> LineCollection:
+    """Draw ``lines`` on ``ax`` in mm, over the beads, as :data:`OUTLINE_COLOR` lines;
+    returns the collection. Each line is a polyline of points in m, (K, 2): a
+    :func:`material_outlines` segment (K = 2) or a :func:`region_outlines` polyline."""
+    polylines = [np.asarray(line, dtype=float).reshape(-1, 2) * _MM for line in lines]
+    collection = LineCollection(
+        polylines, colors=OUTLINE_COLOR, linewidths=OUTLINE_WIDTH, capstyle="round", zorder=2.6
     )
-    ax.add_collection(lines, autolim=False)
-    return lines
+    ax.add_collection(collection, autolim=False)
+    return collection
 
 
 MATERIAL_COLORS = {"steel": "#9fb3c8", "polycarbonate": "#f2b447"}
@@ -179,7 +226,9 @@ def draw_setup(system: Any, path: PathLike, *, title: str | None = None, dpi: fl
     speed (m/s). Sites of removed beads, if the system has a ``removed_sites`` attribute
     ((K, 2) centres in m), are hollow dashed circles; moving walls, if it has ``moving_walls``
     (each with ``bead``, ``normal``, ``v0`` and ``kind``), are red segments where they touch
-    their beads, with small arrows along their normals. ``system`` is a
+    their beads, with small arrows along their normals. The outlines of the material regions
+    the system's ``regions`` attribute holds, if any, are black lines clipped to the crystal
+    (:func:`region_outlines`). ``system`` is a
     :class:`granplug.physics.system.System` or anything with ``geometry`` (``sites``, ``radius``,
     ``walls``), ``bead_materials`` (one object with a ``name`` per bead) and ``strikers``
     (``target``, ``direction``, ``kind``, and optionally ``v0`` and ``radius``).
@@ -229,6 +278,10 @@ def draw_setup(system: Any, path: PathLike, *, title: str | None = None, dpi: fl
     discs.set_facecolor([palette[n] for n in names])
     discs.set_edgecolor("0.35")
     discs.set_linewidth(0.4 if len(sites) <= 5000 else 0.0)
+    regions = list(getattr(system, "regions", ()))
+    outlines = region_outlines(regions, sites, radius)
+    if outlines:
+        draw_outlines(ax, outlines)
     ax.set_xlim(lo[0], hi[0])
     ax.set_ylim(lo[1], hi[1])
 
@@ -284,6 +337,13 @@ def draw_setup(system: Any, path: PathLike, *, title: str | None = None, dpi: fl
     handles: list = [
         Patch(facecolor=palette[n], edgecolor="0.35", label=f"{n} beads") for n in palette
     ]
+    if outlines:
+        shapes = ", ".join(dict.fromkeys(str(region.name) for region in regions))
+        handles.append(
+            Line2D(
+                [], [], color=OUTLINE_COLOR, lw=OUTLINE_WIDTH, label=f"region outlines ({shapes})"
+            )
+        )
     if walls:
         wall_material = getattr(system, "wall_material", None)
         label = f"walls ({wall_material.name})" if wall_material is not None else "walls"

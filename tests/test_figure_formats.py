@@ -193,6 +193,45 @@ def _discs_of(ax):
     return [c for c in ax.collections if isinstance(c, EllipseCollection)]
 
 
+def test_a_disc_inside_an_annulus_is_outlined_by_its_two_visible_circles(tmp_path, saved):
+    """Hexagon 5 (bead centres out to an apothem of 4√3R = 6.9R): a polycarbonate annulus
+    1.5R-5.5R and, listed after it, a steel disc of 2.5R. Both circles that separate materials
+    lie inside the crystal and are drawn whole; the annulus's inner circle, inside the later
+    disc, separates nothing and is not drawn. The set-up picture draws the same."""
+    radius = 9.025e-3
+    sc = scenario_from_dict(
+        {
+            "basin": {"shape": "hexagon", "size": 5},
+            "materials": {
+                "regions": [
+                    {
+                        "shape": "annulus",
+                        "material": "polycarbonate",
+                        "inner_radius": 1.5 * radius,
+                        "outer_radius": 5.5 * radius,
+                    },
+                    {"shape": "disc", "material": "steel", "radius": 2.5 * radius},
+                ]
+            },
+        }
+    )
+    system = sc.build_system()
+    lines = pictures.region_outlines(system.regions, system.geometry.sites, radius)
+    radii = [np.hypot(*line.T) for line in lines]
+    np.testing.assert_allclose([r.mean() for r in radii], [5.5 * radius, 2.5 * radius])
+    for r, line in zip(radii, lines, strict=True):
+        np.testing.assert_allclose(r, r.mean(), rtol=1e-12)  # every point on its circle
+        np.testing.assert_allclose(line[0], line[-1], atol=1e-15)  # closed: drawn whole
+        assert np.hypot(*np.diff(line, axis=0).T).max() <= 0.25 * radius
+    pictures.draw_setup(system, tmp_path / "setup.png")
+    ((fig, _),) = saved
+    (outline,) = _outline_collections(fig)
+    drawn = [np.asarray(seg) / 1e3 for seg in outline.get_segments()]  # mm -> m
+    np.testing.assert_allclose([np.hypot(*d.T).mean() for d in drawn], [5.5 * radius, 2.5 * radius])
+    legend = [t.get_text() for leg in fig.legends for t in leg.texts]
+    assert "region outlines (annulus, disc)" in legend
+
+
 def test_one_material_has_no_outline():
     sites = np.array([[0.0, 0.0], [2.0, 0.0]])
     assert pictures.material_outlines(sites, 1.0, ["steel", "steel"]).shape == (0, 2, 2)

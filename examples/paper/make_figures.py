@@ -20,7 +20,10 @@ What it makes, by the paper's figure labels (Hua & Van Gorder, cited in ``docs/m
   (2 ms each, samples every 0.25 us): kinetic energy over time for v0 = 0.1, 0.2, 0.4, 0.8 and
   1.6 m/s, the largest kinetic energy against v0 with its power-law fit, the front speed against
   v0 with the v0^(1/5) law, and the crystal when the front reaches row 10;
-- Fig. VaryingAngle: the front speed against the strike angle, 0 to 60° in steps of 10°.
+- Fig. VaryingAngle: the front speed against the strike angle, 0 to 60° in steps of 10°;
+- beyond the paper, what its conclusion suggests (``BEYOND``): the set-up and the snapshot
+  panels of ``examples/circle_disc_in_annulus.toml`` and
+  ``examples/hexagon_three_layer_trap.toml``.
 
 ``docs/gallery.md`` shows each figure next to the paper's caption (from
 ``examples/paper/captions.json``, label -> caption; ``--paper FILE`` re-reads them from the
@@ -62,6 +65,16 @@ ANGLED = HERE / "WaveHexAngle_30.toml"
 """The same hexagon struck by the angled striker: the angle sweep's base scenario."""
 INTERFACES = {"a": "WaveHexInter1", "b": "WaveHexInter3", "c": "WaveHexInter4"}
 """Fig. IntGeom's panels and the scenario files whose set-ups they show."""
+BEYOND = {
+    "circle_disc_in_annulus": "The paper's conclusion suggests studying \"a circular disc of "
+    'one material enclosed within an annular disc of another": here a steel disc inside a '
+    "polycarbonate annulus inside the steel circle of 43, struck at the middle of its top row.",
+    "hexagon_three_layer_trap": "The paper's conclusion suggests \"a three-layer media, with a "
+    'middle region which traps most of the wave energy": here a polycarbonate band five rows '
+    "deep between steel layers in the hexagon of 11, struck at its left corner, in the band.",
+}
+"""Scenario files of examples/ (by name) that try what the paper's conclusion suggests, each
+drawn as its set-up and its snapshot panels, with what the gallery says of it."""
 
 SWEEP_T_END = 2.0e-3  # s
 SWEEP_SAVE_EVERY = 2.5e-7  # s
@@ -121,6 +134,9 @@ class Figure:
     job: Callable[[Context], None]
     command: str
     note: str = ""
+    caption: str = ""
+    """For a figure beyond the paper: what it shows (the paper's figures take their captions
+    from captions.json)."""
 
 
 def scenario_files() -> dict[str, list[Path]]:
@@ -219,6 +235,23 @@ def intgeom_job(ctx: Context) -> None:
             sc.build_system(), ctx.figures / f"IntGeom_{panel}.png", title=f"({panel}) {stem}"
         )
         ctx.runs.append((f"IntGeom_{panel} (set-up only)", time.perf_counter() - t0))
+
+
+def beyond_job(path: Path) -> Callable[[Context], None]:
+    """The set-up of scenario file ``path`` as ``<stem>_setup.png``, and its run's snapshot
+    panels as ``<stem>.png``."""
+    snapshots = snapshot_job([path])
+
+    def job(ctx: Context) -> None:
+        t0 = time.perf_counter()
+        sc = granplug.load_scenario(path)
+        pictures.draw_setup(
+            sc.build_system(), ctx.figures / f"{path.stem}_setup.png", title=sc.title
+        )
+        ctx.runs.append((f"{path.stem} (set-up only)", time.perf_counter() - t0))
+        snapshots(ctx)
+
+    return job
 
 
 def probes_job(ctx: Context) -> None:
@@ -419,6 +452,20 @@ def figures() -> list[Figure]:
             "angles, which is what is plotted: front speed against angle.",
         )
     )
+    for stem, caption in BEYOND.items():
+        path = ROOT / "examples" / f"{stem}.toml"
+        out.append(
+            Figure(
+                stem,
+                [f"{stem}_setup.png", f"{stem}.png"],
+                beyond_job(path),
+                f"`{script} {stem}` (or `granplug run examples/{path.name} --out out/{stem}` "
+                f"and `granplug show examples/{path.name}`)",
+                "The set-up (beads by material, the regions' outlines) and |v| at the panel "
+                f"times of examples/{path.name}, whose comment says what the run shows.",
+                caption=caption,
+            )
+        )
     return out
 
 
@@ -499,8 +546,9 @@ def write_gallery(
         "```",
         "",
         "Each figure is shown under its label with the paper's caption, the command that "
-        "made it, what was run, and its wall time on the machine that made it. The sum of "
-        f"the wall times below is {total / 60:.1f} min.",
+        "made it, what was run, and its wall time on the machine that made it. After them, "
+        "beyond the paper, what its conclusion suggests, from scenario files of `examples/`. "
+        f"The sum of the wall times below is {total / 60:.1f} min.",
         "",
     ]
     if quick:
@@ -510,13 +558,14 @@ def write_gallery(
             "",
         ]
     for f in figs:
-        lines += [f"## Fig. {f.label}", ""]
+        heading = f"Beyond the paper: {f.label}" if f.caption else f"Fig. {f.label}"
+        lines += [f"## {heading}", ""]
         made = [name for name in f.files if (figs_dir / name).is_file()]
         for name in made:
             lines += [f"![{f.label}: {name}]({(rel / name).as_posix()})", ""]
         if not made:
             lines += ["*(not made yet: run the command below)*", ""]
-        cap = captions.get(f.label)
+        cap = f.caption or captions.get(f.label)
         lines += [f"> {cap}" if cap else "> (no caption in examples/paper/captions.json)", ""]
         lines += [f"- Command: {f.command}"]
         if f.note:
@@ -647,7 +696,7 @@ def main(argv: list[str] | None = None) -> int:
     bar.close()
     timings_path.write_text(json.dumps(timings, indent=1) + "\n")
     captions = load_captions(args.paper)
-    missing = [f.label for f in every if f.label not in captions]
+    missing = [f.label for f in every if f.label not in captions and not f.caption]
     if missing:
         print(f"warning: no caption for {', '.join(missing)} in {CAPTIONS}", file=sys.stderr)
     write_gallery(gallery, figs_dir, every, captions, timings, quick=args.quick)

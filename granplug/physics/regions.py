@@ -15,7 +15,7 @@ from typing import Any, ClassVar
 import numpy as np
 
 from ..errors import ScenarioError
-from ..options import Option, is_point, resolve_options
+from ..options import REQUIRED, Option, is_point, resolve_options
 
 Extent = tuple[tuple[float, float], tuple[float, float]]
 """A box ``((x_min, y_min), (x_max, y_max))`` in m."""
@@ -63,6 +63,16 @@ class Region:
 def nonzero_vector(v: list) -> bool:
     """A vector [x, y] of two numbers, not both zero."""
     return is_point(v) and math.hypot(*v) > 0
+
+
+def normal_option(doc: str) -> Option:
+    """A required option: a non-zero vector [nx, ny] (normalise it with :func:`unit_normal`)."""
+    return Option(list, REQUIRED, doc, check=nonzero_vector, expect="a non-zero vector [nx, ny]")
+
+
+def centre_option(doc: str) -> Option:
+    """An option: a point [x, y] in m, by default the basin's origin."""
+    return Option(list, [0.0, 0.0], doc, check=is_point, expect="a point [x, y]")
 
 
 def unit_normal(v: list) -> np.ndarray:

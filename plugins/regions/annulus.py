@@ -3,8 +3,8 @@
 from __future__ import annotations
 
 from granplug import Option, Region, ScenarioError, hookimpl
-from granplug.options import REQUIRED, is_point, non_negative, positive
-from granplug.physics.regions import circle_outline, distance_from
+from granplug.options import REQUIRED, non_negative, positive
+from granplug.physics.regions import centre_option, circle_outline, distance_from
 
 
 class Annulus(Region):
@@ -12,13 +12,7 @@ class Annulus(Region):
 
     name = "annulus"
     options = {
-        "centre": Option(
-            list,
-            [0.0, 0.0],
-            "the annulus's centre [x, y], m",
-            check=is_point,
-            expect="a point [x, y]",
-        ),
+        "centre": centre_option("the centre [x, y] of both circles, m"),
         "inner_radius": Option(
             float,
             0.0,

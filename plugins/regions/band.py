@@ -6,7 +6,7 @@ import numpy as np
 
 from granplug import Option, Region, hookimpl
 from granplug.options import REQUIRED, positive
-from granplug.physics.regions import line_outline, nonzero_vector, unit_normal
+from granplug.physics.regions import line_outline, normal_option, unit_normal
 
 
 class Band(Region):
@@ -16,13 +16,7 @@ class Band(Region):
 
     name = "band"
     options = {
-        "normal": Option(
-            list,
-            REQUIRED,
-            "a vector [nx, ny] across the band (normalised)",
-            check=nonzero_vector,
-            expect="a non-zero vector [nx, ny]",
-        ),
+        "normal": normal_option("a vector [nx, ny] across the band (normalised)"),
         "offset": Option(float, 0.0, "the band's lower edge is the line c·n̂ = offset, m"),
         "width": Option(
             float, REQUIRED, "the band's width along n̂, m", check=positive, expect="a width > 0 (m)"

@@ -3,8 +3,8 @@
 from __future__ import annotations
 
 from granplug import Option, Region, hookimpl
-from granplug.options import REQUIRED, is_point, positive
-from granplug.physics.regions import circle_outline, distance_from
+from granplug.options import REQUIRED, positive
+from granplug.physics.regions import centre_option, circle_outline, distance_from
 
 
 class Disc(Region):
@@ -12,9 +12,7 @@ class Disc(Region):
 
     name = "disc"
     options = {
-        "centre": Option(
-            list, [0.0, 0.0], "the disc's centre [x, y], m", check=is_point, expect="a point [x, y]"
-        ),
+        "centre": centre_option("the disc's centre [x, y], m"),
         "radius": Option(
             float, REQUIRED, "the disc's radius, m", check=positive, expect="a radius > 0 (m)"
         ),

@@ -6,8 +6,7 @@ from __future__ import annotations
 import numpy as np
 
 from granplug import Option, Region, hookimpl
-from granplug.options import REQUIRED
-from granplug.physics.regions import line_outline, nonzero_vector, unit_normal
+from granplug.physics.regions import line_outline, normal_option, unit_normal
 
 
 class HalfPlane(Region):
@@ -15,13 +14,7 @@ class HalfPlane(Region):
 
     name = "half-plane"
     options = {
-        "normal": Option(
-            list,
-            REQUIRED,
-            "a vector [nx, ny] pointing into the region (normalised)",
-            check=nonzero_vector,
-            expect="a non-zero vector [nx, ny]",
-        ),
+        "normal": normal_option("a vector [nx, ny] pointing into the region (normalised)"),
         "offset": Option(float, 0.0, "the boundary line is c·n̂ = offset, m"),
     }
 

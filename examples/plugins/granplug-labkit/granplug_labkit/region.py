@@ -7,6 +7,7 @@ import math
 import numpy as np
 from granplug import Option, Region
 from granplug.options import REQUIRED, is_point
+from granplug.physics.regions import centre_option
 
 
 def _semi_axes_ok(v: list) -> bool:
@@ -21,13 +22,7 @@ class Ellipse(Region):
 
     name = "ellipse"
     options = {
-        "centre": Option(
-            list,
-            [0.0, 0.0],
-            "the ellipse's centre [x, y], m",
-            check=is_point,
-            expect="a point [x, y]",
-        ),
+        "centre": centre_option("the ellipse's centre [x, y], m"),
         "semi_axes": Option(
             list,
             REQUIRED,

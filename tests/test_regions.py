@@ -301,3 +301,46 @@ def test_regions_come_back_in_order_from_the_scenario():
     system = sc.build_system()
     assert [r.name for r in system.regions] == ["half-plane", "disc"]
     assert isinstance(granplug.Region, type) and isinstance(disc, granplug.Region)
+
+
+def test_a_plugin_region_is_used_through_the_hook_and_its_contains_is_checked():
+    from granplug import hookimpl
+    from granplug.app.plugins import Plugins
+
+    class Everything(Region):
+        """Every centre; ``numbers`` makes contains() give 1.0 and 0.0 instead of booleans."""
+
+        name = "everything"
+        options = {"numbers": granplug.Option(bool, False, "a broken contains()")}
+
+        def contains(self, sites):
+            inside = np.ones(len(sites), dtype=bool)
+            return inside.astype(float) if self.opts["numbers"] else inside
+
+        def outline(self, extent):
+            return []
+
+    class Plugin:
+        @hookimpl
+        def register_regions(self, register):
+            register(Everything)
+
+    pl = Plugins(entry_points=False)
+    pl.add(Plugin(), name="everything", distribution="test-everything")
+    entry = pl.registries["region"].entry("everything")
+    assert (entry.plugin, entry.distribution) == ("everything", "test-everything")
+    raw = {
+        "basin": {"shape": "hexagon", "size": 4},
+        "materials": {"regions": [{"shape": "everything", "material": "polycarbonate"}]},
+    }
+    system = scenario_from_dict(raw, plugins=pl).build_system()
+    assert {m.name for m in system.bead_materials} == {"polycarbonate"}
+    raw["materials"]["regions"][0]["numbers"] = True
+    with pytest.raises(
+        ScenarioError,
+        match=exact(
+            "[materials.regions.0] region 'everything': contains() gave float64 of shape (37,) "
+            "for 37 sites; expected (37,) booleans"
+        ),
+    ):
+        scenario_from_dict(raw, plugins=pl).build_system()

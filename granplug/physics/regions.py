@@ -141,7 +141,7 @@ def assign_materials(
         if not claimed[k]:
             why = "no bead centre of this basin lies in it"
         else:
-            later = sorted({int(j) for j in owner[regions[k].contains(sites)]})
+            later = sorted({int(j) for j in owner[region.contains(sites)]})
             named = ", ".join(str(j) for j in later)
             why = (
                 f"each of its {claimed[k]} beads is in a later region ({named}), and the later wins"

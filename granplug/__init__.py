@@ -1,5 +1,5 @@
 """granplug: waves in two-dimensional granular crystals, with pluggable basins, contact laws,
-strikers, observers and solvers, integrated by SUNDIALS CVODE.
+material regions, strikers, observers and solvers, integrated by SUNDIALS CVODE.
 
 The public API: the plugin base classes and hooks, the ODE layer (``ODEProblem``, ``solve``,
 ``Solution``, callbacks, ``remake``), system assembly, and scenarios (``load_scenario``).
@@ -44,6 +44,7 @@ from .physics.laws import (
     WallTangentialLaw,
 )
 from .physics.materials import Material
+from .physics.regions import Region
 from .physics.strikers import Striker
 from .physics.system import System, SystemBuilder
 
@@ -77,6 +78,7 @@ __all__ = [
     "Plugins",
     "PluginError",
     "PresetTimeCallback",
+    "Region",
     "Scenario",
     "ScenarioError",
     "ScenarioProblem",

@@ -22,10 +22,12 @@ What it makes, by the paper's figure labels (Hua & Van Gorder, cited in ``docs/m
   v0 with the v0^(1/5) law, and the crystal when the front reaches row 10;
 - Fig. VaryingAngle: the front speed against the strike angle, 0 to 60° in steps of 10°;
 - beyond the paper: every scenario file of ``examples/open-model/`` (the physics the paper
-  leaves for future work: dissipative contacts, beads of their own size, materials in any
-  shape), run as it is, its snapshot PNG copied to ``docs/figures/<file name>.png`` and any
-  other PNG it writes to ``docs/figures/<file name>_<picture>.png``; the gallery shows them
-  after the paper's figures with the file's opening comment as the caption.
+  leaves for future work and what its conclusion suggests: dissipative contacts, beads of their
+  own size, materials in any shape, friction), its set-up drawn to
+  ``docs/figures/<file name>_setup.png``, run as it is, its snapshot PNG copied to
+  ``docs/figures/<file name>.png`` and any other PNG it writes to
+  ``docs/figures/<file name>_<picture>.png``; the gallery shows them after the paper's figures
+  with the file's title and opening comment as the caption.
 
 ``docs/gallery.md`` shows each figure next to the paper's caption (from
 ``examples/paper/captions.json``, label -> caption; ``--paper FILE`` re-reads them from the
@@ -198,10 +200,17 @@ def snapshot_job(paths: list[Path], *, animation: bool = False) -> Callable[[Con
 
 
 def open_model_job(path: Path) -> Callable[[Context], None]:
-    """Run ``path`` as it is (``--quick``: shortened like the paper's files) and copy its
-    snapshots to ``<stem>.png`` and its other pictures to ``<stem>_<picture>.png``."""
+    """Draw the set-up of ``path`` (``<stem>_setup.png``), run it as it is (``--quick``:
+    shortened like the paper's files) and copy its snapshots to ``<stem>.png`` and its other
+    pictures to ``<stem>_<picture>.png``."""
 
     def job(ctx: Context) -> None:
+        t0 = time.perf_counter()
+        sc = granplug.load_scenario(path)
+        pictures.draw_setup(
+            sc.build_system(), ctx.figures / f"{path.stem}_setup.png", title=sc.title
+        )
+        ctx.runs.append((f"{path.stem} (set-up only)", time.perf_counter() - t0))
         over = quick_overrides(path) if ctx.quick else {}
         res = ctx.run(path.stem, path, over)
         pictures = sorted(res.out.glob("*.png"))
@@ -236,7 +245,8 @@ def open_model_files(path: Path) -> list[str]:
         for file in observer.outputs().values()
         if file.suffix == ".png"
     ]
-    return [f"{n}.png" for n in sorted(names, key=lambda n: n != path.stem)]
+    names = sorted(names, key=lambda n: n != path.stem)
+    return [f"{n}.png" for n in [*names[:1], f"{path.stem}_setup", *names[1:]]]
 
 
 def make_animation(ctx: Context, res: Any, stem: str) -> None:

@@ -760,6 +760,7 @@ class System:
     callbacks: tuple = ()
     pair_tangential: PairTangentialLaw | None = None
     wall_tangential: WallTangentialLaw | None = None
+    regions: tuple = ()  # the Regions the bead materials came from, in order (for pictures)
 
     @property
     def n_beads(self) -> int:

@@ -5,9 +5,15 @@ from __future__ import annotations
 from granplug import hookimpl
 
 from .law import HertzDashpot, WallHertzDashpot
+from .region import Ellipse
 
 
 @hookimpl
 def register_contact_laws(register):
     register(HertzDashpot)
     register(WallHertzDashpot)
+
+
+@hookimpl
+def register_regions(register):
+    register(Ellipse)

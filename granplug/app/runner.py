@@ -322,6 +322,9 @@ def compute_metrics(
         m["max_kinetic_energy"] = float(np.max(ke))
         m["energy_drift"] = measures.energy_drift(te + we, sol.t, [e.t for e in sol.events])
         m["energy_dissipated"] = float(we[-1])
+        if system.n_rot:  # the friction's share of it, and the spheres' rotation
+            m["energy_friction"] = float(system.friction_work(sol.u[-1]))
+            m["max_rotational_energy"] = float(np.max(system.rotational_energy(sol.u)))
         if not np.max(np.abs(te)) > measures.ENERGY_FLOOR:
             reasons["energy_drift"] = (
                 f"no energy to speak of: the total energy never exceeds {measures.ENERGY_FLOOR:g} J"
@@ -465,6 +468,7 @@ def write_outputs(out_dir, scenario, system, sol, observers) -> dict:
                     "dissipated_energy": energies[2],
                     "material": np.array([m.name for m in system.bead_materials]),
                     "row": rows,
+                    **_rotation(system, sol, dtype, precision, order),
                 },
                 compress=run["compress"],
             )
@@ -474,6 +478,20 @@ def write_outputs(out_dir, scenario, system, sol, observers) -> dict:
     except OSError as err:
         raise OutputError(path, err) from None
     return metrics
+
+
+def _rotation(system, sol: Solution, dtype: str, precision: float, order: str) -> dict:
+    """solution.npz's arrays of the beads' rotation (a crystal with friction): ``angle`` and
+    ``angular_velocity`` (T, N), rad and rad/s, rounded as the displacements are; none for a
+    frictionless crystal."""
+    if not system.n_rot:
+        return {}
+    return {
+        "angle": round_samples(system.angle(sol.u), dtype, precision, order=order),
+        "angular_velocity": round_samples(
+            system.angular_velocity(sol.u), dtype, precision, order=order
+        ),
+    }
 
 
 def _json(obj):

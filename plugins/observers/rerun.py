@@ -24,7 +24,11 @@ Entities (coordinates in m, as in the basin's geometry):
   ``precision`` says (static ``velocity_precision_m_s``: every recorded velocity is within it
   of the solver's);
 - ``energy/kinetic`` and ``energy/total``: the energies, J; with a dissipative law also
-  ``energy/dissipated``, the energy its dissipative forces have taken out, J;
+  ``energy/dissipated``, the energy its dissipative forces have taken out, J; with friction
+  also ``energy/rotational``, the spheres' kinetic energy of rotation, J;
+- ``crystal/spin`` (with friction only): a dot at each bead's site coloured by its spin ωR
+  (m/s, the speed of its surface about its centre), blue clockwise, red counter-clockwise, on
+  the scale ±``v_max``; ``spin/max``: the largest |ω|R over the beads, m/s;
 - ``probes/bead_<i>/speed``: |v| of each bead ``i`` of option ``probe_beads``, m/s, so one
   bead can be plotted over time;
 - ``front/row_max``: m_k(t), the largest |v| in row k (m/s) for the front-speed rows k = 1..10
@@ -99,6 +103,9 @@ _ARROW_COLOR = 0xFFFFFFFF
 _KINETIC_COLOR = 0x1F77B4FF
 _TOTAL_COLOR = 0xD62728FF
 _DISSIPATED_COLOR = 0x2CA02CFF
+_ROTATIONAL_COLOR = 0x9467BDFF
+SPIN_COLORMAP = "coolwarm"
+"""The spin dots' colours: blue for clockwise (ω < 0), white for none, red counter-clockwise."""
 _STRIKER_COLOR = 0xFF7F0EFF
 _MOVING_WALL_COLOR = 0xE377C2FF
 _LABEL_COLOR = 0xC8C8C8FF
@@ -243,6 +250,7 @@ class Rerun(Observer):
         self.n_beads = g.n_beads
         self.nq = system.nq
         self.dissipative = system.dissipative
+        self.spinning = system.n_rot > 0
         self.bead_masses = system.masses[: 2 * g.n_beads]
         self._strikers_and_walls(system)
         self.probes = _probe_beads(self.opts["probe_beads"], g.n_beads)
@@ -387,6 +395,34 @@ class Rerun(Observer):
             log(
                 "energy/dissipated",
                 rr.SeriesLines(names="dissipated energy (J)", colors=_DISSIPATED_COLOR),
+                static=True,
+            )
+        if self.spinning:
+            self.spin_lut = speed_colors(SPIN_COLORMAP)
+            self.spin_start = system.nq + int(system.arrays.rot_dof[0])
+            self.bead_radii = np.asarray(system.sphere_radius[: g.n_beads], dtype=float)
+            log(
+                "crystal/spin",
+                rr.Points2D.from_fields(
+                    positions=g.sites.astype(np.float32),
+                    radii=0.35 * self.bead_radii,
+                    draw_order=45.0,
+                ),
+                static=True,
+            )
+            log(
+                "crystal/spin",
+                rr.AnyValues(
+                    colormap=SPIN_COLORMAP,
+                    color_spin_min_m_s=-self.v_max,
+                    color_spin_max_m_s=self.v_max,
+                ),
+                static=True,
+            )
+            log("spin/max", rr.SeriesLines(names="max |ω|R (m/s)"), static=True)
+            log(
+                "energy/rotational",
+                rr.SeriesLines(names="rotational energy (J)", colors=_ROTATIONAL_COLOR),
                 static=True,
             )
         for i in self.probes:
@@ -538,6 +574,7 @@ class Rerun(Observer):
             "centres": 2 * self.n_beads,
             "arrows": 2 * self.n_beads,
             "colors": self.n_beads,
+            "spin": self.n_beads,
             "strikers": 2 * len(self.striker_sphere),
             "segments": 4 * len(self.mwall_dof),
             "front": self.front_rows,
@@ -556,6 +593,10 @@ class Rerun(Observer):
         }
         if self.dissipative:
             shapes["dissipated"] = ((b,), np.float64)
+        if self.spinning:
+            shapes["spin"] = ((b, n), np.uint32)
+            shapes["spin max"] = ((b,), np.float64)
+            shapes["rotational"] = ((b,), np.float64)
         if s := len(self.striker_sphere):
             shapes["strikers"] = ((b, s, 2), np.float32)
         if w := len(self.mwall_dof):
@@ -615,6 +656,13 @@ class Rerun(Observer):
         blk["total"][rows] = self.system.total_energy(u) if total is None else total
         if self.dissipative:
             blk["dissipated"][rows] = self.system.dissipated_energy(u)
+        if self.spinning:
+            spin = u[:, self.spin_start : self.spin_start + n] * self.bead_radii  # ωR, m/s
+            top = len(self.spin_lut) - 1
+            level = np.clip(np.rint((spin / self.v_max + 1.0) * (0.5 * top)), 0, top)
+            blk["spin"][rows] = self.spin_lut[level.astype(np.intp)]
+            blk["spin max"][rows] = np.max(np.abs(spin), axis=1)
+            blk["rotational"][rows] = self.system.rotational_energy(u)
         if s := len(self.striker_sphere):
             np.add(
                 self.striker_site,
@@ -685,7 +733,23 @@ class Rerun(Observer):
                 indexes=times,
                 columns=[_column("LineStrips2D:strips", values("segments"), offsets(w))],
             )
-        energies = ["kinetic", "total", *(["dissipated"] if self.dissipative else [])]
+        if self.spinning:
+            send(
+                "crystal/spin",
+                indexes=times,
+                columns=[_column("Points2D:colors", values("spin"), offsets(n))],
+            )
+            send(
+                "spin/max",
+                indexes=times,
+                columns=[_column(_SCALARS, values("spin max"), offsets(1))],
+            )
+        energies = [
+            "kinetic",
+            "total",
+            *(["dissipated"] if self.dissipative else []),
+            *(["rotational"] if self.spinning else []),
+        ]
         for name in energies:
             send(
                 f"energy/{name}",

@@ -30,7 +30,8 @@ def _us(t: float) -> str:
 
 
 class Snapshots(Observer):
-    """Keeps |v| (m/s) of every bead at the panel ``times`` and draws them, one panel per time
+    """Keeps |v| (m/s) of every bead at the panel ``times`` (or its spin |ω|R, ``colour``)
+    and draws them, one panel per time
     reached (the paper's Fig. WaveHexUpOnestriker by default), on one shared colour scale or
     one per panel (``scale``), lettered (a), (b), ... (``letters``), with the outline of every
     material region drawn over the beads (or, for a crystal of several materials given bead by
@@ -62,6 +63,14 @@ class Snapshots(Observer):
             "'panel' (each panel to its own fastest bead, one colour bar each)",
             check=lambda s: s in ("shared", "panel"),
             expect="'shared' or 'panel'",
+        ),
+        "colour": Option(
+            str,
+            "speed",
+            "what the discs' colours show: 'speed' (|v|, m/s) or 'spin' (|ω|R, the speed of a "
+            "bead's surface about its centre, m/s; zero without friction)",
+            check=lambda s: s in ("speed", "spin"),
+            expect="'speed' or 'spin'",
         ),
         "outline": Option(
             bool,
@@ -109,7 +118,7 @@ class Snapshots(Observer):
                 continue
             gap = abs(t - target)
             if k not in self.captured or gap < self.captured[k][0]:
-                self.captured[k] = (gap, np.array(state.speed, copy=True))
+                self.captured[k] = (gap, self._values(state.u))
 
     def on_samples(self, ts, us):
         # only the rows near a panel time are looked at (_close over the whole batch at once)
@@ -122,10 +131,18 @@ class Snapshots(Observer):
                 if _close(t, target):
                     gap = abs(t - target)
                     if k not in self.captured or gap < self.captured[k][0]:
-                        self.captured[k] = (gap, np.array(self.system.speed(us[m]), copy=True))
+                        self.captured[k] = (gap, self._values(us[m]))
+
+    def _values(self, u: np.ndarray) -> np.ndarray:
+        """What the discs show at state ``u``, per bead (m/s): |v|, or the spin |ω|R."""
+        if self.opts["colour"] == "spin":
+            radii = self.system.sphere_radius[: self.system.n_beads]
+            return np.abs(self.system.angular_velocity(u)) * radii
+        return np.array(self.system.speed(u), copy=True)
 
     def reached(self) -> list[tuple[float, np.ndarray]]:
-        """(panel time in s, |v| per bead in m/s) of every panel time the run reached."""
+        """(panel time in s, the colour's value per bead in m/s) of every panel time the run
+        reached."""
         return [(self.targets[k], self.captured[k][1]) for k in sorted(self.captured)]
 
     def on_finish(self, solution):
@@ -141,6 +158,7 @@ class Snapshots(Observer):
             "dpi": self.opts["dpi"],
             "outlines": self.outlines,
             "outline_label": self.outline_label,
+            "label": "|ω|R (m/s)" if self.opts["colour"] == "spin" else "|v| (m/s)",
         }
         times = [t for t, _ in panels]
         speeds = np.array([v for _, v in panels])

@@ -87,6 +87,7 @@ def snapshot_panels(
     scale: str = "shared",
     outlines: Sequence[Any] = (),
     outline_label: str | None = None,
+    label: str = "|v| (m/s)",
 ) -> Path:
     """The paper's snapshot figure: one panel per time, the beads coloured by |v|.
 
@@ -99,8 +100,10 @@ def snapshot_panels(
     dark). ``walls`` and ``strikers`` are drawn in every panel (see :func:`draw_crystal`);
     ``outlines``, segments ((2, 2) end points in m, e.g. from
     :func:`~granplug.app.pictures.material_outlines`), as black lines over the beads, named
-    ``outline_label`` in a legend under the panels if given. Writes ``path`` in the format its
-    suffix names (PNG, PDF or SVG) at ``dpi`` dots per inch and returns it.
+    ``outline_label`` in a legend under the panels if given. ``label`` names what the
+    colours are (the speeds may be another per-bead quantity in m/s, such as the spin |ω|R).
+    Writes ``path`` in the format its suffix names (PNG, PDF or SVG) at ``dpi`` dots per inch
+    and returns it.
     """
     style.picture_format(path)  # an unknown suffix fails before anything is drawn
     if scale not in SCALES:
@@ -145,8 +148,8 @@ def snapshot_panels(
         )
         if len(outlines):
             draw_outlines(ax, outlines)
-        label = time_label(times[k])
-        ax.set_title(f"{style.panel_letter(k)} {label}" if letters else label)
+        when = time_label(times[k])
+        ax.set_title(f"{style.panel_letter(k)} {when}" if letters else when)
         # Only the outer panels carry axis labels: the crystal is the same in all of them.
         if k % cols:
             ax.set_ylabel("")
@@ -154,11 +157,11 @@ def snapshot_panels(
             ax.set_xlabel("")
         if scale == "panel":
             cbar = fig.colorbar(discs, ax=ax, shrink=0.9, aspect=20, pad=0.02)
-            cbar.set_label("|v| (m/s)")
+            cbar.set_label(label)
         used.append(ax)
     if scale == "shared":
         cbar = fig.colorbar(discs, ax=used, shrink=0.85 if rows > 1 else 0.95, aspect=25, pad=0.02)
-        cbar.set_label("|v| (m/s)")
+        cbar.set_label(label)
     if outline_label and len(outlines):
         from matplotlib.lines import Line2D
 

@@ -114,7 +114,9 @@ def test_a_free_cluster_keeps_its_momentum_and_angular_momentum_and_its_ledger()
         v = u[nq : nq + 14].reshape(7, 2)
         c = (m[:, None] * x).sum(0) / m.sum()
         spin = INERTIA * system.angular_velocity(u)
-        return (m[:, None] * v).sum(0), (m * ((x - c)[:, 0] * v[:, 1] - (x - c)[:, 1] * v[:, 0])).sum() + spin.sum()
+        r = x - c
+        orbit = (m * (r[:, 0] * v[:, 1] - r[:, 1] * v[:, 0])).sum()
+        return (m[:, None] * v).sum(0), orbit + spin.sum()
 
     p0, l0 = momenta(sol.u[0])
     scale = np.sum(m * np.hypot(*u0[nq : nq + 14].reshape(7, 2).T))

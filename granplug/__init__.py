@@ -1,5 +1,5 @@
 """granplug: waves in two-dimensional granular crystals, with pluggable basins, contact laws,
-strikers, observers and solvers, integrated by SUNDIALS CVODE.
+material regions, strikers, observers and solvers, integrated by SUNDIALS CVODE.
 
 The public API: the plugin base classes and hooks, the ODE layer (``ODEProblem``, ``solve``,
 ``Solution``, callbacks, ``remake``), system assembly, and scenarios (``load_scenario``).
@@ -35,8 +35,16 @@ from .ode.ensemble import (
 )
 from .options import Option
 from .physics.geometry import Basin, Corner, Edge, Geometry, Wall, lattice_rows
-from .physics.laws import ContactLaw, PairLaw, WallLaw
+from .physics.laws import (
+    ContactLaw,
+    PairLaw,
+    PairTangentialLaw,
+    TangentialLaw,
+    WallLaw,
+    WallTangentialLaw,
+)
 from .physics.materials import Material
+from .physics.regions import Region
 from .physics.strikers import Striker
 from .physics.system import System, SystemBuilder
 
@@ -66,9 +74,11 @@ __all__ = [
     "ObserverError",
     "Option",
     "PairLaw",
+    "PairTangentialLaw",
     "Plugins",
     "PluginError",
     "PresetTimeCallback",
+    "Region",
     "Scenario",
     "ScenarioError",
     "ScenarioProblem",
@@ -77,10 +87,12 @@ __all__ = [
     "State",
     "Striker",
     "System",
+    "TangentialLaw",
     "SystemBuilder",
     "VectorContinuousCallback",
     "Wall",
     "WallLaw",
+    "WallTangentialLaw",
     "get_plugins",
     "hookimpl",
     "lattice_rows",

@@ -17,6 +17,7 @@ import warnings
 import numpy as np
 import pytest
 from conftest import hexagon_toml
+from granplug_plugins.observers.energy import COLUMNS
 from test_atomic_outputs import check_whole
 
 from granplug.app.output_folder import FolderLock
@@ -119,7 +120,7 @@ def test_a_signal_mid_run_keeps_every_sample(tmp_path, sig):
         f"recovered {nt} samples, t = 0 … {rec['t'][-1]:.6g} s"
     ]
     energy = np.loadtxt(out / "energy.csv", delimiter=",", skiprows=1)
-    assert energy.shape == (nt, 3)
+    assert energy.shape == (nt, len(COLUMNS))
 
 
 def test_a_second_signal_aborts_at_once(tmp_path):
@@ -279,7 +280,8 @@ def test_a_signal_while_the_outputs_are_written_finishes_them(tmp_path, phase, s
     assert metrics["t_reached"] == 0.01
     npz = np.load(out / "solution.npz")
     assert len(npz["t"]) == N_WRITING and npz["t"][-1] == pytest.approx(0.01, rel=1e-12)
-    assert np.loadtxt(out / "energy.csv", delimiter=",", skiprows=1).shape == (N_WRITING, 3)
+    energy = np.loadtxt(out / "energy.csv", delimiter=",", skiprows=1)
+    assert energy.shape == (N_WRITING, len(COLUMNS))
     rec = load_recording(out / "run.rrd")
     assert str(rec["status"]) == "complete" and len(rec["t"]) == N_WRITING
     assert not (out / ".granplug.lock").exists()

@@ -26,8 +26,18 @@ def register_materials(register: Callable) -> None:
 
 
 @hookspec
+def register_regions(register: Callable) -> None:
+    """Register shapes of material regions: ``register(RegionSubclass)``."""
+
+
+@hookspec
 def register_contact_laws(register: Callable) -> None:
     """Register bead–bead and bead–wall laws: ``register(PairLawSubclass | WallLawSubclass)``."""
+
+
+@hookspec
+def register_tangential_laws(register: Callable) -> None:
+    """Register friction laws: ``register(PairTangentialLaw or WallTangentialLaw subclass)``."""
 
 
 @hookspec

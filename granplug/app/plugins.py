@@ -21,8 +21,14 @@ from ..errors import PluginError
 from ..ode.algorithm import Algorithm
 from ..ode.registry import use_algorithms
 from ..physics.geometry import Basin
-from ..physics.laws import ContactLaw, check_functions
+from ..physics.laws import (
+    ContactLaw,
+    TangentialLaw,
+    check_functions,
+    check_tangential_functions,
+)
 from ..physics.materials import Material
+from ..physics.regions import Region
 from ..physics.strikers import Striker
 from ..registry import Registry
 from . import hookspecs
@@ -33,8 +39,19 @@ DEFAULT_PLUGINS = (
     "granplug_plugins.basins.triangle",
     "granplug_plugins.basins.circle",
     "granplug_plugins.materials",
+    "granplug_plugins.regions.half_plane",
+    "granplug_plugins.regions.band",
+    "granplug_plugins.regions.disc",
+    "granplug_plugins.regions.annulus",
+    "granplug_plugins.regions.polygon",
     "granplug_plugins.laws.hertz",
     "granplug_plugins.laws.wall_hertz",
+    "granplug_plugins.laws.hertz_viscoelastic",
+    "granplug_plugins.laws.wall_hertz_viscoelastic",
+    "granplug_plugins.laws.hertz_restitution",
+    "granplug_plugins.laws.wall_hertz_restitution",
+    "granplug_plugins.laws.coulomb",
+    "granplug_plugins.laws.wall_coulomb",
     "granplug_plugins.strikers.single",
     "granplug_plugins.strikers.angled",
     "granplug_plugins.strikers.corner",
@@ -56,7 +73,9 @@ DEFAULT_PLUGINS = (
 KINDS = {
     "register_basins": ("basin", Basin),
     "register_materials": ("material", Material),
+    "register_regions": ("region", Region),
     "register_contact_laws": ("contact law", ContactLaw),
+    "register_tangential_laws": ("tangential law", TangentialLaw),
     "register_strikers": ("striker", Striker),
     "register_observers": ("observer", Observer),
     "register_solvers": ("solver", Algorithm),
@@ -85,7 +104,7 @@ class Plugins:
                 kind,
                 base,
                 instances=kind in INSTANCE_KINDS,
-                check=_check_law if kind == "contact law" else None,
+                check=_CHECKS.get(kind),
             )
             for kind, base in KINDS.values()
         }
@@ -188,8 +207,8 @@ class Plugins:
         self.info[name] = PluginInfo(name, distribution, version)
 
     def get(self, kind: str, name: str) -> Any:
-        """The object of ``kind`` (basin, material, contact law, striker, observer, solver)
-        registered as ``name``; an unknown name lists the known ones."""
+        """The object of ``kind`` (basin, material, region, contact law, striker, observer,
+        solver) registered as ``name``; an unknown name lists the known ones."""
         return self.registries[kind].get(name)
 
     def describe(self) -> list[dict]:
@@ -211,6 +230,9 @@ class Plugins:
 
 def _check_law(law: type) -> None:
     check_functions(law)
+
+
+_CHECKS = {"contact law": _check_law, "tangential law": check_tangential_functions}
 
 
 def _version(dist: str) -> str:

@@ -299,10 +299,11 @@ def compute_metrics(
     system,
     sol: Solution,
     observers: list[Observer],
-    energies: tuple[np.ndarray, np.ndarray] | None = None,
+    energies: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None,
 ) -> dict:
     """``metrics.json``'s content: front speed, energies, drift, solver statistics, scenario.
-    ``energies`` are the kinetic and total energy per sample, if already computed."""
+    ``energies`` are the kinetic, total and dissipated energy per sample, if already
+    computed. The drift is the energy ledger's, total + dissipated."""
     calls = system_calls(sol)
     m: dict[str, Any] = {
         "title": scenario.title,
@@ -315,14 +316,19 @@ def compute_metrics(
         "front_speed": None,
         "max_kinetic_energy": None,
         "energy_drift": None,
+        "energy_dissipated": None,
         "solver": {"name": sol.alg, **sol.stats, **calls},
         "events": [{"t": e.t, "name": e.name, "index": e.index, **e.info} for e in sol.events],
     }
     reasons = {}
     if len(sol.t) > 1:
-        ke, te = energies if energies is not None else _energies(system, sol)
+        ke, te, we = energies if energies is not None else _energies(system, sol)
         m["max_kinetic_energy"] = float(np.max(ke))
-        m["energy_drift"] = measures.energy_drift(te, sol.t, [e.t for e in sol.events])
+        m["energy_drift"] = measures.energy_drift(te + we, sol.t, [e.t for e in sol.events])
+        m["energy_dissipated"] = float(we[-1])
+        if system.n_rot:  # the friction's share of it, and the spheres' rotation
+            m["energy_friction"] = float(system.friction_work(sol.u[-1]))
+            m["max_rotational_energy"] = float(np.max(system.rotational_energy(sol.u)))
         if not np.max(np.abs(te)) > measures.ENERGY_FLOOR:
             reasons["energy_drift"] = (
                 f"no energy to speak of: the total energy never exceeds {measures.ENERGY_FLOOR:g} J"
@@ -354,7 +360,7 @@ def compute_metrics(
             if sol.stats.get("samples", len(sol.t)) > 1
             else "fewer than two samples"
         )
-        for key in ("max_kinetic_energy", "energy_drift", "front_speed"):
+        for key in ("max_kinetic_energy", "energy_drift", "energy_dissipated", "front_speed"):
             reasons[key] = why
     # from a single sample, a drift or a front's speed is no measure, whoever computes it
     unmeasured = {"energy_drift", "front_speed"} if sol.stats.get("samples", 2) < 2 else set()
@@ -418,10 +424,14 @@ def system_calls(sol: Solution) -> dict:
     return {"rhs_calls": int(calls[0]), "jvp_calls": int(calls[1])}
 
 
-def _energies(system, sol: Solution) -> tuple[np.ndarray, np.ndarray]:
+def _energies(system, sol: Solution) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """The beads' kinetic, the total and the dissipated energy (J) of every sample."""
     if not len(sol.t):
-        return np.zeros(0), np.zeros(0)
-    return (np.atleast_1d(system.kinetic_energy(sol.u)), np.atleast_1d(system.total_energy(sol.u)))
+        return np.zeros(0), np.zeros(0), np.zeros(0)
+    return tuple(
+        np.atleast_1d(f(sol.u))
+        for f in (system.kinetic_energy, system.total_energy, system.dissipated_energy)
+    )
 
 
 def write_outputs(out_dir, scenario, system, sol, observers, stop=None) -> dict:
@@ -457,8 +467,10 @@ def write_outputs(out_dir, scenario, system, sol, observers, stop=None) -> dict:
                     ),
                     "kinetic_energy": energies[0],
                     "total_energy": energies[1],
+                    "dissipated_energy": energies[2],
                     "material": np.array([m.name for m in system.bead_materials]),
                     "row": rows,
+                    **_rotation(system, sol, dtype, precision, order),
                 },
                 compress=run["compress"],
             )
@@ -492,6 +504,20 @@ def _stopped_while_writing(sol: Solution, stop) -> bool:
         "written (each finished)"
     )
     return True
+
+
+def _rotation(system, sol: Solution, dtype: str, precision: float, order: str) -> dict:
+    """solution.npz's arrays of the beads' rotation (a crystal with friction): ``angle`` and
+    ``angular_velocity`` (T, N), rad and rad/s, rounded as the displacements are; none for a
+    frictionless crystal."""
+    if not system.n_rot:
+        return {}
+    return {
+        "angle": round_samples(system.angle(sol.u), dtype, precision, order=order),
+        "angular_velocity": round_samples(
+            system.angular_velocity(sol.u), dtype, precision, order=order
+        ),
+    }
 
 
 def _json(obj):

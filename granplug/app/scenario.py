@@ -10,7 +10,8 @@ from __future__ import annotations
 import copy
 import math
 import tomllib
-from dataclasses import dataclass
+from collections.abc import Sequence
+from dataclasses import dataclass, replace
 from pathlib import Path
 from typing import Any
 
@@ -18,13 +19,16 @@ import numpy as np
 
 from ..errors import ScenarioError
 from ..ode import ODEProblem
-from ..options import Option, is_point, non_negative, positive, resolve_options
+from ..options import REQUIRED, Option, non_negative, positive, resolve_options
+from ..physics.geometry import Geometry
 from ..physics.jacobian import with_sparse_jacobian
-from ..physics.laws import PairLaw, WallLaw
+from ..physics.laws import PairLaw, PairTangentialLaw, WallLaw, WallTangentialLaw
+from ..physics.materials import Material
+from ..physics.regions import Region, assign_materials
 from ..physics.system import DEFAULT_ATOL_SCALE, DEFAULT_RTOL, SystemBuilder
 from .plugins import Plugins, get_plugins
 from .runner import run_scenario
-from .validate import check_geometry, check_law
+from .validate import check_geometry, check_law, check_tangential_law
 
 TOP = {
     "title": Option(str, "", "a one-line description"),
@@ -38,24 +42,26 @@ TOP = {
 MATERIALS = {
     "beads": Option(str, "steel", "material of the beads (a registered material)"),
     "walls": Option(str, "steel", "material of the walls"),
-    "regions": Option(list, [], "[[materials.regions]]: half-planes of another bead material"),
+    "regions": Option(
+        list, [], "[[materials.regions]]: shapes of another bead material, the later winning"
+    ),
 }
 REGION = {
-    "material": Option(str, None, "the region's bead material"),
-    "normal": Option(
-        list,
-        None,
-        "unit normal [nx, ny] of the interface",
-        check=lambda v: is_point(v) and math.hypot(*v) > 0,
-        expect="a non-zero vector [nx, ny]",
-    ),
-    "offset": Option(float, 0.0, "beads with dot(centre, normal) > offset are in the region, m"),
+    "material": Option(str, REQUIRED, "the region's bead material (a registered material)"),
 }
+"""The keys of every ``[[materials.regions]]`` table besides ``shape`` (default "half-plane")
+and the shape's own options."""
 CONTACT = {
     "law": Option(str, "hertz", "bead-bead contact law (a registered law)"),
     "wall_law": Option(str, "wall-hertz", "bead-wall contact law"),
     "precompression": Option(
         float, 0.0, "δ0/R for touching bead pairs", check=non_negative, expect="a number ≥ 0"
+    ),
+    "tangential": Option(
+        str, "", "bead-bead friction law (a registered tangential law; '' for none)"
+    ),
+    "wall_tangential": Option(
+        str, "", "bead-wall friction law (a registered tangential law; '' for none)"
     ),
 }
 RUN = {
@@ -130,6 +136,9 @@ class Scenario:
     data: dict
     path: str | None = None
     plugins: Plugins | None = None
+    bead_materials: tuple[Material, ...] | None = None
+    """One material per site of the basin instead of ``materials.beads`` and
+    ``materials.regions`` (:meth:`with_bead_materials`); None: from those keys."""
 
     @property
     def title(self) -> str:
@@ -139,65 +148,113 @@ class Scenario:
         return self.plugins or get_plugins()
 
     # --- building ------------------------------------------------------------------------
-    def build_system(self):
-        """Assemble the crystal: basin, materials, laws and strikers (no integration yet)."""
+    def geometry(self) -> Geometry:
+        """The basin's geometry (bead sites, walls, edges, corners), checked; a basin too
+        large for the memory available is refused before it is made."""
         pl = self._plugins()
-        d = self.data
-        b = d["basin"]
+        b = self.data["basin"]
         basin_cls = pl.get("basin", b["shape"])
         opts = {k: v for k, v in b.items() if k != "shape"}
         basin = _at("basin", self.path, lambda: basin_cls(**opts))
         count = basin.bead_count()
         if count is not None:
-            check_memory(count, d["run"], self.path)
+            check_memory(count, self.data["run"], self.path)
         geometry = _at("basin", self.path, basin.geometry)
         if count is None:
-            check_memory(geometry.n_beads, d["run"], self.path)
+            check_memory(geometry.n_beads, self.data["run"], self.path)
         check_geometry(geometry, _who(pl, "basin", b["shape"]))
+        return geometry
+
+    def regions(self) -> list[Region]:
+        """One :class:`~granplug.Region` per ``[[materials.regions]]`` table, in order."""
+        pl = self._plugins()
+        return [
+            _region(pl, table, n, self.path)
+            for n, table in enumerate(self.data["materials"]["regions"])
+        ]
+
+    def with_bead_materials(self, materials: Sequence[Material | str]) -> Scenario:
+        """This scenario with one material per site of its basin, in the order of
+        ``geometry().sites`` (before an interior striker removes its bead), instead of
+        ``materials.beads`` and ``materials.regions``: each a :class:`~granplug.Material` or
+        a registered material's name. :meth:`build_system` and :meth:`run` use them; a
+        scenario with regions refuses them (ValueError), and so does :meth:`build_system`
+        if their number is not the basin's."""
+        regions = self.data["materials"]["regions"]
+        if regions:
+            raise ValueError(
+                "with_bead_materials replaces materials.beads and materials.regions; this "
+                f"scenario has {len(regions)} region(s): leave them out, or the materials"
+            )
+        pl = self._plugins()
+        beads = tuple(m if isinstance(m, Material) else pl.get("material", m) for m in materials)
+        return replace(self, bead_materials=beads)
+
+    def build_system(self):
+        """Assemble the crystal: basin, materials, laws and strikers (no integration yet)."""
+        pl = self._plugins()
+        d = self.data
+        geometry = self.geometry()
         mats = d["materials"]
-        beads = [pl.get("material", mats["beads"])] * geometry.n_beads
-        owner = np.full(geometry.n_beads, -1)
-        for n, region in enumerate(mats["regions"]):
-            normal = np.asarray(region["normal"], dtype=float)
-            normal /= np.hypot(*normal)
-            inside = geometry.sites @ normal > region["offset"]
-            clash = inside & (owner >= 0)
-            if clash.any():
-                other = int(owner[np.argmax(clash)])
-                raise ScenarioError(
-                    f"regions {other} and {n} overlap: {int(clash.sum())} beads would have two "
-                    f"materials (e.g. the bead at {geometry.sites[np.argmax(clash)]} m)",
-                    key=f"materials.regions.{n}",
-                    path=self.path,
-                )
-            owner[inside] = n
-            mat = pl.get("material", region["material"])
-            for i in np.nonzero(inside)[0]:
-                beads[i] = mat
+        regions = self.regions()
+        if self.bead_materials is None:
+            region_materials = [pl.get("material", t["material"]) for t in mats["regions"]]
+            beads = _at(
+                "materials",
+                self.path,
+                lambda: assign_materials(
+                    geometry.sites, pl.get("material", mats["beads"]), regions, region_materials
+                ),
+            )
+        elif len(self.bead_materials) == geometry.n_beads:
+            beads = list(self.bead_materials)
+        else:
+            raise ValueError(
+                f"with_bead_materials: {len(self.bead_materials)} materials for the "
+                f"{geometry.n_beads} sites of this {geometry.basin} basin"
+            )
         c = d["contact"]
         pair_law = pl.get("contact law", c["law"])(**c["law_options"])
         wall_law = pl.get("contact law", c["wall_law"])(**c["wall_law_options"])
         r = geometry.radius
+        walls = pl.get("material", mats["walls"])
         check_law(
             pair_law,
             pair_law.coefficient(beads[0], r, beads[0], r),
             r,
             _who(pl, "contact law", c["law"]),
+            pair_law.damping_coefficient(beads[0], r, beads[0], r),
         )
         check_law(
             wall_law,
-            wall_law.coefficient(beads[0], r, pl.get("material", mats["walls"])),
+            wall_law.coefficient(beads[0], r, walls),
             r,
             _who(pl, "contact law", c["wall_law"]),
+            wall_law.damping_coefficient(beads[0], r, walls),
         )
+        friction = {
+            key: pl.get("tangential law", c[key])(**c[f"{key}_options"]) if c[key] else None
+            for key in ("tangential", "wall_tangential")
+        }
+        for key, law in friction.items():
+            if law is not None:
+                check_tangential_law(
+                    law,
+                    law.coefficients(beads[0], r, beads[0], r)
+                    if key == "tangential"
+                    else law.coefficients(beads[0], r, walls),
+                    _who(pl, "tangential law", c[key]),
+                )
         builder = SystemBuilder(
             geometry,
             beads,
-            pl.get("material", mats["walls"]),
+            walls,
             pair_law,
             wall_law,
             precompression=c["precompression"],
             parallel=d["run"]["parallel"],
+            pair_tangential=friction["tangential"],
+            wall_tangential=friction["wall_tangential"],
         )
         for n, s in enumerate(d["strikers"]):
             cls = pl.get("striker", s["kind"])
@@ -205,7 +262,9 @@ class Scenario:
             striker = cls(**kwargs)
             _at(f"strikers.{n}", self.path, lambda striker=striker: striker.apply(builder))
         # the laws' functions are checked (and the kernels compiled) here
-        return _at("contact", self.path, builder.build)
+        system = _at("contact", self.path, builder.build)
+        system.regions = tuple(regions)
+        return system
 
     def sample_times(self) -> np.ndarray | float:
         r = self.data["run"]
@@ -309,6 +368,13 @@ def _available_memory() -> int | None:
     except OSError:
         pass
     return None
+
+
+def _region(pl: Plugins, table: dict, n: int, path: str | None) -> Region:
+    """The region of the checked ``[[materials.regions]]`` table number ``n``."""
+    cls = pl.get("region", table["shape"])
+    opts = {k: v for k, v in table.items() if k not in ("shape", *REGION)}
+    return _at(f"materials.regions.{n}", path, lambda: cls(**opts))
 
 
 def _who(pl: Plugins, kind: str, name: str) -> str:
@@ -446,13 +512,13 @@ def scenario_from_dict(
     for name_key in ("beads", "walls"):
         _known(pl, "material", m[name_key], f"materials.{name_key}", path)
     regions = []
-    for n, region in enumerate(_tables(m["regions"], "materials.regions", path)):
-        reg = resolve_options(REGION, region, prefix=f"materials.regions.{n}", path=path)
-        if reg["material"] is None or reg["normal"] is None:
-            raise ScenarioError(
-                "a region needs `material` and `normal`", key=f"materials.regions.{n}", path=path
-            )
-        _known(pl, "material", reg["material"], f"materials.regions.{n}.material", path)
+    for n, table in enumerate(_tables(m["regions"], "materials.regions", path)):
+        key = f"materials.regions.{n}"
+        reg = _plugin_table(
+            pl, "region", "shape", table, key, path, default="half-plane", common=REGION
+        )
+        _known(pl, "material", reg["material"], f"{key}.material", path)
+        _region(pl, reg, n, path)  # the shape's own checks, now
         regions.append(reg)
     m["regions"] = regions
     d["materials"] = m
@@ -504,7 +570,9 @@ def _known(pl: Plugins, kind: str, name: str, key: str, path: str | None):
         raise ScenarioError(str(err), key=key, path=path) from None
 
 
-def _plugin_table(pl, kind, name_key, table, prefix, path, *, required=False, default=None):
+def _plugin_table(
+    pl, kind, name_key, table, prefix, path, *, required=False, default=None, common=None
+):
     if name_key not in table:
         if required or default is None:
             raise ScenarioError(f"`{name_key}` is required", key=f"{prefix}.{name_key}", path=path)
@@ -515,7 +583,9 @@ def _plugin_table(pl, kind, name_key, table, prefix, path, *, required=False, de
             f"expected a string, got {name!r}", key=f"{prefix}.{name_key}", path=path
         )
     cls = _known(pl, kind, name, f"{prefix}.{name_key}", path)
-    declared = {**getattr(cls, "common_options", {}), **cls.options}
+    if common is None:
+        common = getattr(cls, "common_options", {})
+    declared = {**common, **cls.options}
     out = resolve_options(declared, table, prefix=prefix, path=path, ignore=(name_key,))
     out[name_key] = name
     return out
@@ -533,10 +603,27 @@ def _contact(pl, table, path):
         raise ScenarioError(
             f"{base['wall_law']!r} is not a bead-wall law", key="contact.wall_law", path=path
         )
-    declared = {**CONTACT, **law_cls.options, **wall_cls.options}
+    tangential = []
+    for key, base_cls, what in (
+        ("tangential", PairTangentialLaw, "bead-bead"),
+        ("wall_tangential", WallTangentialLaw, "bead-wall"),
+    ):
+        if not base[key]:
+            tangential.append(None)
+            continue
+        cls = _known(pl, "tangential law", base[key], f"contact.{key}", path)
+        if not issubclass(cls, base_cls):
+            raise ScenarioError(
+                f"{base[key]!r} is not a {what} tangential law", key=f"contact.{key}", path=path
+            )
+        tangential.append(cls)
+    laws = [law_cls, wall_cls, *(cls for cls in tangential if cls is not None)]
+    declared = {**CONTACT, **{k: o for cls in laws for k, o in cls.options.items()}}
     out = resolve_options(declared, table, prefix="contact", path=path)
     out["law_options"] = {k: out[k] for k in law_cls.options}
     out["wall_law_options"] = {k: out[k] for k in wall_cls.options}
+    for key, cls in zip(("tangential", "wall_tangential"), tangential, strict=True):
+        out[f"{key}_options"] = {k: out[k] for k in cls.options} if cls is not None else {}
     return out
 
 

@@ -20,7 +20,7 @@ from ..ode import ODEFunction, ODEProblem, PresetTimeCallback, VectorContinuousC
 from ..ode.callbacks import CallbackSet
 from .geometry import Corner, Edge, Geometry
 from .kernels import KernelArrays, KernelData, Kernels, compile_kernels, pack, pair_chunks
-from .laws import PairLaw, WallLaw
+from .laws import PairLaw, PairTangentialLaw, WallLaw, WallTangentialLaw
 from .materials import Material
 
 _INT = np.int64
@@ -121,6 +121,8 @@ class SystemBuilder:
         wall_law: WallLaw,
         precompression: float = 0.0,
         parallel: bool = False,
+        pair_tangential: PairTangentialLaw | None = None,
+        wall_tangential: WallTangentialLaw | None = None,
     ):
         if len(bead_materials) != geometry.n_beads:
             raise ValueError("need one material per bead site")
@@ -131,6 +133,8 @@ class SystemBuilder:
         self.wall_law = wall_law
         self.precompression = precompression
         self.parallel = parallel
+        self.pair_tangential = pair_tangential
+        self.wall_tangential = wall_tangential
         self._strikers: list[StrikerBody] = []
         self._walls: list[_PendingWall] = []
         self._removed: set[int] = set()
@@ -243,14 +247,14 @@ class SystemBuilder:
         e /= np.linalg.norm(e, axis=1)[:, None]
         reach = radius[pairs[:, 0]] + radius[pairs[:, 1]]
         rest = (reach - delta0)[:, None] * e
-        k_pair = self._pair_coefficients(pairs, radius, mats)
+        k_pair = self._pair_coefficients(pairs, radius, mats, self.pair_law.coefficient)
 
         # Bead-wall contacts: beads one radius from a wall's line, over its segment.
         wall_bead, wall_normal, wall_index = _wall_contacts(g, tree)
-        k_wall = np.array(
-            [self.wall_law.coefficient(mats[b], g.radius, self.wall_material) for b in wall_bead]
+        k_wall = self._wall_coefficients(wall_bead, g.radius, mats, self.wall_law.coefficient)
+        wall_overlap = (
+            self._balancing_wall_overlap(k_pair, k_wall) if delta0 > 0 and len(k_wall) else 0.0
         )
-        wall_overlap = self._balancing_wall_overlap(k_pair, k_wall) if delta0 > 0 else 0.0
         wall_gap = np.full(len(wall_bead), g.radius) - wall_overlap
 
         # Strikers: extra spheres in contact with their target only.
@@ -271,12 +275,11 @@ class SystemBuilder:
         ]
         sphere_sites = np.vstack([g.sites, *s_sites]) if s_sites else g.sites.copy()
         sphere_radius = np.concatenate([radius, [s.radius for s in strikers]])
-        s_k = np.array(
-            [
-                self.pair_law.coefficient(s.material, s.radius, mats[s.target], g.radius)
-                for s in strikers
-            ]
-        )
+
+        def striker_values(fn) -> np.ndarray:
+            return np.array([fn(s.material, s.radius, mats[s.target], g.radius) for s in strikers])
+
+        s_k = striker_values(self.pair_law.coefficient)
         if strikers:
             pairs = np.vstack([pairs, [[s.sphere, s.target] for s in strikers]]).astype(_INT)
             s_reach = np.array([s.radius + g.radius for s in strikers])
@@ -304,6 +307,67 @@ class SystemBuilder:
         ]
         dof_mass = np.concatenate([np.repeat(masses, 2), [w.mass for w in walls]])
         nq = len(dof_mass)
+        # the laws' dissipative coefficients: a law whose coefficients are all 0 runs as its
+        # elastic part alone, with the conservative kernels (today's numbers, bit for bit)
+        c_pair = c_wall = c_mwall = np.zeros(0)
+        pair_damping = wall_damping = None
+        if self.pair_law.dissipative:
+            c_pair = self._pair_coefficients(
+                pairs[: len(pairs) - len(strikers)], radius, mats, self.pair_law.damping_coefficient
+            )
+            c_pair = np.concatenate([c_pair, striker_values(self.pair_law.damping_coefficient)])
+            if np.any(c_pair != 0.0):
+                pair_damping = self.pair_law.damping_functions()
+            else:
+                c_pair = np.zeros(0)
+        if self.wall_law.dissipative:
+            c_wall = self._wall_coefficients(
+                wall_bead, g.radius, mats, self.wall_law.damping_coefficient
+            )
+            c_mwall = np.array(
+                [
+                    self.wall_law.damping_coefficient(mats[w.bead], g.radius, w.material)
+                    for w in walls
+                ],
+                dtype=float,
+            )
+            if np.any(c_wall != 0.0) or np.any(c_mwall != 0.0):
+                wall_damping = self.wall_law.damping_functions()
+            else:
+                c_wall = c_mwall = np.zeros(0)
+        # friction: the laws' tangential coefficients; all zero (μ = 0) is no friction at all,
+        # and then nothing turns (the frictionless model, bit for bit)
+        t_pair, t_wall, t_mwall = (np.zeros((0, 2)),) * 3
+        pair_friction = wall_friction = None
+        if self.pair_tangential is not None:
+            fn = self.pair_tangential.coefficients
+            basin = self._pair_coefficients(pairs[: len(pairs) - len(strikers)], radius, mats, fn)
+            t_pair = np.vstack([basin.reshape(-1, 2), striker_values(fn).reshape(-1, 2)])
+            if not self.pair_tangential.frictionless(t_pair):
+                pair_friction = self.pair_tangential.functions()
+            else:
+                t_pair = np.zeros((0, 2))
+        if self.wall_tangential is not None:
+            fn = self.wall_tangential.coefficients
+            t_wall = self._wall_coefficients(wall_bead, g.radius, mats, fn).reshape(-1, 2)
+            t_mwall = np.array(
+                [fn(mats[w.bead], g.radius, w.material) for w in walls], dtype=float
+            ).reshape(-1, 2)
+            if not self.wall_tangential.frictionless(np.vstack([t_wall, t_mwall])):
+                wall_friction = self.wall_tangential.functions()
+            else:
+                t_wall = t_mwall = np.zeros((0, 2))
+        rot_dof = np.zeros(0, dtype=_INT)
+        if pair_friction is not None or wall_friction is not None:
+            # every sphere turns: its angle after the walls' coordinates, I = 2/5 m R²
+            rot_dof = np.arange(nq, nq + n_spheres, dtype=_INT)
+            dof_mass = np.concatenate([dof_mass, 0.4 * masses * sphere_radius**2])
+            nq = len(dof_mass)
+            # the wall contacts' friction arrays must cover every contact of a friction run
+            if wall_friction is None:
+                t_wall, t_mwall = np.zeros((len(wall_bead), 2)), np.zeros((len(walls), 2))
+            if pair_friction is None:
+                t_pair = np.zeros((len(pairs), 2))
         arrays = KernelArrays(
             inv_mass=1.0 / dof_mass,
             pair_i=np.ascontiguousarray(pairs[:, 0]),
@@ -311,11 +375,13 @@ class SystemBuilder:
             pair_rest=np.ascontiguousarray(rest),
             pair_reach=reach,
             pair_k=k_pair,
+            pair_c=c_pair,
             wall_bead=wall_bead,
             wall_normal=wall_normal,
             wall_gap=wall_gap,
             wall_radius=np.full(len(wall_bead), g.radius),
             wall_k=k_wall,
+            wall_c=c_wall,
             mwall_dof=np.array([w.dof for w in walls], dtype=_INT),
             mwall_bead=np.array([w.bead for w in walls], dtype=_INT),
             mwall_normal=np.array([w.normal for w in walls], dtype=float).reshape(-1, 2),
@@ -325,11 +391,24 @@ class SystemBuilder:
                 [self.wall_law.coefficient(mats[w.bead], g.radius, w.material) for w in walls],
                 dtype=float,
             ),
+            mwall_c=c_mwall,
+            pair_t=np.ascontiguousarray(t_pair, dtype=float),
+            wall_t=np.ascontiguousarray(t_wall, dtype=float),
+            mwall_t=np.ascontiguousarray(t_mwall, dtype=float),
+            sphere_radius=sphere_radius.astype(float) if len(rot_dof) else np.zeros(0),
+            rot_dof=rot_dof,
             calls=np.zeros(2, dtype=_INT),
             pair_chunks=pair_chunks(pairs[:, 0], pairs[:, 1], _threads(self.parallel)),
         )
         if kernels is None:
-            kernels = compile_kernels(self.pair_law.functions(), self.wall_law.functions())
+            kernels = compile_kernels(
+                self.pair_law.functions(),
+                self.wall_law.functions(),
+                pair_damping,
+                wall_damping,
+                pair_friction,
+                wall_friction,
+            )
         if len(arrays.pair_chunks) > 2:
             kernels = kernels.parallel()
         u0, callbacks = _motion(strikers, walls, nq, g.radius, kernels)
@@ -340,6 +419,8 @@ class SystemBuilder:
             pair_law=self.pair_law,
             wall_law=self.wall_law,
             precompression=self.precompression,
+            pair_tangential=self.pair_tangential if pair_friction is not None else None,
+            wall_tangential=self.wall_tangential if wall_friction is not None else None,
             strikers=tuple(strikers),
             moving_walls=tuple(walls),
             removed_sites=g0.sites[~keep].copy(),
@@ -353,9 +434,18 @@ class SystemBuilder:
             callbacks=tuple(callbacks),
         )
 
-    def _pair_coefficients(
-        self, pairs: np.ndarray, radius: np.ndarray, mats: list[Material]
+    def _wall_coefficients(
+        self, wall_bead: np.ndarray, radius: float, mats: list[Material], fn
     ) -> np.ndarray:
+        """``fn(mat_bead, r_bead, mat_wall)`` (a wall law's coefficient or damping
+        coefficient) of every bead–wall contact."""
+        return np.array([fn(mats[b], radius, self.wall_material) for b in wall_bead], dtype=float)
+
+    def _pair_coefficients(
+        self, pairs: np.ndarray, radius: np.ndarray, mats: list[Material], fn
+    ) -> np.ndarray:
+        """``fn(mat_i, r_i, mat_j, r_j)`` (a pair law's coefficient or damping coefficient) of
+        every contact of ``pairs``."""
         # one coefficient per distinct (material, material) couple: the basin's beads share
         # one radius, so a small table indexed by material replaces a loop over the contacts
         names = sorted({m.name for m in mats})
@@ -366,12 +456,7 @@ class SystemBuilder:
             else np.zeros(len(mats), dtype=_INT)
         )
         r = float(radius[0]) if len(radius) else self.geometry.radius
-        table = np.array(
-            [
-                [self.pair_law.coefficient(by_name[a], r, by_name[b], r) for b in names]
-                for a in names
-            ]
-        )
+        table = np.array([[fn(by_name[a], r, by_name[b], r) for b in names] for a in names])
         return table[code[pairs[:, 0]], code[pairs[:, 1]]]
 
     def _balancing_wall_overlap(self, k_pair: np.ndarray, k_wall: np.ndarray) -> float:
@@ -419,9 +504,9 @@ def _without(g: Geometry, keep: np.ndarray, new_index: np.ndarray) -> Geometry:
 
 def _motion(strikers, walls, nq: int, radius: float, kernels: Kernels) -> tuple[np.ndarray, tuple]:
     """The initial state (the strikers that start at t = 0 and the moving walls at their v0,
-    everything else at rest) and the callbacks that start the later strikers (waiting one
-    bead ``radius`` further back) and freeze the moving walls."""
-    u0 = np.zeros(2 * nq)
+    everything else at rest, no work dissipated) and the callbacks that start the later
+    strikers (waiting one bead ``radius`` further back) and freeze the moving walls."""
+    u0 = np.zeros(2 * nq + kernels.n_work)  # [q, dq/dt, work components]
     for s in strikers:
         if s.at == 0:
             u0[nq + 2 * s.sphere : nq + 2 * s.sphere + 2] = s.v0 * np.asarray(s.direction)
@@ -575,6 +660,14 @@ class CrystalScales:
     sources: tuple
     nq: int
     spheres: int
+    n_work: int = 0
+    n_rot: int = 0
+
+    def energy(self, v0: float | None = None) -> float:
+        """The energy scale, J: ½ μ v² of two colliding beads (μ = M/2, v from :meth:`scales`),
+        what the dissipated work's absolute tolerance is a fraction of."""
+        v = self.scales(v0)[1]
+        return 0.25 * self.mass * v * v
 
     def scales(self, v0: float | None = None) -> tuple[float, float]:
         """As :meth:`System.scales`."""
@@ -588,7 +681,7 @@ class CrystalScales:
             v = np.sqrt(2.0 * e / mass) if e > 0 else 1e-3
         energy = 0.25 * mass * v * v  # ½ μ v², μ = M/2
         hi = self.radius
-        if self.pair_law.potential(hi, k) < energy:
+        if not self.pair_law.potential(hi, k) >= energy:  # NaN k: no contact at all
             # a law too soft to stop the strike within a radius: the radius is the scale
             return max(hi, delta0), float(v)
         delta = brentq(
@@ -602,9 +695,13 @@ class CrystalScales:
         """As :meth:`System.default_atol`."""
         dq, dv = self.scales(v0)
         nq = self.nq
-        atol = np.empty(2 * nq)
+        atol = np.empty(2 * nq + self.n_work)
         atol[:nq] = rtol * dq * scale
-        atol[nq:] = rtol * dv * scale
+        atol[nq : 2 * nq] = rtol * dv * scale
+        if self.n_rot:  # the angles and spins: the displacement and velocity over a radius
+            atol[nq - self.n_rot : nq] = rtol * dq / self.radius * scale
+            atol[2 * nq - self.n_rot : 2 * nq] = rtol * dv / self.radius * scale
+        atol[2 * nq :] = rtol * self.energy(v0) * scale
         return atol
 
     def wave_fraction(self, duration: float, v0: float | None = None) -> float:
@@ -627,7 +724,7 @@ class CrystalScales:
         system's own (a v0 changed in ``u0``; a delayed strike, at rest in ``u0``, keeps the
         system's v0)."""
         t0, t1 = prob.tspan
-        rates = prob.u0[self.nq :]
+        rates = prob.u0[self.nq : 2 * self.nq - self.n_rot]  # no spins: they are no speeds
         spheres = self.spheres  # (x, y) of beads and strikers, then wall dofs
         speeds = np.concatenate(
             [np.hypot(*rates[:spheres].reshape(-1, 2).T), np.abs(rates[spheres:])]
@@ -661,6 +758,9 @@ class System:
     moving_walls: tuple[MovingWall, ...] = ()
     removed_sites: np.ndarray = field(default_factory=lambda: np.zeros((0, 2)))
     callbacks: tuple = ()
+    pair_tangential: PairTangentialLaw | None = None
+    wall_tangential: WallTangentialLaw | None = None
+    regions: tuple = ()  # the Regions the bead materials came from, in order (for pictures)
 
     @property
     def n_beads(self) -> int:
@@ -700,8 +800,60 @@ class System:
 
     @property
     def nq(self) -> int:
-        """Number of generalised coordinates (the state has twice as many)."""
+        """Number of generalised coordinates (the state has twice as many, plus
+        :attr:`n_work`)."""
         return len(self.arrays.inv_mass)
+
+    @property
+    def n_work(self) -> int:
+        """Components at the end of the state after the velocities: the work done by the
+        normal laws' dissipative forces (J) when one is dissipative, then the work of the
+        friction forces (J) when the crystal has friction; 0 to 2."""
+        return self.kernels.n_work
+
+    @property
+    def dissipative(self) -> bool:
+        """Whether a contact law of this crystal (normal or tangential) takes energy out of
+        the motion."""
+        return self.kernels.n_work > 0
+
+    @property
+    def n_rot(self) -> int:
+        """Angles among the coordinates: one per sphere (beads, then exterior strikers) when
+        the crystal has friction, else 0. Sphere s's angle is ``q[arrays.rot_dof[s]]``."""
+        return len(self.arrays.rot_dof)
+
+    def angle(self, u: np.ndarray) -> np.ndarray:
+        """Bead angles (…, N) in rad (counter-clockwise), a view into ``u``; zeros (a new
+        array) for a frictionless crystal, whose beads do not turn."""
+        if not self.n_rot:
+            return np.zeros((*u.shape[:-1], self.n_beads))
+        start = int(self.arrays.rot_dof[0])
+        return u[..., start : start + self.n_beads]
+
+    def angular_velocity(self, u: np.ndarray) -> np.ndarray:
+        """Bead angular velocities (…, N) in rad/s (counter-clockwise), a view into ``u``;
+        zeros for a frictionless crystal."""
+        if not self.n_rot:
+            return np.zeros((*u.shape[:-1], self.n_beads))
+        start = self.nq + int(self.arrays.rot_dof[0])
+        return u[..., start : start + self.n_beads]
+
+    def rotational_energy(self, u: np.ndarray) -> np.ndarray | float:
+        """½ Σ I ω² over every sphere (beads and exterior strikers), J; 0 without friction."""
+        if not self.n_rot:
+            return np.zeros(u.shape[:-1]) if u.ndim > 1 else 0.0
+        start = int(self.arrays.rot_dof[0])
+        inertia = np.ascontiguousarray(self.masses[start : start + self.n_rot])
+        return _kinetic(u, self.nq + start, inertia)
+
+    def friction_work(self, u: np.ndarray) -> np.ndarray | float:
+        """Work the friction forces have taken out of the motion since t = 0 (J; ≥ 0), part of
+        :meth:`dissipated_energy`; 0 without friction."""
+        if not self.kernels.tangential:
+            return np.zeros(u.shape[:-1]) if u.ndim > 1 else 0.0
+        w = u[..., 2 * self.nq + self.n_work - 1]
+        return float(w) if u.ndim == 1 else w
 
     @property
     def n_contacts(self) -> int:
@@ -735,8 +887,23 @@ class System:
     def _bead_masses(self) -> np.ndarray:
         return np.ascontiguousarray(self.masses[: 2 * self.n_beads])
 
+    def dissipated_energy(self, u: np.ndarray) -> np.ndarray | float:
+        """Work the dissipative forces (normal and friction) have taken out of the motion since
+        t = 0 (J; ≥ 0), of ``u`` (n,) or (..., n): the state's work components, 0 without.
+        The energy ledger is ``total_energy(u) + dissipated_energy(u)`` = the initial
+        energy."""
+        if not self.n_work:
+            return np.zeros(u.shape[:-1]) if u.ndim > 1 else 0.0
+        start = 2 * self.nq
+        if self.n_work == 1:
+            w = u[..., start]
+        else:
+            w = u[..., start] + u[..., start + 1]
+        return float(w) if u.ndim == 1 else w
+
     def total_energy(self, u: np.ndarray) -> np.ndarray | float:
-        """Kinetic energy of every body plus the elastic energy of every contact, J."""
+        """Kinetic energy of every body plus the elastic energy of every contact, J (the
+        mechanical energy; a dissipative law's work is :meth:`dissipated_energy`)."""
         nq = self.nq
         ke = _kinetic(u, nq, np.ascontiguousarray(self.masses))
         if u.ndim == 1:
@@ -751,17 +918,24 @@ class System:
         """What this crystal's scales and tolerances depend on (made each time: a System's
         fields may be changed in place)."""
         sources = [s.target for s in self.strikers] + [w.bead for w in self.moving_walls]
+        # the pair law sets the scales; a crystal with no bead pair (one bead on a wall)
+        # takes its wall law's
+        law, ks = self.pair_law, self.arrays.pair_k[self.arrays.pair_k > 0]
+        if not len(ks):
+            law, ks = self.wall_law, self.arrays.wall_k[self.arrays.wall_k > 0]
         return CrystalScales(
             speeds=tuple([s.v0 for s in self.strikers] + [w.v0 for w in self.moving_walls]),
             mass=self.masses[0],
-            k=float(np.median(self.arrays.pair_k[self.arrays.pair_k > 0])),
+            k=float(np.median(ks)) if len(ks) else float("nan"),
             delta0=self.precompression * self.geometry.radius,
             radius=self.geometry.radius,
-            pair_law=self.pair_law,
+            pair_law=law,
             sites=self.geometry.sites,
             sources=tuple(sources),
             nq=self.nq,
             spheres=2 * len(self.sphere_sites),
+            n_work=self.n_work,
+            n_rot=self.n_rot,
         )
 
     def scales(self, v0: float | None = None) -> tuple[float, float]:
@@ -777,10 +951,12 @@ class System:
         self, rtol: float, scale: float = DEFAULT_ATOL_SCALE, v0: float | None = None
     ) -> np.ndarray:
         """Absolute tolerance per component: ``scale`` × rtol × the characteristic displacement
-        for the coordinates and ``scale`` × rtol × the characteristic velocity for their rates
-        (see :meth:`scales`). The default scale 0.1 keeps the energy drift of the paper's strike
-        under 1e-4 over 2 ms at rtol 1e-6 (about 4e-5; at scale 1 it is several times
-        1e-4, depending on the sample times). ``v0``: as for :meth:`scales`."""
+        for the coordinates, ``scale`` × rtol × the characteristic velocity for their rates
+        (see :meth:`scales`) and, with a dissipative law, ``scale`` × rtol × the energy ½μv²
+        of two colliding beads for the dissipated work. The default scale 0.1 keeps the
+        energy drift of the paper's strike under 1e-4 over 2 ms at rtol 1e-6 (about 4e-5; at
+        scale 1 it is several times 1e-4, depending on the sample times). ``v0``: as for
+        :meth:`scales`."""
         return self._scales().default_atol(rtol, scale, v0)
 
     def wave_fraction(self, duration: float, v0: float | None = None) -> float:

@@ -1,0 +1,19 @@
+"""The entry-point module: granplug imports it and calls its registration hooks."""
+
+from __future__ import annotations
+
+from granplug import hookimpl
+
+from .law import HertzDashpot, WallHertzDashpot
+from .region import Ellipse
+
+
+@hookimpl
+def register_contact_laws(register):
+    register(HertzDashpot)
+    register(WallHertzDashpot)
+
+
+@hookimpl
+def register_regions(register):
+    register(Ellipse)

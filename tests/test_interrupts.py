@@ -228,17 +228,22 @@ def test_ctrl_c_to_a_dask_sweep_leaves_its_workers_quiet(tmp_path):
 
 
 # --- a signal while the outputs are written -------------------------------------------------
-WRITING = SCENARIO.replace(f"t_end = {T_END}", "t_end = 0.01").replace(
-    f"save_every = {SAVE_EVERY}", "save_every = 1e-6"
-)
-N_WRITING = 10_001  # samples of WRITING: enough that solution.npz takes a while to write
+WRITING = SCENARIO.replace(f"t_end = {T_END}", "t_end = 0.01")
+PHASES = {
+    # the phase line, and the samples it needs to last a while (the observers' files take a
+    # second whatever their size; solution.npz, that many samples)
+    "observers": ("writing the observers' outputs", 1_001),
+    "solution": ("writing solution.npz and metrics.json", 10_001),
+}
 OUTPUTS = ["energy.csv", "energy.png", "metrics.json", "run.rrd", "solution.npz"]
 
 
-def run_until(tmp_path, line_part: str, signals: list[int]):
+def run_until(tmp_path, phase: str, signals: list[int]):
     """Run WRITING with its phase lines shown; send ``signals`` (50 ms apart) once stderr shows
-    a line holding ``line_part``. Returns the process, its stderr and the output folder."""
-    proc, out = launch(tmp_path, WRITING, "--progress")
+    the line of ``phase``. Returns the process, its stderr and the output folder."""
+    line_part, samples = PHASES[phase]
+    every = f"save_every = {0.01 / (samples - 1):g}"
+    proc, out = launch(tmp_path, WRITING.replace(f"save_every = {SAVE_EVERY}", every), "--progress")
     seen = []
     for line in proc.stderr:
         seen.append(line)
@@ -256,21 +261,19 @@ def run_until(tmp_path, line_part: str, signals: list[int]):
 
 @pytest.mark.parametrize(
     ("phase", "sig"),
-    [
-        ("writing the observers' outputs", signal.SIGINT),
-        ("writing solution.npz and metrics.json", signal.SIGTERM),
-    ],
+    [("observers", signal.SIGINT), ("solution", signal.SIGTERM)],
     ids=["observers-SIGINT", "solution-SIGTERM"],
 )
 def test_a_signal_while_the_outputs_are_written_finishes_them(tmp_path, phase, sig):
     proc, err, out = run_until(tmp_path, phase, [sig])
+    n = PHASES[phase][1]
     name = signal.Signals(sig).name
     assert proc.returncode == 128 + sig, err
     assert "Traceback" not in err
     assert err.strip().splitlines()[-1] == (
         f"granplug: interrupted by {name} while the outputs were written, after the "
         f"integration had reached 10 ms of 10 ms: each output was finished; outputs for "
-        f"{N_WRITING:,} samples in {out}/"
+        f"{n:,} samples in {out}/"
     )
     # the finished run is all there, whole
     assert sorted(check_whole(out)) == [n for n in OUTPUTS if n != "run.rrd"]
@@ -279,18 +282,16 @@ def test_a_signal_while_the_outputs_are_written_finishes_them(tmp_path, phase, s
     assert metrics["message"].startswith(f"interrupted by {name} after the integration ended")
     assert metrics["t_reached"] == 0.01
     npz = np.load(out / "solution.npz")
-    assert len(npz["t"]) == N_WRITING and npz["t"][-1] == pytest.approx(0.01, rel=1e-12)
+    assert len(npz["t"]) == n and npz["t"][-1] == pytest.approx(0.01, rel=1e-12)
     energy = np.loadtxt(out / "energy.csv", delimiter=",", skiprows=1)
-    assert energy.shape == (N_WRITING, len(COLUMNS))
+    assert energy.shape == (n, len(COLUMNS))
     rec = load_recording(out / "run.rrd")
-    assert str(rec["status"]) == "complete" and len(rec["t"]) == N_WRITING
+    assert str(rec["status"]) == "complete" and len(rec["t"]) == n
     assert not (out / ".granplug.lock").exists()
 
 
 def test_a_second_signal_while_the_outputs_are_written_says_what_is_missing(tmp_path):
-    proc, err, out = run_until(
-        tmp_path, "writing the observers' outputs", [signal.SIGINT, signal.SIGINT]
-    )
+    proc, err, out = run_until(tmp_path, "observers", [signal.SIGINT, signal.SIGINT])
     assert proc.returncode == -signal.SIGINT
     assert "Traceback" not in err
     line = err.strip().splitlines()[-1]

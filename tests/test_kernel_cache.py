@@ -170,13 +170,11 @@ import numpy as np
 warnings.simplefilter("always")
 from granplug.app.scenario import scenario_from_dict
 from granplug.physics import kernels
+sys.path.insert(0, sys.argv[3])
+from test_kernel_cache import _two_beads
 k, radius, gap = json.loads(sys.argv[2])
 system = scenario_from_dict(json.loads(sys.argv[1])).build_system()
-f1, i1, f2 = np.zeros(0), np.zeros(0, dtype=np.int64), np.zeros((0, 2))
-data = kernels.pack(kernels.KernelArrays(
-    np.ones(4), np.array([0]), np.array([1]), np.array([[2 * radius - gap, 0.0]]),
-    np.array([2 * radius]), np.array([k]), i1, f2, f1, f1, f1, i1, i1, f2, f1, f1, f1,
-    np.zeros(2, dtype=np.int64), np.zeros(1, dtype=np.int64)))
+data = kernels.pack(_two_beads(k, radius, gap))
 out = np.zeros(4)
 system.kernels.forces(np.zeros(4), out, data)
 energy = system.kernels.potential(np.zeros(4), data)
@@ -192,7 +190,8 @@ def _later_process(cache: Path) -> tuple[dict, list[str]]:
     CacheWarning lines it printed."""
     k, radius, gap = 5.0e9, 4.0e-3, 1.0e-5
     done = subprocess.run(
-        [sys.executable, "-c", _DAMAGED_CHILD, json.dumps(PAPER), json.dumps([k, radius, gap])],
+        [sys.executable, "-c", _DAMAGED_CHILD, json.dumps(PAPER), json.dumps([k, radius, gap])]
+        + [str(Path(__file__).parent)],
         env={**os.environ, "GRANPLUG_CACHE_DIR": str(cache)},
         capture_output=True,
         text=True,
@@ -211,8 +210,7 @@ def _later_process(cache: Path) -> tuple[dict, list[str]]:
 
 def test_a_damaged_kernel_cache_is_warned_about_once_and_compiled_again(tmp_path):
     system = scenario_from_dict(PAPER).build_system()
-    fns = (*system.pair_law.functions(), *system.wall_law.functions())
-    built = kernels._build(fns, tmp_path / "kernels")  # compiled, and cached on disk
+    built = kernels._build(system.kernels.laws, tmp_path / "kernels")  # compiled, and cached
     data = kernels.pack(_two_beads(5.0e9, 4.0e-3, 1.0e-5))
     built.forces(np.zeros(4), np.zeros(4), data)
     built.potential(np.zeros(4), data)

@@ -450,19 +450,21 @@ def wait_for(path: Path, proc: subprocess.Popen, size: int = 1) -> None:
         time.sleep(0.02)
 
 
-def test_a_second_run_into_a_folder_in_use_is_refused_naming_the_first(tmp_path):
+def test_a_second_run_into_a_folder_in_use_is_refused_naming_the_first(tmp_path, capsys):
     out = tmp_path / "same"
     first = start(tmp_path, out, 0.4, "--overwrite")
     wait_for(out / "run.rrd", first)  # integrating: it holds the folder
     first.send_signal(signal.SIGSTOP)  # and goes on holding it, however slow the second is
-    try:
-        second = start(tmp_path, out, 0.3, "--overwrite")
-        _, err2 = second.communicate(timeout=120)
+    second = tmp_path / "s0.3.toml"
+    second.write_text(LONG.replace("V0", "0.3"))
+    try:  # the second run, here in the test's own process
+        code = granplug(str(second), "--out", str(out), "--overwrite")
     finally:
         first.send_signal(signal.SIGCONT)
     _, err1 = first.communicate(timeout=120)
     assert first.returncode == 0, err1
-    assert second.returncode == 2
+    assert code == 2
+    err2 = capsys.readouterr().err
     assert re.fullmatch(
         rf"granplug: error: the output folder {re.escape(str(out))} is in use by another "
         rf"granplug run \(process {first.pid}, '.*cli\.py run {re.escape(str(tmp_path))}/s0\.4"

@@ -258,7 +258,8 @@ def parser() -> argparse.ArgumentParser:
     r.add_argument(
         "--overwrite",
         action="store_true",
-        help="replace an earlier run's outputs in the output folder (refused without it)",
+        help="remove the earlier run's outputs granplug recorded in the output folder first "
+        "(refused without it; other files are never removed or replaced)",
     )
     r.add_argument("--t-end", type=float, help="override run.t_end (s)")
     r.add_argument("--saveat", help="override the sample times: T1,T2,... (s)")

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 from granplug import hookimpl
 
+from .friction import TanhFriction, WallTanhFriction
 from .law import HertzDashpot, WallHertzDashpot
 from .region import Ellipse
 
@@ -17,3 +18,9 @@ def register_contact_laws(register):
 @hookimpl
 def register_regions(register):
     register(Ellipse)
+
+
+@hookimpl
+def register_tangential_laws(register):
+    register(TanhFriction)
+    register(WallTanhFriction)

@@ -213,14 +213,70 @@ def open_model_job(path: Path) -> Callable[[Context], None]:
         ctx.runs.append((f"{path.stem} (set-up only)", time.perf_counter() - t0))
         over = quick_overrides(path) if ctx.quick else {}
         res = ctx.run(path.stem, path, over)
-        pictures = sorted(res.out.glob("*.png"))
-        if not pictures:
+        written = sorted(res.out.glob("*.png"))
+        if not written:
             raise RuntimeError(f"{path.name} drew no picture")
-        for src in pictures:
+        for src in written:
             name = path.stem if src.stem == "snapshots" else f"{path.stem}_{src.stem}"
             shutil.copyfile(src, ctx.figures / f"{name}.png")
 
     return job
+
+
+FRICTION = OPEN_MODEL / "hexagon_angled_friction.toml"
+"""The open-model example the friction comparison runs with and without its friction."""
+
+
+def friction_compare_job(ctx: Context) -> None:
+    """``friction_compare.png``: the friction example's panels beside the same strike without
+    friction (the rows: |v| frictionless, |v| with friction, the spin |ω|R with friction), on
+    one colour scale per quantity, and the energy ledgers of both runs below."""
+    from matplotlib.figure import Figure as MplFigure
+
+    raw = tomllib.loads(FRICTION.read_text())
+    times = next(o["times"] for o in raw["observers"] if o["kind"] == "snapshots")
+    base = {"run.saveat": sorted({*times, *np.linspace(0, raw["run"]["t_end"], 241)})}
+    if ctx.quick:
+        times = times[:1]
+        base = {"run.t_end": times[0], "run.saveat": list(np.linspace(0, times[0], 41))}
+    runs = {}
+    for label, mu in (("without friction", 0.0), ("μ = 0.3", raw["contact"]["friction"])):
+        over = {**base, "contact.friction": mu, "observers": []}
+        res = ctx.run(f"friction_compare_{mu:g}", FRICTION, over)
+        runs[label] = (res.system, res.solution)
+    sites, radius = runs["μ = 0.3"][0].geometry.sites, runs["μ = 0.3"][0].geometry.radius
+    rows = []
+    for label, (system, sol) in runs.items():
+        at = [int(np.argmin(np.abs(sol.t - t))) for t in times]
+        rows.append((f"|v| (m/s), {label}", system.speed(sol.u[at])))
+    system, sol = runs["μ = 0.3"]
+    at = [int(np.argmin(np.abs(sol.t - t))) for t in times]
+    spin = np.abs(system.angular_velocity(sol.u[at])) * system.sphere_radius[: system.n_beads]
+    rows.append(("|ω|R (m/s), μ = 0.3", spin))
+    fig = MplFigure(figsize=(3.2 * len(times) + 1.2, 3.0 * len(rows) + 2.6), layout="constrained")
+    grid = fig.add_gridspec(len(rows) + 1, len(times), height_ratios=[1.0] * len(rows) + [0.9])
+    top = max(float(rows[0][1].max()), float(rows[1][1].max()))
+    for r, (label, values) in enumerate(rows):
+        vmax = top if r < 2 else float(values.max()) or 1.0
+        for k, t in enumerate(times):
+            ax = fig.add_subplot(grid[r, k])
+            discs = pictures.draw_crystal(
+                ax, sites, radius, values[k], walls=system.geometry.walls,
+                strikers=system.strikers, vmin=0.0, vmax=vmax,
+            )  # fmt: skip
+            ax.set_title(f"t = {t * 1e3:.3g} ms" if r == 0 else "")
+            ax.set_axis_off()
+        fig.colorbar(discs, ax=fig.axes[-len(times) :], shrink=0.9, label=label)
+    ax = fig.add_subplot(grid[-1, :])
+    for (label, (s, run)), color in zip(runs.items(), ("0.2", "C3"), strict=True):
+        ax.plot(run.t * 1e3, s.kinetic_energy(run.u) * 1e3, color=color, label=f"kinetic, {label}")
+    ms = sol.t * 1e3
+    ax.plot(ms, system.friction_work(sol.u) * 1e3, "C3--", label="friction's work, μ = 0.3")
+    ax.plot(ms, system.rotational_energy(sol.u) * 1e3, "C4:", label="rotational, μ = 0.3")
+    ax.set_xlabel("t (ms)")
+    ax.set_ylabel("energy (mJ)")
+    ax.legend(frameon=False, ncols=2)
+    fig.savefig(ctx.figures / "friction_compare.png", dpi=110)
 
 
 def open_model_caption(path: Path) -> str:
@@ -477,6 +533,21 @@ def figures() -> list[Figure]:
             + f"°, v0 = 0.4 m/s, {SWEEP_T_END * 1e3:g} ms each. The paper's "
             "caption speaks of striker velocity; its text and figure compare "
             "angles, which is what is plotted: front speed against angle.",
+        )
+    )
+    out.append(
+        Figure(
+            "friction_compare",
+            ["friction_compare.png"],
+            friction_compare_job,
+            f"`{script} friction_compare`",
+            f"{FRICTION.relative_to(ROOT).as_posix()} twice, with contact.friction = 0 and as "
+            "it is, observers off, samples at the panel times.",
+            caption="**What friction changes.** The paper's 30° strike without friction (top "
+            "row, the paper's Fig. WaveHexAngle) and with Coulomb friction μ = 0.3 (middle row) "
+            "on one |v| scale, the spin |ω|R of the beads with friction (bottom row), and "
+            "below the beads' kinetic energy of both runs with the friction's work and the "
+            "rotational energy.",
         )
     )
     for path in sorted(OPEN_MODEL.glob("*.toml")):

@@ -1,5 +1,6 @@
 """What a contact law costs: the paper's hexagon strike (331 beads, 2 ms) with the elastic laws on
-this tree and on an earlier commit (the cost of making laws open), and with the dissipative laws.
+this tree and on an earlier commit (the cost of making laws open), with the dissipative laws,
+and with friction (every bead turning).
 
     python benchmarks/laws.py [--base REV] [--repeats 5]
 
@@ -35,6 +36,13 @@ CASES = {
         "law": "hertz-restitution",
         "wall_law": "wall-hertz-restitution",
         "restitution": 0.9,
+    },
+    "hertz + coulomb (μ = 0.3: rotation)": {
+        "law": "hertz",
+        "wall_law": "wall-hertz",
+        "tangential": "coulomb",
+        "wall_tangential": "wall-coulomb",
+        "friction": 0.3,
     },
 }
 

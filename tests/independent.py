@@ -308,3 +308,109 @@ def region_materials(base, regions) -> list:
         for i in np.flatnonzero(mask):
             mats[i] = mat
     return mats
+
+
+# --- friction and rotation ----------------------------------------------------------------
+
+
+def simulate_friction(x, mats, lines, times, *, target, eta, v0, mu, gamma, damping=0.0,
+                      wall_mat=STEEL, rtol=1e-10):  # fmt: skip
+    """A crystal of beads of radius R at the sites ``x`` (materials ``mats``), held by the wall
+    lines ``lines`` (inward normal, a point on the line of wall-touching bead centres), struck
+    at bead ``target`` along ``eta`` at ``v0`` by a free sphere of its material; every bead and
+    the striker turn. Every two beads interact when they overlap, every bead with every wall
+    line. The normal force is (A δ^{3/2} + η m_eff √(R_eff δ) δ̇)₊ (``damping`` = η,
+    Kuwabara–Kono) and the friction, at the contact point R − δ/2 from each centre,
+    f = sign(v_t) min(μ F_n, γ m_eff |v_t|) against the slip v_t of the two surfaces along
+    t = (−n_y, n_x) (n from the first body to the second; for a wall, into the basin), which
+    turns each body by the arm times f; I = 2/5 m R². The right-hand side is a plain loop
+    compiled by numba (a numpy one takes a minute for 19 beads: the contacts at zero overlap
+    make DOP853 take ~10⁵ evaluations). On DOP853 at ``rtol``, sampled at ``times``. Returns
+    the beads' velocities (T, N, 2), angular velocities (T, N) and the work the damping and
+    the friction have done (T,)."""
+    import numba
+
+    x = np.asarray(x, dtype=float)
+    nb = len(x)
+    ns = nb + 1  # the striker last
+    mat = list(mats) + [mats[target]]
+    c = np.array([compliance(m) for m in mat])
+    mass = np.array([m[0] * 4 / 3 * math.pi * R**3 for m in mat])
+    inertia = 0.4 * mass * R**2
+    eta = np.asarray(eta, dtype=float)
+    site = np.vstack([x, x[target] - 2 * R * eta])
+    pi, pj = np.triu_indices(nb, 1)
+    pi = np.append(pi, target).astype(np.int64)  # the striker touches its target only
+    pj = np.append(pj, nb).astype(np.int64)
+    a = 4 / 3 / (c[pi] + c[pj]) * math.sqrt(R / 2)
+    m_ij = mass[pi] * mass[pj] / (mass[pi] + mass[pj])
+    wn = np.array([n for n, _ in lines], dtype=float)
+    wp = np.array([p - R * np.asarray(n) for n, p in lines], dtype=float)  # on the wall
+    b = 4 / 3 / (c[:nb] + compliance(wall_mat)) * math.sqrt(R)
+
+    @numba.njit
+    def rhs(t, y):
+        dy = np.zeros_like(y)
+        dy[: 3 * ns] = y[3 * ns : 6 * ns]
+        power = 0.0
+        fx, fy, tq = np.zeros(ns), np.zeros(ns), np.zeros(ns)
+        for k in range(pi.shape[0]):
+            i, j = pi[k], pj[k]
+            lx = site[j, 0] + y[2 * j] - site[i, 0] - y[2 * i]
+            ly = site[j, 1] + y[2 * j + 1] - site[i, 1] - y[2 * i + 1]
+            r = math.sqrt(lx * lx + ly * ly)
+            delta = 2 * R - r
+            if delta <= 0:
+                continue
+            nx, ny = lx / r, ly / r
+            vix, viy = y[3 * ns + 2 * i], y[3 * ns + 2 * i + 1]
+            vjx, vjy = y[3 * ns + 2 * j], y[3 * ns + 2 * j + 1]
+            rate = -(nx * (vjx - vix) + ny * (vjy - viy))
+            elastic = a[k] * delta**1.5
+            fn = max(elastic + damping * m_ij[k] * math.sqrt(R / 2 * delta) * rate, 0.0)
+            power += (fn - elastic) * rate
+            tx, ty = -ny, nx
+            arm = R - delta / 2
+            slip = (vix - vjx) * tx + (viy - vjy) * ty + arm * (y[5 * ns + i] + y[5 * ns + j])
+            ft = math.copysign(min(mu * fn, gamma * m_ij[k] * abs(slip)), slip)
+            power += ft * slip
+            fx[j] += fn * nx + ft * tx
+            fy[j] += fn * ny + ft * ty
+            fx[i] -= fn * nx + ft * tx
+            fy[i] -= fn * ny + ft * ty
+            tq[i] -= arm * ft
+            tq[j] -= arm * ft
+        for i in range(nb):
+            for w in range(wn.shape[0]):
+                d = (site[i, 0] + y[2 * i] - wp[w, 0]) * wn[w, 0] + (
+                    site[i, 1] + y[2 * i + 1] - wp[w, 1]
+                ) * wn[w, 1]
+                delta = R - d
+                if delta <= 0:
+                    continue
+                vx, vy = y[3 * ns + 2 * i], y[3 * ns + 2 * i + 1]
+                rate = -(vx * wn[w, 0] + vy * wn[w, 1])
+                elastic = b[i] * delta**1.5
+                fn = max(elastic + damping * mass[i] * math.sqrt(R * delta) * rate, 0.0)
+                power += (fn - elastic) * rate
+                tx, ty = -wn[w, 1], wn[w, 0]
+                arm = R - delta / 2
+                slip = vx * tx + vy * ty - arm * y[5 * ns + i]
+                ft = math.copysign(min(mu * fn, gamma * mass[i] * abs(slip)), slip)
+                power += ft * slip
+                fx[i] += fn * wn[w, 0] - ft * tx
+                fy[i] += fn * wn[w, 1] - ft * ty
+                tq[i] += arm * ft
+        for s in range(ns):
+            dy[3 * ns + 2 * s] = fx[s] / mass[s]
+            dy[3 * ns + 2 * s + 1] = fy[s] / mass[s]
+            dy[5 * ns + s] = tq[s] / inertia[s]
+        dy[6 * ns] = power
+        return dy
+
+    y0 = np.zeros(6 * ns + 1)
+    y0[3 * ns + 2 * nb : 3 * ns + 2 * nb + 2] = v0 * eta
+    ref = solve_ivp(rhs, (0, times[-1]), y0, method="DOP853", rtol=rtol, atol=1e-16, t_eval=times)
+    assert ref.success, ref.message
+    v = ref.y[3 * ns : 3 * ns + 2 * nb].T.reshape(len(times), nb, 2)
+    return v, ref.y[5 * ns : 5 * ns + nb].T, ref.y[-1]

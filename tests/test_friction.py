@@ -335,3 +335,46 @@ def test_a_friction_law_that_pushes_is_named_before_the_run():
     with pytest.raises(PluginError, match="does not oppose the slip") as err:
         sc.build_system()
     assert "bad-plugin" in str(err.value)
+
+
+def test_an_angled_strike_with_friction_agrees_with_the_independent_model():
+    """tests/independent.py writes the model with friction and rotation again from the
+    formulas (every pair and wall line, no contact list): the hexagon of 3 beads per edge struck
+    30° from its top edge's normal with μ = 0.3 and Kuwabara–Kono damping, 0.15 ms, in which
+    the contacts take 29% of the energy. Bead velocities, spins (as ωR) and the work done
+    agree to 1e-5 of their largest values (measured: 4e-9, 1.2e-8 and 1.8e-9)."""
+    import independent as ind
+
+    n = 3
+    x, _, top = ind.hexagon(n)
+    h = (n - 1) * math.sqrt(3) * R
+    lines = []
+    for k in range(6):
+        ang = math.pi / 2 + k * math.pi / 3
+        out = np.array([math.cos(ang), math.sin(ang)])
+        lines.append((-out, h * out))
+    times = np.linspace(0, 1.5e-4, 11)
+    eta_dir = (math.sin(math.radians(-30.0)), -math.cos(math.radians(30.0)))
+    mu, gamma, damping = 0.3, 1e5, 2e6
+    v_ref, w_ref, work_ref = ind.simulate_friction(
+        x, [ind.STEEL] * len(x), lines, times, target=top, eta=eta_dir, v0=0.4,
+        mu=mu, gamma=gamma, damping=damping, rtol=1e-9,
+    )  # fmt: skip
+    sc = _scenario(
+        mu, size=n, t_end=times[-1], law="hertz-viscoelastic",
+        wall_law="wall-hertz-viscoelastic", damping=damping, slip_damping=gamma,
+    )  # fmt: skip
+    system = sc.build_system()
+    s = system.strikers[0]
+    np.testing.assert_allclose(s.direction, eta_dir, atol=1e-12)
+    sol = granplug.solve(
+        system.ode_problem(times[[0, -1]], rtol=1e-10), saveat=times, progress=False
+    )
+    order = [int(np.argmin(np.hypot(*(system.geometry.sites - p).T))) for p in x]
+    v = system.velocity(sol.u)[:, order]
+    w = system.angular_velocity(sol.u)[:, order]
+    scale = np.abs(v_ref).max()
+    err_v = np.abs(v - v_ref).max() / scale
+    err_w = np.abs(w - w_ref).max() * R / scale
+    err_work = np.abs(system.dissipated_energy(sol.u) - work_ref).max() / work_ref[-1]
+    assert max(err_v, err_w, err_work) < 1e-5, (err_v, err_w, err_work)

@@ -402,3 +402,47 @@ def test_the_viscoelastic_example_has_the_restitution_it_states():
     eta = tomllib.loads(path.read_text())["contact"]["damping"]
     e = _collision("hertz-viscoelastic", "wall-hertz-viscoelastic", 0.4, damping=eta)
     assert e == pytest.approx(0.90, abs=5e-3)
+
+
+def test_a_viscoelastic_strike_agrees_with_the_independent_model():
+    """tests/independent.py's model with Kuwabara–Kono damping (written again from the
+    formulas; no friction): the hexagon of 3 beads per edge struck on its top edge at 0.4 m/s
+    with η = 2.25e7, the example's, 0.15 ms. Velocities and the dissipated energy agree to
+    1e-5 of their largest values (measured: 2.4e-9 and 4.6e-9; the contacts take 24%)."""
+    import independent as ind
+
+    n = 3
+    x, _, top = ind.hexagon(n)
+    h = (n - 1) * math.sqrt(3) * R
+    outward = [
+        np.array([math.cos(math.pi / 2 + k * math.pi / 3), math.sin(math.pi / 2 + k * math.pi / 3)])
+        for k in range(6)
+    ]
+    lines = [(-o, h * o) for o in outward]
+    times = np.linspace(0, 1.5e-4, 11)
+    v_ref, _, work_ref = ind.simulate_friction(
+        x, [ind.STEEL] * len(x), lines, times, target=top, eta=(0.0, -1.0), v0=0.4,
+        mu=0.0, gamma=1.0, damping=2.25e7, rtol=1e-9,
+    )  # fmt: skip
+    sc = scenario_from_dict(
+        {
+            "basin": {"shape": "hexagon", "size": n},
+            "contact": {
+                "law": "hertz-viscoelastic",
+                "wall_law": "wall-hertz-viscoelastic",
+                "damping": 2.25e7,
+            },
+            "strikers": [{"kind": "single", "edge": "top", "v0": 0.4}],
+            "run": {"t_end": times[-1]},
+        }
+    )
+    system = sc.build_system()
+    sol = granplug.solve(
+        system.ode_problem(times[[0, -1]], rtol=1e-10), saveat=times, progress=False
+    )
+    order = [int(np.argmin(np.hypot(*(system.geometry.sites - p).T))) for p in x]
+    v = system.velocity(sol.u)[:, order]
+    err_v = np.abs(v - v_ref).max() / np.abs(v_ref).max()
+    err_w = np.abs(system.dissipated_energy(sol.u) - work_ref).max() / work_ref[-1]
+    assert work_ref[-1] > 0.1 * system.total_energy(sol.u[0])
+    assert max(err_v, err_w) < 1e-5, (err_v, err_w)

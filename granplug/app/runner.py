@@ -181,8 +181,8 @@ def check_overlaps(scenario, system) -> None:
         "= true (or --allow-large-overlap) to run anyway"
     )
     pre = scenario.data["contact"]["precompression"]
-    gaps = system.arrays.wall_gap
-    wall = float(np.max(radius - gaps)) / radius if len(gaps) else 0.0
+    gaps, radii = system.arrays.wall_gap, system.arrays.wall_radius
+    wall = float(np.max((radii - gaps) / radii)) if len(gaps) else 0.0
     if max(pre, wall) > HERTZ_RANGE:
         raise ScenarioError(
             f"precompression = {pre:g} presses touching beads by δ0/R = {pre:.3g} and beads "

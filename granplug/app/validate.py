@@ -10,37 +10,55 @@ import numpy as np
 from scipy.spatial import cKDTree
 
 from ..errors import GeometryWarning, PluginError
-from ..physics.geometry import Geometry
+from ..physics.geometry import CONTACT_SKIN, TOUCH, Geometry, bead_pairs
 
 _SAMPLE_OVERLAPS = (1e-7, 1e-6, 1e-5, 1e-4)  # × the bead radius
 
 
 def check_geometry(g: Geometry, who: str) -> None:
-    """Beads that overlap, beads touching no other bead, and wall normals that are not unit
-    vectors are errors of the basin plugin ``who`` ("plugin 'x' (distribution 'y')"); a wall
-    whose normal points out of the basin is a :class:`GeometryWarning`."""
+    """Beads that overlap (centres closer than the sum of their radii), beads with no other
+    bead within the contact skin, radii that are not finite and positive, and wall normals
+    that are not unit vectors are errors of the basin plugin ``who`` ("plugin 'x'
+    (distribution 'y')"); a wall whose normal points out of the basin is a
+    :class:`GeometryWarning`."""
     if g.n_beads == 0:
         raise PluginError(f"{who}: basin {g.basin!r} has no beads")
     if not (np.isfinite(g.radius) and g.radius > 0):
         raise PluginError(f"{who}: basin {g.basin!r} has bead radius {g.radius!r}")
+    if g.radii is not None:
+        radii = np.asarray(g.radii)
+        if radii.shape != (g.n_beads,):
+            raise PluginError(
+                f"{who}: basin {g.basin!r} gives radii of shape {radii.shape} for "
+                f"{g.n_beads} beads: expected one radius per bead, ({g.n_beads},)"
+            )
+        bad = np.nonzero(~(np.isfinite(radii) & (radii > 0)))[0]
+        if len(bad):
+            raise PluginError(
+                f"{who}: basin {g.basin!r} has {len(bad)} beads whose radius is not a finite "
+                f"number > 0, e.g. bead {bad[0]} of radius {radii[bad[0]]!r} m"
+            )
+    radii = g.bead_radii
     tree = cKDTree(g.sites)
-    close = tree.query_pairs(r=2.0 * g.radius * (1.0 - 1e-6), output_type="ndarray")
+    pairs, gaps = bead_pairs(g.sites, radii, tree)
+    reach = radii[pairs[:, 0]] + radii[pairs[:, 1]]
+    close = np.nonzero(gaps < -TOUCH * reach)[0]
     if len(close):
-        i, j = close[0]
+        i, j = pairs[close[0]]
         d = float(np.hypot(*(g.sites[i] - g.sites[j])))
         raise PluginError(
             f"{who}: basin {g.basin!r} has overlapping beads: {len(close)} pairs "
-            f"closer than 2R, e.g. beads {i} and {j} at {d:.6g} m "
-            f"(2R = {2 * g.radius:.6g} m)"
+            f"closer than the sum of their radii, e.g. beads {i} and {j} at {d:.6g} m "
+            f"(R_i + R_j = {reach[close[0]]:.6g} m)"
         )
     if g.n_beads > 1:
-        touching = tree.query_pairs(r=2.0 * g.radius * (1.0 + 1e-6), output_type="ndarray")
-        count = np.bincount(touching.ravel(), minlength=g.n_beads)
+        count = np.bincount(pairs.ravel(), minlength=g.n_beads)
         alone = np.nonzero(count == 0)[0]
         if len(alone):
             raise PluginError(
                 f"{who}: basin {g.basin!r} has {len(alone)} beads touching no "
-                f"other bead, e.g. bead {alone[0]} at {g.sites[alone[0]]} m"
+                f"other bead, nor within {CONTACT_SKIN:g} of a radius of one, e.g. bead "
+                f"{alone[0]} at {g.sites[alone[0]]} m"
             )
     for wall in g.walls:
         n = float(np.hypot(*wall.normal))
@@ -62,24 +80,30 @@ def check_geometry(g: Geometry, who: str) -> None:
 
 def _beads_behind(g: Geometry, wall, tree: cKDTree) -> int:
     """How many beads a wall would hold with its normal flipped, if it holds none as it is:
-    beads one radius (within 1e-6 R) from its line on the side its normal points away from,
-    projecting onto the segment (the core's contact rule,
+    beads one radius (within 1e-6 R) to the skin from its line on the side its normal points
+    away from, projecting onto the segment (the core's contact rule,
     granplug.physics.system._wall_contacts)."""
     p0, p1 = np.asarray(wall.start, dtype=float), np.asarray(wall.end, dtype=float)
     length = float(np.hypot(*(p1 - p0)))
     if not length > 0:
         return 0
-    tol = 1e-6 * g.radius
+    radii = g.bead_radii
     near = np.asarray(
-        tree.query_ball_point(0.5 * (p0 + p1), 0.5 * length + 2 * g.radius), dtype=int
+        tree.query_ball_point(0.5 * (p0 + p1), 0.5 * length + 2 * float(radii.max())), dtype=int
     )
+    r = radii[near]
+    tol = TOUCH * r
     rel = g.sites[near] - p0
     dist = rel @ np.asarray(wall.normal, dtype=float)
     along = rel @ ((p1 - p0) / length)
     on = (along > -tol) & (along < length + tol)
-    if np.any(on & (np.abs(dist - g.radius) < tol)):
+
+    def held(d: np.ndarray) -> np.ndarray:
+        return on & (d - r > -tol) & (d - r < CONTACT_SKIN * r + tol)
+
+    if np.any(held(dist)):
         return 0
-    return int(np.count_nonzero(on & (np.abs(dist + g.radius) < tol)))
+    return int(np.count_nonzero(held(-dist)))
 
 
 def check_law(law, k: float, radius: float, who: str) -> None:

@@ -1,4 +1,5 @@
-"""What a basin plugin produces: bead sites, flat walls, and named edges and corners.
+"""What a basin plugin produces: bead sites (and, optionally, each bead's own radius), flat
+walls, and named edges and corners; and which beads are potential contacts.
 
 Coordinates are in metres, x to the right and y up, with the origin at the basin's centroid.
 """
@@ -10,11 +11,27 @@ from dataclasses import dataclass, field
 from typing import Any, ClassVar
 
 import numpy as np
+from scipy.spatial import cKDTree
 
 from ..errors import ScenarioError
 from ..options import Option, positive, resolve_options
 
 SQRT3 = math.sqrt(3.0)
+
+TOUCH = 1e-6
+"""Two beads touch when their surface gap is within ``TOUCH`` × (R_i + R_j) of zero, and a bead
+touches a wall when its centre is within ``TOUCH`` × R_i of one radius from the wall's line:
+the slack of sites computed in floating point."""
+
+CONTACT_SKIN = 0.5
+"""A pair of beads is a potential contact when its surface gap is at most ``CONTACT_SKIN`` ×
+the smaller radius (plus the touching slack), and a bead and a wall when the gap between them is
+at most ``CONTACT_SKIN`` × the bead's radius. The contacts are found once, at t = 0, and the
+crystal never rearranges, so a gapped neighbour (a smaller bead on its lattice site) must be in
+the list to close its gap when the wave comes. Half the smaller radius holds every lattice
+neighbour of a radius spread up to 0.2 (gaps up to 2 × 0.2 R against a skin of 0.5 × 0.8 R)
+and keeps out the next lattice sites (gaps from 2√3R − 2R = 1.46R; on a square lattice the
+diagonal, 0.83R)."""
 
 
 @dataclass(frozen=True)
@@ -53,7 +70,9 @@ class Corner:
 
 @dataclass
 class Geometry:
-    """Bead sites (N, 2) in m, the bead ``radius``, walls, and named edges and corners."""
+    """Bead sites (N, 2) in m, the basin's nominal bead ``radius`` (m: the lattice's, whose rows
+    the front speed counts), walls, named edges and corners, and ``radii``: each bead's own
+    radius, (N,) m, or None when every bead has ``radius``."""
 
     basin: str
     sites: np.ndarray
@@ -61,10 +80,27 @@ class Geometry:
     walls: list[Wall]
     edges: dict[str, Edge] = field(default_factory=dict)
     corners: dict[str, Corner] = field(default_factory=dict)
+    radii: np.ndarray | None = None
 
     @property
     def n_beads(self) -> int:
         return len(self.sites)
+
+    @property
+    def bead_radii(self) -> np.ndarray:
+        """(N,) radius of every bead, m: ``radii``, or ``radius`` for each bead if None."""
+        if self.radii is None:
+            return np.full(self.n_beads, float(self.radius))
+        return np.asarray(self.radii, dtype=float).reshape(-1)
+
+    def neighbours(self, bead: int) -> np.ndarray:
+        """The beads that are potential contacts of ``bead`` (surface gap within the skin,
+        :data:`CONTACT_SKIN`), in index order."""
+        radii = self.bead_radii
+        gap = np.hypot(*(self.sites - self.sites[bead]).T) - radii - radii[bead]
+        near = gap <= CONTACT_SKIN * np.minimum(radii, radii[bead]) + TOUCH * (radii + radii[bead])
+        near[bead] = False
+        return np.nonzero(near)[0]
 
     def edge(self, name: str, *, key: str = "edge") -> Edge:
         """The edge called ``name``; an unknown name lists this basin's edges."""
@@ -92,6 +128,32 @@ class Geometry:
         """Index of the bead whose centre is nearest ``point`` (m)."""
         d2 = np.sum((self.sites - np.asarray(point, dtype=float)) ** 2, axis=1)
         return int(np.argmin(d2))
+
+
+MAX_RADIUS_SPREAD = 0.2
+"""Largest ``radius_spread``: a pair of lattice neighbours may then leave a gap of 2 × 0.2 R,
+which the skin (:data:`CONTACT_SKIN` × the smaller radius, 0.5 × 0.8 R) still holds."""
+
+RADIUS_SPREAD: dict[str, Option] = {
+    "radius_spread": Option(
+        float,
+        0.0,
+        "each bead's radius is R(1 − ε), ε uniform on [0, radius_spread] (beads stay on their "
+        "lattice sites: smaller beads leave gaps)",
+        check=lambda x: 0.0 <= x <= MAX_RADIUS_SPREAD,
+        expect=f"a fraction in [0, {MAX_RADIUS_SPREAD:g}]",
+    ),
+    "seed": Option(
+        int,
+        0,
+        "seed of the radius spread's random numbers",
+        check=lambda n: n >= 0,
+        expect="an integer ≥ 0",
+    ),
+}
+"""The options of a basin whose beads may have a spread of radii (the built-in lattice basins):
+include them in the basin's ``options`` and pass :meth:`Basin.spread_radii` as its
+geometry's ``radii``."""
 
 
 class Basin:
@@ -131,11 +193,45 @@ class Basin:
         """The basin's bead sites, walls, edges and corners."""
         raise NotImplementedError
 
+    def spread_radii(self, n: int) -> np.ndarray | None:
+        """The radii (n,) m of a basin declaring :data:`RADIUS_SPREAD`'s options: R(1 − ε_i)
+        for the sites in order, ε_i uniform on [0, ``radius_spread``] from
+        ``numpy.random.default_rng(seed)``; None without a spread (every bead of radius R)."""
+        spread = self.opts.get("radius_spread", 0.0)
+        if not spread:
+            return None
+        eps = np.random.default_rng(self.opts.get("seed", 0)).uniform(0.0, spread, n)
+        return self.radius * (1.0 - eps)
+
     def bead_count(self) -> int | None:
         """How many beads :meth:`geometry` will make, computed without making them (so that
         a run too large for the machine's memory is refused before anything is allocated);
         None if the basin cannot tell."""
         return None
+
+
+def bead_pairs(
+    sites: np.ndarray, radii: np.ndarray, tree: cKDTree | None = None
+) -> tuple[np.ndarray, np.ndarray]:
+    """Every pair of beads that is a potential contact: (P, 2) int64 pairs i < j sorted by
+    (i, j), and their surface gaps d_ij − R_i − R_j (P,) in m (negative where beads overlap).
+    A pair is one when its gap is at most :data:`CONTACT_SKIN` × the smaller radius, plus the
+    touching slack :data:`TOUCH` × (R_i + R_j). A tree search: no N × N distances, memory linear
+    in the number of beads."""
+    sites = np.asarray(sites, dtype=float).reshape(-1, 2)
+    radii = np.asarray(radii, dtype=float).reshape(-1)
+    if len(sites) < 2:
+        return np.zeros((0, 2), dtype=np.int64), np.zeros(0)
+    tree = tree if tree is not None else cKDTree(sites)
+    big = float(radii.max())
+    # every pair within the skin of each other lies within this distance
+    reach = (2.0 + CONTACT_SKIN) * big + 2.0 * TOUCH * big
+    pairs = tree.query_pairs(r=reach, output_type="ndarray").reshape(-1, 2)
+    pairs = pairs[np.lexsort((pairs[:, 1], pairs[:, 0]))].astype(np.int64)
+    ri, rj = radii[pairs[:, 0]], radii[pairs[:, 1]]
+    gap = np.linalg.norm(sites[pairs[:, 1]] - sites[pairs[:, 0]], axis=1) - (ri + rj)
+    keep = gap <= CONTACT_SKIN * np.minimum(ri, rj) + TOUCH * (ri + rj)
+    return pairs[keep], gap[keep]
 
 
 def lattice_rows(counts: list[int], first_row: int, radius: float) -> tuple[np.ndarray, list]:

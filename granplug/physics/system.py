@@ -18,7 +18,7 @@ from scipy.spatial import cKDTree
 
 from ..ode import ODEFunction, ODEProblem, PresetTimeCallback, VectorContinuousCallback
 from ..ode.callbacks import CallbackSet
-from .geometry import Corner, Edge, Geometry
+from .geometry import CONTACT_SKIN, TOUCH, Corner, Edge, Geometry, bead_pairs
 from .kernels import KernelArrays, KernelData, Kernels, compile_kernels, pack, pair_chunks
 from .laws import PairLaw, WallLaw
 from .materials import Material
@@ -159,12 +159,12 @@ class SystemBuilder:
         and material default to the target's."""
         self._check_bead(target, "striker target")
         d = _unit_vector(direction, "striker direction")
-        size = float(radius if radius is not None else self.geometry.radius)
+        r_t = float(self.geometry.bead_radii[target])
+        size = float(radius) if radius is not None else r_t
         for other in self._strikers:
             if other.target != target or other.at != at:
                 continue
             # both start touching the target: their centres sit (R_s + R_t) behind it
-            r_t = self.geometry.radius
             gap = np.hypot(
                 *((size + r_t) * np.asarray(d) - (other.radius + r_t) * np.asarray(other.direction))
             )
@@ -182,7 +182,7 @@ class SystemBuilder:
             direction=d,
             v0=float(v0),
             at=float(at),
-            radius=float(radius if radius is not None else self.geometry.radius),
+            radius=size,
             material=material or self.bead_materials[target],
             kind=kind,
         )
@@ -207,7 +207,7 @@ class SystemBuilder:
     ) -> None:
         """Add a flat wall facing bead ``bead`` that moves along the unit ``normal`` (pointing
         at the bead), starting at ``v0`` (m/s) along it. ``gap`` is the distance from the
-        bead's centre to the wall at t = 0 (default: one radius, touching); ``mass`` in kg;
+        bead's centre to the wall at t = 0 (default: the bead's radius, touching); ``mass`` in kg;
         ``material`` is the wall's, for the wall law's coefficient."""
         self._check_bead(bead, "moving wall's bead")
         self._walls.append(
@@ -217,7 +217,7 @@ class SystemBuilder:
                 float(v0),
                 float(mass),
                 material,
-                float(gap if gap is not None else self.geometry.radius),
+                float(gap if gap is not None else self.geometry.bead_radii[bead]),
                 kind,
             )
         )
@@ -231,27 +231,30 @@ class SystemBuilder:
         g = _without(g0, keep, new_index)
         n = g.n_beads
         mats = [m for m, k in zip(self.bead_materials, keep, strict=True) if k]
-        radius = np.full(n, g.radius)
+        radius = g.bead_radii
         delta0 = self.precompression * g.radius
 
-        # Bead-bead contacts: lattice neighbours touching at t = 0 (tree search, no N×N).
+        # Bead-bead contacts: every pair whose surface gap is within the skin at t = 0 (tree
+        # search, no N×N). A touching pair rests at R_i + R_j, a gapped one at its distance;
+        # precompression shortens each by δ0 (docs/model.md).
         tree = cKDTree(g.sites)
-        pairs = tree.query_pairs(r=2.0 * g.radius * (1.0 + 1e-6), output_type="ndarray")
-        pairs = pairs.reshape(-1, 2)
-        pairs = pairs[np.lexsort((pairs[:, 1], pairs[:, 0]))].astype(_INT)
+        pairs, gap = bead_pairs(g.sites, radius, tree)
         e = g.sites[pairs[:, 1]] - g.sites[pairs[:, 0]]
-        e /= np.linalg.norm(e, axis=1)[:, None]
+        dist = np.linalg.norm(e, axis=1)
+        e /= dist[:, None]
         reach = radius[pairs[:, 0]] + radius[pairs[:, 1]]
-        rest = (reach - delta0)[:, None] * e
-        k_pair = self._pair_coefficients(pairs, radius, mats)
+        rest = (np.where(gap > TOUCH * reach, dist, reach) - delta0)[:, None] * e
+        k_pair = _pair_values(self.pair_law.coefficient, pairs, radius, mats)
 
-        # Bead-wall contacts: beads one radius from a wall's line, over its segment.
-        wall_bead, wall_normal, wall_index = _wall_contacts(g, tree)
-        k_wall = np.array(
-            [self.wall_law.coefficient(mats[b], g.radius, self.wall_material) for b in wall_bead]
+        # Bead-wall contacts: beads within the skin of a wall's line, over its segment.
+        wall_bead, wall_normal, wall_index, wall_dist = _wall_contacts(g, tree)
+        wall_radius = radius[wall_bead]
+        k_wall = _wall_values(
+            self.wall_law.coefficient, wall_bead, radius, mats, [self.wall_material]
         )
         wall_overlap = self._balancing_wall_overlap(k_pair, k_wall) if delta0 > 0 else 0.0
-        wall_gap = np.full(len(wall_bead), g.radius) - wall_overlap
+        wall_gap = np.where(wall_dist > wall_radius * (1 + TOUCH), wall_dist, wall_radius)
+        wall_gap = wall_gap - wall_overlap
 
         # Strikers: extra spheres in contact with their target only.
         strikers = []
@@ -266,30 +269,24 @@ class SystemBuilder:
         # the crystal does meanwhile); at its start it is moved against its target.
         park = [g.radius if s.at > 0 else 0.0 for s in strikers]
         s_sites = [
-            g.sites[s.target] - (s.radius + g.radius + d) * np.asarray(s.direction)
+            g.sites[s.target] - (s.radius + radius[s.target] + d) * np.asarray(s.direction)
             for s, d in zip(strikers, park, strict=True)
         ]
         sphere_sites = np.vstack([g.sites, *s_sites]) if s_sites else g.sites.copy()
         sphere_radius = np.concatenate([radius, [s.radius for s in strikers]])
-        s_k = np.array(
-            [
-                self.pair_law.coefficient(s.material, s.radius, mats[s.target], g.radius)
-                for s in strikers
-            ]
-        )
+        sphere_mats = mats + [s.material for s in strikers]
+        s_pairs = np.array([[s.sphere, s.target] for s in strikers], dtype=_INT).reshape(-1, 2)
+        s_k = _pair_values(self.pair_law.coefficient, s_pairs, sphere_radius, sphere_mats)
         if strikers:
-            pairs = np.vstack([pairs, [[s.sphere, s.target] for s in strikers]]).astype(_INT)
-            s_reach = np.array([s.radius + g.radius for s in strikers])
+            pairs = np.vstack([pairs, s_pairs]).astype(_INT)
+            s_reach = np.array([s.radius + radius[s.target] for s in strikers])
             s_rest = (s_reach + park)[:, None] * np.array([s.direction for s in strikers])
             rest = np.vstack([rest, s_rest])
             reach = np.concatenate([reach, s_reach])
             k_pair = np.concatenate([k_pair, s_k])
 
         n_spheres = len(sphere_sites)
-        mass_of = {m.name: m.sphere_mass(g.radius) for m in set(mats)}
-        masses = np.array(
-            [mass_of[m.name] for m in mats] + [s.material.sphere_mass(s.radius) for s in strikers]
-        )
+        masses = _sphere_masses(sphere_radius, sphere_mats)
         walls = [
             MovingWall(
                 2 * n_spheres + k,
@@ -314,16 +311,19 @@ class SystemBuilder:
             wall_bead=wall_bead,
             wall_normal=wall_normal,
             wall_gap=wall_gap,
-            wall_radius=np.full(len(wall_bead), g.radius),
+            wall_radius=wall_radius,
             wall_k=k_wall,
             mwall_dof=np.array([w.dof for w in walls], dtype=_INT),
             mwall_bead=np.array([w.bead for w in walls], dtype=_INT),
             mwall_normal=np.array([w.normal for w in walls], dtype=float).reshape(-1, 2),
             mwall_gap=np.array([w.gap for w in self._walls], dtype=float),
-            mwall_radius=np.full(len(walls), g.radius),
-            mwall_k=np.array(
-                [self.wall_law.coefficient(mats[w.bead], g.radius, w.material) for w in walls],
-                dtype=float,
+            mwall_radius=radius[[w.bead for w in walls]],
+            mwall_k=_wall_values(
+                self.wall_law.coefficient,
+                np.array([w.bead for w in walls], dtype=_INT),
+                radius,
+                mats,
+                [w.material for w in walls],
             ),
             calls=np.zeros(2, dtype=_INT),
             pair_chunks=pair_chunks(pairs[:, 0], pairs[:, 1], _threads(self.parallel)),
@@ -343,6 +343,7 @@ class SystemBuilder:
             strikers=tuple(strikers),
             moving_walls=tuple(walls),
             removed_sites=g0.sites[~keep].copy(),
+            removed_radii=g0.bead_radii[~keep],
             sphere_sites=sphere_sites,
             sphere_radius=sphere_radius,
             masses=dof_mass,
@@ -352,27 +353,6 @@ class SystemBuilder:
             u0=u0,
             callbacks=tuple(callbacks),
         )
-
-    def _pair_coefficients(
-        self, pairs: np.ndarray, radius: np.ndarray, mats: list[Material]
-    ) -> np.ndarray:
-        # one coefficient per distinct (material, material) couple: the basin's beads share
-        # one radius, so a small table indexed by material replaces a loop over the contacts
-        names = sorted({m.name for m in mats})
-        by_name = {m.name: m for m in mats}
-        code = (
-            np.array([names.index(m.name) for m in mats])
-            if len(names) > 1
-            else np.zeros(len(mats), dtype=_INT)
-        )
-        r = float(radius[0]) if len(radius) else self.geometry.radius
-        table = np.array(
-            [
-                [self.pair_law.coefficient(by_name[a], r, by_name[b], r) for b in names]
-                for a in names
-            ]
-        )
-        return table[code[pairs[:, 0]], code[pairs[:, 1]]]
 
     def _balancing_wall_overlap(self, k_pair: np.ndarray, k_wall: np.ndarray) -> float:
         """Wall overlap that balances an edge bead pressed by two neighbours at 60° (docs/model.md).
@@ -392,6 +372,68 @@ class SystemBuilder:
         while gap(hi) < 0:
             hi *= 2.0
         return brentq(gap, 0.0 + 1e-300, hi, xtol=1e-18, rtol=1e-14)
+
+
+def _classes(radii: np.ndarray, mats: Sequence[Material]) -> tuple[np.ndarray, list, list]:
+    """Each sphere's class (an index, (n,)), and per class its material and radius (m):
+    spheres of equal materials and equal radii share a class. Materials are told apart by
+    object first (a crystal holds a few material objects, each many times), then by
+    equality."""
+    ids = np.fromiter(map(id, mats), dtype=np.int64, count=len(mats))
+    _, first, by_object = np.unique(ids, return_index=True, return_inverse=True)
+    code: dict[Material, int] = {}
+    codes = np.array([code.setdefault(mats[f], len(code)) for f in first.tolist()], dtype=_INT)
+    sizes, by_size = np.unique(radii, return_inverse=True)
+    key = codes[by_object.reshape(-1)] * len(sizes) + by_size.reshape(-1)
+    kinds, cls = np.unique(key, return_inverse=True)
+    table = list(code)
+    materials = [table[k] for k in (kinds // len(sizes)).tolist()]
+    return cls.reshape(-1), materials, sizes[kinds % len(sizes)].tolist()
+
+
+def _pair_values(fn, pairs: np.ndarray, radii: np.ndarray, mats: Sequence[Material]) -> np.ndarray:
+    """``fn(mat_i, r_i, mat_j, r_j)`` for every pair (i, j) of ``pairs`` (P, 2) of spheres of
+    radii ``radii`` (m) and materials ``mats``, as a float array (P,): a pair law's
+    coefficient, or any function of the same signature. ``fn`` is called once per distinct
+    (material, radius, material, radius), so a crystal of one radius calls it once per couple
+    of materials (a radius spread: about once per contact)."""
+    if not len(pairs):
+        return np.zeros(0)
+    cls, mat, r = _classes(radii, mats)
+    n = len(mat)
+    distinct, index = np.unique(cls[pairs[:, 0]] * n + cls[pairs[:, 1]], return_inverse=True)
+    ci, cj = (distinct // n).tolist(), (distinct % n).tolist()
+    values = [fn(mat[i], r[i], mat[j], r[j]) for i, j in zip(ci, cj, strict=True)]
+    return np.array(values, dtype=float)[index.reshape(-1)]
+
+
+def _wall_values(
+    fn, beads: np.ndarray, radii: np.ndarray, mats: Sequence[Material], walls: Sequence[Material]
+) -> np.ndarray:
+    """``fn(mat_bead, r_bead, mat_wall)`` for every bead–wall contact of ``beads`` (W,), the
+    bead of radius ``radii[b]`` (m) and material ``mats[b]``, the wall of material ``walls[k]``
+    (one per contact, or one for all), as a float array (W,): a wall law's coefficient, or any
+    function of the same signature, called once per distinct (material, radius, material)."""
+    if not len(beads):
+        return np.zeros(0)
+    cls, mat, r = _classes(radii, mats)
+    wall_code: dict[Material, int] = {}
+    walls = list(walls) * (len(beads) if len(walls) == 1 else 1)
+    wcls = np.array([wall_code.setdefault(w, len(wall_code)) for w in walls], dtype=_INT)
+    table, n = list(wall_code), len(wall_code)
+    distinct, index = np.unique(cls[beads] * n + wcls, return_inverse=True)
+    ci, cw = (distinct // n).tolist(), (distinct % n).tolist()
+    values = [fn(mat[i], r[i], table[w]) for i, w in zip(ci, cw, strict=True)]
+    return np.array(values, dtype=float)[index.reshape(-1)]
+
+
+def _sphere_masses(radii: np.ndarray, mats: Sequence[Material]) -> np.ndarray:
+    """Each sphere's mass (kg), ``mats[i].sphere_mass(radii[i])``, computed once per distinct
+    (material, radius)."""
+    if not len(radii):
+        return np.zeros(0)
+    cls, mat, r = _classes(radii, mats)
+    return np.array([m.sphere_mass(x) for m, x in zip(mat, r, strict=True)], dtype=float)[cls]
 
 
 def _unit_vector(v, what: str) -> tuple[float, float]:
@@ -414,7 +456,8 @@ def _without(g: Geometry, keep: np.ndarray, new_index: np.ndarray) -> Geometry:
         for name, c in g.corners.items()
         if keep[c.bead]
     }
-    return Geometry(g.basin, g.sites[keep], g.radius, list(g.walls), edges, corners)
+    radii = None if g.radii is None else g.bead_radii[keep]
+    return Geometry(g.basin, g.sites[keep], g.radius, list(g.walls), edges, corners, radii)
 
 
 def _motion(strikers, walls, nq: int, radius: float, kernels: Kernels) -> tuple[np.ndarray, tuple]:
@@ -526,11 +569,15 @@ def _freeze_walls(walls: tuple | list, nq: int, kernels: Kernels) -> VectorConti
 
 
 def _wall_contacts(g: Geometry, tree: cKDTree | None = None) -> tuple[np.ndarray, ...]:
-    """(bead, unit normal, wall index) of every bead touching a wall at t = 0. Each wall only
-    looks at the beads near its segment (a tree query), so the cost is linear in the beads."""
-    tol = 1e-6 * g.radius
+    """(bead, unit normal, wall index, centre-to-line distance in m) of every bead–wall
+    potential contact at t = 0: a bead whose centre lies on the side the normal points to, one
+    radius from the wall's line or up to the skin (:data:`CONTACT_SKIN` × its radius) further,
+    and projects onto the segment. Each wall only looks at the beads near its segment (a tree
+    query), so the cost is linear in the beads."""
+    radii = g.bead_radii
+    big = float(radii.max()) if len(radii) else g.radius
     tree = tree if tree is not None else cKDTree(g.sites)
-    beads, normals, index = [], [], []
+    beads, normals, index, dists = [], [], [], []
     for w, wall in enumerate(g.walls):
         p0 = np.asarray(wall.start, dtype=float)
         p1 = np.asarray(wall.end, dtype=float)
@@ -539,20 +586,25 @@ def _wall_contacts(g: Geometry, tree: cKDTree | None = None) -> tuple[np.ndarray
         length = float(np.hypot(*t_axis))
         t_axis = t_axis / length
         near = np.asarray(
-            tree.query_ball_point(0.5 * (p0 + p1), 0.5 * length + 2 * g.radius), dtype=_INT
+            tree.query_ball_point(0.5 * (p0 + p1), 0.5 * length + 2 * big), dtype=_INT
         )
+        near.sort()
+        r = radii[near]
+        tol = TOUCH * r
         rel = g.sites[near] - p0
         dist = rel @ nrm
         along = rel @ t_axis
-        hit = near[(np.abs(dist - g.radius) < tol) & (along > -tol) & (along < length + tol)]
-        hit.sort()
-        beads.extend(hit.tolist())
-        normals.extend([nrm] * len(hit))
-        index.extend([w] * len(hit))
+        on = (dist - r > -tol) & (dist - r < CONTACT_SKIN * r + tol)
+        on &= (along > -tol) & (along < length + tol)
+        beads.extend(near[on].tolist())
+        dists.extend(dist[on].tolist())
+        normals.extend([nrm] * int(on.sum()))
+        index.extend([w] * int(on.sum()))
     return (
         np.asarray(beads, dtype=_INT),
         np.asarray(normals, dtype=float).reshape(-1, 2),
         np.asarray(index, dtype=_INT),
+        np.asarray(dists, dtype=float),
     )
 
 
@@ -661,6 +713,7 @@ class System:
     moving_walls: tuple[MovingWall, ...] = ()
     removed_sites: np.ndarray = field(default_factory=lambda: np.zeros((0, 2)))
     callbacks: tuple = ()
+    removed_radii: np.ndarray = field(default_factory=lambda: np.zeros(0))
 
     @property
     def n_beads(self) -> int:

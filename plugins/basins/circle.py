@@ -8,6 +8,7 @@ import math
 import numpy as np
 
 from granplug import Basin, Corner, Edge, Geometry, Option, Wall, hookimpl, lattice_rows
+from granplug.physics.geometry import RADIUS_SPREAD
 
 _S3 = math.sqrt(3.0) / 2.0
 
@@ -89,6 +90,7 @@ class Circle(Basin):
             check=_odd_at_least_3,
             expect="an odd integer ≥ 3",
         ),
+        **RADIUS_SPREAD,
     }
 
     def __init__(self, size: int = 43, radius: float = 9.025e-3, **options):
@@ -188,7 +190,9 @@ class Circle(Basin):
                     tuple(int(rows[j][end]) for j in order), (-sx * _S3, -s * 0.5)
                 )
         corners: dict[str, Corner] = {}
-        return Geometry("circle", sites, r, walls, edges, corners)
+        return Geometry(
+            "circle", sites, r, walls, edges, corners, radii=self.spread_radii(len(sites))
+        )
 
 
 def _runs(idx: np.ndarray) -> list[tuple[int, int]]:

@@ -7,7 +7,7 @@ import math
 import numpy as np
 
 from granplug import Basin, Corner, Edge, Geometry, Wall, hookimpl, lattice_rows
-from granplug.physics.geometry import unit
+from granplug.physics.geometry import RADIUS_SPREAD, unit
 
 
 class Hexagon(Basin):
@@ -19,6 +19,7 @@ class Hexagon(Basin):
 
     name = "hexagon"
     size_doc = "beads per edge"
+    options = {**RADIUS_SPREAD}
 
     def bead_count(self) -> int:
         n = self.size
@@ -54,7 +55,9 @@ class Hexagon(Basin):
             p1 = sites[edge.beads[-1]]
             shift = -r * np.asarray(edge.normal)
             walls.append(Wall(name, tuple(p0 + shift), tuple(p1 + shift), edge.normal))
-        return Geometry("hexagon", sites, r, walls, edges, corners)
+        return Geometry(
+            "hexagon", sites, r, walls, edges, corners, radii=self.spread_radii(len(sites))
+        )
 
 
 @hookimpl

@@ -8,6 +8,7 @@ import math
 import numpy as np
 
 from granplug import Basin, Corner, Edge, Geometry, Wall, hookimpl, lattice_rows
+from granplug.physics.geometry import RADIUS_SPREAD
 
 _S3 = math.sqrt(3.0) / 2.0
 
@@ -27,6 +28,7 @@ class Triangle(Basin):
 
     name = "triangle"
     size_doc = "beads per edge"
+    options = {**RADIUS_SPREAD}
 
     def bead_count(self) -> int:
         return self.size * (self.size + 1) // 2
@@ -55,7 +57,9 @@ class Triangle(Basin):
             walls.append(
                 Wall(name, (float(p0[0]), float(p0[1])), (float(p1[0]), float(p1[1])), edge.normal)
             )
-        return Geometry("triangle", sites, r, walls, edges, corners)
+        return Geometry(
+            "triangle", sites, r, walls, edges, corners, radii=self.spread_radii(len(sites))
+        )
 
 
 @hookimpl

@@ -2,7 +2,10 @@
 flat walls, one facing each neighbour where the removed bead touched it. Each wall has the
 removed bead's mass, moves along its own normal starting at v0 outwards, pushes its neighbour by
 the wall law (wall material = the removed bead's) and is pushed back; when it comes back to its
-initial position moving inwards it freezes there, an event located by the integrator."""
+initial position moving inwards it freezes there, an event located by the integrator. With beads
+of their own sizes, the removed bead's radius places the walls (each at the removed bead's
+surface, so a smaller neighbour starts with its gap) and its mass is the walls'; the neighbours
+are the removed bead's potential contacts (gap within the skin)."""
 
 from __future__ import annotations
 
@@ -39,9 +42,7 @@ class Interior(Striker):
                 "site is outside the basin",
                 key="site",
             )
-        d = g.sites - g.sites[target]
-        dist = np.hypot(d[:, 0], d[:, 1])
-        neighbours = np.nonzero(np.abs(dist - 2.0 * g.radius) < 1e-6 * g.radius)[0]
+        neighbours = g.neighbours(target)
         if len(neighbours) != 6:
             raise ScenarioError(
                 f"the bead nearest {self.opts['site']} has {len(neighbours)} neighbours, not 6: "
@@ -49,17 +50,20 @@ class Interior(Striker):
                 key="site",
             )
         material = builder.bead_materials[target]
-        mass = material.sphere_mass(g.radius)
+        radius = float(g.bead_radii[target])
+        mass = material.sphere_mass(radius)
         builder.remove_bead(target)
         for b in neighbours:
-            normal = d[b] / dist[b]  # from the removed site towards neighbour b
+            d = g.sites[b] - g.sites[target]
+            dist = float(np.hypot(*d))
+            normal = d / dist  # from the removed site towards neighbour b
             builder.add_moving_wall(
                 int(b),
                 (float(normal[0]), float(normal[1])),
                 self.v0,
                 mass=mass,
                 material=material,
-                gap=dist[b] - g.radius,
+                gap=dist - radius,  # the wall stands where the removed bead's surface was
                 kind=self.name,
             )
 

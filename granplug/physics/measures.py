@@ -44,7 +44,9 @@ def first_peak_time(t: np.ndarray, m: np.ndarray) -> float:
 
 def front_speed(t: np.ndarray, row_max: np.ndarray, radius: float) -> float:
     """9h / (t_10 − t_1) from the row-maximum speeds ``row_max`` (T, ≥10), column k−1 being
-    row k counted from the struck row; h = √3R. NaN when the front has not reached row 10."""
+    row k counted from the struck row; h = √3R, R the basin's nominal (lattice) ``radius``:
+    beads of their own sizes stay on their lattice sites, so the rows stay √3R apart whatever
+    the beads' radii. NaN when the front has not reached row 10."""
     if row_max.shape[1] < FRONT_LAST_ROW:
         return float("nan")
     h = np.sqrt(3.0) * radius

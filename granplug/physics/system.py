@@ -884,7 +884,8 @@ class System:
 
     def rows_from(self, target: int, direction: tuple[float, float]) -> np.ndarray:
         """Row number of every bead counted along ``direction`` from bead ``target``'s row
-        (row 1), with row spacing √3R (docs/model.md's front-speed rows)."""
+        (row 1), with row spacing √3R, R the basin's nominal radius (docs/model.md's
+        front-speed rows: the lattice's, whatever the beads' own radii)."""
         h = np.sqrt(3.0) * self.geometry.radius
         rel = (self.geometry.sites - self.geometry.sites[target]) @ np.asarray(direction)
         return np.rint(rel / h).astype(_INT) + 1

@@ -7,9 +7,11 @@ Entities (coordinates in m, as in the basin's geometry):
 - ``crystal/labels``: the walls' names, each three bead radii outside the middle of its wall,
   moved along the wall where a striker starts there, drawn for basins of up to
   :data:`SHOWN_LABELS` walls (else, like a striker's label, shown on hover);
-- ``crystal/beads``: bead centres, radius and a colour for |v| on a fixed viridis scale whose
-  top is the wave's speed scale (:func:`wave_speed_scale`; its static ``AnyValues`` also hold
-  the bead sites at t = 0, ``site_x_m`` and ``site_y_m``, so
+- ``crystal/beads``: bead centres, radii (each bead's own, if the basin gives them) and a
+  colour for |v| on a fixed viridis scale whose top is the wave's speed scale
+  (:func:`wave_speed_scale`; its static ``AnyValues`` also hold the basin's nominal radius
+  ``bead_radius_m``, each bead's ``bead_radii_m`` when they differ, and the bead sites at
+  t = 0, ``site_x_m`` and ``site_y_m``, so
   :func:`granplug.app.recording.load_recording` gives exact displacements' reference). The
   centres are the static sites unless option ``displacement`` logs every sample's: a bead
   moves micrometres, about a thousandth of its radius in the paper's strikes, which no view
@@ -329,17 +331,21 @@ class Rerun(Observer):
         # Static radii hold for every time; colours (and, with option displacement, the
         # centres) are per sample. Static data wins over temporal in Rerun: the sites are
         # static only when no sample logs centres.
+        # each disc at its size: one radius for all, or each bead's own
+        radii = g.radius if g.radii is None else g.bead_radii.astype(np.float32)
         if self.centres:
-            log("crystal/beads", rr.Points2D.from_fields(radii=g.radius), static=True)
+            log("crystal/beads", rr.Points2D.from_fields(radii=radii), static=True)
         else:
             log(
                 "crystal/beads",
-                rr.Points2D.from_fields(positions=g.sites.astype(np.float32), radii=g.radius),
+                rr.Points2D.from_fields(positions=g.sites.astype(np.float32), radii=radii),
                 static=True,
             )
+        own = {} if g.radii is None else {"bead_radii_m": np.ascontiguousarray(g.bead_radii)}
         log(
             "crystal/beads",
             rr.AnyValues(
+                **own,
                 bead_radius_m=g.radius,
                 colormap=COLORMAP,
                 color_speed_min_m_s=0.0,
@@ -394,7 +400,7 @@ class Rerun(Observer):
             )
         log(
             "info/scales",
-            rr.TextDocument(self._scales_text(g.radius), media_type=rr.MediaType.MARKDOWN),
+            rr.TextDocument(self._scales_text(g), media_type=rr.MediaType.MARKDOWN),
             static=True,
         )
         log(
@@ -768,7 +774,8 @@ class Rerun(Observer):
                 make_default=True,
             )
 
-    def _scales_text(self, radius: float) -> str:
+    def _scales_text(self, g) -> str:
+        radius = g.radius
         rounded = (
             f", rounded so that each velocity is within "
             f"{self.velocity_precision:.3g} m/s of the solver's (option "
@@ -791,8 +798,19 @@ class Rerun(Observer):
             f"{self.v_max:.6g} m/s has an arrow {self.opts['arrow']:.6g} radii "
             f"({self.opts['arrow'] * radius:.6g} m) long{rounded}.\n"
             f"{centres}"
-            f"- Bead radius: {radius:.6g} m. Coordinates in m; time `{TIMELINE}` in s.\n"
+            f"- {_radius_text(g)}. Coordinates in m; time `{TIMELINE}` in s.\n"
         )
+
+
+def _radius_text(g) -> str:
+    """The beads' radius, or the range of their own radii about the basin's nominal one."""
+    if g.radii is None:
+        return f"Bead radius: {g.radius:.6g} m"
+    r = g.bead_radii
+    return (
+        f"Bead radii: {r.min():.6g} to {r.max():.6g} m, each bead drawn at its own (the "
+        f"basin's nominal radius, whose lattice rows the front speed counts: {g.radius:.6g} m)"
+    )
 
 
 # Room kept free when the run stops for a full disk: the recording's final status and footer.

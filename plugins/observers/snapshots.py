@@ -79,7 +79,7 @@ class Snapshots(Observer):
     def on_start(self, system, problem):
         self.system = system
         g = system.geometry
-        self.sites, self.radius = g.sites, g.radius
+        self.sites, self.radius = g.sites, g.bead_radii  # each disc at its own size
         self.walls, self.strikers = list(g.walls), list(system.strikers)
         names = [m.name for m in system.bead_materials]
         self.outlines = np.zeros((0, 2, 2))

@@ -28,7 +28,7 @@ OUTLINE_WIDTH = 1.3
 def draw_crystal(
     ax: Axes,
     sites: np.ndarray,
-    radius: float,
+    radius: float | np.ndarray,
     values: np.ndarray | None = None,
     *,
     walls: Iterable[Any] = (),
@@ -39,7 +39,8 @@ def draw_crystal(
 ) -> EllipseCollection:
     """Draw the beads of a crystal on ``ax`` as discs of their true size, in mm.
 
-    ``sites`` (N, 2) are the bead centres in m and ``radius`` the bead radius in m. ``values``
+    ``sites`` (N, 2) are the bead centres in m and ``radius`` the beads' radius in m: one
+    for all, or each bead's own ((N,), e.g. :attr:`granplug.Geometry.bead_radii`). ``values``
     (N,), typically |v| in m/s, colours the discs through ``cmap`` between ``vmin`` and
     ``vmax`` (default: the values' range); without values the discs are light grey. ``walls``
     (objects with ``.start`` and ``.end`` in m, e.g. :class:`granplug.Wall`) are drawn as thick
@@ -51,10 +52,10 @@ def draw_crystal(
     limits that show the whole crystal. Returns the collection (pass it to ``colorbar``).
     """
     xy = np.asarray(sites, dtype=float).reshape(-1, 2) * _MM
-    r = float(radius) * _MM
-    strikers = list(strikers)
     n = len(xy)
-    diam = np.full(n, 2.0 * r)
+    r = _radii(radius, n) * _MM
+    strikers = list(strikers)
+    diam = 2.0 * r
     # Thin light outlines keep touching discs of one colour apart; on very large crystals the
     # discs are too small for outlines to be anything but noise.
     edge_width = 0.3 if n <= 5000 else 0.0
@@ -118,12 +119,21 @@ def draw_crystal(
     return discs
 
 
+def _radii(radius: float | np.ndarray, n: int) -> np.ndarray:
+    """(n,) radii from one radius or n of them (any units)."""
+    r = np.asarray(radius, dtype=float)
+    if r.ndim and r.shape != (n,):
+        raise ValueError(f"got {r.size} radii for {n} beads")
+    return np.broadcast_to(r, (n,)).copy()
+
+
 def material_outlines(sites: np.ndarray, radius: float, materials: Sequence[str]) -> np.ndarray:
     """Where two materials meet: (K, 2, 2) segments (end points in m), one across each pair
     of touching beads (centres at most 2.05 radii apart) of different materials, on the
     perpendicular bisector of their centres and 2R/√3 long — a side of the hexagonal cell
     of a bead in a hexagonal packing, so that on such a packing the segments join into the
-    line between the two regions. Empty for a crystal of one material."""
+    line between the two regions. Empty for a crystal of one material. ``radius`` is the
+    lattice's (the basin's nominal radius, whatever the beads' own)."""
     from scipy.spatial import cKDTree
 
     xy = np.asarray(sites, dtype=float).reshape(-1, 2)
@@ -182,14 +192,18 @@ def draw_setup(system: Any, path: PathLike, *, title: str | None = None, dpi: fl
     their beads, with small arrows along their normals. ``system`` is a
     :class:`granplug.physics.system.System` or anything with ``geometry`` (``sites``, ``radius``,
     ``walls``), ``bead_materials`` (one object with a ``name`` per bead) and ``strikers``
-    (``target``, ``direction``, ``kind``, and optionally ``v0`` and ``radius``).
+    (``target``, ``direction``, ``kind``, and optionally ``v0`` and ``radius``). Each bead is
+    drawn at its own radius (``geometry.bead_radii`` if it has them), a striker at its
+    ``radius`` (default its target's), a removed site at ``removed_radii`` if the system has
+    them, and a moving wall where it starts (``arrays.mwall_gap`` from its bead, if the system
+    has them, else touching the bead).
     """
     from matplotlib.patches import Circle, Patch
 
     style.picture_format(path)  # an unknown suffix fails before anything is drawn
     g = system.geometry
     sites = np.asarray(g.sites, dtype=float).reshape(-1, 2)
-    radius = float(g.radius)
+    radius = _radii(getattr(g, "bead_radii", g.radius), len(sites))
     r = radius * _MM
     walls = list(g.walls)
     strikers = list(system.strikers)
@@ -197,6 +211,10 @@ def draw_setup(system: Any, path: PathLike, *, title: str | None = None, dpi: fl
     removed = (
         np.zeros((0, 2)) if removed is None else np.asarray(removed, dtype=float).reshape(-1, 2)
     )
+    removed_r = np.asarray(getattr(system, "removed_radii", ()), dtype=float).reshape(-1)
+    if len(removed_r) != len(removed):  # not given: the basin's nominal radius
+        removed_r = np.full(len(removed), float(g.radius))
+    removed_r = removed_r * _MM
 
     names = [m.name for m in system.bead_materials]
     palette: dict[str, str] = {}
@@ -210,7 +228,9 @@ def draw_setup(system: Any, path: PathLike, *, title: str | None = None, dpi: fl
         (np.asarray(w.start, dtype=float) * _MM, np.asarray(w.end, dtype=float) * _MM)
         for w in walls
     ]
-    lo, hi = _extent(np.vstack([xy, removed * _MM]) if len(removed) else xy, r, segments, strikers)
+    lo, hi = _extent(
+        np.vstack([xy, removed * _MM]), np.concatenate([r, removed_r]), segments, strikers
+    )
     width, height = hi - lo
     aspect = float(height / width) if width > 0 else 1.0
     # A fixed layout in inches: the equal-aspect drawing fills its axes exactly, with room for
@@ -233,8 +253,9 @@ def draw_setup(system: Any, path: PathLike, *, title: str | None = None, dpi: fl
     ax.set_ylim(lo[1], hi[1])
 
     for s in strikers:
-        rs = float(getattr(s, "radius", radius)) * _MM
-        centre = xy[int(s.target)] - (rs + r) * np.asarray(s.direction, dtype=float)
+        target = int(s.target)
+        rs = float(getattr(s, "radius", radius[target])) * _MM
+        centre = xy[target] - (rs + r[target]) * np.asarray(s.direction, dtype=float)
         ax.add_patch(
             Circle(
                 tuple(centre),
@@ -246,30 +267,32 @@ def draw_setup(system: Any, path: PathLike, *, title: str | None = None, dpi: fl
                 zorder=2.5,
             )
         )
-    for c in removed * _MM:
+    for c, rc in zip(removed * _MM, removed_r, strict=True):
         ax.add_patch(
             Circle(
-                tuple(c), r, fill=False, edgecolor="black", linestyle="--", linewidth=1.0, zorder=3
+                tuple(c), rc, fill=False, edgecolor="black", linestyle="--", linewidth=1.0, zorder=3
             )
         )
     moving = list(getattr(system, "moving_walls", ()))
     if moving:
+        arrays = getattr(system, "arrays", None)
+        gaps = (
+            np.asarray(arrays.mwall_gap, dtype=float) * _MM
+            if arrays is not None and len(arrays.mwall_gap) == len(moving)
+            else np.array([r[int(w.bead)] for w in moving])
+        )
+        segments, sizes = _moving_wall_segments(xy, gaps, moving, removed * _MM)
         ax.add_collection(
-            LineCollection(
-                _moving_wall_segments(xy, r, moving),
-                colors=STRIKER_COLOR,
-                linewidths=1.8,
-                zorder=3.5,
-            ),
+            LineCollection(segments, colors=STRIKER_COLOR, linewidths=1.8, zorder=3.5),
             autolim=False,
         )
-        for wall in moving:
+        for wall, seg, size in zip(moving, segments, sizes, strict=True):
             nrm = np.asarray(wall.normal, dtype=float)
-            foot = xy[int(wall.bead)] - 2.0 * r * nrm  # the removed site's centre
+            mid = seg.mean(axis=0)  # where the wall starts, on the removed bead's surface
             ax.annotate(
                 "",
-                xy=tuple(foot + 0.8 * r * nrm),
-                xytext=tuple(foot + 0.15 * r * nrm),
+                xy=tuple(mid - 0.2 * size * nrm),
+                xytext=tuple(mid - 0.85 * size * nrm),
                 arrowprops={
                     "arrowstyle": "-|>",
                     "color": STRIKER_COLOR,
@@ -340,38 +363,47 @@ def draw_setup(system: Any, path: PathLike, *, title: str | None = None, dpi: fl
     return style.save(fig, path, dpi=dpi, bbox_inches="tight", pad_inches=0.1)
 
 
-def _arrow(xy: np.ndarray, r: float, striker: Any) -> tuple[np.ndarray, np.ndarray]:
-    """Head and tail (mm) of a striker's arrow: outside its target, pointing along the strike,
-    its head just short of the target's surface."""
+def _arrow(xy: np.ndarray, r: np.ndarray, striker: Any) -> tuple[np.ndarray, np.ndarray]:
+    """Head and tail (mm) of a striker's arrow: outside its target (of radius ``r[target]``,
+    mm), pointing along the strike, its head just short of the target's surface."""
     eta = np.asarray(striker.direction, dtype=float)
-    centre = xy[int(striker.target)]
-    return centre - 1.3 * r * eta, centre - 5.0 * r * eta
+    target = int(striker.target)
+    centre = xy[target]
+    return centre - 1.3 * r[target] * eta, centre - 5.0 * r[target] * eta
 
 
-def _moving_wall_segments(xy: np.ndarray, r: float, walls: list) -> list[np.ndarray]:
-    """End points (mm) of moving walls at their start: each touches its bead one radius from
-    the bead's centre, perpendicular to its normal, as long as a side of the hexagon whose
-    inscribed circle is the removed bead (2r/√3), so six of them close around the site."""
-    half = r / math.sqrt(3.0)
-    out = []
-    for wall in walls:
+def _moving_wall_segments(
+    xy: np.ndarray, gaps: np.ndarray, walls: list, removed: np.ndarray
+) -> tuple[list[np.ndarray], list[float]]:
+    """End points (mm) of moving walls at their start, and the radius (mm) of the removed bead
+    each stands for: a wall lies ``gaps[k]`` from its bead's centre, on the removed bead's
+    surface, perpendicular to its normal, as long as a side of the hexagon whose inscribed
+    circle is the removed bead (2ρ/√3, ρ its distance from the nearest removed site, or the
+    gap without one), so six of them close around the site."""
+    out, sizes = [], []
+    for wall, gap in zip(walls, gaps, strict=True):
         nrm = np.asarray(wall.normal, dtype=float)
-        mid = xy[int(wall.bead)] - r * nrm
+        mid = xy[int(wall.bead)] - gap * nrm
+        rho = float(np.min(np.hypot(*(removed - mid).T))) if len(removed) else float(gap)
+        half = rho / math.sqrt(3.0)
         along = np.array([-nrm[1], nrm[0]])
         out.append(np.array([mid - half * along, mid + half * along]))
-    return out
+        sizes.append(rho)
+    return out, sizes
 
 
 def _extent(
-    xy: np.ndarray, r: float, segments: list, strikers: list
+    xy: np.ndarray, r: float | np.ndarray, segments: list, strikers: list
 ) -> tuple[np.ndarray, np.ndarray]:
-    """Lower-left and upper-right corners (mm) of a drawn crystal: the discs, the wall
-    segments and the arrow tails, with a margin of about half a radius."""
-    pts = [xy - r, xy + r]
+    """Lower-left and upper-right corners (mm) of a drawn crystal: the discs (of radius ``r``,
+    one or one per disc, mm), the wall segments and the arrow tails, with a margin of about
+    half the largest radius."""
+    r = _radii(r, len(xy))
+    pts = [xy - r[:, None], xy + r[:, None]]
     pts += [np.asarray(seg, dtype=float).reshape(-1, 2) for seg in segments]
     pts += [_arrow(xy, r, s)[1][None, :] for s in strikers]
     allp = np.vstack(pts)
     if not len(allp):
         return np.array([-1.0, -1.0]), np.array([1.0, 1.0])
-    pad = 0.6 * r
+    pad = 0.6 * float(r.max(initial=0.0))
     return allp.min(axis=0) - pad, allp.max(axis=0) + pad

@@ -30,7 +30,7 @@ def time_label(t: float) -> str:
 
 def snapshot_figsize(
     sites: np.ndarray,
-    radius: float,
+    radius: float | np.ndarray,
     n_panels: int,
     ncols: int = 3,
     *,
@@ -42,7 +42,8 @@ def snapshot_figsize(
 ) -> tuple[float, float]:
     """Size (width, height) in inches of :func:`snapshot_panels`' figure, in whole pixels at
     ``dpi``: ``ncols`` panels of ``PANEL_WIDTH`` to a row, each as tall as the crystal drawn
-    with its ``walls`` and ``strikers`` (``sites`` and ``radius`` in m) asks for, plus room for
+    with its ``walls`` and ``strikers`` (``sites`` and ``radius``, one or one per bead, in m)
+    asks for, plus room for
     the panel titles, tick labels, the colour bar (one for the figure with ``scale="shared"``,
     one beside each panel with ``scale="panel"``) and the figure ``title`` if there is one."""
     xy = np.asarray(sites, dtype=float).reshape(-1, 2) * _MM
@@ -50,7 +51,7 @@ def snapshot_figsize(
         (np.asarray(w.start, dtype=float) * _MM, np.asarray(w.end, dtype=float) * _MM)
         for w in walls
     ]
-    lo, hi = _extent(xy, float(radius) * _MM, segments, list(strikers))
+    lo, hi = _extent(xy, np.asarray(radius, dtype=float) * _MM, segments, list(strikers))
     width, height = hi - lo
     aspect = float(height / width) if width > 0 else 1.0
     cols = max(1, min(ncols, n_panels))
@@ -73,7 +74,7 @@ SCALES = ("shared", "panel")
 
 def snapshot_panels(
     sites: np.ndarray,
-    radius: float,
+    radius: float | np.ndarray,
     times: Sequence[float],
     speeds: np.ndarray,
     path: PathLike,
@@ -90,7 +91,8 @@ def snapshot_panels(
 ) -> Path:
     """The paper's snapshot figure: one panel per time, the beads coloured by |v|.
 
-    ``sites`` (N, 2) are the bead centres in m, ``radius`` the bead radius in m, ``times`` the
+    ``sites`` (N, 2) are the bead centres in m, ``radius`` the bead radius in m (one, or each
+    bead's, (N,)), ``times`` the
     panel times in s and ``speeds`` (len(times), N) the bead speeds |v| in m/s at those times.
     Panels are laid out ``ncols`` to a row and titled "t = 0.275 ms" ("(a) t = 0.275 ms" with
     ``letters``). ``scale="shared"``: one colour scale from 0 to the largest speed of all
@@ -210,11 +212,12 @@ def animate(
     if not top > 0:
         top = 1.0
     walls, strikers = list(g.walls), list(system.strikers)
-    size = snapshot_figsize(g.sites, g.radius, 1, 1, walls=walls, strikers=strikers)
+    radii = getattr(g, "bead_radii", g.radius)
+    size = snapshot_figsize(g.sites, radii, 1, 1, walls=walls, strikers=strikers)
     fig = Figure(figsize=size, layout="constrained")
     ax = fig.subplots()
     discs = draw_crystal(
-        ax, g.sites, g.radius, speeds[frames[0]], walls=walls, strikers=strikers, vmin=0.0, vmax=top
+        ax, g.sites, radii, speeds[frames[0]], walls=walls, strikers=strikers, vmin=0.0, vmax=top
     )
     cbar = fig.colorbar(discs, ax=ax, shrink=0.95, aspect=25, pad=0.02)
     cbar.set_label("|v| (m/s)")

@@ -41,14 +41,20 @@ def hexagon(n: int) -> tuple[np.ndarray, list, int]:
             for m in range(2 * n - 1 - abs(k))
         ]
     )
+    top = int(np.argmax(x[:, 1] - 1e-6 * np.abs(x[:, 0])))
+    return x, touching_walls(x, hexagon_lines(n)), top
+
+
+def hexagon_lines(n: int) -> list:
+    """The hexagon's six edges as (inward unit normal, a point on the line of the edge beads'
+    centres, one radius R inside the wall)."""
     h = (n - 1) * math.sqrt(3) * R  # bead-centre apothem
     lines = []
     for k in range(6):
         ang = math.pi / 2 + k * math.pi / 3
         out = np.array([math.cos(ang), math.sin(ang)])
         lines.append((-out, h * out))
-    top = int(np.argmax(x[:, 1] - 1e-6 * np.abs(x[:, 0])))
-    return x, touching_walls(x, lines), top
+    return lines
 
 
 def reference_velocities(x, mats, walls, target, eta, v0, times, wall_mat=STEEL):
@@ -284,3 +290,57 @@ def field_error(system, sol, x, v_ref, skip=1) -> float:
     return max(
         np.linalg.norm(v[k] - v_ref[k]) / np.linalg.norm(v_ref[k]) for k in range(skip, len(v_ref))
     )
+
+
+# --- beads of their own sizes ----------------------------------------------------------------
+
+
+def simulate_sizes(x, radii, mats, lines, times, *, target, eta, v0, wall_mat=STEEL, rtol=1e-11):
+    """A crystal of beads of radii ``radii`` (N,) m at the sites ``x``, held by walls one
+    nominal radius R outside the ``lines`` (as from :func:`hexagon_lines`), struck at bead
+    ``target`` along ``eta`` at ``v0`` by a sphere of the target's radius and material
+    touching it at t = 0; on DOP853 at ``rtol``, sampled at ``times``. No neighbour list:
+    every two beads interact when they overlap and every bead with every wall line (a gap
+    closes wherever it is), by the paper's Hertz laws with each bead's own radius:
+    A_ij = 4/3 (c_i + c_j)^{−1} (R_i R_j/(R_i + R_j))^{1/2} on (R_i + R_j − |l_ij|)₊,
+    B_i = 4/3 (c_i + c_w)^{−1} R_i^{1/2} on (R_i − d_i)₊, masses ρ_i (4/3) π R_i³. Returns
+    the bead velocities (T, N, 2)."""
+    x, rad = np.asarray(x, dtype=float), np.asarray(radii, dtype=float)
+    nb = len(x)
+    i, j = np.triu_indices(nb, 1)
+    c = np.array([compliance(m) for m in mats])
+    a = 4 / 3 / (c[i] + c[j]) * np.sqrt(rad[i] * rad[j] / (rad[i] + rad[j]))
+    wn = np.array([n for n, _ in lines], dtype=float)
+    wp = np.array([p - R * np.asarray(n) for n, p in lines], dtype=float)  # on the wall
+    b = 4 / 3 / (c + compliance(wall_mat)) * np.sqrt(rad)
+    r_s = rad[target]
+    mass = np.array([m[0] * 4 / 3 * math.pi * r**3 for m, r in zip(mats, rad, strict=True)])
+    m_s = mats[target][0] * 4 / 3 * math.pi * r_s**3
+    a_s = 4 / 3 / (2 * c[target]) * math.sqrt(r_s / 2)
+    eta = np.asarray(eta, dtype=float)
+    s0 = x[target] - 2 * r_s * eta  # the striker's centre at t = 0
+
+    def rhs(t, y):
+        q = y[: 2 * nb + 2].reshape(-1, 2)
+        pos = x + q[:nb]
+        f = np.zeros((nb + 1, 2))
+        lij = pos[j] - pos[i]
+        dist = np.linalg.norm(lij, axis=1)
+        fij = (a * np.clip(rad[i] + rad[j] - dist, 0, None) ** 1.5 / dist)[:, None] * lij
+        np.add.at(f, j, fij)
+        np.add.at(f, i, -fij)
+        d = np.einsum("bwk,wk->bw", pos[:, None, :] - wp[None], wn)  # centre to each wall
+        over = np.clip(rad[:, None] - d, 0, None)
+        f[:nb] += (b[:, None] * over**1.5) @ wn
+        ls = pos[target] - (s0 + q[nb])  # striker -> target
+        fs = a_s * max(2 * r_s - np.linalg.norm(ls), 0.0) ** 1.5 / np.linalg.norm(ls) * ls
+        f[target] += fs
+        f[nb] -= fs
+        acc = f / np.append(mass, m_s)[:, None]
+        return np.concatenate([y[2 * nb + 2 :], acc.ravel()])
+
+    y0 = np.zeros(4 * (nb + 1))
+    y0[-2:] = v0 * eta
+    ref = solve_ivp(rhs, (0, times[-1]), y0, method="DOP853", rtol=rtol, atol=1e-16, t_eval=times)
+    assert ref.success, ref.message
+    return ref.y[2 * (nb + 1) : 2 * (nb + 1) + 2 * nb].T.reshape(len(times), nb, 2)

@@ -57,8 +57,8 @@ def check_geometry(g: Geometry, who: str) -> None:
         if len(alone):
             raise PluginError(
                 f"{who}: basin {g.basin!r} has {len(alone)} beads touching no "
-                f"other bead, nor within {CONTACT_SKIN:g} of a radius of one, e.g. bead "
-                f"{alone[0]} at {g.sites[alone[0]]} m"
+                f"other bead, nor nearer one than the contact skin ({CONTACT_SKIN:g} × the "
+                f"smaller radius), e.g. bead {alone[0]} at {g.sites[alone[0]]} m"
             )
     for wall in g.walls:
         n = float(np.hypot(*wall.normal))

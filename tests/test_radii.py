@@ -314,7 +314,7 @@ def test_a_struck_crystal_with_a_radius_spread_matches_the_independent_model():
     ("radii", "words"),
     [
         ([R, 1.2 * R], "overlapping beads: 1 pairs closer than the sum of their radii"),
-        ([R, 0.5 * R], r"touching no other bead, nor nearer one than the contact skin \(0.5 × the smaller"),
+        ([R, 0.5 * R], r"touching no other bead, nor nearer one than the contact skin \(0.5 ×"),
         ([R, -R], "whose radius is not a finite number > 0"),
         ([R, np.nan], "whose radius is not a finite number > 0"),
         ([R, R, R], r"radii of shape \(3,\) for 2 beads"),

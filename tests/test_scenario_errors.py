@@ -50,7 +50,8 @@ HEXAGON_EDGES = "top, bottom, upper-left, upper-right, lower-left, lower-right"
         ),
         (
             GOOD.replace("size = 4", "size = 4\ncolour = 'red'"),
-            "[basin.colour] unknown key 'colour'; known keys here: radius, shape, size",
+            "[basin.colour] unknown key 'colour'; known keys here: radius, radius_spread, seed, "
+            "shape, size",
         ),
         (
             GOOD.replace("size = 4", "size = 'big'"),

@@ -107,14 +107,7 @@ class Striped(Basin):
         for name, edge in edges.items():
             shift = -big * np.asarray(edge.normal)  # the edge's beads are all big: one R out
             start, end = sites[edge.beads[0]] + shift, sites[edge.beads[-1]] + shift
-            walls.append(
-                Wall(
-                    name,
-                    (float(start[0]), float(start[1])),
-                    (float(end[0]), float(end[1])),
-                    edge.normal,
-                )
-            )
+            walls.append(Wall(name, tuple(map(float, start)), tuple(map(float, end)), edge.normal))
         s = 1.0 / math.sqrt(2.0)
         corners = {
             "upper-left": Corner(members[-1][0], (s, -s)),

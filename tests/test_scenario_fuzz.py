@@ -49,6 +49,8 @@ def scenarios(noisy: bool) -> st.SearchStrategy:
         m("shape", st.sampled_from(["hexagon", "triangle", "circle", "hexagon", "nope"])),
         m("size", st.integers(min_value=-1, max_value=9)),
         m("radius", st.sampled_from([9.025e-3, 1e-3, 0.0, -1e-3])),
+        m("radius_spread", st.sampled_from([0.0, 0.01, 0.2, 0.3, -0.1])),
+        m("seed", st.sampled_from([0, 7, -1])),
     )
     striker = table(
         m("kind", st.sampled_from(["single", "angled", "corner", "array", "interior", "x"])),

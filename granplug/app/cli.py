@@ -177,6 +177,9 @@ def cmd_show(args: argparse.Namespace) -> int:
     n_moving = len(getattr(system, "moving_walls", ()))
     if n_moving:
         parts.append(f"{n_moving} moving walls")
+    if system.geometry.radii is not None:
+        radii = system.geometry.bead_radii
+        parts.insert(1, f"radii {radii.min():.6g} to {radii.max():.6g} m")
     print(f"{scenario.title or args.file}: {', '.join(parts)} -> {path}")
     return 0
 

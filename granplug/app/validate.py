@@ -40,16 +40,17 @@ def check_geometry(g: Geometry, who: str) -> None:
             )
     radii = g.bead_radii
     tree = cKDTree(g.sites)
-    pairs, gaps = bead_pairs(g.sites, radii, tree)
+    pairs, gaps = bead_pairs(g.sites, radii, tree, ordered=False)
     reach = radii[pairs[:, 0]] + radii[pairs[:, 1]]
     close = np.nonzero(gaps < -TOUCH * reach)[0]
     if len(close):
-        i, j = pairs[close[0]]
+        first = close[np.lexsort((pairs[close, 1], pairs[close, 0]))[0]]  # in index order
+        i, j = pairs[first]
         d = float(np.hypot(*(g.sites[i] - g.sites[j])))
         raise PluginError(
             f"{who}: basin {g.basin!r} has overlapping beads: {len(close)} pairs "
             f"closer than the sum of their radii, e.g. beads {i} and {j} at {d:.6g} m "
-            f"(R_i + R_j = {reach[close[0]]:.6g} m)"
+            f"(R_i + R_j = {reach[first]:.6g} m)"
         )
     if g.n_beads > 1:
         count = np.bincount(pairs.ravel(), minlength=g.n_beads)

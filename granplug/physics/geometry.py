@@ -211,10 +211,11 @@ class Basin:
 
 
 def bead_pairs(
-    sites: np.ndarray, radii: np.ndarray, tree: cKDTree | None = None
+    sites: np.ndarray, radii: np.ndarray, tree: cKDTree | None = None, *, ordered: bool = True
 ) -> tuple[np.ndarray, np.ndarray]:
-    """Every pair of beads that is a potential contact: (P, 2) int64 pairs i < j sorted by
-    (i, j), and their surface gaps d_ij − R_i − R_j (P,) in m (negative where beads overlap).
+    """Every pair of beads that is a potential contact: (P, 2) int64 pairs i < j, sorted by
+    (i, j) if ``ordered`` (else in the tree's order, which saves a sort of the whole list),
+    and their surface gaps d_ij − R_i − R_j (P,) in m (negative where beads overlap).
     A pair is one when its gap is at most :data:`CONTACT_SKIN` × the smaller radius, plus the
     touching slack :data:`TOUCH` × (R_i + R_j). A tree search: no N × N distances, memory linear
     in the number of beads."""
@@ -226,8 +227,9 @@ def bead_pairs(
     big = float(radii.max())
     # every pair within the skin of each other lies within this distance
     reach = (2.0 + CONTACT_SKIN) * big + 2.0 * TOUCH * big
-    pairs = tree.query_pairs(r=reach, output_type="ndarray").reshape(-1, 2)
-    pairs = pairs[np.lexsort((pairs[:, 1], pairs[:, 0]))].astype(np.int64)
+    pairs = tree.query_pairs(r=reach, output_type="ndarray").reshape(-1, 2).astype(np.int64)
+    if ordered:
+        pairs = pairs[np.lexsort((pairs[:, 1], pairs[:, 0]))]
     ri, rj = radii[pairs[:, 0]], radii[pairs[:, 1]]
     gap = np.linalg.norm(sites[pairs[:, 1]] - sites[pairs[:, 0]], axis=1) - (ri + rj)
     keep = gap <= CONTACT_SKIN * np.minimum(ri, rj) + TOUCH * (ri + rj)

@@ -391,6 +391,20 @@ def _classes(radii: np.ndarray, mats: Sequence[Material]) -> tuple[np.ndarray, l
     return cls.reshape(-1), materials, sizes[kinds % len(sizes)].tolist()
 
 
+def _classes_of(
+    index: np.ndarray, radii: np.ndarray, mats: Sequence[Material]
+) -> tuple[np.ndarray, list, list]:
+    """As :func:`_classes`, the classes of the spheres ``index`` (an int array of any shape):
+    with fewer indices than spheres (the strikers' contacts, the walls' beads), only those
+    spheres are looked at."""
+    if index.size >= len(radii):
+        cls, mat, r = _classes(radii, mats)
+        return cls[index], mat, r
+    used, local = np.unique(index, return_inverse=True)
+    cls, mat, r = _classes(radii[used], [mats[i] for i in used.tolist()])
+    return cls[local.reshape(index.shape)], mat, r
+
+
 def _pair_values(fn, pairs: np.ndarray, radii: np.ndarray, mats: Sequence[Material]) -> np.ndarray:
     """``fn(mat_i, r_i, mat_j, r_j)`` for every pair (i, j) of ``pairs`` (P, 2) of spheres of
     radii ``radii`` (m) and materials ``mats``, as a float array (P,): a pair law's
@@ -399,9 +413,9 @@ def _pair_values(fn, pairs: np.ndarray, radii: np.ndarray, mats: Sequence[Materi
     of materials (a radius spread: about once per contact)."""
     if not len(pairs):
         return np.zeros(0)
-    cls, mat, r = _classes(radii, mats)
+    cls, mat, r = _classes_of(pairs, radii, mats)
     n = len(mat)
-    distinct, index = np.unique(cls[pairs[:, 0]] * n + cls[pairs[:, 1]], return_inverse=True)
+    distinct, index = np.unique(cls[:, 0] * n + cls[:, 1], return_inverse=True)
     ci, cj = (distinct // n).tolist(), (distinct % n).tolist()
     values = [fn(mat[i], r[i], mat[j], r[j]) for i, j in zip(ci, cj, strict=True)]
     return np.array(values, dtype=float)[index.reshape(-1)]
@@ -416,12 +430,12 @@ def _wall_values(
     function of the same signature, called once per distinct (material, radius, material)."""
     if not len(beads):
         return np.zeros(0)
-    cls, mat, r = _classes(radii, mats)
+    cls, mat, r = _classes_of(beads, radii, mats)
     wall_code: dict[Material, int] = {}
     walls = list(walls) * (len(beads) if len(walls) == 1 else 1)
     wcls = np.array([wall_code.setdefault(w, len(wall_code)) for w in walls], dtype=_INT)
     table, n = list(wall_code), len(wall_code)
-    distinct, index = np.unique(cls[beads] * n + wcls, return_inverse=True)
+    distinct, index = np.unique(cls * n + wcls, return_inverse=True)
     ci, cw = (distinct // n).tolist(), (distinct % n).tolist()
     values = [fn(mat[i], r[i], table[w]) for i, w in zip(ci, cw, strict=True)]
     return np.array(values, dtype=float)[index.reshape(-1)]

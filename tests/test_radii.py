@@ -346,3 +346,21 @@ def test_radii_that_make_no_crystal_are_refused(radii, words):
 def test_a_radius_spread_beyond_the_skin_is_refused(key, value):
     with pytest.raises(ScenarioError, match=rf"\[basin\.{key}\] {value} is not allowed"):
         scenario_from_dict({"basin": {"shape": "triangle", key: value}})
+
+
+def test_the_recording_holds_each_bead_s_radius(tmp_path):
+    """The rerun observer logs every bead at its own radius (and load_recording reads them
+    back); a crystal of equal beads gives the basin's one radius."""
+    base = {
+        "strikers": [{"kind": "single", "edge": "top"}],
+        "run": {"t_end": 1e-5, "saveat": [0.0, 1e-5]},
+        "observers": [{"kind": "rerun"}],
+    }
+    for basin, out in (
+        ({"shape": "hexagon", "size": 3, "radius_spread": 0.1}, tmp_path / "spread"),
+        ({"shape": "hexagon", "size": 3}, tmp_path / "equal"),
+    ):
+        result = scenario_from_dict({**base, "basin": basin}).run(out, progress=False)
+        recorded = granplug.load_recording(out / "run.rrd")["radius"]
+        np.testing.assert_array_equal(recorded, result.system.geometry.bead_radii)
+    assert np.all(recorded == R)

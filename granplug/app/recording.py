@@ -6,6 +6,8 @@ be analysed without re-running the simulation and without the viewer. The arrays
 
 - ``t`` (T,): sample times, s (from the ``sim_time`` timeline, stored in whole ns);
 - ``position`` (N, 2): bead centres at t = 0, m;
+- ``radius`` (N,): each bead's radius, m (the basin's one radius for every bead, unless its
+  beads have their own sizes);
 - ``displacement`` (T, N, 2): bead centres at each time minus ``position``, m, only for a
   recording made with the ``rerun`` observer's option ``displacement = true`` (by default it
   logs no centres: the beads are drawn at their sites);
@@ -72,7 +74,8 @@ def load_recording(path: str | os.PathLike) -> RecordingArrays:
     """The samples of the granplug recording at ``path`` as ``solution.npz``'s arrays.
 
     Returns a dict (:class:`RecordingArrays`) with ``t`` (T,) in s, ``position`` (N, 2) bead
-    centres at t = 0 in m, ``velocity`` (T, N, 2) in m/s, ``kinetic_energy`` (T,) and
+    centres at t = 0 in m, ``radius`` (N,) each bead's radius in m (absent from a recording
+    of an older granplug), ``velocity`` (T, N, 2) in m/s, ``kinetic_energy`` (T,) and
     ``total_energy`` (T,) in J, ``velocity_precision`` (0-d, m/s: how far a velocity may be from
     the solver's; 0 for float32's rounding only), ``displacement`` (T, N, 2) in m only if the
     recording holds every sample's bead centres (the ``rerun`` observer's option
@@ -251,6 +254,10 @@ def load_recording(path: str | os.PathLike) -> RecordingArrays:
     )
     if positions is not None:
         out["displacement"] = positions.astype(np.float64) - position
+    if info.get("bead_radii_m"):
+        out["radius"] = np.asarray(info["bead_radii_m"], dtype=np.float64)
+    elif info.get("bead_radius_m"):
+        out["radius"] = np.full(n, float(info["bead_radius_m"][0]))
     return out
 
 

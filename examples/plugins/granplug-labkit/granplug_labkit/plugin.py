@@ -4,6 +4,7 @@ from __future__ import annotations
 
 from granplug import hookimpl
 
+from .basin import Striped
 from .friction import TanhFriction, WallTanhFriction
 from .law import HertzDashpot, WallHertzDashpot
 from .region import Ellipse
@@ -24,3 +25,8 @@ def register_regions(register):
 def register_tangential_laws(register):
     register(TanhFriction)
     register(WallTanhFriction)
+
+
+@hookimpl
+def register_basins(register):
+    register(Striped)

@@ -293,6 +293,25 @@ def wall_friction_jvp(y, v, out, p, i, nx, ny, arm, ddelta, normal, dnormal, a, 
     return dft * slip + ft * dslip
 
 
+@nb.njit(inline="always")
+def damped_wall_jvp(delta, k, kd, rate, ddelta, drate):
+    """A wall contact with a dissipative law, of overlap ``delta``, coefficients ``k`` and
+    ``kd`` and overlap rate ``rate``, differentiated along an overlap change ``ddelta`` and a
+    rate change ``drate``: the normal force's differential, the dissipated power's, and the
+    normal force itself (0 where the force is clipped: no force, and the power −f δ̇)."""
+    f = wall_force(delta, k)
+    kk = wall_stiffness(delta, k)
+    fd = wall_damping(delta, rate, k, kd)
+    if f + fd > 0.0:
+        gd, gr = wall_damping_gradient(delta, rate, k, kd)
+        return (
+            (kk + gd) * ddelta + gr * drate,
+            (gd * ddelta + gr * drate) * rate + fd * drate,
+            f + fd,
+        )
+    return 0.0, -(kk * ddelta * rate + f * drate), 0.0
+
+
 @nb.njit(cache=CACHE, nogil=True)
 def jvp(t, y, dy, v, jv, p):
     """J·v for J = ∂(rhs)/∂y: [v_dot; M⁻¹ ((∂F/∂q) v_q + (∂F/∂v) v_v); (∂P/∂y) v], P the
@@ -395,23 +414,15 @@ def jvp(t, y, dy, v, jv, p):
         i, nx, ny, delta = wall_overlap(y, p, c)
         if delta > 0.0:
             if WALL_RATES:
-                k = p.wall_k[c]
-                kd = p.wall_c[c]
-                f = wall_force(delta, k)
-                kk = wall_stiffness(delta, k)
-                rate = -(nx * y[nq + 2 * i] + ny * y[nq + 2 * i + 1])
-                ddelta = -(nx * v[2 * i] + ny * v[2 * i + 1])
-                drate = -(nx * v[nq + 2 * i] + ny * v[nq + 2 * i + 1])
-                fd = wall_damping(delta, rate, k, kd)
-                if f + fd > 0.0:
-                    gd, gr = wall_damping_gradient(delta, rate, k, kd)
-                    s = (kk + gd) * ddelta + gr * drate
-                    dpower += (gd * ddelta + gr * drate) * rate + fd * drate
-                    normal = f + fd
-                else:
-                    s = 0.0
-                    dpower -= kk * ddelta * rate + f * drate
-                    normal = 0.0
+                s, dp, normal = damped_wall_jvp(
+                    delta,
+                    p.wall_k[c],
+                    p.wall_c[c],
+                    -(nx * y[nq + 2 * i] + ny * y[nq + 2 * i + 1]),
+                    -(nx * v[2 * i] + ny * v[2 * i + 1]),
+                    -(nx * v[nq + 2 * i] + ny * v[nq + 2 * i + 1]),
+                )
+                dpower += dp
             else:
                 s = -wall_stiffness(delta, p.wall_k[c]) * (nx * v[2 * i] + ny * v[2 * i + 1])
                 if WALL_TANGENTIAL:
@@ -428,23 +439,15 @@ def jvp(t, y, dy, v, jv, p):
         i, w, nx, ny, delta = moving_wall_overlap(y, p, c)
         if delta > 0.0:
             if WALL_RATES:
-                k = p.mwall_k[c]
-                kd = p.mwall_c[c]
-                f = wall_force(delta, k)
-                kk = wall_stiffness(delta, k)
-                rate = y[nq + w] - (nx * y[nq + 2 * i] + ny * y[nq + 2 * i + 1])
-                ddelta = v[w] - (nx * v[2 * i] + ny * v[2 * i + 1])
-                drate = v[nq + w] - (nx * v[nq + 2 * i] + ny * v[nq + 2 * i + 1])
-                fd = wall_damping(delta, rate, k, kd)
-                if f + fd > 0.0:
-                    gd, gr = wall_damping_gradient(delta, rate, k, kd)
-                    s = (kk + gd) * ddelta + gr * drate
-                    dpower += (gd * ddelta + gr * drate) * rate + fd * drate
-                    normal = f + fd
-                else:
-                    s = 0.0
-                    dpower -= kk * ddelta * rate + f * drate
-                    normal = 0.0
+                s, dp, normal = damped_wall_jvp(
+                    delta,
+                    p.mwall_k[c],
+                    p.mwall_c[c],
+                    y[nq + w] - (nx * y[nq + 2 * i] + ny * y[nq + 2 * i + 1]),
+                    v[w] - (nx * v[2 * i] + ny * v[2 * i + 1]),
+                    v[nq + w] - (nx * v[nq + 2 * i] + ny * v[nq + 2 * i + 1]),
+                )
+                dpower += dp
             else:
                 s = -wall_stiffness(delta, p.mwall_k[c]) * (
                     nx * v[2 * i] + ny * v[2 * i + 1] - v[w]

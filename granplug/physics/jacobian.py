@@ -132,114 +132,31 @@ def sparse_jacobian(
     mr, mc = block_entries(mwall_dofs)
     mwall_pos = positions(mr, mc, (len(mb), 9))
 
-    if not rates:
-        values_fn = _compile_fill(tuple(pair_fns), tuple(wall_fns))
-
-        def fill(t, y, dy, values, d):
-            values_fn(y, values, d, ident_pos, pair_pos, wall_pos, mwall_pos)
-
-        return SparseJacobian(pattern, fill)
-
     def more(dofs: np.ndarray, m: int) -> tuple[np.ndarray, np.ndarray]:
+        """Where a contact's velocity block and its entries in the power's row sit; none
+        (empty) without a dissipative law, whose fill never looks."""
+        if not rates:
+            return np.zeros((0, m * m), dtype=np.int64), np.zeros((0, 2 * m), dtype=np.int64)
         v = positions(*velocity_entries(dofs), (len(dofs), m * m))
         w = positions(*work_entries(dofs), (len(dofs), 2 * m))
         return v, w
 
     extra = (*more(pair_dofs, 4), *more(wall_dofs, 2), *more(mwall_dofs, 3))
-    rate_fn = _compile_rate_fill(tuple(pair_fns), tuple(wall_fns), pair_damping, wall_damping)
+    values_fn = _compile_fill(tuple(pair_fns), tuple(wall_fns), pair_damping, wall_damping)
 
-    def rate_fill(t, y, dy, values, d):
-        rate_fn(y, values, d, ident_pos, pair_pos, wall_pos, mwall_pos, *extra)
+    def fill(t, y, dy, values, d):
+        values_fn(y, values, d, ident_pos, pair_pos, wall_pos, mwall_pos, *extra)
 
-    return SparseJacobian(pattern, rate_fill)
+    return SparseJacobian(pattern, fill)
 
 
 _CACHE: dict[tuple, Any] = {}
 
 
-def _compile_fill(pair_fns: tuple, wall_fns: tuple):
-    key = (*pair_fns, *wall_fns)
-    if key not in _CACHE:
-        _CACHE[key] = _build_fill(pair_fns, wall_fns)
-    return _CACHE[key]
-
-
-def _build_fill(pair_fns: tuple, wall_fns: tuple):
-    pf, _, pk = pair_fns
-    _, _, wk = wall_fns
-
-    @nb.njit(cache=False, nogil=True)
-    def fill(y, values, p, ident_pos, pair_pos, wall_pos, mwall_pos):
-        values[:] = 0.0
-        inv_m = p.inv_mass
-        for a in range(ident_pos.shape[0]):
-            values[ident_pos[a]] = 1.0
-        for c in range(p.pair_i.shape[0]):
-            k = p.pair_k[c]
-            if k == 0.0:
-                continue
-            i, j, lx, ly, r, delta = pair_overlap(y, p, c)
-            if delta <= 0.0:
-                continue
-            nx = lx / r
-            ny = ly / r
-            g = pf(delta, k) / r
-            kk = pk(delta, k)
-            # B = ∂(force on j)/∂l = −f′ n nᵀ + (f/r)(I − n nᵀ); ∂F_j/∂q_j = B, ∂F_j/∂q_i = −B
-            bxx = -kk * nx * nx + g * (1.0 - nx * nx)
-            bxy = -kk * nx * ny - g * nx * ny
-            byy = -kk * ny * ny + g * (1.0 - ny * ny)
-            pos = pair_pos[c]
-            # block rows and columns in the order [x_i, y_i, x_j, y_j]
-            for a in range(4):
-                row_sign = -1.0 if a < 2 else 1.0
-                ra = a % 2
-                m = inv_m[2 * (i if a < 2 else j) + ra]
-                for b in range(4):
-                    col_sign = -1.0 if b < 2 else 1.0
-                    rb = b % 2
-                    if ra == 0:
-                        val = bxx if rb == 0 else bxy
-                    else:
-                        val = bxy if rb == 0 else byy
-                    values[pos[4 * a + b]] += row_sign * col_sign * val * m
-        for c in range(p.wall_bead.shape[0]):
-            i, nx, ny, delta = wall_overlap(y, p, c)
-            if delta <= 0.0:
-                continue
-            s = -wk(delta, p.wall_k[c])  # ∂F/∂q_i = −f′ n nᵀ
-            pos = wall_pos[c]
-            mx = inv_m[2 * i]
-            my = inv_m[2 * i + 1]
-            values[pos[0]] += s * nx * nx * mx
-            values[pos[1]] += s * nx * ny * mx
-            values[pos[2]] += s * ny * nx * my
-            values[pos[3]] += s * ny * ny * my
-        for c in range(p.mwall_bead.shape[0]):
-            i, w, nx, ny, delta = moving_wall_overlap(y, p, c)
-            if delta <= 0.0:
-                continue
-            s = wk(delta, p.mwall_k[c])
-            # F_i = f n, F_w = −f, ∂δ/∂q_i = −n, ∂δ/∂q_w = 1: the gradient of (F_i, F_w)
-            # is −f′ u uᵀ with u = (n, −1)
-            ux = nx
-            uy = ny
-            uw = -1.0
-            u0 = (ux, uy, uw)
-            rows = (2 * i, 2 * i + 1, w)
-            pos = mwall_pos[c]
-            for a in range(3):
-                m = inv_m[rows[a]]
-                for b in range(3):
-                    values[pos[3 * a + b]] += -s * u0[a] * u0[b] * m
-
-    return fill
-
-
-def _compile_rate_fill(pair_fns, wall_fns, pair_damping, wall_damping):
+def _compile_fill(pair_fns: tuple, wall_fns: tuple, pair_damping=None, wall_damping=None):
     key = (*pair_fns, *wall_fns, pair_damping, wall_damping)
     if key not in _CACHE:
-        _CACHE[key] = _build_rate_fill(pair_fns, wall_fns, pair_damping, wall_damping)
+        _CACHE[key] = _build_fill(pair_fns, wall_fns, pair_damping, wall_damping)
     return _CACHE[key]
 
 
@@ -259,7 +176,10 @@ def _scatter_block(values, pos, signs, bxx, bxy, byx, byy, inv_m, rows):
             values[pos[4 * a + b]] += signs[a] * signs[b] * val * m
 
 
-def _build_rate_fill(pair_fns, wall_fns, pair_damping, wall_damping):
+def _build_fill(pair_fns, wall_fns, pair_damping, wall_damping):
+    """The compiled fill for these laws; the switches ``pair_rates`` and ``wall_rates`` are
+    compile-time constants, so that without a dissipative law the fill is the elastic
+    Jacobian's, operation for operation."""
     pf, _, pk = pair_fns
     wf, _, wk = wall_fns
     pair_rates, wall_rates = pair_damping is not None, wall_damping is not None
@@ -289,8 +209,8 @@ def _build_rate_fill(pair_fns, wall_fns, pair_damping, wall_damping):
             f = pf(delta, k)
             kk = pk(delta, k)
             rows = (2 * i, 2 * i + 1, 2 * j, 2 * j + 1)
-            # ∂P/∂l (px, py) and ∂P/∂Δv (ux, uy); P's entries over [q_i, q_j, v_i, v_j]
             if pair_rates:
+                # ∂P/∂l (px, py) and ∂P/∂Δv (ux, uy); P's entries over [q_i, q_j, v_i, v_j]
                 dvx = y[nq + 2 * j] - y[nq + 2 * i]
                 dvy = y[nq + 2 * j + 1] - y[nq + 2 * i + 1]
                 rate = -(nx * dvx + ny * dvy)
@@ -324,27 +244,27 @@ def _build_rate_fill(pair_fns, wall_fns, pair_damping, wall_damping):
                     py = kk * rate * ny + f * wy / r
                     ux = f * nx
                     uy = f * ny
+                w = pair_wpos[c]
+                grad = (-px, -py, px, py, -ux, -uy, ux, uy)
+                for a in range(8):
+                    values[w[a]] += grad[a]
             else:
+                # B = ∂(force on j)/∂l = −f′ n nᵀ + (f/r)(I − n nᵀ); ∂F_j/∂q_j = B, ∂F_j/∂q_i = −B
                 g = f / r
                 bxx = -kk * nx * nx + g * (1.0 - nx * nx)
                 bxy = -kk * nx * ny - g * nx * ny
                 byy = -kk * ny * ny + g * (1.0 - ny * ny)
                 _scatter_block(values, pair_pos[c], signs, bxx, bxy, bxy, byy, inv_m, rows)
-                px = py = ux = uy = 0.0
-            w = pair_wpos[c]
-            grad = (-px, -py, px, py, -ux, -uy, ux, uy)
-            for a in range(8):
-                values[w[a]] += grad[a]
         for c in range(p.wall_bead.shape[0]):
             i, nx, ny, delta = wall_overlap(y, p, c)
             if delta <= 0.0:
                 continue
             k = p.wall_k[c]
-            f = wf(delta, k)
             kk = wk(delta, k)
             sq = -kk  # ∂F/∂q_i = sq n nᵀ, ∂F/∂v_i = sv n nᵀ, ∂P/∂q_i = pq nᵀ, ∂P/∂v_i = pv nᵀ
             sv = pq = pv = 0.0
             if wall_rates:
+                f = wf(delta, k)
                 kd = p.wall_c[c]
                 rate = -(nx * y[nq + 2 * i] + ny * y[nq + 2 * i + 1])
                 fd = wd(delta, rate, k, kd)
@@ -361,23 +281,29 @@ def _build_rate_fill(pair_fns, wall_fns, pair_damping, wall_damping):
             mx = inv_m[2 * i]
             my = inv_m[2 * i + 1]
             pos = wall_pos[c]
-            vpos = wall_vpos[c]
-            for a, val in enumerate((nx * nx * mx, nx * ny * mx, ny * nx * my, ny * ny * my)):
-                values[pos[a]] += sq * val
-                values[vpos[a]] += sv * val
-            w = wall_wpos[c]
-            for a, val in enumerate((pq * nx, pq * ny, pv * nx, pv * ny)):
-                values[w[a]] += val
+            values[pos[0]] += sq * nx * nx * mx
+            values[pos[1]] += sq * nx * ny * mx
+            values[pos[2]] += sq * ny * nx * my
+            values[pos[3]] += sq * ny * ny * my
+            if wall_rates:
+                vpos = wall_vpos[c]
+                values[vpos[0]] += sv * nx * nx * mx
+                values[vpos[1]] += sv * nx * ny * mx
+                values[vpos[2]] += sv * ny * nx * my
+                values[vpos[3]] += sv * ny * ny * my
+                w = wall_wpos[c]
+                for a, val in enumerate((pq * nx, pq * ny, pv * nx, pv * ny)):
+                    values[w[a]] += val
         for c in range(p.mwall_bead.shape[0]):
             i, w, nx, ny, delta = moving_wall_overlap(y, p, c)
             if delta <= 0.0:
                 continue
             k = p.mwall_k[c]
-            f = wf(delta, k)
             kk = wk(delta, k)
             sq = -kk
             sv = pq = pv = 0.0
             if wall_rates:
+                f = wf(delta, k)
                 kd = p.mwall_c[c]
                 rate = y[nq + w] - (nx * y[nq + 2 * i] + ny * y[nq + 2 * i + 1])
                 fd = wd(delta, rate, k, kd)
@@ -391,20 +317,25 @@ def _build_rate_fill(pair_fns, wall_fns, pair_damping, wall_damping):
                     sq = 0.0
                     pq = kk * rate
                     pv = f
-            # the contact's direction over (x_i, y_i, q_w) is u = (n, −1): δ = … − u·q
+            # F_i = f n, F_w = −f, ∂δ/∂q_i = −n, ∂δ/∂q_w = 1: the gradient of (F_i, F_w)
+            # is −f′ u uᵀ with u = (n, −1)
             u0 = (nx, ny, -1.0)
             rows = (2 * i, 2 * i + 1, w)
             pos = mwall_pos[c]
-            vpos = mwall_vpos[c]
             for a in range(3):
                 m = inv_m[rows[a]]
                 for b in range(3):
                     values[pos[3 * a + b]] += sq * u0[a] * u0[b] * m
-                    values[vpos[3 * a + b]] += sv * u0[a] * u0[b] * m
-            wp = mwall_wpos[c]
-            for a in range(3):
-                values[wp[a]] += pq * u0[a]
-                values[wp[3 + a]] += pv * u0[a]
+            if wall_rates:
+                vpos = mwall_vpos[c]
+                for a in range(3):
+                    m = inv_m[rows[a]]
+                    for b in range(3):
+                        values[vpos[3 * a + b]] += sv * u0[a] * u0[b] * m
+                wp = mwall_wpos[c]
+                for a in range(3):
+                    values[wp[a]] += pq * u0[a]
+                    values[wp[3 + a]] += pv * u0[a]
 
     return fill
 

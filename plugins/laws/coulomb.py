@@ -51,16 +51,23 @@ def coulomb_gradient(slip, normal, mu, gamma):
     return 0.0, sign * mu * (1.0 if normal >= 0.0 else -1.0)
 
 
-class Coulomb(PairTangentialLaw):
+class CoulombFunctions:
+    """What ``coulomb`` and ``wall-coulomb`` share: their options, their functions, and no
+    friction at all when every μ is 0 (whatever γ_t)."""
+
+    options = {"friction": FRICTION, "slip_damping": SLIP_DAMPING}
+    # static, as TangentialLaw makes its subclasses' own functions (this mixin is none)
+    force = staticmethod(coulomb_force)
+    force_gradient = staticmethod(coulomb_gradient)
+
+    def frictionless(self, coefficients) -> bool:
+        return not np.any(coefficients[:, 0])
+
+
+class Coulomb(CoulombFunctions, PairTangentialLaw):
     """Bead–bead regularised Coulomb friction; coefficients μ and γ_t = γ m_eff (kg/s)."""
 
     name = "coulomb"
-    options = {"friction": FRICTION, "slip_damping": SLIP_DAMPING}
-    force = coulomb_force
-    force_gradient = coulomb_gradient
-
-    def frictionless(self, coefficients) -> bool:
-        return not np.any(coefficients[:, 0])  # μ = 0: no force, whatever γ_t
 
     def coefficients(self, mat_i: Material, r_i: float, mat_j: Material, r_j: float):
         m_i, m_j = mat_i.sphere_mass(r_i), mat_j.sphere_mass(r_j)

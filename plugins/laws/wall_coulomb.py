@@ -4,27 +4,15 @@ min(μ |F_n|, γ m_i |v_t|) with the bead's own mass; the options ``friction`` a
 
 from __future__ import annotations
 
-import numpy as np
-from granplug_plugins.laws.coulomb import (
-    FRICTION,
-    SLIP_DAMPING,
-    coulomb_force,
-    coulomb_gradient,
-)
+from granplug_plugins.laws.coulomb import CoulombFunctions
 
 from granplug import Material, WallTangentialLaw, hookimpl
 
 
-class WallCoulomb(WallTangentialLaw):
+class WallCoulomb(CoulombFunctions, WallTangentialLaw):
     """Bead–wall regularised Coulomb friction; coefficients μ and γ_t = γ m_i (kg/s)."""
 
     name = "wall-coulomb"
-    options = {"friction": FRICTION, "slip_damping": SLIP_DAMPING}
-    force = coulomb_force
-    force_gradient = coulomb_gradient
-
-    def frictionless(self, coefficients) -> bool:
-        return not np.any(coefficients[:, 0])  # μ = 0: no force, whatever γ_t
 
     def coefficients(self, mat_bead: Material, r_bead: float, mat_wall: Material):
         return self.opts["friction"], self.opts["slip_damping"] * mat_bead.sphere_mass(r_bead)

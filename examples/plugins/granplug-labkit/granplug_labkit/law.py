@@ -59,16 +59,22 @@ def hertz_coefficient(compliance: float, radius: float) -> float:
     return 4.0 / 3.0 / compliance * math.sqrt(radius)
 
 
-class HertzDashpot(PairLaw):
+class _HertzDashpot:
+    """What the two laws share: the option and the functions (static, as granplug makes a
+    law's own functions; this mixin is not a law)."""
+
+    options = {"dashpot": DASHPOT}
+    force = staticmethod(hertz_force)
+    potential = staticmethod(hertz_potential)
+    stiffness = staticmethod(hertz_stiffness)
+    damping = staticmethod(dashpot_force)
+    damping_gradient = staticmethod(dashpot_gradient)
+
+
+class HertzDashpot(_HertzDashpot, PairLaw):
     """Bead–bead Hertz law with a linear dashpot: coefficients Hertz's A_ij and c = γ m_eff."""
 
     name = "hertz-dashpot"
-    options = {"dashpot": DASHPOT}
-    force = hertz_force
-    potential = hertz_potential
-    stiffness = hertz_stiffness
-    damping = dashpot_force
-    damping_gradient = dashpot_gradient
 
     def coefficient(self, mat_i: Material, r_i: float, mat_j: Material, r_j: float) -> float:
         return hertz_coefficient(mat_i.compliance + mat_j.compliance, r_i * r_j / (r_i + r_j))
@@ -78,16 +84,10 @@ class HertzDashpot(PairLaw):
         return self.opts["dashpot"] * m_i * m_j / (m_i + m_j)
 
 
-class WallHertzDashpot(WallLaw):
+class WallHertzDashpot(_HertzDashpot, WallLaw):
     """Bead–wall Hertz law with a linear dashpot: coefficients B_il and c = γ m_i."""
 
     name = "wall-hertz-dashpot"
-    options = {"dashpot": DASHPOT}
-    force = hertz_force
-    potential = hertz_potential
-    stiffness = hertz_stiffness
-    damping = dashpot_force
-    damping_gradient = dashpot_gradient
 
     def coefficient(self, mat_bead: Material, r_bead: float, mat_wall: Material) -> float:
         return hertz_coefficient(mat_bead.compliance + mat_wall.compliance, r_bead)

@@ -4,6 +4,8 @@ from __future__ import annotations
 
 from granplug import hookimpl
 
+from .basin import Striped
+from .friction import TanhFriction, WallTanhFriction
 from .law import HertzDashpot, WallHertzDashpot
 from .region import Ellipse
 
@@ -17,3 +19,14 @@ def register_contact_laws(register):
 @hookimpl
 def register_regions(register):
     register(Ellipse)
+
+
+@hookimpl
+def register_tangential_laws(register):
+    register(TanhFriction)
+    register(WallTanhFriction)
+
+
+@hookimpl
+def register_basins(register):
+    register(Striped)

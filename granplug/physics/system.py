@@ -282,11 +282,7 @@ class SystemBuilder:
         sphere_radius = np.concatenate([radius, [s.radius for s in strikers]])
         sphere_mats = mats + [s.material for s in strikers]
         s_pairs = np.array([[s.sphere, s.target] for s in strikers], dtype=_INT).reshape(-1, 2)
-
-        def striker_values(fn) -> np.ndarray:
-            return _pair_values(fn, s_pairs, sphere_radius, sphere_mats)
-
-        s_k = striker_values(self.pair_law.coefficient)
+        s_k = _pair_values(self.pair_law.coefficient, s_pairs, sphere_radius, sphere_mats)
         if strikers:
             pairs = np.vstack([pairs, s_pairs]).astype(_INT)
             s_reach = np.array([s.radius + radius[s.target] for s in strikers])
@@ -311,66 +307,26 @@ class SystemBuilder:
         ]
         dof_mass = np.concatenate([np.repeat(masses, 2), [w.mass for w in walls]])
         nq = len(dof_mass)
-        # the laws' dissipative coefficients: a law whose coefficients are all 0 runs as its
-        # elastic part alone, with the conservative kernels (today's numbers, bit for bit)
+        # The laws' dissipative and friction coefficients, per group of contacts. A law whose
+        # coefficients are all 0 adds nothing: the crystal is built with the elastic,
+        # frictionless kernels and state (bit for bit the model without it).
         mwall_bead = np.array([w.bead for w in walls], dtype=_INT)
         mwall_mats = [w.material for w in walls]
-        c_pair = c_wall = c_mwall = np.zeros(0)
-        pair_damping = wall_damping = None
-        if self.pair_law.dissipative:
-            c_pair = _pair_values(
-                self.pair_law.damping_coefficient,
-                pairs[: len(pairs) - len(strikers)],
-                radius,
-                mats,
-            )
-            c_pair = np.concatenate([c_pair, striker_values(self.pair_law.damping_coefficient)])
-            if np.any(c_pair != 0.0):
-                pair_damping = self.pair_law.damping_functions()
-            else:
-                c_pair = np.zeros(0)
-        if self.wall_law.dissipative:
-            c_wall = _wall_values(
-                self.wall_law.damping_coefficient, wall_bead, radius, mats, [self.wall_material]
-            )
-            c_mwall = _wall_values(
-                self.wall_law.damping_coefficient, mwall_bead, radius, mats, mwall_mats
-            )
-            if np.any(c_wall != 0.0) or np.any(c_mwall != 0.0):
-                wall_damping = self.wall_law.damping_functions()
-            else:
-                c_wall = c_mwall = np.zeros(0)
-        # friction: the laws' tangential coefficients; all zero (μ = 0) is no friction at all,
-        # and then nothing turns (the frictionless model, bit for bit)
-        t_pair, t_wall, t_mwall = (np.zeros((0, 2)),) * 3
-        pair_friction = wall_friction = None
-        if self.pair_tangential is not None:
-            fn = self.pair_tangential.coefficients
-            basin = _pair_values(fn, pairs[: len(pairs) - len(strikers)], radius, mats)
-            t_pair = np.vstack([basin.reshape(-1, 2), striker_values(fn).reshape(-1, 2)])
-            if not self.pair_tangential.frictionless(t_pair):
-                pair_friction = self.pair_tangential.functions()
-            else:
-                t_pair = np.zeros((0, 2))
-        if self.wall_tangential is not None:
-            fn = self.wall_tangential.coefficients
-            t_wall = _wall_values(fn, wall_bead, radius, mats, [self.wall_material]).reshape(-1, 2)
-            t_mwall = _wall_values(fn, mwall_bead, radius, mats, mwall_mats).reshape(-1, 2)
-            if not self.wall_tangential.frictionless(np.vstack([t_wall, t_mwall])):
-                wall_friction = self.wall_tangential.functions()
-            else:
-                t_wall = t_mwall = np.zeros((0, 2))
+        on_pairs = [lambda fn: _pair_values(fn, pairs, sphere_radius, sphere_mats)]
+        on_walls = [
+            lambda fn: _wall_values(fn, wall_bead, radius, mats, [self.wall_material]),
+            lambda fn: _wall_values(fn, mwall_bead, radius, mats, mwall_mats),
+        ]
+        (c_pair,), pair_damping = _dissipation(self.pair_law, on_pairs)
+        (c_wall, c_mwall), wall_damping = _dissipation(self.wall_law, on_walls)
+        (t_pair,), pair_friction = _friction(self.pair_tangential, on_pairs)
+        (t_wall, t_mwall), wall_friction = _friction(self.wall_tangential, on_walls)
         rot_dof = np.zeros(0, dtype=_INT)
         if pair_friction is not None or wall_friction is not None:
             # every sphere turns: its angle after the walls' coordinates, I = 2/5 m R²
             rot_dof = np.arange(nq, nq + n_spheres, dtype=_INT)
             dof_mass = np.concatenate([dof_mass, 0.4 * masses * sphere_radius**2])
             nq = len(dof_mass)
-            # the wall contacts' friction arrays must cover every contact of a friction run
-            if wall_friction is None:
-                t_wall, t_mwall = np.zeros((len(wall_bead), 2)), np.zeros((len(walls), 2))
-            if pair_friction is None:
-                t_pair = np.zeros((len(pairs), 2))
         arrays = KernelArrays(
             inv_mass=1.0 / dof_mass,
             pair_i=np.ascontiguousarray(pairs[:, 0]),
@@ -520,6 +476,33 @@ def _wall_values(
     ci, cw = (distinct // n).tolist(), (distinct % n).tolist()
     values = [fn(mat[i], r[i], table[w]) for i, w in zip(ci, cw, strict=True)]
     return np.array(values, dtype=float)[index.reshape(-1)]
+
+
+def _dissipation(law, groups: list) -> tuple[list[np.ndarray], tuple | None]:
+    """A normal law's dissipative coefficients over each group of contacts (``groups``: one
+    function per group, giving a coefficient function's values over its contacts) and its
+    compiled damping functions; empty arrays and None for a conservative law, or one whose
+    coefficients are all 0."""
+    none = [np.zeros(0) for _ in groups]
+    if not law.dissipative:
+        return none, None
+    c = [values(law.damping_coefficient) for values in groups]
+    if not any(np.any(x != 0.0) for x in c):
+        return none, None
+    return c, law.damping_functions()
+
+
+def _friction(law, groups: list) -> tuple[list[np.ndarray], tuple | None]:
+    """A tangential law's (C, 2) coefficients over each group of contacts (as for
+    :func:`_dissipation`) and its compiled functions; empty arrays and None without a law, or
+    with one its coefficients make frictionless."""
+    none = [np.zeros((0, 2)) for _ in groups]
+    if law is None:
+        return none, None
+    t = [values(law.coefficients).reshape(-1, 2) for values in groups]
+    if law.frictionless(np.vstack(t)):
+        return none, None
+    return t, law.functions()
 
 
 def _sphere_masses(radii: np.ndarray, mats: Sequence[Material]) -> np.ndarray:

@@ -299,7 +299,7 @@ def draw_setup(system: Any, path: PathLike, *, title: str | None = None, dpi: fl
     discs.set_edgecolor("0.35")
     discs.set_linewidth(0.4 if len(sites) <= 5000 else 0.0)
     regions = list(getattr(system, "regions", ()))
-    outlines = region_outlines(regions, sites, radius)
+    outlines = region_outlines(regions, sites, g.radius)  # the lattice's nominal radius
     if outlines:
         draw_outlines(ax, outlines)
     ax.set_xlim(lo[0], hi[0])

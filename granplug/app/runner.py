@@ -209,6 +209,7 @@ class _Run:
             metrics = self.write(out_dir, sol, stop, record)
         if stop:
             stop.honoured = True
+            _note_stop(out_dir, sol, stop, record, metrics)  # if it came after the last look
             raise Interrupted(stop.signum, solution=sol, writing=True)
         return self.result(sol, out_dir, metrics)
 
@@ -218,11 +219,18 @@ class _Run:
         metrics = write_outputs(out_dir, self.scenario, self.system, sol, self.observers, stop)
         with contextlib.suppress(OSError):  # the record of the start still holds
             record.finish()
-            if _stopped_while_writing(sol, stop):
-                metrics.update(retcode=sol.retcode, message=sol.message)
-                write_text(out_dir / "metrics.json", _metrics_text(metrics))
-                record.finish()
+        _note_stop(out_dir, sol, stop, record, metrics)
         return metrics
+
+
+def _note_stop(out_dir: Path, sol: Solution, stop, record: OutputRecord, metrics: dict) -> None:
+    """If ``stop`` fired since ``metrics.json`` was written, say so in it (and record it)."""
+    if not _stopped_while_writing(sol, stop):
+        return
+    metrics.update(retcode=sol.retcode, message=sol.message)
+    with contextlib.suppress(OSError):
+        write_text(out_dir / "metrics.json", _metrics_text(metrics))
+        record.finish()
 
 
 def _aborted(out_dir: Path, planned: list[Path], lock: FolderLock, signum: int) -> None:

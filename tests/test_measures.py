@@ -145,8 +145,17 @@ def test_energy_csv_holds_the_energies_of_the_saved_samples(paper_run):
     res, out = paper_run
     with (out / "energy.csv").open() as f:
         header = next(csv.reader(f))
-    assert header == ["t_s", "kinetic_energy_J", "total_energy_J", "dissipated_energy_J"]
+    assert header == [
+        "t_s",
+        "kinetic_energy_J",
+        "total_energy_J",
+        "dissipated_energy_J",
+        "rotational_energy_J",
+        "friction_work_J",
+    ]
     table = np.loadtxt(out / "energy.csv", delimiter=",", skiprows=1)
+    # elastic, frictionless laws: nothing dissipated, nothing turning
+    assert np.all(table[:, 3:] == 0.0)
     sol, system = res.solution, res.system
     np.testing.assert_array_equal(table[:, 0], sol.t)
     # kinetic energy of the basin's beads, ½ Σ M|v|², M from the density

@@ -5,8 +5,11 @@ and with friction (every bead turning).
     python benchmarks/laws.py [--base REV] [--repeats 5]
 
 Each row runs in a fresh process, after one warm-up solve (compilation excluded): the RHS
-kernel's time per call (a compiled loop of calls on a state mid-wave, no Python between calls)
-and the default solver's wall time over 2 ms, medians of ``--repeats``. ``--base`` (default: the
+kernel's time per call (the best of five compiled loops of calls on a state mid-wave, no Python
+between calls) and the default solver's wall time over 2 ms (the best of three); the table
+gives the median over ``--repeats`` processes and, in brackets, the best. (On the 2-core
+development machine a whole process sometimes runs 1.5x slower than the next, idle or not:
+the best process is the steadier figure.) ``--base`` (default: the
 commit before the laws of overlap rate) is checked out into a temporary git worktree and run the
 same way; its rows are the reference of the ratios. The rows take turns within each repeat, so
 a shared machine's load falls on all of them alike.
@@ -63,9 +66,12 @@ system = sc.build_system()
 prob = sc.problem(system)
 alg = sc.algorithm()
 granplug.solve(prob, alg, saveat=[0.0, 2e-4], progress=False)  # compile, warm up
-t0 = time.perf_counter()
-sol = granplug.solve(prob, alg, saveat=[0.0, 1e-3, 2e-3], progress=False)
-solve = time.perf_counter() - t0
+solves = []
+for _ in range(3):  # the best of three
+    t0 = time.perf_counter()
+    sol = granplug.solve(prob, alg, saveat=[0.0, 1e-3, 2e-3], progress=False)
+    solves.append(time.perf_counter() - t0)
+solve = min(solves)
 y = np.ascontiguousarray(sol.u[1])
 dy = np.zeros_like(y)
 
@@ -76,10 +82,12 @@ def many(rhs, y, dy, d, n):
 
 rhs, data = system.kernels.rhs, system.data
 many(rhs, y, dy, data, 1)
-t0 = time.perf_counter()
-many(rhs, y, dy, data, calls)
-per_call = (time.perf_counter() - t0) / calls
-print(json.dumps({"solve": solve, "rhs": per_call, "nfev": int(sol.stats["nfev"])}))
+loops = []
+for _ in range(5):  # the best of five loops: a shared machine only ever slows one down
+    t0 = time.perf_counter()
+    many(rhs, y, dy, data, calls)
+    loops.append((time.perf_counter() - t0) / calls)
+print(json.dumps({"solve": solve, "rhs": min(loops), "nfev": int(sol.stats["nfev"])}))
 """
 
 
@@ -125,18 +133,27 @@ def main(argv=None) -> None:
                 check=False,
                 capture_output=True,
             )
+
+    def figures(runs: list[dict], key: str) -> tuple[float, float]:
+        values = [r[key] for r in runs]
+        return statistics.median(values), min(values)
+
     ref = next(iter(got.values()))
-    ref_rhs = statistics.median(r["rhs"] for r in ref)
-    ref_solve = statistics.median(r["solve"] for r in ref)
-    print(f"paper hexagon (331 beads, 2 ms, cvode-adams); medians of {args.repeats} runs\n")
+    ref_rhs, best_rhs = figures(ref, "rhs")
+    ref_solve, best_solve = figures(ref, "solve")
+    print(
+        f"paper hexagon (331 beads, 2 ms, cvode-adams); medians of {args.repeats} processes "
+        "(the best in brackets)\n"
+    )
     print("| laws | RHS per call (µs) | ratio | solve (s) | ratio | RHS calls |")
     print("|---|---|---|---|---|---|")
     for name, runs in got.items():
-        rhs = statistics.median(r["rhs"] for r in runs)
-        solve = statistics.median(r["solve"] for r in runs)
+        rhs, rhs_best = figures(runs, "rhs")
+        solve, solve_best = figures(runs, "solve")
         print(
-            f"| {name} | {rhs * 1e6:.2f} | {rhs / ref_rhs:.3f} | {solve:.3f} | "
-            f"{solve / ref_solve:.3f} | {runs[0]['nfev']} |"
+            f"| {name} | {rhs * 1e6:.2f} ({rhs_best * 1e6:.2f}) | {rhs / ref_rhs:.3f} "
+            f"({rhs_best / best_rhs:.3f}) | {solve:.3f} ({solve_best:.3f}) | "
+            f"{solve / ref_solve:.3f} ({solve_best / best_solve:.3f}) | {runs[0]['nfev']} |"
         )
 
 

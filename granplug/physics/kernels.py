@@ -5,12 +5,14 @@ One pass over flat arrays (structure of arrays, :class:`KernelArrays`): bead–b
 kernels are specialised at compile time on the contact laws' numba functions; the core never
 looks at a law's name. Nothing is allocated per call, and memory is linear in the bead count.
 
-State layout, with ``nq`` generalised coordinates: ``y = [q, dq/dt]``. Sphere ``s`` (a bead or
-an exterior striker) owns ``q[2s], q[2s+1]``, its displacement in m; a moving wall owns one
-coordinate, its displacement along its normal.
+State layout, with ``nq`` generalised coordinates: ``y = [q, dq/dt]``, then the work components
+(:attr:`Kernels.n_work`). Sphere ``s`` (a bead or an exterior striker) owns ``q[2s], q[2s+1]``,
+its displacement in m; a moving wall owns one coordinate, its displacement along its normal;
+with friction, sphere ``s`` also owns its angle ``q[rot_dof[s]]``.
 
 The kernels' source is ``granplug/physics/_kernel_source.py``; :func:`compile_kernels` compiles
-it for a pair of laws, cached on disk between processes where it can be (:func:`cache_dir`).
+it for a set of contact laws, cached on disk between processes where it can be
+(:func:`cache_dir`).
 """
 
 from __future__ import annotations
@@ -253,7 +255,7 @@ def no_friction_gradient(slip, normal, a, b):  # pragma: no cover - compiled
 
 
 class Kernels(NamedTuple):
-    """Compiled functions for one pair of laws, taking a :class:`KernelData` ``d``:
+    """Compiled functions for one set of contact laws, taking a :class:`KernelData` ``d``:
     ``rhs(t, y, dy, d)`` and ``jvp(t, y, dy, v, jv, d)`` fill their output in place;
     ``potential(q, d)`` returns J; ``potentials(states, nq, out, d)`` fills the energy of each
     row of a (T, n) stack; ``forces(y, out, d)`` fills the generalised forces (N) at state

@@ -264,6 +264,12 @@ def _signals_ignored():
             signal.signal(s, handler)
 
 
+def _quiet_shutdown() -> None:
+    """On a worker of a cluster about to close: what its closing causes is not logged."""
+    for name in ("distributed.worker", "distributed.core", "distributed.comm", "distributed.nanny"):
+        logging.getLogger(name).setLevel(logging.CRITICAL)
+
+
 class EnsembleDask(EnsembleAlgorithm):
     """Trajectories as tasks on a Dask cluster (``dask.distributed``).
 
@@ -355,6 +361,12 @@ class EnsembleDask(EnsembleAlgorithm):
 
     def close(self) -> None:
         """Close the client and the LocalCluster if this algorithm started them."""
+        if self._cluster is not None and self._client is not None:
+            # a worker whose heartbeat meets the scheduler already gone logs an error with a
+            # traceback (seen once in a fresh clone's slow tests, after a Ctrl-C to a sweep):
+            # noise of the shutdown itself, which our own workers keep to themselves
+            with contextlib.suppress(Exception):
+                self._client.run(_quiet_shutdown)
         if self._own_client and self._client is not None:
             self._client.close()
             self._client = None

@@ -187,6 +187,18 @@ def _build_fill(pair_fns, wall_fns, pair_damping, wall_damping):
     wd, wg = wall_damping if wall_rates else (None, None)
     signs = np.array([-1.0, -1.0, 1.0, 1.0])
 
+    @nb.njit(inline="always")
+    def damped_wall(delta, k, kd, rate):
+        """A wall contact with a dissipative law: (sq, sv, pq, pv), its force's derivatives
+        along its normal in q and v and its power's (all but sq zero where it is clipped)."""
+        f = wf(delta, k)
+        kk = wk(delta, k)
+        fd = wd(delta, rate, k, kd)
+        if f + fd > 0.0:
+            gd, gr = wg(delta, rate, k, kd)
+            return -(kk + gd), -gr, -gd * rate, -(gr * rate + fd)
+        return 0.0, 0.0, kk * rate, f
+
     @nb.njit(cache=False, nogil=True)
     def fill(
         y, values, p, ident_pos, pair_pos, wall_pos, mwall_pos,
@@ -260,24 +272,11 @@ def _build_fill(pair_fns, wall_fns, pair_damping, wall_damping):
             if delta <= 0.0:
                 continue
             k = p.wall_k[c]
-            kk = wk(delta, k)
-            sq = -kk  # ∂F/∂q_i = sq n nᵀ, ∂F/∂v_i = sv n nᵀ, ∂P/∂q_i = pq nᵀ, ∂P/∂v_i = pv nᵀ
-            sv = pq = pv = 0.0
+            # ∂F/∂q_i = sq n nᵀ, ∂F/∂v_i = sv n nᵀ, ∂P/∂q_i = pq nᵀ, ∂P/∂v_i = pv nᵀ
+            sq, sv, pq, pv = -wk(delta, k), 0.0, 0.0, 0.0
             if wall_rates:
-                f = wf(delta, k)
-                kd = p.wall_c[c]
                 rate = -(nx * y[nq + 2 * i] + ny * y[nq + 2 * i + 1])
-                fd = wd(delta, rate, k, kd)
-                if f + fd > 0.0:
-                    gd, gr = wg(delta, rate, k, kd)
-                    sq = -(kk + gd)
-                    sv = -gr
-                    pq = -gd * rate
-                    pv = -(gr * rate + fd)
-                else:
-                    sq = 0.0
-                    pq = kk * rate
-                    pv = f
+                sq, sv, pq, pv = damped_wall(delta, k, p.wall_c[c], rate)
             mx = inv_m[2 * i]
             my = inv_m[2 * i + 1]
             pos = wall_pos[c]
@@ -299,24 +298,10 @@ def _build_fill(pair_fns, wall_fns, pair_damping, wall_damping):
             if delta <= 0.0:
                 continue
             k = p.mwall_k[c]
-            kk = wk(delta, k)
-            sq = -kk
-            sv = pq = pv = 0.0
+            sq, sv, pq, pv = -wk(delta, k), 0.0, 0.0, 0.0
             if wall_rates:
-                f = wf(delta, k)
-                kd = p.mwall_c[c]
                 rate = y[nq + w] - (nx * y[nq + 2 * i] + ny * y[nq + 2 * i + 1])
-                fd = wd(delta, rate, k, kd)
-                if f + fd > 0.0:
-                    gd, gr = wg(delta, rate, k, kd)
-                    sq = -(kk + gd)
-                    sv = -gr
-                    pq = -gd * rate
-                    pv = -(gr * rate + fd)
-                else:
-                    sq = 0.0
-                    pq = kk * rate
-                    pv = f
+                sq, sv, pq, pv = damped_wall(delta, k, p.mwall_c[c], rate)
             # F_i = f n, F_w = −f, ∂δ/∂q_i = −n, ∂δ/∂q_w = 1: the gradient of (F_i, F_w)
             # is −f′ u uᵀ with u = (n, −1)
             u0 = (nx, ny, -1.0)

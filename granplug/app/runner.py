@@ -17,6 +17,7 @@ import logging
 import math
 import os
 import signal
+import threading
 import warnings
 from dataclasses import dataclass
 from pathlib import Path
@@ -171,12 +172,13 @@ class _Run:
         self.scenario, self.system, self.problem, self.alg = scenario, system, problem, alg
         self.observers, self.times, self.progress = observers, times, progress
 
-    def solve(self, stop: StopRequest | None = None) -> Solution:
+    def solve(self, stop: StopRequest | None = None, first: list | None = None) -> Solution:
+        """The solve, with ``first`` (ODE-layer observers) before the scenario's."""
         return solve(
             self.problem,
             self.alg,
             saveat=self.times,
-            observers=observe(self.system, self.observers),
+            observers=[*(first or ()), *observe(self.system, self.observers)],
             save_samples=self.scenario.data["run"]["keep_samples"],
             progress=self.progress,
             stop=stop,
@@ -192,17 +194,22 @@ class _Run:
     def into(self, out_dir: Path, stop: StopRequest, record: OutputRecord):
         """Solve and write every output into ``out_dir``, also after a failure or a signal;
         the ``record`` of what was written last."""
+        # solution.npz is written on a thread of its own from the integration's end, while
+        # the observers draw and write their files (its deflating runs outside the GIL)
+        early = SolutionWriter(out_dir, self.scenario, self.system)
         try:
-            sol = self.solve(stop)
+            sol = self.solve(stop, first=[early])
         except BaseException as err:
             # every output of the samples so far, as after a solver failure
             sol = getattr(err, "solution", None)
             if sol is None:
+                with contextlib.suppress(BaseException):  # the first error is the one raised
+                    early.join()
                 raise
             cause = err.__cause__
             no_room = isinstance(cause, OSError) and cause.errno in _NO_ROOM
             try:
-                self.write(out_dir, sol, stop, record)
+                self.write(out_dir, sol, stop, record, early)
             except OutputError:
                 if not no_room:
                     raise
@@ -215,17 +222,27 @@ class _Run:
         long = sol.stats.get("wall_time", 0.0) >= 2.0
         shown = self.progress is True or (self.progress == "auto" and long)
         with phase("writing solution.npz and metrics.json", shown):
-            metrics = self.write(out_dir, sol, stop, record)
+            metrics = self.write(out_dir, sol, stop, record, early)
         if stop:
             stop.honoured = True
             _note_stop(out_dir, sol, stop, record, metrics)  # if it came after the last look
             raise Interrupted(stop.signum, solution=sol, writing=True)
         return self.result(sol, out_dir, metrics)
 
-    def write(self, out_dir: Path, sol: Solution, stop: StopRequest, record: OutputRecord):
-        """``solution.npz``, ``metrics.json``, then the record of every file written; a signal
-        while the record is written is said in ``metrics.json`` too (and recorded again)."""
-        metrics = write_outputs(out_dir, self.scenario, self.system, sol, self.observers, stop)
+    def write(
+        self,
+        out_dir: Path,
+        sol: Solution,
+        stop: StopRequest,
+        record: OutputRecord,
+        early: SolutionWriter | None = None,
+    ):
+        """``solution.npz`` (or the end of ``early``'s writing of it), ``metrics.json``, then
+        the record of every file written; a signal while the record is written is said in
+        ``metrics.json`` too (and recorded again)."""
+        metrics = write_outputs(
+            out_dir, self.scenario, self.system, sol, self.observers, stop, early=early
+        )
         with contextlib.suppress(OSError):  # the record of the start still holds
             record.finish()
         _note_stop(out_dir, sol, stop, record, metrics)
@@ -452,11 +469,53 @@ def _energies(system, sol: Solution) -> tuple[np.ndarray, np.ndarray, np.ndarray
     )
 
 
-def write_outputs(out_dir, scenario, system, sol, observers, stop=None) -> dict:
-    """Write ``solution.npz`` and then ``metrics.json`` into ``out_dir``; returns the metrics.
-    A stop request ``stop`` (:class:`~granplug.ode.interrupt.StopRequest`) that fires while
-    they are written lets both finish, and ``metrics.json`` then says the run was
-    interrupted."""
+class SolutionWriter:
+    """An observer of the ODE layer that writes ``solution.npz`` on a thread of its own as
+    soon as the solve hands it the finished solution (``on_finish``, called before the
+    scenario's observers'), so that the file is deflated while they draw; :meth:`join` waits
+    for it and gives the samples' energies it computed, or raises what stopped the writing.
+    The observers still see the samples as before; ``solution.npz`` holds the same arrays."""
+
+    name = "solution.npz"
+
+    def __init__(self, out_dir: Path, scenario, system):
+        self.out_dir, self.scenario, self.system = out_dir, scenario, system
+        self.thread: threading.Thread | None = None
+        self.solution: Solution | None = None
+        self.energies: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None
+        self.error: BaseException | None = None
+
+    def on_finish(self, solution: Solution) -> None:
+        self.solution = solution
+        self.thread = threading.Thread(
+            target=self._write, name="granplug-solution-npz", daemon=True
+        )
+        self.thread.start()
+
+    def _write(self) -> None:
+        try:
+            self.energies = write_solution(self.out_dir, self.scenario, self.system, self.solution)
+        except BaseException as err:  # raised again in the caller's thread by join()
+            self.error = err
+
+    def join(self, sol: Solution | None = None):
+        """The energies of the samples written (None if the writing never started, or
+        started from a solution other than ``sol``), once the file is whole; an error of the
+        writing is raised here."""
+        if self.thread is None:
+            return None
+        self.thread.join()
+        self.thread = None
+        if self.error is not None:
+            err, self.error = self.error, None
+            raise err
+        return self.energies if sol is None or sol is self.solution else None
+
+
+def write_solution(out_dir, scenario, system, sol) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Write ``solution.npz`` into ``out_dir``; returns the kinetic, total and dissipated
+    energy of every sample (stored in it). An error writing it is an
+    :class:`~granplug.errors.OutputError`."""
     energies = _energies(system, sol)
     rows = (
         system.rows_from(system.strikers[0].target, system.strikers[0].direction)
@@ -493,13 +552,28 @@ def write_outputs(out_dir, scenario, system, sol, observers, stop=None) -> dict:
                 },
                 compress=run["compress"],
             )
+    except OSError as err:
+        raise OutputError(path, err) from None
+    return energies
+
+
+def write_outputs(out_dir, scenario, system, sol, observers, stop=None, *, early=None) -> dict:
+    """Write ``solution.npz`` and then ``metrics.json`` into ``out_dir``; returns the metrics.
+    A stop request ``stop`` (:class:`~granplug.ode.interrupt.StopRequest`) that fires while
+    they are written lets both finish, and ``metrics.json`` then says the run was
+    interrupted. ``early``, a :class:`SolutionWriter` the solve ran, has written
+    ``solution.npz`` already (or is writing it): this waits for it."""
+    energies = early.join(sol) if early is not None else None
+    if energies is None:
+        energies = write_solution(out_dir, scenario, system, sol)
+    path = out_dir / "metrics.json"
+    try:
         _stopped_while_writing(sol, stop)
         metrics = compute_metrics(scenario, system, sol, observers, energies)
         inside = out_dir.resolve()
         metrics["outputs"] = [
             p.resolve().relative_to(inside).as_posix() for p, _, _ in _outputs(out_dir, observers)
         ]
-        path = out_dir / "metrics.json"
         write_text(path, _metrics_text(metrics))
         if _stopped_while_writing(sol, stop):  # metrics.json says so too
             metrics.update(retcode=sol.retcode, message=sol.message)

@@ -64,7 +64,8 @@ class CVodeStepper:
     dimension ``krylov_dim`` multiplying by the problem's ``jvp`` when ``jacobian`` is
     "analytic", CVODE's difference quotient when "difference"; "auto" picks analytic when the
     problem has a jvp; "none": J·v = 0). ``max_order`` 0 keeps the method's own maximum;
-    ``max_step`` 0 is unbounded (s); ``nonlinear_conv_coef`` is CVODE's safety factor on the
+    ``max_step`` 0 is unbounded (s); ``first_step`` the first step tried (s; 0: CVODE's own
+    estimate); ``nonlinear_conv_coef`` is CVODE's safety factor on the
     nonlinear iteration's convergence test (its default 0.1). ``vector``: "fused"
     (:mod:`granplug.ode.nvector`: CVODE's element-wise vector operations queued and run
     together, block by block; the same numbers), "serial" (SUNDIALS' serial vector), "auto"
@@ -85,6 +86,7 @@ class CVodeStepper:
         anderson: int = 0,
         max_order: int = 0,
         max_step: float = 0.0,
+        first_step: float = 0.0,
         max_num_steps: int = 1_000_000,
         max_nonlinear_iters: int = 3,
         nonlinear_conv_coef: float = 0.1,
@@ -155,6 +157,7 @@ class CVodeStepper:
             anderson=int(anderson),
             max_order=int(max_order),
             max_step=float(max_step),
+            first_step=float(first_step),
             max_num_steps=int(max_num_steps),
             max_nonlinear_iters=int(max_nonlinear_iters),
             nonlinear_conv_coef=float(nonlinear_conv_coef),
@@ -292,6 +295,8 @@ class CVodeStepper:
         lib.check(lib.CVodeSetNonlinConvCoef(mem, s["nonlinear_conv_coef"]), "NonlinConvCoef")
         if s["max_step"] > 0:
             lib.check(lib.CVodeSetMaxStep(mem, s["max_step"]), "CVodeSetMaxStep")
+        if s["first_step"] > 0:
+            lib.check(lib.CVodeSetInitStep(mem, s["first_step"]), "CVodeSetInitStep")
         if s["max_order"] > 0:
             lib.check(lib.CVodeSetMaxOrd(mem, s["max_order"]), "CVodeSetMaxOrd")
         if self._roots is not None:
@@ -402,6 +407,31 @@ class CVodeStepper:
         if flag == sundials.CV_TSTOP_RETURN:
             self._tstop = None  # CVODE forgets a stop time once reached
         return self._result(t, flag)
+
+    def step(self, tstop: float) -> StepResult:
+        """One internal CVODE step (CV_ONE_STEP) without passing ``tstop`` (s): "ok" at the
+        step's end (or exactly at ``tstop``), or "root" / "fail" as :meth:`advance`. For
+        :func:`granplug.ode.init` and step-wise saving; not with dense output kept."""
+        if self.history is not None:
+            raise ValueError("cvode steps one at a time only without dense output")
+        lib = self.lib
+        if tstop != self._tstop:
+            lib.check(lib.CVodeSetStopTime(self._mem, float(tstop)), "CVodeSetStopTime")
+            self._tstop = tstop
+        tret = c_double(self.t)
+        flag = lib.CVode(self._mem, float(tstop), self._yv, byref(tret), sundials.CV_ONE_STEP)
+        self._sync()
+        if self._error:
+            raise self._error.pop()
+        t = float(tret.value)
+        self.t = t
+        if flag == sundials.CV_TSTOP_RETURN:
+            self._tstop = None
+        return self._result(t, flag)
+
+    def interpolate(self, t: float) -> np.ndarray:
+        """The state at ``t`` (s) within the last step taken, from CVODE's polynomial."""
+        return self.dky(t)
 
     @property
     def batches(self) -> bool:

@@ -9,6 +9,8 @@ from typing import Any
 
 import numpy as np
 
+from .retcode import ReturnCode, as_retcode
+
 
 class InterpolationWarning(UserWarning):
     """``sol(t)`` interpolates across samples saved further apart than the integrator's steps:
@@ -33,11 +35,16 @@ class Event:
 class Solution:
     """Saved times ``t`` (T,) and states ``u`` (T, n) of a solve.
 
-    ``retcode`` is ``"Success"``, ``"Terminated"`` (a callback ended it), ``"Failure"`` (then
-    ``message`` says why and ``t[-1]`` is the last time reached) or ``"Interrupted"`` (SIGINT
-    or SIGTERM stopped it at a sample; see :class:`granplug.errors.Interrupted`). ``stats``
-    counts the work (RHS and Jacobian–vector evaluations, wall time in s, ...). ``sol(t)``
-    interpolates.
+    ``retcode`` is a :class:`~granplug.ode.ReturnCode` (a ``str``): ``"Success"``,
+    ``"Terminated"`` (a callback ended it), ``"MaxIters"``, ``"DtLessThanMin"``,
+    ``"ConvergenceFailure"``, ``"Unstable"`` or ``"Failure"`` (then ``message`` says why and
+    ``t[-1]`` is the last time reached) or ``"Interrupted"`` (SIGINT or SIGTERM stopped it at
+    a sample; see :class:`granplug.errors.Interrupted`). ``stats`` counts the work (RHS and
+    Jacobian–vector evaluations, wall time in s, ...). ``sol(t)`` interpolates; ``sol[i]`` is
+    the i-th saved state and ``sol[i, j]`` its component j, as in Julia.
+
+    ``save_idxs``: the components of the state that ``u`` holds (``solve(...,
+    save_idxs=...)``), or None for all of them.
     """
 
     t: np.ndarray
@@ -54,17 +61,35 @@ class Solution:
     segments: list[tuple[float, Any]] = field(default_factory=list)
     # the integrator's own interpolant over every step (solve(..., dense=True)), else None
     dense: Any = field(default=None, repr=False)
+    save_idxs: Any = field(default=None, repr=False)
+
+    def __setattr__(self, name: str, value: Any) -> None:
+        # a retcode given as a string ("Failure") is stored as its ReturnCode
+        if name == "retcode" and isinstance(value, str):
+            value = as_retcode(value)
+        object.__setattr__(self, name, value)
 
     @property
     def success(self) -> bool:
-        return self.retcode in ("Success", "Terminated")
+        return self.retcode in (ReturnCode.Success, ReturnCode.Terminated)
+
+    def __getitem__(self, index: Any) -> np.ndarray:
+        """``sol[i]``: the i-th saved state (a row of ``u``); ``sol[i, j]``: its component
+        ``j`` (an index of ``u``'s columns, i.e. of ``save_idxs`` when given); slices and
+        arrays of indices as numpy takes them. Julia's ``sol[i]`` is the same (1-based
+        there)."""
+        return self.u[index]
+
+    def __iter__(self):
+        """The saved states in turn (rows of ``u``)."""
+        return iter(self.u)
 
     def __repr__(self) -> str:
         """One line: what ended the run, how many samples of how many components over which
         span, the events and the RHS count, never the arrays themselves."""
         span = f"t = {self.t[0]:.6g} … {self.t[-1]:.6g}" if len(self.t) else "no samples"
         n = self.u.shape[1] if np.ndim(self.u) == 2 else 0
-        parts = [repr(self.retcode), f"alg={self.alg!r}", f"{len(self.t)} samples", span]
+        parts = [repr(str(self.retcode)), f"alg={self.alg!r}", f"{len(self.t)} samples", span]
         parts.append(f"n={n}")
         if self.events:
             parts.append(f"{len(self.events)} event{'s' if len(self.events) > 1 else ''}")
@@ -77,8 +102,15 @@ class Solution:
     def __len__(self) -> int:
         return len(self.t)
 
-    def __call__(self, t: float | np.ndarray) -> np.ndarray:
-        """The state at time(s) ``t``.
+    def __call__(self, t: float | np.ndarray, idxs: Any = None) -> np.ndarray:
+        """The state at time(s) ``t``; with ``idxs`` (an index, a list or a slice of the
+        state's components, as Julia's ``sol(t, idxs=...)``) only those components: ``(k,)``
+        or one number at one time, ``(T, k)`` at several.
+
+        After ``solve(..., save_idxs=...)`` the saved rows hold only those components:
+        ``sol(t)`` then needs the dense output (which holds the whole state; ``idxs`` then
+        counts in the whole state), since the cubic below needs the right-hand side of the
+        whole state.
 
         With dense output (``solve(..., dense=True)``): the integrator's own interpolant of
         the step holding ``t`` (CVODE's polynomial, scipy's Runge–Kutta interpolant), as
@@ -98,7 +130,14 @@ class Solution:
             if ts.min() < lo or ts.max() > hi:
                 raise ValueError(f"t outside the solved range [{lo:.6g}, {hi:.6g}] s")
             out = self.dense(ts)
-            return out[0] if np.ndim(t) == 0 else out
+            if self.save_idxs is not None and idxs is None:
+                out = out[:, self.save_idxs]
+            return _pick(out, t, idxs)
+        if self.save_idxs is not None:
+            raise ValueError(
+                "sol(t) after save_idxs needs the dense output: solve with dense=True, or "
+                "without save_idxs"
+            )
         if len(self.t) < 2:
             raise ValueError("interpolation needs at least two saved samples")
         if ts.min() < self.t[0] or ts.max() > self.t[-1]:
@@ -118,7 +157,7 @@ class Solution:
             h01 = s * s * (3 - 2 * s)
             h11 = s * s * (s - 1)
             out[m] = h00 * u0 + h10 * h * f0 + h01 * u1 + h11 * h * f1
-        return out[0] if np.ndim(t) == 0 else out
+        return _pick(out, t, idxs)
 
     def _check_spacing(self, ts: np.ndarray) -> None:
         # a stepper that does not count its steps (scikit-sundae's) counts RHS calls, at
@@ -147,3 +186,10 @@ class Solution:
         du = np.empty_like(u)
         self.prob.f(t, u, du, p)
         return du
+
+
+def _pick(out: np.ndarray, t: Any, idxs: Any) -> np.ndarray:
+    """Rows ``out`` (T, n) at times ``t`` as ``sol(t, idxs)`` returns them."""
+    if idxs is not None:
+        out = out[:, idxs]
+    return out[0] if np.ndim(t) == 0 else out

@@ -118,6 +118,7 @@ def _declarations(index):
         "CVodeSetNonlinearSolver": (i, [vp, vp]),
         "CVodeSetMaxNumSteps": (i, [vp, c_long]),
         "CVodeSetMaxStep": (i, [vp, d]),
+        "CVodeSetInitStep": (i, [vp, d]),
         "CVodeSetMaxOrd": (i, [vp, i]),
         "CVodeSetMaxNonlinIters": (i, [vp, i]),
         "CVodeSetNonlinConvCoef": (i, [vp, d]),

@@ -76,6 +76,13 @@ class NativeCVODEAdams(Algorithm):
         "max_step": Option(
             float, 0.0, "largest step, s (0: unbounded)", check=lambda x: x >= 0, expect="≥ 0 (s)"
         ),
+        "first_step": Option(
+            float,
+            0.0,
+            "the first step tried, s (0: CVODE's own estimate); solve's dt",
+            check=lambda x: x >= 0,
+            expect="≥ 0 (s)",
+        ),
         "max_num_steps": _positive_int("steps allowed between two saved samples", 1_000_000),
         "vector": Option(
             str,

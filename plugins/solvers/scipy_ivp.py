@@ -23,6 +23,13 @@ class ScipyRK45(Algorithm):
         "max_step": Option(
             float, float("inf"), "largest step, s", check=lambda x: x > 0, expect="a step > 0 (s)"
         ),
+        "first_step": Option(
+            float,
+            0.0,
+            "the first step tried, s (0: scipy's own estimate); solve's dt",
+            check=lambda x: x >= 0,
+            expect="≥ 0 (s)",
+        ),
     }
 
     def stepper(self, prob, *, rtol, atol, events):
@@ -91,6 +98,7 @@ class _Stepper:
             rtol=self.rtol,
             atol=self.atol,
             max_step=self.alg.opts["max_step"],
+            first_step=self.alg.opts.get("first_step") or None,
         )
         self.dense = None
         self.t_prev, self.t_cur = t, t
@@ -128,6 +136,35 @@ class _Stepper:
                 self.history.add(self.t_cur, self._dense())
             if self.events:
                 self._find_roots()
+
+    def step(self, tstop):
+        """One step of the scipy solver, not past ``tstop``: "ok" at its end, "root" at the
+        first event within it, "fail"."""
+        if tstop != self.t_bound:
+            self._restart(self.t_cur, self._y_at(self.t_cur), t_bound=tstop)
+        if self.pending is None and self.t_cur < tstop:
+            msg = self.solver.step()
+            self.steps += 1
+            if self.solver.status == "failed":
+                return StepResult(
+                    self.solver.t, self.solver.y, "fail", message=f"{self.alg.name}: {msg}"
+                )
+            self.t_prev, self.t_cur = self.solver.t_old, self.solver.t
+            self.dense = None
+            if self.history is not None:
+                self.history.add(self.t_cur, self._dense())
+            if self.events:
+                self._find_roots()
+        if self.pending is not None:
+            t_root, roots = self.pending
+            self.pending = None
+            self.t_cur = t_root
+            return StepResult(t_root, self._y_at(t_root), "root", roots)
+        return StepResult(self.t_cur, self.solver.y, "ok")
+
+    def interpolate(self, t):
+        """The state at ``t`` (s) within the last step, from the step's dense output."""
+        return np.array(self._y_at(t))
 
     def _y_at(self, t):
         return self.solver.y if t == self.solver.t else self._dense()(t)

@@ -23,9 +23,18 @@ class Integrator:
     p: Any
     terminated: bool = False
     info: dict = field(default_factory=dict)
+    # u_modified(): whether the affect changed the state (None: see whether u changed)
+    modified: bool | None = None
 
     def terminate(self) -> None:
         self.terminated = True
+
+    def u_modified(self, modified: bool = True) -> None:
+        """Say whether the affect changed the state (Julia's ``u_modified!``): after a
+        :class:`DiscreteCallback` the integrator restarts only then. Without it, a restart
+        follows when ``u`` changed; an affect that changes only ``p`` calls
+        ``u_modified(True)``. Continuous and preset callbacks always restart."""
+        self.modified = bool(modified)
 
 
 _SAME = object()  # ContinuousCallback's affect_neg when not given: the one affect, both ways

@@ -72,6 +72,8 @@ class CVodeStepper:
     (fused from :data:`FUSED_MIN_LENGTH` unknowns on).
     """
 
+    steps_with_dense = False  # step() (one step at a time) does not keep the dense output
+
     def __init__(
         self,
         prob: Any,

@@ -10,20 +10,25 @@ from __future__ import annotations
 
 import contextlib
 import copy
+import difflib
 import functools
 import math
 import time
-from collections.abc import Iterable, Iterator
+from collections.abc import Generator, Iterable, Iterator
+from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
 
-from ..errors import Interrupted, ObserverError
+from ..errors import Interrupted, ObserverError, ScenarioError
 from .algorithm import Algorithm, EventFunction
 from .callbacks import (
     ContinuousCallback,
+    DiscreteCallback,
     Integrator,
     PresetTimeCallback,
+    SavingCallback,
+    TerminateSteadyState,
     VectorContinuousCallback,
     flatten,
 )
@@ -33,6 +38,7 @@ from .problem import ODEProblem, remake
 from .progress import phase
 from .progress import progress_bar as _progress_bar
 from .registry import get_algorithm
+from .retcode import ReturnCode, failure_code
 from .solution import Event, Solution
 
 
@@ -53,16 +59,31 @@ def solve(
     dense: bool = False,
     observer_thread: bool = True,
     stop: StopRequest | None = None,
+    tstops: Iterable[float] | None = None,
+    save_idxs: Any = None,
+    save_everystep: bool | None = None,
     **alg_options: Any,
 ) -> Solution:
     """Integrate ``prob`` with ``alg`` (an :class:`Algorithm`, a registered solver's name, or
     None for the default ``"cvode-adams"``).
 
     - ``saveat``: a spacing in s (samples at t0, t0+Δ, ..., t1) or explicit times; None saves
-      t0 and t1 only.
+      t0 and t1 only (unless ``save_everystep``).
     - ``callback``: added to the problem's own callbacks.
     - ``rtol``, ``atol``: tolerances; ``atol`` may be one value per component. They default to
-      the problem's ``kwargs`` and then to 1e-6 and 1e-9.
+      the problem's ``kwargs`` and then to 1e-6 and 1e-9. Julia's ``reltol`` and ``abstol``
+      are the same (giving both names of one is a TypeError).
+    - ``tstops``: times (s) in (t0, t1] the integrator steps exactly onto, without saving
+      there (unless a sample is asked for there); e.g. where the right-hand side jumps.
+    - ``save_idxs``: an index, a list of indices or a slice: the solution's ``u`` keeps only
+      those components (observers still see whole states).
+    - ``save_everystep``: True saves the state after every internal step of the integrator
+      too (with ``saveat``, both), and t0; granplug's default is False (Julia's is True when
+      ``saveat`` is empty): a crystal's solve takes thousands of steps of a large state, and
+      every caller here asks for the samples it wants.
+    - Julia's ``maxiters`` (the algorithm's ``max_num_steps``), ``dtmax`` (``max_step``)
+      and ``dt`` (the first step tried, ``first_step``; ``dt`` itself for an algorithm that
+      declares it, a fixed-step method) are taken where the algorithm has that option.
     - ``observers``: objects with any of ``on_start(prob)``, ``on_sample(t, u)``,
       ``on_samples(ts, us)``, ``on_event(event)``, ``on_finish(solution)``, called during the
       run; ``u`` and ``us`` are only valid during the call (copy them to keep them). An
@@ -90,7 +111,17 @@ def solve(
       restore, for signals to be handled alike over the caller's own writing after the solve;
       by default the solve installs one for itself.
 
-    A failure of the integrator returns a solution with ``retcode == "Failure"`` holding every
+    The problem's ``kwargs`` may hold any of these keywords too (the call's own win).
+    ``save_everystep``, a :class:`~granplug.ode.DiscreteCallback`, a
+    :class:`~granplug.ode.TerminateSteadyState` or a :class:`~granplug.ode.SavingCallback`
+    without ``saveat`` make the solve step one internal step at a time in Python (as
+    :func:`~granplug.ode.init` does); otherwise the driver asks the stepper for each saved
+    time, in compiled batches where it can. An unknown keyword is an
+    :class:`UnknownKeywordError` naming the nearest accepted ones.
+
+    A failure of the integrator returns a solution with an unsuccessful ``retcode``
+    (``"MaxIters"``, ``"DtLessThanMin"``, ``"ConvergenceFailure"``, ``"Unstable"`` or
+    ``"Failure"``: a :class:`~granplug.ode.ReturnCode`) holding every
     sample saved so far; a failing observer raises :class:`~granplug.errors.ObserverError`
     carrying that partial solution. Any other exception raised during the run (by a Python
     right-hand side or a callback's ``affect``) comes out as it is, with the partial solution
@@ -102,22 +133,111 @@ def solve(
     (``retcode == "Interrupted"``); a signal while the observers write their files lets them
     finish, then raises it too. A second signal aborts at once.
     """
+    plan = _plan(
+        prob,
+        alg,
+        dict(
+            saveat=saveat,
+            callback=callback,
+            rtol=rtol,
+            atol=atol,
+            save_samples=save_samples,
+            dense=dense,
+            tstops=tstops,
+            save_idxs=save_idxs,
+            save_everystep=save_everystep,
+        ),
+        alg_options,
+    )
+    own_stop = stop is None
+    if own_stop:
+        stop = StopRequest.install()
+    try:
+        return _exhaust(
+            _drive(
+                plan,
+                list(observers),
+                stop=stop,
+                progress=progress,
+                observer_thread=observer_thread,
+            )
+        )
+    finally:
+        if own_stop:
+            stop.restore()
+
+
+# solve's own keywords, besides the algorithm's options
+SOLVE_KEYWORDS = (
+    "saveat",
+    "callback",
+    "rtol",
+    "atol",
+    "observers",
+    "save_samples",
+    "progress",
+    "dense",
+    "observer_thread",
+    "stop",
+    "tstops",
+    "save_idxs",
+    "save_everystep",
+)
+# Julia's names of solve's keywords, and of the algorithm options they stand for
+TOLERANCE_ALIASES = {"abstol": "atol", "reltol": "rtol"}
+OPTION_ALIASES = {"maxiters": "max_num_steps", "dtmax": "max_step", "dt": "first_step"}
+# solve keywords that a problem's kwargs may hold (the others belong to the call)
+_PROBLEM_KEYWORDS = ("saveat", "callback", "dense", "tstops", "save_idxs", "save_everystep")
+
+
+class UnknownKeywordError(ScenarioError, TypeError):
+    """``solve`` (or ``init``) got a keyword that neither it nor the algorithm takes; the
+    message names the nearest accepted ones."""
+
+
+def _plan(
+    prob: ODEProblem, alg: Any, given: dict, alg_options: dict, step_mode: bool = False
+) -> _Plan:
+    """Everything a run needs, checked, and the stepper made: shared by solve and init
+    (``step_mode``: step one internal step at a time whatever the callbacks)."""
     opts = {**prob.kwargs}
-    if rtol is not None:
-        opts["rtol"] = rtol
-    if atol is not None:
-        opts["atol"] = atol
+    for name in _PROBLEM_KEYWORDS:  # the call's own value wins over the problem's
+        if name in opts:
+            value = opts.pop(name)
+            if name == "callback":
+                given["callback"] = [value, given["callback"]]
+            elif given[name] is None or (name == "dense" and given[name] is False):
+                given[name] = value
+    opts = _tolerance_names(opts, "the problem's kwargs")
+    call = _tolerance_names(dict(alg_options), "solve")
+    for name in ("rtol", "atol"):
+        if name in call:
+            if given[name] is not None:
+                raise TypeError(f"solve got both {name} and {_alias_of(name)}: give one")
+            given[name] = call.pop(name)
+    alg_options = call
+    if given["rtol"] is not None:
+        opts["rtol"] = given["rtol"]
+    if given["atol"] is not None:
+        opts["atol"] = given["atol"]
     rtol_v = float(opts.pop("rtol", 1e-6))
     atol_v = opts.pop("atol", 1e-9)
     _check_tolerances(rtol_v, atol_v)
-    if isinstance(alg, str) or alg is None:
-        alg = get_algorithm(alg or "cvode-adams")(**{**opts, **alg_options})
+    cls = get_algorithm(alg or "cvode-adams") if isinstance(alg, str) or alg is None else None
+    declared = (cls or type(alg)).options
+    opts = _option_names(opts, declared, cls or alg)
+    alg_options = _option_names(alg_options, declared, cls or alg)
+    if cls is not None:
+        alg = cls(**{**opts, **alg_options})
     elif alg_options or opts:
         alg = type(alg)(**{**alg.opts, **opts, **alg_options})
 
     t0, t1 = prob.tspan
-    times = _sample_times(saveat, t0, t1)
-    callbacks = flatten(prob.callback) + flatten(callback)
+    times = _sample_times(given["saveat"], t0, t1)
+    save_everystep = bool(given["save_everystep"])
+    callbacks = flatten(prob.callback) + flatten(given["callback"])
+    steady = [cb.discrete(prob) for cb in callbacks if isinstance(cb, TerminateSteadyState)]
+    callbacks = [cb for cb in callbacks if not isinstance(cb, TerminateSteadyState)] + steady
     presets = sorted(
         {
             (t, i)
@@ -126,84 +246,197 @@ def solve(
             for t in cb.times
             if t0 < t <= t1
         }
+        | {
+            (t, i)
+            for i, cb in enumerate(callbacks)
+            if isinstance(cb, SavingCallback) and cb.saveat is not None
+            for t in cb.saveat
+            if t0 < t <= t1
+        }
+        | {(t, -1) for t in _tstop_times(given["tstops"], t0, t1)}
     )
     continuous, events = _event_function(callbacks)
+    discrete = [cb for cb in callbacks if isinstance(cb, DiscreteCallback)]
+    every_step = [cb for cb in callbacks if isinstance(cb, SavingCallback) and cb.saveat is None]
+    step_mode = step_mode or save_everystep or bool(discrete) or bool(every_step)
+    save_idxs = given["save_idxs"]
+    if save_idxs is not None:
+        try:
+            np.zeros(prob.u0.size)[save_idxs]
+        except (IndexError, TypeError, ValueError):
+            raise ValueError(
+                f"save_idxs must index the state's {prob.u0.size} components, got {save_idxs!r}"
+            ) from None
 
     # callbacks may change the parameters (a wall freezes): work on a copy, so that solving a
     # problem twice gives the same answer; the copy used is ``solution.p``
     p = copy.deepcopy(prob.p)
     run_prob = prob if p is prob.p else _with_p(prob, p)
-    observers = list(observers)
     n = prob.u0.size
-    store = np.empty((len(times) if save_samples else 1, n))
+    save_samples = given["save_samples"]
+    rows = len(times) + (1 if save_everystep else 0)
+    store = np.empty((rows if save_samples else 1, n))
     store.fill(0.0)  # touch the pages in one sweep: faulting them row by row is ~10x slower
     saved_t: list[float] = []
     record = _Recorder(store, saved_t, save_samples)
     sol = Solution(t=np.zeros(0), u=np.zeros((0, n)), prob=prob, alg=alg.name, p=p)
+    sol.save_idxs = save_idxs
     sol.segments.append((t0, copy.deepcopy(p) if callbacks else p))
 
     wall0 = time.perf_counter()
     stepper = alg.stepper(run_prob, rtol=rtol_v, atol=atol_v, events=events)
-    if dense:
-        if not callable(getattr(stepper, "keep_dense", None)):
+    if given["dense"]:
+        if not callable(getattr(stepper, "keep_dense", None)) or (
+            step_mode and not getattr(stepper, "steps_with_dense", True)
+        ):
             _close(stepper)
+            how = " when it steps one step at a time" if step_mode else ""
             raise ValueError(
-                f"{alg.name} cannot keep its dense output: solve with dense=False and save "
-                "at the times wanted (saveat), or use cvode-adams, cvode-bdf or a scipy-* solver"
+                f"{alg.name} cannot keep its dense output{how}: solve with dense=False and "
+                "save at the times wanted (saveat), or use cvode-adams, cvode-bdf or a "
+                "scipy-* solver"
             )
         stepper.keep_dense()
-    own_stop = stop is None
-    if own_stop:
-        stop = StopRequest.install()
+    return _Plan(
+        sol=sol,
+        stepper=stepper,
+        record=record,
+        times=times,
+        presets=presets,
+        callbacks=callbacks,
+        continuous=continuous,
+        discrete=discrete,
+        every_step=every_step,
+        step_mode=step_mode,
+        save_everystep=save_everystep,
+        wall0=wall0,
+    )
+
+
+@dataclass
+class _Plan:
+    """A run made ready by :func:`_plan`: its solution (filled as it goes), stepper, store,
+    saved times, preset times ((t, callback index), -1 for a bare tstop), callbacks, the
+    continuous callbacks' components, the callbacks checked after every step, and whether
+    it steps one internal step at a time."""
+
+    sol: Solution
+    stepper: Any
+    record: _Recorder
+    times: np.ndarray
+    presets: list
+    callbacks: list
+    continuous: list
+    discrete: list
+    every_step: list
+    step_mode: bool
+    save_everystep: bool
+    wall0: float
+
+
+def _alias_of(name: str) -> str:
+    return next(k for k, v in TOLERANCE_ALIASES.items() if v == name)
+
+
+def _tolerance_names(opts: dict, where: str) -> dict:
+    """``opts`` with Julia's abstol/reltol under granplug's names; both of one is an error."""
+    out = dict(opts)
+    for julia, ours in TOLERANCE_ALIASES.items():
+        if julia in out:
+            if ours in out:
+                raise TypeError(f"{where} got both {ours} and {julia}: give one")
+            out[ours] = out.pop(julia)
+    return out
+
+
+def _option_names(opts: dict, declared: dict, alg: Any) -> dict:
+    """``opts`` with Julia's option names (maxiters, dtmax, dt) under the algorithm's, and
+    an :class:`UnknownKeywordError` for a name neither knows."""
+    out: dict = {}
+    name = getattr(alg, "name", "") or type(alg).__name__
+    for key, value in opts.items():
+        if key in OPTION_ALIASES:
+            target = "dt" if key == "dt" and "dt" in declared else OPTION_ALIASES[key]
+            if target not in declared:
+                raise UnknownKeywordError(
+                    f"{name} has no option for Julia's {key} ({target}); its options: "
+                    f"{', '.join(sorted(declared)) or 'none'}",
+                    key=key,
+                )
+            if target in opts and target != key:
+                raise TypeError(f"solve got both {target} and {key}: give one")
+            out[target] = value
+        elif key in declared:
+            out[key] = value
+        else:
+            accepted = [*SOLVE_KEYWORDS, *TOLERANCE_ALIASES, *OPTION_ALIASES, *declared]
+            near = difflib.get_close_matches(key, accepted, n=3, cutoff=0.5)
+            if key.lower() in ("abstol", "reltol"):
+                near = [TOLERANCE_ALIASES[key.lower()], key.lower()]
+            hint = f"; did you mean {' or '.join(near)}?" if near else ""
+            raise UnknownKeywordError(
+                f"solve with {name} got an unknown keyword {key!r}{hint} (accepted: solve's "
+                f"{', '.join(SOLVE_KEYWORDS)}; Julia's "
+                f"{', '.join([*TOLERANCE_ALIASES, *OPTION_ALIASES])}; {name}'s "
+                f"{', '.join(sorted(declared)) or 'none'})",
+                key=key,
+            )
+    return out
+
+
+def _tstop_times(tstops: Any, t0: float, t1: float) -> list[float]:
+    """The given tstops in (t0, t1], checked (finite numbers in [t0, t1])."""
+    if tstops is None:
+        return []
+    ts = np.atleast_1d(np.asarray(list(tstops) if isinstance(tstops, Iterator) else tstops))
+    ts = ts.astype(float)
+    if not np.all(np.isfinite(ts)):
+        raise ValueError("tstops must be finite numbers: got NaN or infinity")
+    if ts.size and (ts.min() < t0 or ts.max() > t1):
+        raise ValueError(f"tstops must lie in [{t0}, {t1}]")
+    return [float(t) for t in ts if t > t0]
+
+
+def _exhaust(run: Generator) -> Any:
+    """Run the driver's generator to its end; its return value."""
     try:
-        return _drive(
-            sol,
-            stepper,
-            record,
-            observers,
-            times,
-            (presets, callbacks, continuous),
-            wall0=wall0,
-            stop=stop,
-            progress=progress,
-            observer_thread=observer_thread,
-        )
-    finally:
-        if own_stop:
-            stop.restore()
+        while True:
+            next(run)
+    except StopIteration as done:
+        return done.value
 
 
 def _drive(
-    sol: Solution,
-    stepper: Any,
-    record: _Recorder,
+    plan: _Plan,
     observers: list,
-    times: np.ndarray,
-    callbacks: tuple[list, list, list],
     *,
-    wall0: float,
     stop: StopRequest,
     progress: bool | str,
     observer_thread: bool,
-) -> Solution:
-    """The driver loop of :func:`solve`, from the observers' start to their finish.
-    ``callbacks`` are the preset times (time, callback index), the callbacks and the
-    continuous callbacks' components."""
+    live: Any = None,
+) -> Generator[None, None, Solution]:
+    """The driver loop of :func:`solve` and :func:`~granplug.ode.init`, from the observers'
+    start to their finish: a generator, which returns the solution. Stepping one step at a
+    time with ``live`` (an :class:`~granplug.ode.integrator.ODEIntegrator`), it pauses after
+    each step (``yield``) and then takes the integrator's requests (a new state, termination)
+    before the next."""
+    sol, stepper, record, times = plan.sol, plan.stepper, plan.record, plan.times
+    presets, callbacks, continuous = plan.presets, plan.callbacks, plan.continuous
+    step_mode = plan.step_mode
     prob, p = sol.prob, sol.p
-    presets, callbacks, continuous = callbacks
     t0, t1 = prob.tspan
     n = prob.u0.size
     started: list = []  # the observers whose on_start ran: those that get on_finish
     deliver: Delivery | None = None
     bar = None
     t = t0
-    retcode, message = "Success", ""
+    retcode, message = ReturnCode.Success, ""
     try:
         for obs in observers:
             _call(obs, "on_start", prob, sol=sol)
             started.append(obs)
         stepper.reset(t0, prob.u0)
-        batch = _Batch.make(stepper, n)
+        batch = None if step_mode else _Batch.make(stepper, n)
         threaded = observer_thread and batch is not None and bool(observers)
         if threaded:
             batch.buffers = 2  # the observers read one block while the integrator fills the other
@@ -214,14 +447,48 @@ def _drive(
             record.save(t0, prob.u0)
             i = 1
             deliver.sample(t0, prob.u0)
+        elif plan.save_everystep:
+            record.save(t0, prob.u0)
+            deliver.sample(t0, prob.u0)
+        one_step = interpolate = None
+        if step_mode:
+            one_step = getattr(stepper, "step", None)
+            interpolate = getattr(stepper, "interpolate", None)
+            if interpolate is None and i < len(times):
+                # no interpolant: the integrator stops at every saved time instead
+                extra = {(float(ts), -1) for ts in times[i:]} - set(presets)
+                presets[:] = sorted(set(presets) | extra)
+        for cb in callbacks:
+            if isinstance(cb, SavingCallback) and (cb.save_start or t0 in (cb.saveat or ())):
+                cb.save(t0, prob.u0, p)
+        u_now = prob.u0
         j = 0  # next preset
         last_root: dict[int, float] = {}
         root_tol = 1e-10 * (t1 - t0)
+        paused = False
         while t < t1:
+            if live is not None:
+                if paused:  # after each step: the caller's turn
+                    live._pause(t, u_now, record)
+                    yield
+                paused = True
+                if live._terminate_now:
+                    retcode = ReturnCode.Terminated
+                    _save_last(record, t, u_now)
+                    break
+                if live._new_u is not None:
+                    u_now, live._new_u = live._new_u, None
+                    stepper.reset(t, u_now)
+                    sol.segments.append((t, copy.deepcopy(p)))
             if stop:  # SIGINT or SIGTERM: end here, at a sample, as after a failure
                 break
             tstop = presets[j][0] if j < len(presets) else t1
-            if batch is not None and i < len(times) and times[i] <= tstop:
+            if step_mode:
+                if one_step is not None:
+                    res = one_step(tstop)
+                else:  # a stepper without one-step mode: a step is one advance
+                    res = stepper.advance(min(times[i], tstop) if i < len(times) else tstop, tstop)
+            elif batch is not None and i < len(times) and times[i] <= tstop:
                 # the samples up to the next stop, in one compiled loop (no Python per sample)
                 end = min(int(np.searchsorted(times, tstop, side="right")), i + batch.rows)
                 out = record.block(end - i, batch)
@@ -239,10 +506,21 @@ def _drive(
                 tout = min(times[i], tstop) if i < len(times) else tstop
                 res = stepper.advance(tout, tstop)
             if res.status == "fail":
-                retcode, message = "Failure", res.message
+                retcode, message = failure_code(res.message), res.message
                 t = max(t, float(res.t))  # where the integrator gave up
                 break
             t = res.t
+            u_now = res.u
+            if step_mode and interpolate is not None:
+                # the samples asked for within this step, from the step's interpolant
+                while i < len(times) and times[i] <= t:
+                    ts = float(times[i])
+                    u_s = res.u if ts == t else interpolate(ts)
+                    record.save(ts, u_s)
+                    deliver.sample(ts, u_s)
+                    i += 1
+                    if bar is not None:
+                        bar.update(ts)
             if res.status == "root":
                 # after a restart at an event, the same zero can be found again a rounding
                 # error later: that is not a new crossing
@@ -255,37 +533,65 @@ def _drive(
                     cb, comp = continuous[k]
                     integ.info = {}
                     before = integ.u.copy()
+                    index = comp
                     if isinstance(cb, VectorContinuousCallback):
                         cb.affect(integ, comp)
                     else:
-                        cb.affect(integ)
+                        cb.fire(integ, comp)
+                        index = cb.event_index(comp)
                     _event(
-                        sol, deliver, Event(t, cb.name, comp, integ.info, before, integ.u.copy())
+                        sol, deliver, Event(t, cb.name, index, integ.info, before, integ.u.copy())
                     )
                 if integ.terminated:
                     record.save(t, integ.u)
-                    retcode = "Terminated"
+                    retcode = ReturnCode.Terminated
                     break
                 stepper.reset(t, integ.u)
+                u_now = integ.u
                 sol.segments.append((t, copy.deepcopy(p)))
                 continue
-            if i < len(times) and t >= times[i]:
+            if not step_mode or interpolate is None:
+                if i < len(times) and t >= times[i]:
+                    record.save(t, res.u)
+                    deliver.sample(t, res.u)
+                    i += 1
+                    if bar is not None:
+                        bar.update(t)
+            if step_mode and plan.save_everystep and (not record.count or _last_t(record) != t):
                 record.save(t, res.u)
                 deliver.sample(t, res.u)
-                i += 1
                 if bar is not None:
                     bar.update(t)
             if j < len(presets) and t >= presets[j][0]:
-                integ = Integrator(t=t, u=np.array(res.u), p=p)
+                integ = None
                 while j < len(presets) and presets[j][0] <= t:
-                    cb = callbacks[presets[j][1]]
+                    k = presets[j][1]
+                    j += 1
+                    if k < 0:  # a bare tstop
+                        continue
+                    cb = callbacks[k]
+                    if isinstance(cb, SavingCallback):
+                        cb.save(t, res.u if integ is None else integ.u, p)
+                        continue
+                    if integ is None:
+                        integ = Integrator(t=t, u=np.array(res.u), p=p)
                     integ.info = {}
                     before = integ.u.copy()
                     cb.affect(integ)
                     _event(sol, deliver, Event(t, cb.name, 0, integ.info, before, integ.u.copy()))
-                    j += 1
-                stepper.reset(t, integ.u)
-                sol.segments.append((t, copy.deepcopy(p)))
+                if integ is not None:
+                    stepper.reset(t, integ.u)
+                    u_now = integ.u
+                    sol.segments.append((t, copy.deepcopy(p)))
+            if step_mode:
+                for cb in plan.every_step:
+                    cb.save(t, u_now, p)
+                if plan.discrete:
+                    u_now, ended = _discrete(plan, deliver, t, u_now)
+                    if ended:
+                        _save_last(record, t, u_now)
+                        retcode = ReturnCode.Terminated
+                        break
         deliver.drain()  # the observers have seen every sample before they finish
     except BaseException as err:
         # whatever raised (an observer, the user's right-hand side or callback, a signal's
@@ -300,9 +606,11 @@ def _drive(
             deliver.close()
         if bar is not None:
             bar.close(t)
-        failed = "Interrupted" if isinstance(err, KeyboardInterrupt) else "Failure"
+        failed = (
+            ReturnCode.Interrupted if isinstance(err, KeyboardInterrupt) else ReturnCode.Failure
+        )
         why = str(err) if isinstance(err, ObserverError) else f"{type(err).__name__}: {err}"
-        _finish(sol, record, stepper, wall0, failed, why, t)
+        _finish(sol, record, stepper, plan.wall0, failed, why, t)
         _close(stepper)
         for obs in started:  # the first error is the one reported
             with contextlib.suppress(Exception):
@@ -322,9 +630,9 @@ def _drive(
         bar.close(t)  # the bar ends where the run did
     if stop:
         # asked to stop, in the middle or during the last batch: said so, never dropped
-        was = f" (the solver had failed: {message})" if retcode == "Failure" else ""
-        retcode, message = "Interrupted", f"interrupted by {stop.name}{was}"
-    _finish(sol, record, stepper, wall0, retcode, message, t)
+        was = "" if retcode.successful else f" (the solver had failed: {message})"
+        retcode, message = ReturnCode.Interrupted, f"interrupted by {stop.name}{was}"
+    _finish(sol, record, stepper, plan.wall0, retcode, message, t)
     _close(stepper)
     stopped_before = bool(stop)
     failure: ObserverError | None = None
@@ -355,6 +663,44 @@ def _drive(
     return sol
 
 
+def _discrete(plan: _Plan, deliver: Delivery, t: float, u: np.ndarray) -> tuple[Any, bool]:
+    """The discrete callbacks after a step at ``(t, u)``: each whose condition holds runs its
+    affect; the stepper restarts when one changed the state. Returns the state and whether
+    one terminated the run."""
+    sol, p = plan.sol, plan.sol.p
+    integ = None
+    for cb in plan.discrete:
+        current = u if integ is None else integ.u
+        if not cb.condition(t, current, p):
+            continue
+        if integ is None:
+            integ = Integrator(t=t, u=np.array(u), p=p)
+        integ.info = {}
+        before = integ.u.copy()
+        cb.affect(integ)
+        _event(sol, deliver, Event(t, cb.name, 0, integ.info, before, integ.u.copy()))
+    if integ is None:
+        return u, False
+    if integ.terminated:
+        return integ.u, True
+    changed = integ.modified if integ.modified is not None else not np.array_equal(integ.u, u)
+    if changed:
+        plan.stepper.reset(t, integ.u)
+        sol.segments.append((t, copy.deepcopy(p)))
+        return integ.u, False
+    return u, False
+
+
+def _last_t(record: _Recorder) -> float:
+    return record.saved_t[-1] if record.saved_t else float("nan")
+
+
+def _save_last(record: _Recorder, t: float, u: np.ndarray) -> None:
+    """Save ``(t, u)`` as the last sample of a terminated run, unless saved there already."""
+    if not record.count or _last_t(record) != t:
+        record.save(t, u)
+
+
 def _with_p(prob: ODEProblem, p: Any) -> ODEProblem:
     return remake(prob, p=p)
 
@@ -366,8 +712,12 @@ class _Recorder:
 
     def save(self, t: float, u: np.ndarray) -> None:
         if self.keep:
-            if self.count == len(self.store):  # a terminal event adds one last sample
-                self.store = np.concatenate([self.store, u[None, :]])
+            if self.count == len(self.store):
+                # a terminal event adds one last sample, saving every step many: the store
+                # doubles (and is cut to what it holds at the end)
+                grown = np.empty((max(1, 2 * len(self.store)), self.store.shape[1]))
+                grown[: self.count] = self.store[: self.count]
+                self.store = grown
             else:
                 self.store[self.count] = u
             self.saved_t.append(t)
@@ -412,6 +762,8 @@ class _Recorder:
 
 def _finish(sol, record, stepper, wall0, retcode, message, t) -> None:
     sol.t, sol.u = record.arrays()
+    if sol.save_idxs is not None:
+        sol.u = np.array(sol.u[:, sol.save_idxs])  # a copy: the whole states are let go
     sol.retcode, sol.message, sol.t_reached = retcode, message, float(t)
     dense_output = getattr(stepper, "dense_output", None)
     sol.dense = dense_output() if dense_output is not None else None
@@ -534,9 +886,11 @@ def _event_function(callbacks: list) -> tuple[list, EventFunction | None]:
     parts: list[tuple[Any, int, int]] = []
     for cb in callbacks:
         if isinstance(cb, ContinuousCallback):
-            parts.append((cb, len(slots), 1))
-            slots.append((cb, 0))
-            dirs.append(cb.direction)
+            # one component, or (affect_neg) one per direction that has an affect
+            for comp, direction in enumerate(cb.slots()):
+                parts.append((cb, len(slots), 1))
+                slots.append((cb, comp))
+                dirs.append(direction)
         elif isinstance(cb, VectorContinuousCallback):
             parts.append((cb, len(slots), cb.n))
             slots.extend((cb, k) for k in range(cb.n))

@@ -216,7 +216,7 @@ def test_a_failure_reports_where_the_integrator_stopped():
     sol = solve(
         prob, "cvode-adams", saveat=[0.0, 10.0], max_num_steps=5, max_step=1e-3, progress=False
     )
-    assert sol.retcode == "Failure"
+    assert sol.retcode == "MaxIters" and not sol.success  # the step cap (was "Failure")
     # five steps of at most 1 ms each, then the step cap: t_reached ≤ 5 ms
     assert 0.0 < sol.t_reached <= 5 * 1e-3 * (1 + 1e-12) and list(sol.t) == [0.0]
     assert sol.message

@@ -213,7 +213,7 @@ def test_log_to_stderr_leaves_the_logger_as_it_was():
 def test_cvode_error_lines_become_the_failures_message(capfd):
     prob = ODEProblem(oscillator, np.array([1.0, 0.0]), (0.0, 100.0), np.array([1.0]))
     sol = granplug.solve(prob, "cvode-adams", max_num_steps=5, progress=False)
-    assert sol.retcode == "Failure"
+    assert sol.retcode == "MaxIters"
     # SUNDIALS' own line ("[ERROR][rank 0][.../cvode.c:...][CVode] At t = ...") is not printed
     captured = capfd.readouterr()
     assert "CVode" not in captured.err and "mxstep" not in captured.err

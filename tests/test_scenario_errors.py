@@ -150,7 +150,7 @@ def test_solver_failure_reports_time_and_keeps_samples(tmp_path, capsys):
     assert list(data["t"][:3]) == [0.0, 1e-6, 2e-6]
     assert data["velocity"].shape[1:] == (37, 2)
     metrics = json.loads((out / "metrics.json").read_text())
-    assert metrics["retcode"] == "Failure"
+    assert metrics["retcode"] == "MaxIters"  # the step cap
     assert 2e-6 <= metrics["t_reached"] < 1e-5
 
 

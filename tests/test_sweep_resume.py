@@ -76,7 +76,7 @@ def test_a_failed_row_says_how_far_its_run_got(tmp_path):
     rows = rows_of(tmp_path / "out")
     assert [r["status"] for r in rows] == ["failed"] * 3 and len(res.failed) == 3
     for row in rows:
-        assert row["retcode"] == "Failure"
+        assert row["retcode"] == "MaxIters"  # the step cap
         assert 0 < float(row["t_reached"]) < 2e-5
         assert row["error"].startswith("SolverError: ")
         assert row["error"].endswith(f"(integration reached t = {float(row['t_reached']):.6g} s)")

@@ -10,6 +10,8 @@ from typing import Any
 
 import numpy as np
 
+from .keywords import OPTION_ALIASES, SOLVE_KEYWORDS, TOLERANCE_ALIASES, tolerance_names
+
 
 @dataclass(frozen=True)
 class ODEFunction:
@@ -137,7 +139,12 @@ def remake(prob: Any, **changes: Any) -> Any:
     :meth:`granplug.physics.system.System.ode_problem` does: they depend on the span and the
     strike speed) gets them made again when ``tspan`` or ``u0`` change, unless ``kwargs`` is
     given too; its other ``kwargs`` are kept. Without ``tolerances`` they are kept as they
-    were."""
+    were.
+
+    Any keyword of :func:`~granplug.ode.solve` (``saveat``, ``tstops``, ``abstol``, ``reltol``,
+    ``maxiters``, ``dtmax``, ``dt``, ...; not ``callback``, a field) given to ``remake``
+    goes into the copy's ``kwargs``, replacing an entry there of the same meaning (``abstol``
+    replaces ``atol``), as Julia's ``remake(prob; kwargs...)`` does."""
     if not isinstance(prob, ODEProblem):
         own = getattr(prob, "remake", None)
         if callable(own):
@@ -145,11 +152,22 @@ def remake(prob: Any, **changes: Any) -> Any:
         raise TypeError(
             f"remake takes an ODEProblem or a problem with its own remake, not {prob!r}"
         )
-    unknown = set(changes) - {f.name for f in dataclasses.fields(ODEProblem)}
+    fields = {f.name for f in dataclasses.fields(ODEProblem)}
+    # solve's keywords (Julia's names too: remake(prob, abstol=1e-10)) go into kwargs
+    solving = set(SOLVE_KEYWORDS) | set(TOLERANCE_ALIASES) | set(OPTION_ALIASES)
+    keywords = {k: changes.pop(k) for k in list(changes) if k not in fields and k in solving}
+    unknown = set(changes) - fields
     if unknown:
-        raise TypeError(f"remake got unknown fields {sorted(unknown)}")
+        raise TypeError(
+            f"remake got unknown fields {sorted(unknown)} (fields: {', '.join(sorted(fields))}; "
+            f"or any keyword of solve)"
+        )
     new = dataclasses.replace(prob, **changes)
     redo = ("tspan" in changes or "u0" in changes) and "kwargs" not in changes
     if redo and new.tolerances is not None:
         new = dataclasses.replace(new, kwargs={**prob.kwargs, **new.tolerances(new)})
+    if keywords:
+        keywords = tolerance_names(keywords, "remake")
+        kept = {k: v for k, v in new.kwargs.items() if TOLERANCE_ALIASES.get(k, k) not in keywords}
+        new = dataclasses.replace(new, kwargs={**kept, **keywords})
     return new

@@ -34,6 +34,7 @@ from .callbacks import (
 )
 from .delivery import Delivery
 from .interrupt import StopRequest
+from .keywords import OPTION_ALIASES, SOLVE_KEYWORDS, TOLERANCE_ALIASES, tolerance_names
 from .problem import ODEProblem, remake
 from .progress import phase
 from .progress import progress_bar as _progress_bar
@@ -167,25 +168,6 @@ def solve(
             stop.restore()
 
 
-# solve's own keywords, besides the algorithm's options
-SOLVE_KEYWORDS = (
-    "saveat",
-    "callback",
-    "rtol",
-    "atol",
-    "observers",
-    "save_samples",
-    "progress",
-    "dense",
-    "observer_thread",
-    "stop",
-    "tstops",
-    "save_idxs",
-    "save_everystep",
-)
-# Julia's names of solve's keywords, and of the algorithm options they stand for
-TOLERANCE_ALIASES = {"abstol": "atol", "reltol": "rtol"}
-OPTION_ALIASES = {"maxiters": "max_num_steps", "dtmax": "max_step", "dt": "first_step"}
 # solve keywords that a problem's kwargs may hold (the others belong to the call)
 _PROBLEM_KEYWORDS = ("saveat", "callback", "dense", "tstops", "save_idxs", "save_everystep")
 
@@ -208,8 +190,8 @@ def _plan(
                 given["callback"] = [value, given["callback"]]
             elif given[name] is None or (name == "dense" and given[name] is False):
                 given[name] = value
-    opts = _tolerance_names(opts, "the problem's kwargs")
-    call = _tolerance_names(dict(alg_options), "solve")
+    opts = tolerance_names(opts, "the problem's kwargs")
+    call = tolerance_names(dict(alg_options), "solve")
     for name in ("rtol", "atol"):
         if name in call:
             if given[name] is not None:
@@ -224,9 +206,11 @@ def _plan(
     atol_v = opts.pop("atol", 1e-9)
     _check_tolerances(rtol_v, atol_v)
     cls = get_algorithm(alg or "cvode-adams") if isinstance(alg, str) or alg is None else None
-    declared = (cls or type(alg)).options
-    opts = _option_names(opts, declared, cls or alg)
-    alg_options = _option_names(alg_options, declared, cls or alg)
+    # an algorithm that declares no options (a duck-typed one) gets them as they are
+    declared = getattr(cls or type(alg), "options", None)
+    if declared is not None:
+        opts = _option_names(opts, declared, cls or alg)
+        alg_options = _option_names(alg_options, declared, cls or alg)
     if cls is not None:
         alg = cls(**{**opts, **alg_options})
     elif alg_options or opts:
@@ -336,17 +320,6 @@ class _Plan:
 
 def _alias_of(name: str) -> str:
     return next(k for k, v in TOLERANCE_ALIASES.items() if v == name)
-
-
-def _tolerance_names(opts: dict, where: str) -> dict:
-    """``opts`` with Julia's abstol/reltol under granplug's names; both of one is an error."""
-    out = dict(opts)
-    for julia, ours in TOLERANCE_ALIASES.items():
-        if julia in out:
-            if ours in out:
-                raise TypeError(f"{where} got both {ours} and {julia}: give one")
-            out[ours] = out.pop(julia)
-    return out
 
 
 def _option_names(opts: dict, declared: dict, alg: Any) -> dict:
@@ -718,8 +691,7 @@ class _Recorder:
                 grown = np.empty((max(1, 2 * len(self.store)), self.store.shape[1]))
                 grown[: self.count] = self.store[: self.count]
                 self.store = grown
-            else:
-                self.store[self.count] = u
+            self.store[self.count] = u
             self.saved_t.append(t)
         else:
             self.store[0] = u

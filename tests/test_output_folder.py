@@ -570,7 +570,8 @@ def test_the_lock_is_released_on_every_way_out(tmp_path, faulty, how):
         pass
     if how != "refused":  # and the outputs say how the run ended
         metrics = json.loads((out / "metrics.json").read_text())
-        retcode = {ObserverError: "Failure", SolverError: "Failure", Interrupted: "Interrupted"}
+        # the solver's failure here is its step cap (max_num_steps = 2)
+        retcode = {ObserverError: "Failure", SolverError: "MaxIters", Interrupted: "Interrupted"}
         assert metrics["retcode"] == retcode.get(expected, "Success")
 
 

@@ -330,3 +330,20 @@ def test_the_integrator_solves_to_the_end():
     sol = integ.solve()
     assert sol.retcode == "Success"
     np.testing.assert_allclose(sol.u[:, 0], np.cos(sol.t), atol=1e-8)
+
+
+def test_scikit_sundae_steps_one_step_at_a_time_too():
+    sol = solve(
+        DECAY,
+        "sksundae-adams",
+        save_everystep=True,
+        saveat=[0.5, 1.5],
+        tstops=[1.0],
+        dtmax=0.1,
+        rtol=1e-9,
+        atol=1e-12,
+        progress=False,
+    )
+    assert len(sol.t) > 20 and np.all(np.diff(sol.t) <= 0.1 * (1 + 1e-12))
+    assert {0.5, 1.0, 1.5} <= set(sol.t.tolist())  # stopped exactly there (no interpolant)
+    np.testing.assert_allclose(sol.u[:, 0], np.exp(-sol.t), atol=1e-8)

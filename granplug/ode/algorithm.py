@@ -54,6 +54,11 @@ class Stepper(Protocol):
     # Optional, for solve(..., dense=True): keep_dense() before the first reset, and
     # dense_output() -> granplug.ode.dense.DenseOutput after the run (a new segment at each
     # reset). A stepper without them refuses dense output.
+    #
+    # Optional, for stepping one step at a time (granplug.ode.init, save_everystep, discrete
+    # callbacks): step(tstop) -> StepResult, one internal step not past tstop ("ok" at its
+    # end, "root", "fail"), and interpolate(t) -> the state at t within the last step. Without
+    # step a step is one advance; without interpolate the saved times become stop times.
 
 
 class Algorithm:

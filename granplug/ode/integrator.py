@@ -13,8 +13,9 @@ once (the native CVODE in ``CV_ONE_STEP`` mode, the scipy solvers): a step ends 
 integrator's error control put it, or exactly at a tstop (a preset time, ``tstops``,
 ``add_tstop``, a ``SavingCallback``'s time, t1). A continuous callback's event inside a step
 is handled within it (the step then ends at the event). Samples asked for with ``saveat``
-are interpolated within each step, as ``solve`` saves them. An algorithm without a one-step
-mode (``sksundae-*``) takes one advance to the next saved time or tstop per step. The
+are interpolated within each step, as ``solve`` saves them; a stepper without ``interpolate``
+(``sksundae-*``) stops exactly at each of them instead. A stepper without a one-step mode
+(no ``step(tstop)``) takes one advance to the next saved time or tstop per step. The
 discrete callbacks (``DiscreteCallback``, ``TerminateSteadyState``) are checked after every
 step.
 

@@ -265,6 +265,20 @@ class _Stepper:
             return StepResult(float(res.t), res.y, "root", roots)
         return StepResult(float(res.t), res.y, "ok")
 
+    def step(self, tstop):
+        """One internal CVODE step (scikit-sundae's "onestep") without passing ``tstop``."""
+        res = self.solver.step(tstop, method="onestep", tstop=tstop)
+        self._last = res
+        return self._result(res)
+
+    def _result(self, res):
+        if res.status < 0:
+            return StepResult(float(res.t), res.y, "fail", message=f"CVODE: {res.message}")
+        if res.status == 2:  # CV_ROOT_RETURN
+            roots = tuple(int(k) for k in np.nonzero(res.i_events[-1])[0])
+            return StepResult(float(res.t), res.y, "root", roots)
+        return StepResult(float(res.t), res.y, "ok")
+
     def _bank(self):
         # CVodeReInit zeroes CVODE's counters: add them up across restarts.
         if self._last is not None:

@@ -347,3 +347,26 @@ def test_scikit_sundae_steps_one_step_at_a_time_too():
     assert len(sol.t) > 20 and np.all(np.diff(sol.t) <= 0.1 * (1 + 1e-12))
     assert {0.5, 1.0, 1.5} <= set(sol.t.tolist())  # stopped exactly there (no interpolant)
     np.testing.assert_allclose(sol.u[:, 0], np.exp(-sol.t), atol=1e-8)
+
+
+def test_a_step_that_shrinks_to_nothing_is_dt_less_than_min():
+    # u' = u² from 1 blows up at t = 1 (u = 1/(1 - t)): scipy's step falls below the spacing
+    # of the numbers there
+    def blow(t, u, du, p):
+        du[0] = u[0] * u[0]
+
+    sol = solve(ODEProblem(blow, [1.0], (0.0, 2.0)), "scipy-rk45", progress=False)
+    assert sol.retcode is ReturnCode.DtLessThanMin and not sol.success
+    assert sol.t_reached == pytest.approx(1.0, abs=1e-4)
+    # CVODE says it took too many steps getting there
+    cv = solve(ODEProblem(blow, [1.0], (0.0, 2.0)), maxiters=2000, progress=False)
+    assert cv.retcode is ReturnCode.MaxIters and cv.t_reached == pytest.approx(1.0, abs=1e-4)
+
+
+@pytest.mark.parametrize("alg", STEPPING)
+def test_a_saving_callback_sees_the_oscillators_energy_kept(alg):
+    energy = SavedValues()
+    cb = SavingCallback(lambda t, u, p: 0.5 * (u[0] ** 2 + u[1] ** 2), energy)
+    sol = solve(OSC, alg, callback=cb, rtol=1e-11, atol=1e-13, progress=False)
+    assert len(energy) == sol.stats["steps"] + 1 > 20
+    np.testing.assert_allclose(energy.saveval, 0.5, atol=1e-8)  # x² + v² = 1 all along

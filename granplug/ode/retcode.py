@@ -7,6 +7,9 @@ Each code is a ``str`` (``ReturnCode.Success == "Success"``), so code comparing
 from __future__ import annotations
 
 import enum
+from typing import Any
+
+import numpy as np
 
 
 class ReturnCode(enum.StrEnum):
@@ -41,6 +44,7 @@ class ReturnCode(enum.StrEnum):
 _FAILURES = (
     ("CV_TOO_MUCH_WORK", ReturnCode.MaxIters),
     ("too much work", ReturnCode.MaxIters),
+    ("after 'max_num_steps'", ReturnCode.MaxIters),  # scikit-sundae's words
     ("CV_ERR_FAILURE", ReturnCode.DtLessThanMin),
     ("step size is less than", ReturnCode.DtLessThanMin),
     ("CV_CONV_FAILURE", ReturnCode.ConvergenceFailure),
@@ -48,8 +52,11 @@ _FAILURES = (
 )
 
 
-def failure_code(message: str) -> ReturnCode:
-    """The code of an integrator failure said by ``message`` (``Failure`` when unknown)."""
+def failure_code(message: str, u: Any = None) -> ReturnCode:
+    """The code of an integrator failure said by ``message`` (``Failure`` when unknown);
+    ``Unstable`` when the state ``u`` where it gave up holds a NaN or an infinity."""
+    if u is not None and not np.all(np.isfinite(u)):
+        return ReturnCode.Unstable
     low = message.lower()
     for key, code in _FAILURES:
         if key.lower() in low:

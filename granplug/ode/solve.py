@@ -479,7 +479,7 @@ def _drive(
                 tout = min(times[i], tstop) if i < len(times) else tstop
                 res = stepper.advance(tout, tstop)
             if res.status == "fail":
-                retcode, message = failure_code(res.message), res.message
+                retcode, message = failure_code(res.message, res.u), res.message
                 t = max(t, float(res.t))  # where the integrator gave up
                 break
             t = res.t

@@ -21,6 +21,7 @@ from granplug.ode import (
     SavingCallback,
     TerminateSteadyState,
     UnknownKeywordError,
+    VectorContinuousCallback,
     add_tstop,
     init,
     remake,
@@ -370,3 +371,31 @@ def test_a_saving_callback_sees_the_oscillators_energy_kept(alg):
     sol = solve(OSC, alg, callback=cb, rtol=1e-11, atol=1e-13, progress=False)
     assert len(energy) == sol.stats["steps"] + 1 > 20
     np.testing.assert_allclose(energy.saveval, 0.5, atol=1e-8)  # x² + v² = 1 all along
+
+
+def test_a_vector_callbacks_affect_neg_runs_on_each_components_downcrossings():
+    def two(t, u, du, p):
+        """Two oscillators, x1 = cos t and x2 = cos 2t."""
+        du[:2] = u[2:]
+        du[2:] = -np.array([1.0, 4.0]) * u[:2]
+
+    seen = []
+    cb = VectorContinuousCallback(
+        lambda out, t, u, p: out.__setitem__(slice(None), u[:2]),
+        lambda i, k: seen.append(("up", k, i.t)),
+        2,
+        affect_neg=lambda i, k: seen.append(("down", k, i.t)),
+    )
+    prob = ODEProblem(two, [1.0, 1.0, 0.0, 0.0], (0.0, 4.0))
+    sol = solve(prob, callback=cb, rtol=1e-10, atol=1e-12, progress=False)
+    # cos 2t falls through 0 at π/4, rises at 3π/4, falls at 5π/4; cos t falls at π/2
+    expected = [
+        ("down", 1, math.pi / 4),
+        ("down", 0, math.pi / 2),
+        ("up", 1, 3 * math.pi / 4),
+        ("down", 1, 5 * math.pi / 4),
+    ]
+    assert [(s, k) for s, k, _ in seen] == [(s, k) for s, k, _ in expected]
+    np.testing.assert_allclose([t for *_, t in seen], [t for *_, t in expected], rtol=1e-7)
+    assert [e.index for e in sol.events] == [1, 0, 1, 1]
+    assert [e.info["crossing"] for e in sol.events] == ["down", "down", "up", "down"]

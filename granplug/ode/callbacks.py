@@ -105,21 +105,67 @@ class ContinuousCallback:
 class VectorContinuousCallback:
     """``n`` conditions at once: ``condition(out, t, u, p)`` fills ``out`` (n,); when component
     ``k`` crosses zero, ``affect(integrator, k)`` runs. ``direction`` is one int or n ints.
-    ``native``: as for :class:`ContinuousCallback`, the n conditions compiled."""
+    ``native``: as for :class:`ContinuousCallback`, the n conditions compiled.
+
+    ``affect_neg`` (Julia's ``affect_neg!``): given, ``affect(integrator, k)`` runs where
+    component k rises through zero and ``affect_neg(integrator, k)`` where it falls; either may
+    be None; ``direction`` must then be 0. The event's ``index`` is k either way, and its
+    ``info["crossing"]`` says "up" or "down"."""
 
     condition: Callable[[np.ndarray, float, np.ndarray, Any], None]
-    affect: Callable[[Integrator, int], None]
+    affect: Callable[[Integrator, int], None] | None
     n: int
     direction: int | tuple[int, ...] = 0
     name: str = "event"
     native: Any = None  # the condition compiled (granplug.ode.native.Condition), optional
+    affect_neg: Any = field(default=_SAME, repr=False)
+
+    def __post_init__(self) -> None:
+        if self.split and self.direction != 0:
+            raise ValueError(
+                "give either direction or affect_neg: with affect_neg, affect runs on "
+                "upcrossings and affect_neg on downcrossings"
+            )
+
+    @property
+    def split(self) -> bool:
+        """Whether up- and downcrossings have affects of their own (``affect_neg`` given)."""
+        return self.affect_neg is not _SAME
+
+    def _sides(self) -> list[int]:
+        """The directions looked for when split: +1 (affect), -1 (affect_neg), each given."""
+        return [d for d, fn in ((1, self.affect), (-1, self.affect_neg)) if fn is not None]
 
     def directions(self) -> list[int]:
+        """The direction of each root component: n of them, or n per side when split (the
+        rising components first)."""
+        if self.split:
+            return [d for d in self._sides() for _ in range(self.n)]
         d = self.direction
         dirs = [d] * self.n if isinstance(d, int) else list(d)
         if len(dirs) != self.n or any(x not in (-1, 0, 1) for x in dirs):
             raise ValueError(f"direction must be -1, 0 or 1 for each of {self.n} conditions")
         return dirs
+
+    def evaluate(self, out: np.ndarray, t: float, u: np.ndarray, p: Any) -> None:
+        """Fill ``out`` (one value per root component) with the conditions."""
+        self.condition(out[: self.n], t, u, p)
+        for side in range(1, len(out) // self.n):
+            out[side * self.n : (side + 1) * self.n] = out[: self.n]
+
+    def fire(self, integrator: Integrator, comp: int) -> None:
+        """Run the affect of root component ``comp``."""
+        if not self.split:
+            if self.affect is not None:
+                self.affect(integrator, comp)
+            return
+        up = self._sides()[comp // self.n] == 1
+        integrator.info.setdefault("crossing", "up" if up else "down")
+        (self.affect if up else self.affect_neg)(integrator, comp % self.n)
+
+    def event_index(self, comp: int) -> int:
+        """The ``Event.index`` of root component ``comp``: the condition's k."""
+        return comp % self.n
 
 
 @dataclass(frozen=True)

@@ -506,12 +506,8 @@ def _drive(
                     cb, comp = continuous[k]
                     integ.info = {}
                     before = integ.u.copy()
-                    index = comp
-                    if isinstance(cb, VectorContinuousCallback):
-                        cb.affect(integ, comp)
-                    else:
-                        cb.fire(integ, comp)
-                        index = cb.event_index(comp)
+                    cb.fire(integ, comp)
+                    index = cb.event_index(comp)
                     _event(
                         sol, deliver, Event(t, cb.name, index, integ.info, before, integ.u.copy())
                     )
@@ -864,19 +860,25 @@ def _event_function(callbacks: list) -> tuple[list, EventFunction | None]:
                 slots.append((cb, comp))
                 dirs.append(direction)
         elif isinstance(cb, VectorContinuousCallback):
-            parts.append((cb, len(slots), cb.n))
-            slots.extend((cb, k) for k in range(cb.n))
-            dirs.extend(cb.directions())
+            vdirs = cb.directions()  # n, or n per side with affect_neg
+            parts.append((cb, len(slots), len(vdirs)))
+            slots.extend((cb, k) for k in range(len(vdirs)))
+            dirs.extend(vdirs)
     if not slots:
         return slots, None
     # one compiled condition can serve CVODE directly; several would need a compiled
     # dispatcher over them, and then the Python g below is used
     native = parts[0][0].native if len(parts) == 1 else None
+    first = parts[0][0]
+    if isinstance(first, VectorContinuousCallback) and len(slots) != first.n:
+        native = None  # a vector condition doubled for affect_neg: the Python g copies it
 
     def g(t, u, out, p):
         for cb, start, width in parts:
             if width == 1 and isinstance(cb, ContinuousCallback):
                 out[start] = cb.condition(t, u, p)
+            elif cb.split:
+                cb.evaluate(out[start : start + width], t, u, p)
             else:
                 cb.condition(out[start : start + width], t, u, p)
 

@@ -399,3 +399,14 @@ def test_a_vector_callbacks_affect_neg_runs_on_each_components_downcrossings():
     np.testing.assert_allclose([t for *_, t in seen], [t for *_, t in expected], rtol=1e-7)
     assert [e.index for e in sol.events] == [1, 0, 1, 1]
     assert [e.info["crossing"] for e in sol.events] == ["down", "down", "up", "down"]
+
+
+def test_callbacks_pickle_and_copy_with_their_affect_neg_unset():
+    import copy
+    import pickle
+
+    plain = ContinuousCallback(math.cos, print)
+    for again in (pickle.loads(pickle.dumps(plain)), copy.deepcopy(plain)):
+        assert not again.split and again.slots() == [0]
+    split = ContinuousCallback(math.cos, None, affect_neg=print)
+    assert pickle.loads(pickle.dumps(split)).slots() == [-1]

@@ -37,7 +37,19 @@ class Integrator:
         self.modified = bool(modified)
 
 
-_SAME = object()  # ContinuousCallback's affect_neg when not given: the one affect, both ways
+class _Same:
+    """A callback's ``affect_neg`` when not given: the one ``affect`` for both directions.
+    One instance, which pickles and copies as itself (a problem's callbacks go to Dask
+    workers, and solve deep-copies them)."""
+
+    def __reduce__(self) -> str:
+        return "_SAME"
+
+    def __repr__(self) -> str:
+        return "<same as affect>"
+
+
+_SAME = _Same()
 
 
 @dataclass(frozen=True)

@@ -410,3 +410,44 @@ def test_callbacks_pickle_and_copy_with_their_affect_neg_unset():
         assert not again.split and again.slots() == [0]
     split = ContinuousCallback(math.cos, None, affect_neg=print)
     assert pickle.loads(pickle.dumps(split)).slots() == [-1]
+
+
+@pytest.mark.parametrize("alg", STEPPING)
+def test_events_are_found_when_stepping_one_step_at_a_time(alg):
+    # the bouncing ball again, saving every step: the impacts stay where they are
+    e = 0.8
+
+    def bounce(integrator):
+        integrator.u[1] = -e * integrator.u[1]
+
+    cb = ContinuousCallback(lambda t, u, p: u[0], None, affect_neg=bounce)
+    prob = ODEProblem(fall, [1.0, 0.0], (0.0, 2.5))
+    sol = solve(prob, alg, callback=cb, save_everystep=True, rtol=1e-11, atol=1e-12)
+    t1 = math.sqrt(2 * 1.0 / G)
+    impacts = [t1 * (1 + sum(2 * e**k for k in range(1, m + 1))) for m in range(4)]
+    np.testing.assert_allclose([ev.t for ev in sol.events], impacts, rtol=1e-8)
+    assert np.all(sol.u[:, 0] >= -1e-9)  # never below the floor at a saved step
+    # between impacts the height is the free fall's, from the last bounce
+    k = int(np.searchsorted(sol.t, 0.5 * (impacts[1] + impacts[2])))
+    tb, vb = impacts[1], e * e * G * t1  # the second bounce and the speed it leaves with
+    dt = sol.t[k] - tb
+    assert sol.u[k, 0] == pytest.approx(vb * dt - 0.5 * G * dt * dt, abs=1e-8)
+
+
+def test_the_integrators_observers_see_its_samples():
+    class Recorder:
+        def __init__(self):
+            self.t, self.u, self.finished = [], [], 0
+
+        def on_sample(self, t, u):
+            self.t.append(t)
+            self.u.append(u[0])
+
+        def on_finish(self, solution):
+            self.finished += 1
+
+    rec = Recorder()
+    integ = init(DECAY, saveat=0.5, rtol=1e-10, atol=1e-12, observers=[rec])
+    sol = integ.solve()
+    assert rec.t == [0.0, 0.5, 1.0, 1.5, 2.0] == sol.t.tolist() and rec.finished == 1
+    np.testing.assert_allclose(rec.u, np.exp(-np.array(rec.t)), atol=1e-9)

@@ -61,6 +61,7 @@ DEFAULT_PLUGINS = (
     "granplug_plugins.solvers.native_cvode",
     "granplug_plugins.solvers.cvode",
     "granplug_plugins.solvers.scipy_ivp",
+    "granplug_plugins.solvers.native_rk",
     "granplug_plugins.observers.energy",
     "granplug_plugins.observers.front",
     "granplug_plugins.observers.snapshots",

@@ -345,10 +345,13 @@ def zero_jtimes(v, jv, t, y, fy, ud, tmp):
 class Condition(NamedTuple):
     """The compiled form of an event condition: ``cfunc`` with CVODE's root signature
     (CVRootFn) filling the same values as the callback's Python ``condition``, from
-    parameters of numba type ``params_type`` in user data."""
+    parameters of numba type ``params_type`` in user data; ``g``, optionally, the same
+    conditions as a numba function ``g(t, u, out, p)`` for the integrators that locate events
+    on their own interpolant (:mod:`granplug.ode.rk`)."""
 
     cfunc: Any
     params_type: Any
+    g: Any = None
 
     def __reduce__(self):
         return _nothing, ()  # as Callbacks: the Python condition serves after unpickling

@@ -130,6 +130,16 @@ _DATA_TYPE = KernelDataType(list(_FIELD_TYPES.items()))
 DATA_TYPE = _DATA_TYPE  # numba's type of every KernelData (what CVODE's callbacks read)
 
 
+@nb.njit(cache=True, nogil=True)
+def freeze_conditions(t, u, out, p):
+    """The moving walls' freeze conditions (``granplug.physics.system._freeze_walls``, the
+    kernels' ``cvode_freeze``) as a numba function of the kernel data ``p``: each wall's
+    displacement, or 1 once it is frozen (zero inverse mass)."""
+    for k in range(p.mwall_dof.shape[0]):
+        dof = p.mwall_dof[k]
+        out[k] = u[dof] if p.inv_mass[dof] > 0.0 else 1.0
+
+
 @nb.njit(cache=True)
 def _new_data(
     inv_mass,

@@ -19,7 +19,15 @@ from scipy.spatial import cKDTree
 from ..ode import ODEFunction, ODEProblem, PresetTimeCallback, VectorContinuousCallback
 from ..ode.callbacks import CallbackSet
 from .geometry import CONTACT_SKIN, TOUCH, Corner, Edge, Geometry, bead_pairs
-from .kernels import KernelArrays, KernelData, Kernels, compile_kernels, pack, pair_chunks
+from .kernels import (
+    KernelArrays,
+    KernelData,
+    Kernels,
+    compile_kernels,
+    freeze_conditions,
+    pack,
+    pair_chunks,
+)
 from .laws import PairLaw, PairTangentialLaw, WallLaw, WallTangentialLaw
 from .materials import Material
 
@@ -578,6 +586,15 @@ class KernelFunction(ODEFunction):
 
     kernels: Kernels | None = field(default=None, repr=False, compare=False)
 
+    def second_order(self, p) -> tuple[int, bool]:
+        """``(nq, velocity_dependent)`` for the solvers of second-order problems
+        (``verlet``, ``symplectic4``): the state is ``[q, dq/dt, works...]`` with ``nq``
+        coordinates (``p``'s inverse masses), and the accelerations depend on the velocities
+        when a law is dissipative or tangential (the state then also holds their work)."""
+        k = self.kernels
+        dependent = k is None or k.n_work > 0
+        return int(np.asarray(p.inv_mass).shape[0]), bool(dependent)
+
     def __reduce__(self):
         k = self.kernels
         mine = (self.f, self.jvp, self.pack, self.native)
@@ -620,6 +637,13 @@ class _FreezeCondition:
     @property
     def params_type(self):
         return self.kernels.cvode.params_type
+
+    @property
+    def g(self):
+        """The same conditions as a numba function ``g(t, u, out, p)`` (p the packed kernel
+        data), for the integrators that locate events on their own interpolant
+        (:mod:`granplug.ode.rk`)."""
+        return freeze_conditions
 
 
 def _freeze_walls(walls: tuple | list, nq: int, kernels: Kernels) -> VectorContinuousCallback:

@@ -56,14 +56,16 @@ def _no_events(t, u, out, p):  # pragma: no cover - compiled
     pass
 
 
-@nb.njit(nogil=True, inline="always")
+@nb.njit(nogil=True, cache=True)
 def _horner(coef, deg, x, out):
+    """out = Σ_j coef[j] x^j, by Horner's rule one contiguous pass per power."""
     n = out.shape[0]
     for a in range(n):
-        v = coef[deg, a]
-        for j in range(deg - 1, -1, -1):
-            v = v * x + coef[j, a]
-        out[a] = v
+        out[a] = coef[deg, a]
+    for j in range(deg - 1, -1, -1):
+        row = coef[j]
+        for a in range(n):
+            out[a] = out[a] * x + row[a]
 
 
 @nb.njit(nogil=True, cache=True)
@@ -123,6 +125,21 @@ def _find_root(g, p, coef, deg, t_hi, h, ta, ga, gb, dirs, ybuf, gbuf, cnt):
 
 
 @nb.njit(nogil=True, cache=True)
+def _combine(out, base, h, w, m, k):
+    """out = base + h Σ_{j < m} w_j k_j, one contiguous pass per nonzero weight (SIMD)."""
+    n = out.shape[0]
+    if out is not base:
+        for a in range(n):
+            out[a] = base[a]
+    for j in range(m):
+        c = h * w[j]
+        if c != 0.0:
+            row = k[j]
+            for a in range(n):
+                out[a] += c * row[a]
+
+
+@nb.njit(nogil=True, cache=True)
 def _norm(err, y0, y1, rtol, atol):
     s = 0.0
     n = err.shape[0]
@@ -141,14 +158,17 @@ def _rk_coef(y, k, h, dmat, nz, coef):
     for a in range(n):
         coef[0, a] = y[a]
     for j in range(1, deg + 1):
+        out = coef[j]
         for a in range(n):
-            v = 0.0
-            for q in range(nz[j, 0], nz[j, 1]):
-                v += dmat[q, j] * k[q, a]
-            coef[j, a] = h * v
+            out[a] = 0.0
+        for q in range(nz[j, 0], nz[j, 1]):
+            c = h * dmat[q, j]
+            if c != 0.0:
+                row = k[q]
+                for a in range(n):
+                    out[a] += c * row[a]
 
 
-@nb.njit(nogil=True, cache=True)
 def rk_batch(f, g, p, tab, rtol, atol, ctl, y, work, coef, st, cnt, gb, gstart, dirs, times, start,
              stop, tstop, out_t, out_u, hist, dense):  # fmt: skip
     """Samples at ``times[start:stop]`` into ``out_t`` and the rows of ``out_u``, stepping an
@@ -244,27 +264,16 @@ def rk_batch(f, g, p, tab, rtol, atol, ctl, y, work, coef, st, cnt, gb, gstart, 
             for si in range(1, s):
                 if fsal and si == s - 1:
                     break
-                for a in range(n):
-                    v = 0.0
-                    for j in range(si):
-                        v += a_m[si, j] * k[j, a]
-                    tmp[a] = y0[a] + h * v
+                _combine(tmp, y0, h, a_m[si], si, k)
                 f(t + c_v[si] * h, tmp, k[si], p)
                 cnt[NFEV] += 1
             # the new state, and for an FSAL method the last stage at it
-            for a in range(n):
-                v = 0.0
-                for j in range(s):
-                    v += b_v[j] * k[j, a]
-                tmp[a] = y0[a] + h * v
+            _combine(tmp, y0, h, b_v, s, k)
             if fsal:
                 f(t + h, tmp, k[s - 1], p)
                 cnt[NFEV] += 1
-            for a in range(n):
-                v = 0.0
-                for j in range(s):
-                    v += bt_v[j] * k[j, a]
-                ybuf[a] = h * v
+            ybuf[:] = 0.0
+            _combine(ybuf, ybuf, h, bt_v, s, k)
             err = _norm(ybuf, y0, tmp, rtol, atol)
             if err <= 1.0:
                 break
@@ -365,7 +374,6 @@ def _hermite_coef(y0, f0, y1, f1, h, coef):
         coef[3, a] = bb + 2.0 * aa
 
 
-@nb.njit(nogil=True, cache=True)
 def symplectic_batch(f, g, p, weights, dt, nq, y, work, coef, st, cnt, gb, gstart, dirs, times,
                      start, stop, tstop, out_t, out_u, hist, dense):  # fmt: skip
     """As :func:`rk_batch`, for a composition of velocity Verlet steps of ``weights`` × ``dt``
@@ -476,6 +484,27 @@ def symplectic_batch(f, g, p, weights, dt, nq, y, work, coef, st, cnt, gb, gstar
             _hermite_coef(y0, f0, y, f1, t_new - t, coef)
             st[COEF] = 1.0
             _keep(coef, t_new, t_new - t, hist)
+
+
+_COMPILED: dict = {}
+
+
+def compiled(loop, args: tuple):
+    """``loop`` (:func:`rk_batch` or :func:`symplectic_batch`) compiled for ``args``, its
+    first two (the problem's ``f`` and the event conditions ``g``) typed as first-class
+    functions ``(float64, float64[::1], float64[::1], p) -> none`` of the parameters' type:
+    one machine code for every problem whose parameters have that type, cached on disk, the
+    functions called through their addresses (each compiled for that signature on first
+    use)."""
+    types_ = [nb.typeof(a) for a in args[2:]]
+    key = (loop, tuple(types_))
+    fn = _COMPILED.get(key)
+    if fn is None:
+        arr = nb.types.float64[::1]
+        ftype = nb.types.FunctionType(nb.types.none(nb.types.float64, arr, arr, types_[0]))
+        sig = (ftype, ftype, *types_)
+        fn = _COMPILED[key] = nb.njit(sig, nogil=True, cache=True)(loop)
+    return fn
 
 
 # --- the steppers ---------------------------------------------------------------------------
@@ -659,11 +688,12 @@ class RKStepper(_NativeStepper):
         )
 
     def _batch(self, times, start, stop, tstop, out_t, out_u, hist):
-        return rk_batch(
+        args = (
             self.f, self.g, self.p, self._tab, self.rtol, self.atol, self._ctl, self.y,
             self.work, self.coef, self.st, self.cnt, self.gb, self.gstart, self.dirs, times,
             start, stop, tstop, out_t, out_u, hist, self.history is not None,
         )  # fmt: skip
+        return compiled(rk_batch, args)(*args)
 
 
 class SymplecticStepper(_NativeStepper):
@@ -707,11 +737,12 @@ class SymplecticStepper(_NativeStepper):
         self.nq = int(nq)
 
     def _batch(self, times, start, stop, tstop, out_t, out_u, hist):
-        return symplectic_batch(
+        args = (
             self.f, self.g, self.p, self.weights, self.dt, self.nq, self.y, self.work,
             self.coef, self.st, self.cnt, self.gb, self.gstart, self.dirs, times, start, stop,
             tstop, out_t, out_u, hist, self.history is not None,
         )  # fmt: skip
+        return compiled(symplectic_batch, args)(*args)
 
 
 def _crossed_py(ga: float, gb: float, d: int) -> bool:

@@ -1,0 +1,398 @@
+"""The native explicit RK and symplectic solvers (``tsit5``, ``bs3``, ``verlet``,
+``symplectic4``: granplug.ode.rk), checked against independent facts: the order conditions of
+their published tableaux, the observed order of convergence on a problem with a closed form,
+the paper's equations written again with numpy and integrated by scipy's DOP853
+(tests/independent.py), CVODE's root finding of the interior striker's freezes, energy
+conservation, and the samples every observer receives."""
+
+from __future__ import annotations
+
+import math
+
+import numba as nb
+import numpy as np
+import pytest
+from conftest import hexagon_dict
+from independent import STEEL, hexagon, reference_velocities, worst_error
+from test_native_cvode import interior_problem
+
+import granplug
+from granplug.app.scenario import scenario_from_dict
+from granplug.ode import ODEFunction, ODEProblem, solve
+from granplug.ode.registry import get_algorithm
+from granplug.ode.tableaux import VERLET, YOSHIDA4, tableau
+
+ADAPTIVE = ("tsit5", "bs3")
+SYMPLECTIC = ("verlet", "symplectic4")
+ORDERS = {"tsit5": 5, "bs3": 3, "verlet": 2, "symplectic4": 4}
+
+
+# --- the tableaux ---------------------------------------------------------------------------
+def _conditions(a, c, w):
+    """Residuals of the order conditions of orders 1..5 (1, 1, 2, 4, 9 trees) for weights w;
+    ``w`` may be a function of θ's power: returns a list per order."""
+    ac = a @ c
+    ac2 = a @ c**2
+    aac = a @ ac
+    return {
+        1: [w.sum() - 1],
+        2: [w @ c - 1 / 2],
+        3: [w @ c**2 - 1 / 3, w @ ac - 1 / 6],
+        4: [w @ c**3 - 1 / 4, w @ (c * ac) - 1 / 8, w @ ac2 - 1 / 12, w @ aac - 1 / 24],
+        5: [
+            w @ c**4 - 1 / 5,
+            w @ (c**2 * ac) - 1 / 10,
+            w @ (ac**2) - 1 / 20,
+            w @ (c * ac2) - 1 / 15,
+            w @ (a @ c**3) - 1 / 20,
+            w @ (c * aac) - 1 / 30,
+            w @ (a @ (c * ac)) - 1 / 40,
+            w @ (a @ ac2) - 1 / 60,
+            w @ (a @ aac) - 1 / 120,
+        ],
+    }
+
+
+@pytest.mark.parametrize("name", ADAPTIVE)
+def test_tableaux_satisfy_the_order_conditions_of_their_pair(name):
+    tab = tableau(name)
+    a, b, c = tab.a, tab.b, tab.c
+    assert np.allclose(a.sum(axis=1), c, atol=1e-14)  # the row-sum condition
+    assert np.all(np.triu(a) == 0)  # explicit
+    if tab.fsal:
+        np.testing.assert_array_equal(a[-1], b)
+    bhat = b - tab.btilde
+    conds, conds_hat = _conditions(a, c, b), _conditions(a, c, bhat)
+    for order in range(1, tab.order + 1):
+        assert np.max(np.abs(conds[order])) < 1e-13, (name, order)
+    for order in range(1, tab.embedded + 1):
+        assert np.max(np.abs(conds_hat[order])) < 1e-13, (name, order)
+    # and no more: b̂ fails at the next order, b (below order 5) too
+    assert np.max(np.abs(conds_hat[tab.embedded + 1])) > 1e-6
+    if tab.order < 5:
+        assert np.max(np.abs(conds[tab.order + 1])) > 1e-6
+
+
+@pytest.mark.parametrize(("name", "order"), [("tsit5", 4), ("bs3", 3)])
+def test_continuous_extensions_have_their_order_at_every_theta(name, order):
+    """b_i(θ) satisfies the order conditions of the step θh (θ^k/γ for a tree of order k) up
+    to its order, is 0 at θ = 0 and b at θ = 1."""
+    tab = tableau(name)
+    a, c = tab.a, tab.c
+    for th in (0.0, 0.17, 0.5, 0.83, 1.0):
+        w = tab.theta @ th ** np.arange(tab.degree + 1)
+        ac = a @ c
+        conds = [
+            (w.sum(), th),
+            (w @ c, th**2 / 2),
+            (w @ c**2, th**3 / 3),
+            (w @ ac, th**3 / 6),
+            (w @ c**3, th**4 / 4),
+            (w @ (c * ac), th**4 / 8),
+            (w @ (a @ c**2), th**4 / 12),
+            (w @ (a @ ac), th**4 / 24),
+        ]
+        k = {1: 1, 2: 2, 3: 4, 4: 8}[order]
+        for got, want in conds[:k]:
+            assert got == pytest.approx(want, abs=1e-13), (name, th)
+        if th == 1.0:
+            np.testing.assert_allclose(w, tab.b, atol=1e-14)
+        if th == 0.0:
+            assert np.all(w == 0)
+    d = tab.interpolant_at_end()  # the same polynomials in s = θ − 1
+    for th in (0.3, 0.9):
+        np.testing.assert_allclose(
+            d @ (th - 1) ** np.arange(tab.degree + 1),
+            tab.theta @ th ** np.arange(tab.degree + 1),
+            atol=1e-13,
+        )
+
+
+def test_the_symplectic_compositions_are_consistent_and_fourth_order():
+    assert VERLET.sum() == 1.0
+    assert YOSHIDA4.sum() == pytest.approx(1.0, abs=1e-15)
+    assert np.sum(YOSHIDA4**3) == pytest.approx(0.0, abs=1e-14)  # kills the h³ error term
+    np.testing.assert_array_equal(YOSHIDA4, YOSHIDA4[::-1])  # symmetric: even order
+
+
+# --- a closed form ----------------------------------------------------------------------------
+@nb.njit
+def _oscillator(t, u, du, p):
+    du[0] = u[1]
+    du[1] = -p[0] * u[0]
+
+
+@nb.njit
+def _pendulum(t, u, du, p):
+    du[0] = u[1]
+    du[1] = -p[0] * math.sin(u[0])
+
+
+@nb.njit
+def _cos_condition(t, u, out, p):
+    out[0] = u[0]
+
+
+OMEGA = 2.0
+
+
+def _oscillator_problem(t1=10.0):
+    return ODEProblem(ODEFunction(_oscillator), np.array([1.0, 0.0]), (0.0, t1), np.array([4.0]))
+
+
+def _closed_form(t):
+    return np.stack([np.cos(OMEGA * t), -OMEGA * np.sin(OMEGA * t)], axis=-1)
+
+
+def _fixed_step_run(name, h, prob, **kw):
+    if name in SYMPLECTIC:
+        return solve(prob, name, dt=h, nq=1, progress=False, **kw)
+    # an error test that always passes and steps capped at h: a fixed-step run
+    return solve(prob, name, max_step=h, rtol=1e3, atol=1e3, progress=False, **kw)
+
+
+@pytest.mark.parametrize("name", ADAPTIVE + SYMPLECTIC)
+def test_observed_order_of_convergence_on_the_harmonic_oscillator(name):
+    prob = _oscillator_problem()
+    hs = [0.1, 0.05] if name != "bs3" else [0.05, 0.025]
+    errs = []
+    for h in hs:
+        sol = _fixed_step_run(name, h, prob)
+        assert sol.retcode == "Success"
+        errs.append(np.max(np.abs(sol.u[-1] - _closed_form(10.0))))
+    observed = math.log2(errs[0] / errs[1])
+    assert abs(observed - ORDERS[name]) < 0.35, (name, errs, observed)
+
+
+@pytest.mark.parametrize("name", ADAPTIVE)
+def test_tolerance_is_met_and_samples_do_not_change_the_steps(name):
+    prob = _oscillator_problem()
+    sparse = solve(prob, name, saveat=[10.0], rtol=1e-8, atol=1e-10, progress=False)
+    dense = solve(prob, name, saveat=1e-3, rtol=1e-8, atol=1e-10, progress=False)
+    # the samples are interpolated inside the steps, never stepped onto
+    assert dense.stats["nfev"] == sparse.stats["nfev"]
+    assert dense.stats["steps"] == sparse.stats["steps"]
+    np.testing.assert_array_equal(dense.u[-1], sparse.u[-1])
+    assert len(dense.t) == 10_001
+    err = np.max(np.abs(dense.u - _closed_form(dense.t)))
+    assert err < (3e-6 if name == "bs3" else 1e-7)
+
+
+@pytest.mark.parametrize("name", ADAPTIVE + SYMPLECTIC)
+def test_dense_output_between_steps_converges_at_the_interpolants_order(name):
+    """The step's interpolant halfway through each step: its error falls at least at the
+    interpolant's order (Tsit5 4, the Hermite cubics 3) as the step halves."""
+    prob = _oscillator_problem(2.0)
+    errs = []
+    for h in (0.1, 0.05):
+        sol = _fixed_step_run(name, h, prob, dense=True, saveat=[2.0])
+        ts = np.arange(0.5 * h, 2.0 - h, h)  # midpoints of the steps, away from the start
+        errs.append(np.max(np.abs(sol.dense(ts) - _closed_form(ts))))
+        # a sample at a step's end is the step's value
+        np.testing.assert_allclose(sol.dense(np.array([2.0]))[0], sol.u[-1], rtol=0, atol=1e-15)
+    order = math.log2(errs[0] / errs[1])
+    assert order > {"tsit5": 3.7, "bs3": 2.7, "verlet": 1.8, "symplectic4": 2.7}[name], errs
+
+
+@pytest.mark.parametrize("name", SYMPLECTIC)
+def test_symplectic_energy_error_stays_bounded_over_100_ms(name):
+    """A pendulum of 1 kHz (amplitude 1 rad) for 100 ms, 100 periods: the energy error
+    oscillates, it does not drift (an explicit RK's at the same cost grows steadily)."""
+    w2 = (2 * math.pi * 1000.0) ** 2
+    prob = ODEProblem(ODEFunction(_pendulum), np.array([1.0, 0.0]), (0.0, 0.1), np.array([w2]))
+    dt = {"verlet": 1e-5, "symplectic4": 2e-5}[name]
+    sol = solve(prob, name, dt=dt, nq=1, saveat=1e-5, progress=False)
+    assert sol.retcode == "Success"
+    energy = 0.5 * sol.u[:, 1] ** 2 + w2 * (1.0 - np.cos(sol.u[:, 0]))
+    e0 = energy[0]
+    dev = np.abs(energy - e0) / e0
+    first, last = dev[: len(dev) // 10].max(), dev[-len(dev) // 10 :].max()
+    assert dev.max() < {"verlet": 2e-3, "symplectic4": 2e-5}[name]
+    assert last < 1.5 * first  # no growth from the first 10 ms to the last
+    # Tsit5 at a loose tolerance, for contrast: its energy error grows from start to end
+    rk = solve(prob, "tsit5", rtol=1e-4, atol=1e-6, saveat=1e-5, progress=False)
+    e_rk = np.abs(0.5 * rk.u[:, 1] ** 2 + w2 * (1.0 - np.cos(rk.u[:, 0])) - e0) / e0
+    assert e_rk[-len(e_rk) // 10 :].max() > 3 * e_rk[: len(e_rk) // 10].max()
+
+
+# --- the crystal ------------------------------------------------------------------------------
+@pytest.fixture(scope="module")
+def small_hexagon():
+    """Hexagon of 4 beads per edge (37 beads), struck at the top, 0.4 ms."""
+    return scenario_from_dict(hexagon_dict(4, v0=0.4, t_end=4e-4)).build_system()
+
+
+@pytest.fixture(scope="module")
+def independent_velocities():
+    times = np.linspace(0.0, 4e-4, 9)
+    x, walls, top = hexagon(4)
+    return times, x, reference_velocities(x, [STEEL] * len(x), walls, top, (0.0, -1.0), 0.4, times)
+
+
+@pytest.mark.parametrize(
+    ("name", "options"),
+    [
+        ("tsit5", {"rtol": 1e-11}),
+        ("bs3", {"rtol": 1e-9}),
+        ("verlet", {"dt": 2.5e-9}),
+        ("symplectic4", {"dt": 2e-8}),
+    ],
+)
+def test_the_crystal_follows_the_independent_equations(
+    small_hexagon, independent_velocities, name, options
+):
+    """Within 1e-6 of the paper's equations written again with numpy and integrated by DOP853
+    (whose own error is 1.7e-8: tests/test_native_cvode.py)."""
+    times, x, v_ref = independent_velocities
+    prob = small_hexagon.ode_problem((0.0, 4e-4), rtol=options.pop("rtol", 1e-6))
+    sol = solve(prob, name, saveat=times, progress=False, **options)
+    assert sol.retcode == "Success" and sol.stats["python_callbacks"] == 0
+    assert worst_error(small_hexagon, sol, x, v_ref) <= 1e-6
+
+
+def test_verlet_keeps_the_crystals_energy_without_drift(small_hexagon):
+    prob = small_hexagon.ode_problem((0.0, 2e-3))
+    sol = solve(prob, "verlet", dt=2e-8, saveat=1e-5, progress=False)
+    e = small_hexagon.total_energy(sol.u)
+    dev = np.abs(e - e[0]) / e[0]
+    assert dev.max() < 1e-4
+    assert dev[-20:].max() < 2 * dev[20:40].max() + 1e-12
+
+
+@pytest.mark.parametrize(
+    ("name", "options", "tol"),
+    [
+        ("tsit5", {"rtol": 1e-10}, 1e-9),
+        ("bs3", {"rtol": 1e-9}, 1e-8),
+        ("verlet", {"dt": 1e-8}, 1e-9),
+        ("symplectic4", {"dt": 5e-8}, 1e-9),
+    ],
+)
+def test_interior_freezes_located_on_the_interpolant_match_cvode(name, options, tol):
+    system, prob = interior_problem(5, 1.5e-3, rtol=1e-11)
+    ref = solve(prob, "cvode-adams", saveat=[prob.tspan[1]], progress=False)
+    t_ref = np.array(sorted(e.t for e in ref.events if e.name == "freeze"))
+    assert len(t_ref) == 6
+    rtol = options.pop("rtol", None)
+    if rtol is not None:
+        prob = system.ode_problem(prob.tspan, rtol=rtol)
+    sol = solve(prob, name, saveat=[prob.tspan[1]], progress=False, **options)
+    assert sol.retcode == "Success", sol.message
+    freezes = sorted((e for e in sol.events if e.name == "freeze"), key=lambda e: e.t)
+    assert len(freezes) == 6  # every wall comes back once and freezes there
+    np.testing.assert_allclose([e.t for e in freezes], t_ref, rtol=0, atol=tol)
+    for e in freezes:  # the wall's displacement at the located time is (nearly) zero
+        dof = system.moving_walls[e.info["wall"]].dof if hasattr(system, "moving_walls") else None
+        if dof is not None:
+            assert abs(e.u_before[dof]) < 1e-12
+    assert sol.stats["python_callbacks"] == 0
+
+
+def test_dense_output_through_events_matches_the_samples():
+    system, prob = interior_problem(5, 1.5e-3, rtol=1e-9)
+    times = np.linspace(0.0, 1.5e-3, 31)
+    sol = solve(prob, "tsit5", saveat=times, dense=True, progress=False)
+    assert len(sol.events) >= 6
+    # the dense output at the sample times is what the samples were (interpolated alike)
+    np.testing.assert_allclose(sol.dense(times[1:]), sol.u[1:], rtol=0, atol=1e-14)
+
+
+class _Batches:
+    def __init__(self):
+        self.ts, self.sizes = [], []
+
+    def on_samples(self, ts, us):
+        self.ts.extend(ts.tolist())
+        self.sizes.append(len(ts))
+        self.last = us[-1].copy()
+
+
+class _Single:
+    def __init__(self):
+        self.ts = []
+
+    def on_sample(self, t, u):
+        self.ts.append(t)
+
+
+@pytest.mark.parametrize(("name", "options"), [("tsit5", {}), ("verlet", {"dt": 2e-8})])
+def test_observers_get_every_sample_in_compiled_batches(name, options):
+    system, prob = interior_problem(5, 1.5e-3, rtol=1e-8)
+    times = np.linspace(0.0, 1.5e-3, 601)
+    batches, single = _Batches(), _Single()
+    sol = solve(prob, name, saveat=times, observers=[batches, single], progress=False, **options)
+    assert sol.retcode == "Success" and len(sol.events) == 6
+    np.testing.assert_array_equal(batches.ts, times)
+    np.testing.assert_array_equal(single.ts, times)
+    np.testing.assert_array_equal(sol.t, times)
+    np.testing.assert_array_equal(batches.last, sol.u[-1])
+    assert max(batches.sizes) > 1  # whole batches, not one sample at a time
+
+
+# --- what they refuse -------------------------------------------------------------------------
+def test_symplectic_methods_refuse_velocity_dependent_forces():
+    sc = scenario_from_dict(
+        {
+            "basin": {"shape": "hexagon", "size": 3},
+            "contact": {
+                "law": "hertz-viscoelastic",
+                "wall_law": "wall-hertz-viscoelastic",
+                "damping": 3e5,
+            },
+            "strikers": [{"kind": "single", "edge": "top", "v0": 0.4}],
+            "run": {"t_end": 1e-4},
+        }
+    )
+    system = sc.build_system()
+    prob = system.ode_problem((0.0, 1e-4))
+    for name in SYMPLECTIC:
+        with pytest.raises(ValueError, match="depend on the velocities"):
+            solve(prob, name, dt=1e-8, progress=False)
+    # the general methods take it
+    assert solve(prob, "tsit5", progress=False).retcode == "Success"
+
+
+def test_what_the_native_methods_refuse():
+    osc = _oscillator_problem()
+    with pytest.raises(granplug.errors.ScenarioError, match="required"):
+        solve(osc, "verlet", nq=1, progress=False)  # no dt
+    with pytest.raises(ValueError, match="second-order"):
+        solve(osc, "verlet", dt=0.1, progress=False)  # no nq, and the problem does not say
+    with pytest.raises(ValueError, match="state must be"):
+        solve(osc, "verlet", dt=0.1, nq=2, progress=False)
+
+    def python_rhs(t, u, du, p):
+        du[0] = u[1]
+        du[1] = -u[0]
+
+    py = ODEProblem(python_rhs, np.array([1.0, 0.0]), (0.0, 1.0))
+    with pytest.raises(ValueError, match="numba function"):
+        solve(py, "tsit5", progress=False)
+    cb = granplug.ode.ContinuousCallback(lambda t, u, p: u[0], lambda integ: None)
+    with pytest.raises(ValueError, match="compiled conditions"):
+        solve(osc, "tsit5", callback=cb, progress=False)
+
+
+def test_a_compiled_condition_of_ones_own_is_located():
+    """A user's event with a numba condition (Condition.g): u = cos 2t crosses zero downwards
+    at π/4 and 5π/4; the events terminate nothing and are found on the interpolant."""
+    from granplug.ode.native import Condition
+
+    cb = granplug.ode.ContinuousCallback(
+        lambda t, u, p: u[0],
+        lambda integ: None,
+        direction=-1,
+        native=Condition(None, None, _cos_condition),
+    )
+    prob = _oscillator_problem(4.0)
+    for name, kw in [("tsit5", {"rtol": 1e-10, "atol": 1e-12}), ("verlet", {"dt": 1e-3, "nq": 1})]:
+        sol = solve(prob, name, callback=cb, progress=False, **kw)
+        np.testing.assert_allclose(
+            [e.t for e in sol.events], [math.pi / 4, 5 * math.pi / 4], atol=1e-7
+        )
+
+
+def test_the_solvers_are_registered_and_cvode_stays_the_default():
+    for name in ADAPTIVE + SYMPLECTIC:
+        assert get_algorithm(name).name == name
+    assert solve(_oscillator_problem(), progress=False).alg == "cvode-adams"

@@ -151,8 +151,13 @@ def _norm(err, y0, y1, rtol, atol):
 
 
 @nb.njit(nogil=True, cache=True)
-def _rk_coef(y, k, h, dmat, nz, coef):
-    """The step's interpolant as powers of s: coef[0] = y1, coef[j] = h Σ_i D[i, j] k_i."""
+def _rk_coef(f, p, y, y0, tmp, k, t, h, a_m, c_v, s, dmat, nz, coef, cnt):
+    """The interpolant of the step from ``(t, y0)`` to ``y`` as powers of s: coef[0] = y1,
+    coef[j] = h Σ_i D[i, j] k_i, after computing the interpolant's own stages (from s on)."""
+    for si in range(s, k.shape[0]):
+        _combine(tmp, y0, h, a_m[si], si, k)
+        f(t + c_v[si] * h, tmp, k[si], p)
+        cnt[NFEV] += 1
     n = y.shape[0]
     deg = coef.shape[0] - 1
     for a in range(n):
@@ -172,20 +177,21 @@ def _rk_coef(y, k, h, dmat, nz, coef):
 def rk_batch(f, g, p, tab, rtol, atol, ctl, y, work, coef, st, cnt, gb, gstart, dirs, times, start,
              stop, tstop, out_t, out_u, hist, dense):  # fmt: skip
     """Samples at ``times[start:stop]`` into ``out_t`` and the rows of ``out_u``, stepping an
-    explicit RK method (``tab`` = (a, b, btilde, c, D, nz, fsal)) from the state ``(st[T_HI],
-    y)``. Returns ``(k, flag)``: samples written and 0 (the last sample), 1 (``tstop``
-    reached), 2 (an event: ``work[-2]`` holds the state at ``st[T_RET]``), GROW (the dense
+    explicit RK method (``tab`` = (a, b, btilde, c, D, nz, fsal, stages)) from the state
+    ``(st[T_HI], y)``. Returns ``(k, flag)``: samples written and 0 (the last sample), 1
+    (``tstop`` reached), 2 (an event: the last row of ``work`` holds the state at
+    ``st[T_RET]``), GROW (the dense
     history is full), or a failure (< 0)."""
-    a_m, b_v, bt_v, c_v, dmat, nz, fsal = tab
+    a_m, b_v, bt_v, c_v, dmat, nz, fsal, s = tab
     safety, qmin, qmax, beta, expo, hmax, max_steps = ctl
-    s = b_v.shape[0]
+    big = b_v.shape[0]  # the step's s stages and the interpolant's own after them
     n = y.shape[0]
     deg = coef.shape[0] - 1
     m = gb.shape[0]
-    k = work[:s]
-    y0 = work[s]
-    tmp = work[s + 1]
-    ybuf = work[s + 2]
+    k = work[:big]
+    y0 = work[big]
+    tmp = work[big + 1]
+    ybuf = work[big + 2]
     gbuf = np.empty(0)  # replaced below when there are events
     gtmp = np.empty(0)
     if m > 0:
@@ -205,7 +211,7 @@ def rk_batch(f, g, p, tab, rtol, atol, ctl, y, work, coef, st, cnt, gb, gstart, 
                 g(t_hi, y, gtmp, p)
                 cnt[NGEV] += 1
                 if st[COEF] == 0:
-                    _rk_coef(y, k, h, dmat, nz, coef)
+                    _rk_coef(f, p, y, y0, tmp, k, t_hi - h, h, a_m, c_v, s, dmat, nz, coef, cnt)
                     st[COEF] = 1
                 root, troot = _find_root(
                     g, p, coef, deg, t_hi, h, st[T_CHK], gb, gtmp, dirs, ybuf, gbuf, cnt
@@ -215,7 +221,7 @@ def rk_batch(f, g, p, tab, rtol, atol, ctl, y, work, coef, st, cnt, gb, gstart, 
                     gb[:] = gtmp
             while i < stop and (times[i] < troot if root else times[i] <= t_hi):
                 if st[COEF] == 0:
-                    _rk_coef(y, k, h, dmat, nz, coef)
+                    _rk_coef(f, p, y, y0, tmp, k, t_hi - h, h, a_m, c_v, s, dmat, nz, coef, cnt)
                     st[COEF] = 1
                 if times[i] == t_hi:
                     out_u[kk, :] = y
@@ -313,7 +319,7 @@ def rk_batch(f, g, p, tab, rtol, atol, ctl, y, work, coef, st, cnt, gb, gstart, 
         if not fsal:
             st[FSAL_OK] = 0.0
         if dense:
-            _rk_coef(y, k, t_new - t, dmat, nz, coef)
+            _rk_coef(f, p, y, y0, tmp, k, t, t_new - t, a_m, c_v, s, dmat, nz, coef, cnt)
             st[COEF] = 1.0
             _keep(coef, t_new, t_new - t, hist)
 
@@ -655,7 +661,7 @@ class RKStepper(_NativeStepper):
                  qmax=10.0, beta=0.04, max_step=0.0, max_num_steps=1_000_000):  # fmt: skip
         self.name = method
         tab = self.tableau = tableaux.tableau(method)
-        self.rows = tab.stages + 3
+        self.rows = len(tab.b) + 3
         self.deg = tab.degree
         super().__init__(prob, events)
         d = tab.interpolant_at_end()
@@ -671,6 +677,7 @@ class RKStepper(_NativeStepper):
             np.ascontiguousarray(d),
             nz,
             bool(tab.fsal),
+            int(tab.stages),
         )
         self.rtol = float(rtol)
         a = np.asarray(atol, dtype=float)

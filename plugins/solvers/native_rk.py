@@ -7,6 +7,8 @@ the default.
   interpolant.
 - ``bs3``: Bogacki–Shampine 3(2), 4 stages (3 per step, FSAL), cubic Hermite interpolant; for
   loose tolerances.
+- ``vern6``: Verner's "efficient" 6(5), 9 stages (8 per step, FSAL), its 5th-order
+  interpolant (one more RHS call in a step that is interpolated); for tight tolerances.
 - ``verlet``: velocity Verlet (2nd order, symplectic), fixed step ``dt``, one RHS call per step.
 - ``symplectic4``: Forest–Ruth / Yoshida's 4th-order composition of three Verlet steps, fixed
   step ``dt``, three RHS calls per step.
@@ -69,6 +71,13 @@ class NativeBS3(NativeTsit5):
     )}  # fmt: skip
 
 
+class NativeVern6(NativeTsit5):
+    """Verner's efficient 6(5) pair with its 5th-order interpolant, for tight tolerances."""
+
+    name = "vern6"
+    method = "vern6"
+
+
 class NativeVerlet(Algorithm):
     """Velocity Verlet (kick–drift–kick), symplectic, 2nd order, at a fixed step ``dt``."""
 
@@ -105,5 +114,6 @@ class NativeSymplectic4(NativeVerlet):
 def register_solvers(register):
     register(NativeTsit5)
     register(NativeBS3)
+    register(NativeVern6)
     register(NativeVerlet)
     register(NativeSymplectic4)

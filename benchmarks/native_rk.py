@@ -1,29 +1,33 @@
-"""The native RK and symplectic solvers (tsit5, bs3, verlet, symplectic4) against the default
-cvode-adams on the paper's hexagon (331 beads, 2 ms, strike 0.4 m/s), as
-benchmarks/work_precision.py builds and scores it: each run's wall time (median of
-``--repeats``), RHS evaluations, velocity error against DOP853 at rtol 1e-12, and its floor
-(RHS evaluations × the kernel's time per call).
+"""The native RK and symplectic solvers (tsit5, bs3, vern6, verlet, symplectic4) against
+the default cvode-adams on the paper's hexagon (331 beads, 2 ms, strike 0.4 m/s), built and
+scored as benchmarks/work_precision.py does: each run's velocity error against DOP853 at rtol
+1e-12, its RHS evaluations, its wall time (median of ``--repeats``) and CPU time (the least of
+them), and its floor: RHS evaluations × the kernel's CPU time per call (the least of five
+loops), measured beside each run so that both see the same load on a shared machine.
 
-    python benchmarks/native_rk.py [--repeats 3]
+    python benchmarks/native_rk.py [--repeats 5]
 """
 
 from __future__ import annotations
 
 import argparse
 import statistics
+import time
 
 import numpy as np
 from scipy.integrate import solve_ivp
-from work_precision import compiled_fun, kernel_costs, make_case, velocity_error
+from work_precision import _rhs_loop, compiled_fun, make_case, time_at_error, velocity_error
 
 import granplug
 
+TOLS = [1e-6, 3e-7, 1e-7, 3e-8, 1e-8, 3e-9, 1e-9]
 RUNS = [
-    ("cvode-adams", {}, [1e-5, 1e-6, 1e-7, 1e-8]),
-    ("tsit5", {}, [1e-5, 1e-6, 1e-7, 1e-8]),
-    ("bs3", {}, [1e-4, 1e-5, 1e-6]),
-    ("verlet", {"dt": [4e-8, 2e-8, 1e-8]}, [None]),
-    ("symplectic4", {"dt": [2e-7, 1e-7, 5e-8]}, [None]),
+    ("cvode-adams", {}, TOLS),
+    ("tsit5", {}, TOLS),
+    ("vern6", {}, TOLS),
+    ("bs3", {}, [1e-5, 3e-6, 1e-6, 3e-7, 1e-7]),
+    ("verlet", {"dt": [3.2e-7, 1.6e-7, 8e-8, 4e-8]}, [None]),
+    ("symplectic4", {"dt": [1.6e-6, 1.2e-6, 8e-7, 4e-7, 2e-7]}, [None]),
 ]
 
 
@@ -40,10 +44,27 @@ def main() -> None:
         atol=s.default_atol(1e-12), t_eval=case.times,
     )  # fmt: skip
     case.ref = res.y.T
-    per_call = kernel_costs(case)["rhs"]
-    print(f"kernel: {per_call * 1e6:.2f} µs per RHS call")
-    print("| solver | rtol / dt | error | time (ms) | RHS evals | floor (ms) | time / floor |")
-    print("|---|---|---|---|---|---|---|")
+    half = granplug.solve(s.ode_problem((0, 1e-3)), saveat=[1e-3], progress=False)
+    y = np.array(half.u[-1])  # the kernel timed at the run's middle, as work_precision.py does
+
+    def per_call(n: int = 3000) -> float:
+        """The kernel's CPU time per call: the least of five loops of ``n`` calls."""
+        dy = np.zeros_like(y)
+        _rhs_loop(s.kernels.rhs, y, dy, s.data, 10)
+        best = np.inf
+        for _ in range(5):
+            c0 = time.process_time()
+            _rhs_loop(s.kernels.rhs, y, dy, s.data, n)
+            best = min(best, (time.process_time() - c0) / n)
+        return best
+
+    print(f"kernel: {per_call() * 1e6:.2f} µs per RHS call (CPU)")
+    print(
+        "| solver | rtol / dt | error | wall (ms) | CPU (ms) | RHS evals | floor (ms) "
+        "| wall / floor | CPU / floor |"
+    )
+    print("|---|---|---|---|---|---|---|---|---|")
+    rows: dict[str, list] = {}
     for name, opts, rtols in RUNS:
         dts = opts.get("dt", [None])
         for rtol in rtols:
@@ -51,20 +72,39 @@ def main() -> None:
                 kw = {} if dt is None else {"dt": dt}
                 prob = s.ode_problem((0.0, case.t_end), rtol=rtol or 1e-6)
                 granplug.solve(prob, name, saveat=case.times, progress=False, **kw)  # compile
-                times, sol = [], None
+                times, cpu, sol = [], [], None
                 for _ in range(args.repeats):
+                    c0 = time.process_time()
                     sol = granplug.solve(prob, name, saveat=case.times, progress=False, **kw)
+                    cpu.append(time.process_time() - c0)
                     times.append(sol.stats["wall_time"])
+                if sol.retcode != "Success":
+                    print(f"| {name} | {rtol or dt:g} | failed: {sol.message} |", flush=True)
+                    continue
                 wall = statistics.median(times)
+                cpu_time = min(cpu)
                 nfev = int(sol.p.calls[0])
-                floor = nfev * per_call
+                floor = nfev * per_call()  # measured beside the run, under the same load
                 err = velocity_error(case, sol.u)
                 label = f"dt {dt:g}" if dt is not None else f"rtol {rtol:g}"
+                rows.setdefault(name, []).append({"error": err, "time": cpu_time, "floor": floor})
                 print(
-                    f"| {name} | {label} | {err:.2e} | {wall * 1e3:.1f} | {nfev} | "
-                    f"{floor * 1e3:.1f} | {wall / floor:.2f} |",
+                    f"| {name} | {label} | {err:.2e} | {wall * 1e3:.1f} | {cpu_time * 1e3:.1f} "
+                    f"| {nfev} | {floor * 1e3:.1f} | {wall / floor:.2f} | {cpu_time / floor:.2f} |",
                     flush=True,
                 )
+    # CPU time and floor at the target errors, from the same fit as work_precision.py's
+    print(
+        "\n| solver | CPU at 1e-3 (ms) | floor at 1e-3 | ratio | CPU at 1e-4 (ms) | floor | ratio |"
+    )
+    print("|---|---|---|---|---|---|---|")
+    for name, rs in rows.items():
+        cells = []
+        for target in (1e-3, 1e-4):
+            t = time_at_error(rs, target)
+            f = time_at_error([{**r, "time": r["floor"]} for r in rs], target)
+            cells += [f"{t * 1e3:.0f}", f"{f * 1e3:.0f}", f"{t / f:.2f}"]
+        print(f"| {name} | " + " | ".join(cells) + " |")
 
 
 if __name__ == "__main__":

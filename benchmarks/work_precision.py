@@ -284,6 +284,15 @@ ENTRIES = [
     GranplugEntry("cvode Adams, atol scale 1", atol_scale=1.0),
     GranplugEntry("cvode Adams, atol scale 0.01", atol_scale=0.01),
     GranplugEntry(GRANPLUG_RK45, solver="scipy-rk45"),
+    # granplug's native explicit RK and symplectic methods (granplug.ode.rk); the fixed-step
+    # ones ignore rtol: one row each (min_rtol), at a step near 1e-3 / 1e-4 of error
+    GranplugEntry("granplug tsit5 (native, compiled loop)", solver="tsit5"),
+    GranplugEntry("granplug vern6 (native, compiled loop)", solver="vern6"),
+    GranplugEntry("granplug bs3 (native, compiled loop)", solver="bs3", min_rtol=1e-7),
+    GranplugEntry(
+        "granplug symplectic4, dt 4e-7", solver="symplectic4", options={"dt": 4e-7}, min_rtol=1e-4
+    ),
+    GranplugEntry("granplug verlet, dt 8e-8", solver="verlet", options={"dt": 8e-8}, min_rtol=1e-4),
     ScipyEntry("scipy RK45, numpy RHS", "RK45", True),
     ScipyEntry("scipy DOP853, numpy RHS", "DOP853", True),
     ScipyEntry("scipy LSODA, numpy RHS", "LSODA", True),

@@ -94,11 +94,6 @@ class NativeVerlet(Algorithm):
         ),
     }
 
-    def __init__(self, **options):
-        options.pop("rtol", None)  # a fixed-step method has no tolerances: a problem's
-        options.pop("atol", None)  # default ones are not options of it
-        super().__init__(**options)
-
     def stepper(self, prob, *, rtol, atol, events):
         return SymplecticStepper(prob, events=events, method=self.method, **self.opts)
 

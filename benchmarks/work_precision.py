@@ -225,6 +225,21 @@ class GranplugEntry:
 
 
 @dataclass(frozen=True)
+class FixedStepEntry(GranplugEntry):
+    """A fixed-step method (``verlet``, ``symplectic4``), rtol standing for its step: dt at
+    rtol 1e-4, times (rtol / 1e-4)^(1/order), so that its rows sweep the error as the others'."""
+
+    dt: float = 1e-7
+    order: int = 4
+    min_rtol: float = 1e-6
+
+    def run(self, case: Case, rtol: float, count: bool = False) -> dict:
+        step = self.dt * (rtol / 1e-4) ** (1.0 / self.order)
+        entry = GranplugEntry(self.label, self.solver, {**self.options, "dt": step})
+        return entry.run(case, rtol, count)
+
+
+@dataclass(frozen=True)
 class ScipyEntry:
     label: str
     method: str
@@ -284,15 +299,12 @@ ENTRIES = [
     GranplugEntry("cvode Adams, atol scale 1", atol_scale=1.0),
     GranplugEntry("cvode Adams, atol scale 0.01", atol_scale=0.01),
     GranplugEntry(GRANPLUG_RK45, solver="scipy-rk45"),
-    # granplug's native explicit RK and symplectic methods (granplug.ode.rk); the fixed-step
-    # ones ignore rtol: one row each (min_rtol), at a step near 1e-3 / 1e-4 of error
+    # granplug's native explicit RK and symplectic methods (granplug.ode.rk)
     GranplugEntry("granplug tsit5 (native, compiled loop)", solver="tsit5"),
     GranplugEntry("granplug vern6 (native, compiled loop)", solver="vern6"),
     GranplugEntry("granplug bs3 (native, compiled loop)", solver="bs3", min_rtol=1e-7),
-    GranplugEntry(
-        "granplug symplectic4, dt 4e-7", solver="symplectic4", options={"dt": 4e-7}, min_rtol=1e-4
-    ),
-    GranplugEntry("granplug verlet, dt 8e-8", solver="verlet", options={"dt": 8e-8}, min_rtol=1e-4),
+    FixedStepEntry("granplug symplectic4, dt 1.2e-6 (rtol/1e-4)^¼", "symplectic4", dt=1.2e-6),
+    FixedStepEntry("granplug verlet, dt 3.2e-7 (rtol/1e-4)^½", "verlet", dt=3.2e-7, order=2),
     ScipyEntry("scipy RK45, numpy RHS", "RK45", True),
     ScipyEntry("scipy DOP853, numpy RHS", "DOP853", True),
     ScipyEntry("scipy LSODA, numpy RHS", "LSODA", True),

@@ -435,3 +435,18 @@ def test_the_solvers_are_registered_and_cvode_stays_the_default():
     for name in ADAPTIVE + SYMPLECTIC:
         assert get_algorithm(name).name == name
     assert solve(_oscillator_problem(), progress=False).alg == "cvode-adams"
+
+
+def test_a_scenario_runs_a_symplectic_solver_with_its_step(independent_velocities):
+    """``run.solver = "symplectic4"`` with ``run.solver_options.dt``: the scenario's algorithm
+    carries the step, and the run follows the independent equations."""
+    times, x, v_ref = independent_velocities
+    sc = scenario_from_dict(
+        hexagon_dict(4, v0=0.4, t_end=4e-4, solver="symplectic4", solver_options={"dt": 2e-8})
+    )
+    system = sc.build_system()
+    alg = sc.algorithm()
+    assert alg.name == "symplectic4" and alg.opts["dt"] == 2e-8
+    sol = solve(sc.problem(system), alg, saveat=times, progress=False)
+    assert sol.alg == "symplectic4" and sol.stats["steps"] == 20_000
+    assert worst_error(system, sol, x, v_ref) <= 1e-6

@@ -454,7 +454,7 @@ def symplectic_batch(f, g, p, weights, dt, nq, y, work, coef, st, cnt, gb, gstar
             st[FSAL_OK] = 1.0
         h = dt
         landing = False
-        if t + h >= tstop or tstop - (t + h) < 1e-9 * h:
+        if t + h >= tstop or tstop - (t + h) < 1e-6 * h:  # rounding of the sum of the steps
             h = tstop - t
             landing = True
         y0[:] = y

@@ -6,6 +6,7 @@ them), and its floor: RHS evaluations × the kernel's CPU time per call (the lea
 loops), measured beside each run so that both see the same load on a shared machine.
 
     python benchmarks/native_rk.py [--repeats 5]
+    python benchmarks/native_rk.py --interleaved 15   # settings near 1e-3 / 1e-4, in turn
 """
 
 from __future__ import annotations
@@ -31,9 +32,47 @@ RUNS = [
 ]
 
 
+# settings near 1e-3 and 1e-4 of error (from the sweep), run in turn by --interleaved
+NEAR = {
+    "1e-3": [
+        ("cvode-adams", 3e-8, None),
+        ("tsit5", 3e-8, None),
+        ("vern6", 3e-7, None),
+        ("symplectic4", None, 1.2e-6),
+    ],
+    "1e-4": [
+        ("cvode-adams", 3e-9, None),
+        ("tsit5", 1e-9, None),
+        ("vern6", 1e-8, None),
+        ("symplectic4", None, 4e-7),
+    ],
+}
+
+
+def interleaved(case, rounds: int) -> None:
+    """Each setting of NEAR once per round, ``rounds`` times: the least CPU time of each, so
+    that a change of the machine's load during the run reaches every method alike."""
+    s = case.system
+    for target, settings in NEAR.items():
+        probs = [s.ode_problem((0.0, case.t_end), rtol=r or 1e-6) for _, r, _ in settings]
+        best = [np.inf] * len(settings)
+        info = [None] * len(settings)
+        for _ in range(rounds):
+            for j, ((name, _, dt), prob) in enumerate(zip(settings, probs, strict=True)):
+                kw = {} if dt is None else {"dt": dt}
+                c0 = time.process_time()
+                sol = granplug.solve(prob, name, saveat=case.times, progress=False, **kw)
+                best[j] = min(best[j], time.process_time() - c0)
+                info[j] = (velocity_error(case, sol.u), int(sol.p.calls[0]))
+        for (name, r, dt), t, (err, nfev) in zip(settings, best, info, strict=True):
+            label = f"rtol {r:g}" if dt is None else f"dt {dt:g}"
+            print(f"| {target} | {name} | {label} | {err:.2e} | {nfev} | {t * 1e3:.1f} |")
+
+
 def main() -> None:
     ap = argparse.ArgumentParser()
     ap.add_argument("--repeats", type=int, default=3)
+    ap.add_argument("--interleaved", type=int, default=0, metavar="ROUNDS")
     args = ap.parse_args()
     with open("/proc/loadavg") as fh:
         print("load average:", " ".join(fh.read().split()[:3]))
@@ -44,6 +83,11 @@ def main() -> None:
         atol=s.default_atol(1e-12), t_eval=case.times,
     )  # fmt: skip
     case.ref = res.y.T
+    if args.interleaved:
+        print("| near | solver | setting | error | RHS evals | CPU (ms) |")
+        print("|---|---|---|---|---|---|")
+        interleaved(case, args.interleaved)
+        return
     half = granplug.solve(s.ode_problem((0, 1e-3)), saveat=[1e-3], progress=False)
     y = np.array(half.u[-1])  # the kernel timed at the run's middle, as work_precision.py does
 

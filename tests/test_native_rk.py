@@ -321,9 +321,7 @@ def test_interior_freezes_located_on_the_interpolant_match_cvode(name, options, 
     assert len(freezes) == 6  # every wall comes back once and freezes there
     np.testing.assert_allclose([e.t for e in freezes], t_ref, rtol=0, atol=tol)
     for e in freezes:  # the wall's displacement at the located time is (nearly) zero
-        dof = system.moving_walls[e.info["wall"]].dof if hasattr(system, "moving_walls") else None
-        if dof is not None:
-            assert abs(e.u_before[dof]) < 1e-12
+        assert abs(e.u_before[system.moving_walls[e.info["wall"]].dof]) < 1e-12
     assert sol.stats["python_callbacks"] == 0
 
 

@@ -22,9 +22,10 @@ the time returned the first past the crossing, as CVODE does.
 The interpolants go into :class:`granplug.ode.dense.NordsieckHistory` for ``dense=True`` (the
 coefficients of each step's polynomial in s = (t − t_end)/h ∈ [−1, 0]).
 
-Every array the loops use is allocated once, when the stepper is made: nothing per step or per
-sample. The loops are compiled once per process for each problem ``f`` (and event function):
-numba specialises them on the functions they are given.
+Every state-sized array the loops use is allocated once, when the stepper is made: nothing
+per step or per sample (two event-sized scratch arrays per batch). The loops take ``f`` and
+``g`` as first-class functions (:func:`compiled`): one machine code per type of parameters,
+cached on disk, serves every problem.
 """
 
 from __future__ import annotations
@@ -76,6 +77,14 @@ def _crossed(ga, gb, d):
     if d > 0:
         return ga < 0.0 and gb >= 0.0
     return (ga > 0.0 and gb <= 0.0) or (ga < 0.0 and gb >= 0.0)
+
+
+@nb.njit(nogil=True, cache=True)
+def _any_crossed(ga, gb, dirs):
+    for comp in range(ga.shape[0]):
+        if _crossed(ga[comp], gb[comp], dirs[comp]):
+            return True
+    return False
 
 
 @nb.njit(nogil=True, cache=True)
@@ -180,8 +189,7 @@ def rk_batch(f, g, p, tab, rtol, atol, ctl, y, work, coef, st, cnt, gb, gstart, 
     explicit RK method (``tab`` = (a, b, btilde, c, D, nz, fsal, stages)) from the state
     ``(st[T_HI], y)``. Returns ``(k, flag)``: samples written and 0 (the last sample), 1
     (``tstop`` reached), 2 (an event: the last row of ``work`` holds the state at
-    ``st[T_RET]``), GROW (the dense
-    history is full), or a failure (< 0)."""
+    ``st[T_RET]``), GROW (the dense history is full), or a failure (< 0)."""
     a_m, b_v, bt_v, c_v, dmat, nz, fsal, s = tab
     safety, qmin, qmax, beta, expo, hmax, max_steps = ctl
     big = b_v.shape[0]  # the step's s stages and the interpolant's own after them
@@ -210,12 +218,13 @@ def rk_batch(f, g, p, tab, rtol, atol, ctl, y, work, coef, st, cnt, gb, gstart, 
             if m > 0 and st[T_CHK] < t_hi:
                 g(t_hi, y, gtmp, p)
                 cnt[NGEV] += 1
-                if st[COEF] == 0:
-                    _rk_coef(f, p, y, y0, tmp, k, t_hi - h, h, a_m, c_v, s, dmat, nz, coef, cnt)
-                    st[COEF] = 1
-                root, troot = _find_root(
-                    g, p, coef, deg, t_hi, h, st[T_CHK], gb, gtmp, dirs, ybuf, gbuf, cnt
-                )
+                if _any_crossed(gb, gtmp, dirs):  # the interpolant only when needed
+                    if st[COEF] == 0:
+                        _rk_coef(f, p, y, y0, tmp, k, t_hi - h, h, a_m, c_v, s, dmat, nz, coef, cnt)
+                        st[COEF] = 1
+                    root, troot = _find_root(
+                        g, p, coef, deg, t_hi, h, st[T_CHK], gb, gtmp, dirs, ybuf, gbuf, cnt
+                    )
                 if not root:
                     st[T_CHK] = t_hi
                     gb[:] = gtmp
@@ -411,12 +420,13 @@ def symplectic_batch(f, g, p, weights, dt, nq, y, work, coef, st, cnt, gb, gstar
             if m > 0 and st[T_CHK] < t_hi:
                 g(t_hi, y, gtmp, p)
                 cnt[NGEV] += 1
-                if st[COEF] == 0:
-                    _hermite_coef(y0, f0, y, f1, h, coef)
-                    st[COEF] = 1
-                root, troot = _find_root(
-                    g, p, coef, deg, t_hi, h, st[T_CHK], gb, gtmp, dirs, ybuf, gbuf, cnt
-                )
+                if _any_crossed(gb, gtmp, dirs):
+                    if st[COEF] == 0:
+                        _hermite_coef(y0, f0, y, f1, h, coef)
+                        st[COEF] = 1
+                    root, troot = _find_root(
+                        g, p, coef, deg, t_hi, h, st[T_CHK], gb, gtmp, dirs, ybuf, gbuf, cnt
+                    )
                 if not root:
                     st[T_CHK] = t_hi
                     gb[:] = gtmp

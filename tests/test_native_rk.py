@@ -448,3 +448,36 @@ def test_a_scenario_runs_a_symplectic_solver_with_its_step(independent_velocitie
     sol = solve(sc.problem(system), alg, saveat=times, progress=False)
     assert sol.alg == "symplectic4" and sol.stats["steps"] == 20_000
     assert worst_error(system, sol, x, v_ref) <= 1e-6
+
+
+def test_delayed_strikes_are_stepped_onto_and_match_cvode():
+    """Two strikes at preset times (0.1 and 0.25 ms): every method lands a step on each,
+    restarts there, and follows CVODE at rtol 1e-12 to 1e-6 (measured 5e-8, 8e-9, 1e-9, 8e-8)."""
+    sc = scenario_from_dict(
+        {
+            "basin": {"shape": "hexagon", "size": 4},
+            "strikers": [
+                {"kind": "single", "edge": "top", "v0": 0.4, "at": 1e-4},
+                {"kind": "single", "edge": "bottom", "v0": 0.3, "at": 2.5e-4},
+            ],
+            "run": {"t_end": 5e-4},
+        }
+    )
+    system = sc.build_system()
+    times = np.linspace(0, 5e-4, 51)
+    ref = solve(system.ode_problem((0, 5e-4), rtol=1e-12), saveat=times, progress=False)
+    vr = system.velocity(ref.u)
+    for name, kw in [
+        ("tsit5", {}),
+        ("vern6", {}),
+        ("symplectic4", {"dt": 2e-8}),
+        ("verlet", {"dt": 5e-9}),
+    ]:
+        sol = solve(
+            system.ode_problem((0, 5e-4), rtol=1e-10), name, saveat=times, progress=False, **kw
+        )
+        assert [(e.name, e.t) for e in sol.events] == [("strike", 1e-4), ("strike", 2.5e-4)]
+        assert sol.stats["restarts"] == 2
+        v = system.velocity(sol.u)
+        err = max(np.linalg.norm(v[k] - vr[k]) / np.linalg.norm(vr[k]) for k in range(11, 51))
+        assert err < 1e-6, (name, err)

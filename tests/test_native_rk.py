@@ -481,3 +481,20 @@ def test_delayed_strikes_are_stepped_onto_and_match_cvode():
         v = system.velocity(sol.u)
         err = max(np.linalg.norm(v[k] - vr[k]) / np.linalg.norm(vr[k]) for k in range(11, 51))
         assert err < 1e-6, (name, err)
+
+
+def test_first_step_replaces_the_starting_estimate():
+    """``first_step`` is the first step tried: no RHS call for Hairer's estimate, and the
+    same accuracy."""
+    prob = _oscillator_problem()
+    own = solve(prob, "tsit5", rtol=1e-8, atol=1e-10, progress=False)
+    given = solve(prob, "tsit5", rtol=1e-8, atol=1e-10, first_step=1e-3, progress=False)
+    assert given.stats["nfev"] != own.stats["nfev"]
+    for sol in (own, given):
+        assert np.max(np.abs(sol.u[-1] - _closed_form(10.0))) < 1e-7
+    # with an error test that always passes and max_step = first_step, every step is that
+    # step from the first on: 20 of 0.5, one RHS call at the start and 6 per step (FSAL)
+    fixed = solve(prob, "tsit5", first_step=0.5, max_step=0.5, rtol=1e3, atol=1e3, progress=False)
+    assert fixed.stats["steps"] == 20 and fixed.stats["nfev"] == 1 + 6 * 20
+    estimated = solve(prob, "tsit5", max_step=0.5, rtol=1e3, atol=1e3, progress=False)
+    assert estimated.stats["steps"] > 20  # Hairer's estimate starts smaller, then grows

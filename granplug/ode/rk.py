@@ -191,7 +191,7 @@ def rk_batch(f, g, p, tab, rtol, atol, ctl, y, work, coef, st, cnt, gb, gstart, 
     (``tstop`` reached), 2 (an event: the last row of ``work`` holds the state at
     ``st[T_RET]``), GROW (the dense history is full), or a failure (< 0)."""
     a_m, b_v, bt_v, c_v, dmat, nz, fsal, s = tab
-    safety, qmin, qmax, beta, expo, hmax, max_steps = ctl
+    safety, qmin, qmax, beta, expo, hmax, max_steps, first = ctl
     big = b_v.shape[0]  # the step's s stages and the interpolant's own after them
     n = y.shape[0]
     deg = coef.shape[0] - 1
@@ -265,7 +265,9 @@ def rk_batch(f, g, p, tab, rtol, atol, ctl, y, work, coef, st, cnt, gb, gstart, 
             cnt[NFEV] += 1
             st[FSAL_OK] = 1.0 if fsal else 0.0
         h = st[H_NEXT]
-        if h <= 0.0:
+        if h <= 0.0 and first > 0.0:
+            h = first
+        elif h <= 0.0:
             h = _initial_step(f, p, t, y, k, tmp, ybuf, tstop, rtol, atol, expo, cnt)
         if hmax > 0.0 and h > hmax:
             h = hmax
@@ -665,10 +667,12 @@ class RKStepper(_NativeStepper):
     """An adaptive explicit RK method of :mod:`granplug.ode.tableaux` on a compiled problem.
     ``safety``, ``qmin``, ``qmax`` and ``beta`` are the step-size controller's (see the
     module's notes); ``max_step`` 0 is unbounded (s); ``max_num_steps`` the steps allowed
-    between two saved samples."""
+    between two saved samples; ``first_step`` the first step tried (s; 0: Hairer's
+    estimate, one RHS call)."""
 
     def __init__(self, prob, *, rtol, atol, events, method="tsit5", safety=0.9, qmin=0.2,
-                 qmax=10.0, beta=0.04, max_step=0.0, max_num_steps=1_000_000):  # fmt: skip
+                 qmax=10.0, beta=0.04, max_step=0.0, max_num_steps=1_000_000,
+                 first_step=0.0):  # fmt: skip
         self.name = method
         tab = self.tableau = tableaux.tableau(method)
         self.rows = len(tab.b) + 3
@@ -702,6 +706,7 @@ class RKStepper(_NativeStepper):
             float(tab.embedded),
             float(max_step),
             int(max_num_steps),
+            float(first_step),
         )
 
     def _batch(self, times, start, stop, tstop, out_t, out_u, hist):

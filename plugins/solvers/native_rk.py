@@ -39,6 +39,13 @@ class NativeTsit5(Algorithm):
         "max_step": Option(
             float, 0.0, "largest step, s (0: unbounded)", check=lambda x: x >= 0, expect="≥ 0 (s)"
         ),
+        "first_step": Option(
+            float,
+            0.0,
+            "the first step tried, s (0: Hairer's estimate)",
+            check=lambda x: x >= 0,
+            expect="≥ 0 (s)",
+        ),
         "max_num_steps": Option(
             int,
             1_000_000,

@@ -213,6 +213,47 @@ def test_tolerance_is_met_and_samples_do_not_change_the_steps(name):
     assert err < (3e-6 if name == "bs3" else 1e-7)
 
 
+def _step_options(name):
+    return {"dt": 0.01, "nq": 1} if name in SYMPLECTIC else {"rtol": 1e-8, "atol": 1e-10}
+
+
+@pytest.mark.parametrize("name", ADAPTIVE + SYMPLECTIC)
+def test_one_step_at_a_time_init_save_everystep_and_a_discrete_callback(name):
+    """Stepped one step at a time (granplug.ode.init, save_everystep, a DiscreteCallback),
+    each method takes the same steps as in one compiled run: a sample at every step's end, on
+    the oscillator's closed form, the fixed-step ones exactly dt apart, a saved time landed
+    on, and the discrete callback called once per step."""
+    prob = _oscillator_problem(2.0)
+    opts = _step_options(name)
+    whole = solve(prob, name, progress=False, **opts)
+    every = solve(prob, name, save_everystep=True, progress=False, **opts)
+    steps = whole.stats["steps"]
+    assert every.stats["steps"] == steps and len(every.t) == steps + 1
+    assert np.all(np.diff(every.t) > 0) and every.t[-1] == 2.0
+    # Verlet's global error ω³h²t/24 ≈ 7e-5 in phase at ω = 2, h = 0.01, t = 2 (×ω in v)
+    tol = {"verlet": 3e-4, "symplectic4": 1e-6, "bs3": 3e-6}.get(name, 1e-7)
+    assert np.max(np.abs(every.u - _closed_form(every.t))) < tol
+    np.testing.assert_allclose(every.u[-1], whole.u[-1], rtol=0, atol=1e-14)
+    if name in SYMPLECTIC:
+        np.testing.assert_allclose(np.diff(every.t), 0.01, rtol=1e-9)
+    landed = solve(prob, name, save_everystep=True, saveat=[0.5], progress=False, **opts)
+    assert 0.5 in landed.t
+
+    integ = granplug.ode.init(prob, name, **opts)
+    times = [integ.t]
+    for _ in range(5):
+        integ.step()
+        times.append(integ.t)
+        assert np.max(np.abs(integ.u - _closed_form(integ.t))) < tol
+    assert np.all(np.diff(times) > 0)
+    np.testing.assert_array_equal(times, every.t[:6])
+
+    calls = []
+    cb = granplug.ode.DiscreteCallback(lambda u, t, i: True, lambda i: calls.append(i.t))
+    sol = solve(prob, name, callback=cb, progress=False, **opts)
+    assert len(calls) == steps and sol.retcode == "Success"
+
+
 @pytest.mark.parametrize("name", ADAPTIVE + SYMPLECTIC)
 def test_dense_output_between_steps_converges_at_the_interpolants_order(name):
     """The step's interpolant halfway through each step: its error falls at least at the

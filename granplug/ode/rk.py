@@ -579,6 +579,8 @@ class _NativeStepper:
         self.gstart = np.zeros(m)  # ... and at the start of an event's interval
         self.dirs = np.asarray(events.directions if m else (), dtype=np.int64)
         self.history = None
+        self._no_times = np.zeros(0)
+        self._no_rows = np.zeros((0, n))
         self._no_history = (
             np.zeros(0),
             np.zeros(0),
@@ -633,6 +635,20 @@ class _NativeStepper:
         out = np.empty((1, self.n))
         k, flag = self._call(np.array([float(tout)]), 0, 1, tstop, np.empty(1), out)
         return self._result(flag, out[0] if k else None)
+
+    def step(self, tstop: float) -> StepResult:
+        """One step of the method from where it stands, not passing ``tstop`` (s): "ok" at
+        the step's end (exactly ``tstop`` where it lands there), "root" at an event inside it
+        (located on its interpolant), or "fail". For :func:`granplug.ode.init` and step-wise
+        saving (``save_everystep``, a ``DiscreteCallback``); saved times are then stop times
+        that the steps land on."""
+        # the last step's events and samples were handled by the call that took it: from
+        # its end, one new step (the compiled loop returns once it has checked its events)
+        self.st[HAVE] = 0.0
+        k, flag = self._call(self._no_times, 0, 0, float(tstop), self._no_times, self._no_rows)
+        if flag == 0:
+            return StepResult(float(self.st[T_HI]), self.y, "ok")
+        return self._result(flag, None)
 
     def _result(self, flag: int, last) -> StepResult:
         t = float(self.st[T_RET])

@@ -29,12 +29,16 @@ class StepResult:
 @dataclass(frozen=True)
 class EventFunction:
     """All continuous conditions as one function ``g(t, u, out, p)`` with a direction each;
-    ``native``, when every condition has a compiled form, is that form for CVODE."""
+    ``native``, when every condition has a compiled form, is that form for CVODE.
+    ``conditions`` are the callbacks' own conditions in order, each ``(condition, width,
+    vector)``: ``condition(t, u, p)`` giving one component, or if ``vector``
+    ``condition(out, t, u, p)`` filling ``width`` of them (a stepper may compile them)."""
 
     g: Callable[[float, np.ndarray, np.ndarray, Any], None]
     directions: tuple[int, ...]
     # the same conditions compiled (granplug.ode.native.Condition), or None
     native: Any = None
+    conditions: tuple[tuple[Callable, int, bool], ...] = ()
 
     @property
     def n(self) -> int:

@@ -2,10 +2,11 @@
 :mod:`granplug.ode.sundials`, with compiled callbacks from :mod:`granplug.ode.native`.
 
 When the problem's ``f`` (and ``jvp``) are numba functions and its packed parameters are a
-numba StructRef, CVODE calls compiled code for every RHS, J·v and event evaluation: no Python
-per call. Otherwise (plain Python functions, other parameter objects, event conditions without
-a compiled form) the callbacks are ctypes functions calling Python, counted in
-``stats()["python_callbacks"]``.
+numba StructRef, or a number, None, an array or a tuple of those (boxed in a StructRef by
+:mod:`granplug.ode.boxed`), CVODE calls compiled code for every RHS, J·v and event evaluation:
+no Python per call. Otherwise (plain Python functions, other parameter objects, event
+conditions without a compiled form) the callbacks are ctypes functions calling Python, counted
+in ``stats()["python_callbacks"]``.
 
 Memory: CVODE's memory block, its solvers, vectors and SUNDIALS context are freed by
 :meth:`CVodeStepper.close`, by leaving a ``with`` block, or when the stepper is garbage
@@ -21,7 +22,7 @@ from typing import Any
 import numba as nb
 import numpy as np
 
-from . import native, sundials
+from . import boxed, native, sundials
 from .algorithm import EventFunction, StepResult
 
 METHODS = {"adams": sundials.CV_ADAMS, "bdf": sundials.CV_BDF}
@@ -180,23 +181,42 @@ class CVodeStepper:
         packed = prob.f.packed(prob.p)
         ptype = nb.typeof(packed) if _is_structref(packed) else None
         compiled = ptype is not None and _is_dispatcher(f)
+        # parameters of another numba type (a number, None, arrays, tuples of them) go into
+        # CVODE's user data boxed in a StructRef (granplug.ode.boxed)
+        self._box = self._failure = None
+        if not compiled and _is_dispatcher(f) and boxed.numba_type(packed) is not None:
+            self._failure = np.zeros(2 + 2 * n)
+            self._box = boxed.box(packed, self._failure)
+            ptype = nb.typeof(self._box)
+            compiled = True
         if jacobian == "auto":
             jacobian = "analytic" if jvp is not None else "difference"
         if jacobian == "analytic" and jvp is None and nonlinear_solver == "newton":
             raise ValueError("jacobian = 'analytic' needs a problem with a jvp")
         self.jacobian = jacobian if nonlinear_solver == "newton" else None
-        self._keep: list[Any] = [packed]  # what CVODE's callbacks read: alive until freed
+        self._keep: list[Any] = [packed, self._box]  # what CVODE's callbacks read: kept
         self.compiled_rhs = compiled
         errors, count = self._error, self._python_calls
+        self._replay = None
 
         if compiled:
             given = getattr(prob.f, "native", None)
             use_jvp = jvp if (jvp is not None and _is_dispatcher(jvp)) else None
-            if given is not None and given.params_type == ptype:
-                cbs = given
+            if self._box is not None:
+                # the conditions see the problem's own p: compiled with f's only if the same
+                conditions = None
+                if events is not None and prob.f.pack is None:
+                    conditions = _compiled_conditions(events, ptype)
+                cbs = boxed.callbacks(f, use_jvp, conditions, ptype)
+                g = events.g if events is not None else None
+                m = events.n if events is not None else 0
+                self._replay = (self._failure, packed, f, use_jvp, g, m)
+                holder = self._box
+            elif given is not None and given.params_type == ptype:
+                cbs, holder = given, packed
             else:
-                cbs = native.make_callbacks(f, use_jvp, ptype)
-            self.user_data = c_void_p(int(native.structref_address(packed)))
+                cbs, holder = native.make_callbacks(f, use_jvp, ptype), packed
+            self.user_data = c_void_p(int(native.structref_address(holder)))
             self._rhs = sundials.RHS_FN(cbs.rhs.address)
             self._jtimes = (
                 sundials.JTIMES_FN(cbs.jtimes.address) if cbs.jtimes is not None else None
@@ -243,6 +263,9 @@ class CVodeStepper:
             cond = events.native
             if compiled and cond is not None and cond.params_type == ptype:
                 self._roots = sundials.ROOT_FN(cond.cfunc.address)
+                self.compiled_roots = True
+            elif self._box is not None and cbs.roots is not None:  # the conditions compiled
+                self._roots = sundials.ROOT_FN(cbs.roots.address)
                 self.compiled_roots = True
             else:
                 g, p_user, m = events.g, prob.p, events.n
@@ -397,6 +420,8 @@ class CVodeStepper:
             self._sync()
         if self._error:
             raise self._error.pop()
+        if flag < 0 and self._replay is not None:
+            boxed.replay(*self._replay)
         t = float(tret.value)
         self.t = t
         if flag == sundials.CV_TSTOP_RETURN:
@@ -436,6 +461,8 @@ class CVodeStepper:
             )
         if self._error:
             raise self._error.pop()
+        if flag < 0 and self._replay is not None:
+            boxed.replay(*self._replay)
         t = float(self._tret[0])
         self.t = t
         if flag == sundials.CV_TSTOP_RETURN:
@@ -524,6 +551,20 @@ _COUNTERS = {
     "nncfails": "CVodeGetNumNonlinSolvConvFails",
     "netf": "CVodeGetNumErrTestFails",
 }
+
+
+def _compiled_conditions(events: EventFunction, ptype) -> tuple | None:
+    """``events``' conditions for :func:`granplug.ode.boxed.callbacks` if they can run
+    compiled (each a numba function, and no compiled form of the same conditions given for
+    parameters of type ``ptype``), else None."""
+    if events.native is not None and events.native.params_type == ptype:
+        return None
+    conditions = events.conditions
+    if not conditions or sum(w for _, w, _ in conditions) != events.n:
+        return None
+    if not all(_is_dispatcher(c) for c, _, _ in conditions):
+        return None
+    return tuple(conditions)
 
 
 def _is_structref(x: Any) -> bool:

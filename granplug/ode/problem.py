@@ -17,8 +17,10 @@ class ODEFunction:
     Jacobian–vector product ``jvp(t, u, du, v, jv, p)`` filling ``jv = (∂f/∂u)·v``.
 
     Both may be numba-compiled functions: an algorithm then calls them with no Python in
-    between. ``pack(p)``, if given, turns the problem's parameters into the object ``f`` and
-    ``jvp`` actually take (sharing memory with ``p``), once per solve rather than per call.
+    between (the native CVODE does for parameters that are a numba StructRef, a number, None,
+    an array or a tuple of those: :mod:`granplug.ode.boxed`). ``pack(p)``, if given, turns
+    the problem's parameters into the object ``f`` and ``jvp`` actually take (sharing memory
+    with ``p``), once per solve rather than per call.
 
     ``jac(t, u, du, values, p)``, if given, fills the nonzero values of ∂f/∂u in the order of
     ``jac_prototype``, a scipy CSC sparsity pattern (for sparse direct linear solvers).

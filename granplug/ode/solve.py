@@ -554,4 +554,7 @@ def _event_function(callbacks: list) -> tuple[list, EventFunction | None]:
             else:
                 cb.condition(out[start : start + width], t, u, p)
 
-    return slots, EventFunction(g, tuple(dirs), native)
+    conditions = tuple(
+        (cb.condition, width, isinstance(cb, VectorContinuousCallback)) for cb, _, width in parts
+    )
+    return slots, EventFunction(g, tuple(dirs), native, conditions)

@@ -274,3 +274,15 @@ def test_parameters_of_another_type_still_run_through_python_callbacks():
     sol = solve(prob, "cvode-adams", saveat=[2.0], **TIGHT)
     np.testing.assert_allclose(sol.u[-1], [math.cos(4.0), -2 * math.sin(4.0)], atol=5e-8)
     assert sol.stats["python_callbacks"] == sol.stats["nfev"] > 0
+
+
+def test_threads_solve_compiled_trajectories_of_their_own_parameters():
+    from granplug import remake
+    from granplug.ode import EnsembleProblem, EnsembleThreads
+
+    prob = ODEProblem(osc_number, [1.0, 0.0], (0.0, 2.0), 1.0)
+    ens = EnsembleProblem(prob, prob_func=lambda p, i, r: remake(p, p=float(i + 1)))
+    sols = solve(ens, "cvode-adams", ensemble_alg=EnsembleThreads(), trajectories=6, **TIGHT)
+    for i, sol in enumerate(sols):
+        assert sol.stats["python_callbacks"] == 0
+        assert sol.u[-1, 0] == pytest.approx(math.cos(2 * math.sqrt(i + 1)), abs=5e-8)

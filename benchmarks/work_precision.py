@@ -10,10 +10,23 @@ per-component absolute tolerances (``System.default_atol``) unless it says other
 Each granplug run's time is split into the kernels (call counts × the kernels' own time per
 call), the Python between CVODE and the kernels (every scikit-sundae callback, counted, × the
 cost of one callback measured on a tiny crystal, plus granplug's driver outside CVODE) and
-CVODE's own work (the rest: its vector operations and linear algebra).
+CVODE's own work (the rest: its vector operations and linear algebra). Every row also has its
+floor: the kernel calls it made × the kernels' own time per call, the time it would take if
+nothing but the kernels ran.
+
+With CyRK installed (``.venv/bin/uv sync --locked --inexact --extra test --extra bench``; a
+benchmark-only dependency), CyRK's ``nbsolve_ivp`` RK45 and DOP853 (a numba-compiled
+Runge–Kutta loop) run on the same compiled kernel, called out of place as CyRK wants it
+(``dy = diffeq(t, y, *args)``: one allocation per call). ``nbsolve_ivp`` keeps every step and
+gives ``t_eval`` samples by linear interpolation, so it is run from each sample time to the
+next (split into ``segments`` equal parts per interval on the large case, which bounds the
+steps kept in memory) and its samples are the states it ends at.
+
+``--large`` adds a hexagon of 99,919 beads (0.25 ms, fewer tolerances, a looser reference,
+the compiled entries only); ``--cases`` picks the cases (default: hexagon and circle).
 
     python benchmarks/work_precision.py [--repeats 3] [--quick] [--markdown table.md]
-        [--plot docs/figures/work_precision.png]
+        [--plot docs/figures/work_precision.png] [--cases hexagon circle] [--large]
 """
 
 from __future__ import annotations
@@ -42,7 +55,15 @@ from granplug.physics.jacobian import system_jacobian
 CASES = {
     "hexagon": ({"shape": "hexagon", "size": 11}, [0.275e-3, 0.525e-3, 1.0e-3, 2.0e-3]),
     "circle": ({"shape": "circle", "size": 43}, [0.25e-3, 0.5e-3, 1.0e-3]),
+    # 3·183·182 + 1 = 99,919 beads: --large
+    "hexagon-100k": ({"shape": "hexagon", "size": 183}, [0.125e-3, 0.25e-3]),
 }
+LARGE = "hexagon-100k"
+# the large case: its tolerances, reference tolerance and the parts each CyRK interval is cut
+# into (steps kept in memory: each is 4 × 99,919 values)
+LARGE_RTOLS = [1e-5, 1e-6, 1e-7]
+LARGE_REF_RTOL = 1e-10
+LARGE_SEGMENTS = 4
 TARGETS = (1e-2, 1e-3, 1e-4)
 DEFAULT = "cvode Adams native, fixed point, convergence coefficient 1 (default)"
 NEWTON = {"nonlinear_solver": "newton", "jacobian": "none", "nonlinear_conv_coef": 0.1}
@@ -57,6 +78,7 @@ class Case:
     jac: object = None
     ref: np.ndarray | None = None
     costs: dict = field(default_factory=dict)
+    segments: int = 1  # CyRK's runs: parts of each sample interval
 
     @property
     def t_end(self) -> float:
@@ -73,6 +95,8 @@ def make_case(name: str) -> Case:
         }
     )
     system = sc.build_system()
+    if name == LARGE:  # no sparse-Jacobian entry runs on it
+        return Case(name, system, np.array([0.0, *times]), segments=LARGE_SEGMENTS)
     return Case(name, system, np.array([0.0, *times]), jac=system_jacobian(system))
 
 
@@ -112,6 +136,26 @@ def compiled_fun(system):
         return dy
 
     return f
+
+
+_CYRK_FUNS: dict = {}
+
+
+def cyrk_fun(system):
+    """granplug's compiled RHS as CyRK's ``nbsolve_ivp`` calls it: ``dy = diffeq(t, y, p,
+    calls)``, ``calls[0]`` counting the calls (one per process per kernel)."""
+    rhs = system.kernels.rhs
+    if rhs not in _CYRK_FUNS:
+
+        @nb.njit
+        def diffeq(t, y, p, calls):
+            dy = np.empty_like(y)
+            rhs(t, y, dy, p)
+            calls[0] += 1
+            return dy
+
+        _CYRK_FUNS[rhs] = diffeq
+    return _CYRK_FUNS[rhs]
 
 
 def velocity_error(case: Case, u: np.ndarray) -> float:
@@ -251,6 +295,56 @@ class ScipyEntry:
         return {"u": res.y.T, "time": wall, "nfev": int(res.nfev)}
 
 
+@dataclass(frozen=True)
+class CyRKEntry:
+    """CyRK's ``nbsolve_ivp`` (``rk_method`` 1: RK45, 2: DOP853) on the compiled kernel, from
+    each sample time to the next (see the module's docstring)."""
+
+    label: str
+    rk_method: int
+    min_rtol: float = 0.0
+
+    def run(self, case: Case, rtol: float) -> dict:
+        from CyRK import nbsolve_ivp
+
+        s = case.system
+        diffeq, calls = cyrk_fun(s), np.zeros(1, dtype=np.int64)
+        atol = s.default_atol(rtol)
+        y = np.array(s.u0)
+        out = [y]
+        t0 = time.perf_counter()
+        for a, b in zip(case.times[:-1], case.times[1:], strict=True):
+            cuts = np.linspace(a, b, case.segments + 1)
+            for lo, hi in zip(cuts[:-1], cuts[1:], strict=True):
+                res = nbsolve_ivp(
+                    diffeq,
+                    (float(lo), float(hi)),
+                    y,
+                    args=(s.data, calls),
+                    rtol=rtol,
+                    atols=atol,
+                    rk_method=self.rk_method,
+                    warnings=False,
+                )
+                if not res.success:
+                    raise RuntimeError(f"{self.label}: {res.message}")
+                y = np.ascontiguousarray(res.y[:, -1])
+                del res  # every step it kept
+            out.append(y)
+        wall = time.perf_counter() - t0
+        return {"u": np.array(out), "time": wall, "nfev": int(calls[0])}
+
+
+def _has_cyrk() -> bool:
+    import importlib.util
+
+    return importlib.util.find_spec("CyRK") is not None
+
+
+CYRK_RK45 = "CyRK nbsolve_ivp RK45, compiled RHS"
+CYRK_DOP853 = "CyRK nbsolve_ivp DOP853, compiled RHS"
+CYRK_ENTRIES = [CyRKEntry(CYRK_RK45, 1), CyRKEntry(CYRK_DOP853, 2)] if _has_cyrk() else []
+
 ENTRIES = [
     GranplugEntry(DEFAULT),
     GranplugEntry(
@@ -290,7 +384,24 @@ ENTRIES = [
     ScipyEntry("scipy RK45, compiled RHS", "RK45", False),
     ScipyEntry("scipy DOP853, compiled RHS", "DOP853", False),
     ScipyEntry("scipy LSODA, compiled RHS", "LSODA", False),
+    *CYRK_ENTRIES,
 ]
+# the large case's entries: compiled RHS only, no Python per call, no sparse Jacobian
+LARGE_ENTRIES = (
+    DEFAULT,
+    "cvode BDF native, SPGMR analytic J·v",
+    GRANPLUG_RK45,
+    "scipy RK45, compiled RHS",
+    "scipy DOP853, compiled RHS",
+    CYRK_RK45,
+    CYRK_DOP853,
+)
+
+
+def entries_for(case_name: str) -> list:
+    if case_name == LARGE:
+        return [e for e in ENTRIES if e.label in LARGE_ENTRIES]
+    return list(ENTRIES)
 
 
 # --- per-call costs ---------------------------------------------------------------------------
@@ -306,8 +417,12 @@ def _jvp_loop(jvp, y, dy, v, jv, p, n):
         jvp(0.0, y, dy, v, jv, p)
 
 
-def _per_call(fn, reps):
+def _per_call(fn, reps, seconds: float = 1.0):
+    """Time per call of ``fn(n)`` (n calls) over ``reps`` calls, or fewer: about ``seconds``."""
+    fn(10)  # compiled here
+    t0 = time.perf_counter()
     fn(10)
+    reps = int(min(reps, max(100, seconds / ((time.perf_counter() - t0) / 10))))
     t0 = time.perf_counter()
     fn(reps)
     return (time.perf_counter() - t0) / reps
@@ -322,12 +437,16 @@ def kernel_costs(case: Case, reps: int = 5000) -> dict:
     dy, jv = np.zeros_like(y), np.zeros_like(y)
     v = np.random.default_rng(0).normal(size=y.size)
     p, k = s.data, s.kernels
-    values = np.zeros(case.jac.pattern.nnz)
-    return {
+    out = {
         "rhs": _per_call(lambda n: _rhs_loop(k.rhs, y, dy, p, n), reps),
         "jvp": _per_call(lambda n: _jvp_loop(k.jvp, y, dy, v, jv, p, n), reps),
-        "jac": _per_call(lambda n: [case.jac.fill(0.0, y, dy, values, p) for _ in range(n)], 200),
+        "jac": float("nan"),
     }
+    if case.jac is not None:
+        values = np.zeros(case.jac.pattern.nnz)
+        fill = case.jac.fill
+        out["jac"] = _per_call(lambda n: [fill(0.0, y, dy, values, p) for _ in range(n)], 200)
+    return out
 
 
 def _profile_key(entry: GranplugEntry) -> tuple:
@@ -418,7 +537,7 @@ def time_at_error(rows: list[dict], target: float) -> float:
 
 def measure(case: Case, rtols: list[float], repeats: int) -> dict:
     table = {}
-    for entry in ENTRIES:
+    for entry in entries_for(case.name):
         rows = []
         for rtol in [r for r in rtols if r >= entry.min_rtol]:
             first = entry.run(case, rtol)
@@ -449,6 +568,8 @@ def calibrate(case: Case, table: dict, seconds: float) -> tuple[dict, list[str]]
     shares as table rows."""
     per_cb, lines = {}, []
     for i, entry in enumerate(ENTRIES):
+        if entry.label not in table:
+            continue
         key = _profile_key(entry) if isinstance(entry, GranplugEntry) else None
         if key is None or key in per_cb:
             continue
@@ -477,7 +598,7 @@ def breakdown(entry, row: dict, costs: dict, per_cb: dict) -> tuple[float, float
     callbacks × the profiled Python per callback; CVODE the rest (for scipy-rk45 the rest is
     scipy's Python)."""
     cb = per_cb.get(_profile_key(entry))
-    kernel = row["rhs"] * costs["rhs"] + row["jvp"] * costs["jvp"] + row["jac"] * costs["jac"]
+    kernel = floor(row, costs)
     if entry.solver.startswith("scipy"):
         return kernel, 0.0, row["time"] - kernel
     if cb is None:
@@ -486,11 +607,21 @@ def breakdown(entry, row: dict, costs: dict, per_cb: dict) -> tuple[float, float
     return kernel, row["time"] - kernel - python, python
 
 
+def floor(row: dict, costs: dict) -> float:
+    """A run's floor (s): its kernel calls × the kernels' time per call. granplug's runs
+    count their RHS, J·v and sparse-Jacobian calls; the others' RHS evaluations are theirs."""
+    if "rhs" not in row:
+        return row["nfev"] * costs["rhs"]
+    jac = row["jac"] * costs["jac"] if row["jac"] else 0.0
+    return row["rhs"] * costs["rhs"] + row["jvp"] * costs["jvp"] + jac
+
+
 def report(case: Case, table: dict, per_cb: dict) -> list[str]:
     entries = {e.label: e for e in ENTRIES}
     out = [
-        "| method | rtol | error | wall time (s) | runs | RHS evals | kernel | CVODE | Python |",
-        "|---|---|---|---|---|---|---|---|---|",
+        "| method | rtol | error | wall time (s) | floor (s) | wall ÷ floor | runs | RHS evals | "
+        "kernel | CVODE | Python |",
+        "|---|---|---|---|---|---|---|---|---|---|---|",
     ]
     python_shares = []
     for name, rows in table.items():
@@ -502,9 +633,10 @@ def report(case: Case, table: dict, per_cb: dict) -> list[str]:
                 split = f"{k:.0f}% | {c:.0f}% | {p:.0f}%"
                 if not entries[name].solver.startswith("scipy"):
                     python_shares.append(p)
+            fl = floor(r, case.costs)
             out.append(
-                f"| {name} | {r['rtol']:.0e} | {r['error']:.2e} | {r['time']:.4f} | {r['runs']} | "
-                f"{r['nfev']} | {split} |"
+                f"| {name} | {r['rtol']:.0e} | {r['error']:.2e} | {r['time']:.4f} | {fl:.4f} | "
+                f"{r['time'] / fl:.2f} | {r['runs']} | {r['nfev']} | {split} |"
             )
     t_at = {name: [time_at_error(rows, e) for e in TARGETS] for name, rows in table.items()}
     best = [np.nanmin([t[i] for t in t_at.values()]) for i in range(len(TARGETS))]
@@ -524,6 +656,8 @@ def report(case: Case, table: dict, per_cb: dict) -> list[str]:
         )
         out.append(f"| {name} | {cells} |")
     numpy_names = [n for n in table if "numpy RHS" in n]
+    if not numpy_names or GRANPLUG_RK45 not in table:  # the large case: no goal rows
+        return out
     out += ["", f"| goal ({case.name}) | " + head + " |", "|---|" + "---|" * len(TARGETS)]
     for label, short in ((DEFAULT, "cvode default"), (GRANPLUG_RK45, "granplug scipy-rk45")):
         mine = t_at[label]
@@ -609,6 +743,12 @@ def main(argv=None):
     ap.add_argument("--quick", action="store_true", help="two tolerances, one run, hexagon only")
     ap.add_argument("--markdown", help="also write the tables to this Markdown file")
     ap.add_argument("--plot", help="write the work–precision figure (PNG) here")
+    ap.add_argument(
+        "--cases", nargs="+", choices=list(CASES), help="the cases (default: hexagon circle)"
+    )
+    ap.add_argument(
+        "--large", action="store_true", help=f"add {LARGE} (99,919 beads, 0.25 ms, ~10 min)"
+    )
     ap.add_argument("--profile-child", nargs=4, help=argparse.SUPPRESS)
     args = ap.parse_args(argv)
     if args.profile_child:
@@ -616,17 +756,23 @@ def main(argv=None):
         _profile_child(name, int(index), float(rtol), float(seconds))
         return
 
-    names = ["hexagon"] if args.quick else list(CASES)
+    names = args.cases or (["hexagon"] if args.quick else ["hexagon", "circle"])
+    if args.large and LARGE not in names:
+        names = [*names, LARGE]
     repeats = 1 if args.quick else args.repeats
-    rtols = [1e-4, 3e-5, 1e-5, 3e-6, 1e-6, 3e-7, 1e-7, 3e-8, 1e-8, 1e-9]
+    all_rtols = [1e-4, 3e-5, 1e-5, 3e-6, 1e-6, 3e-7, 1e-7, 3e-8, 1e-8, 1e-9]
     if args.quick:
-        rtols = [1e-6, 1e-8]
-    ref_rtol = 1e-10 if args.quick else 1e-12
+        all_rtols = [1e-6, 1e-8]
     t_start = time.perf_counter()
     with open("/proc/loadavg") as fh:
         load = " ".join(fh.read().split()[:3])
     cases, tables, lines = [], {}, [f"Load average at the start: {load}.", ""]
+    if not CYRK_ENTRIES:
+        lines += ["CyRK is not installed: no CyRK entries (uv sync --extra bench).", ""]
     for name in names:
+        large = name == LARGE
+        rtols = LARGE_RTOLS if large else all_rtols
+        ref_rtol = LARGE_REF_RTOL if large else (1e-10 if args.quick else 1e-12)
         case = make_case(name)
         s = case.system
         y = s.u0 + 1e-7 * np.random.default_rng(1).normal(size=s.u0.size)
@@ -647,10 +793,12 @@ def main(argv=None):
         case.ref = refs[0]
         ref_err = velocity_error(case, refs[1])
         case.costs = kernel_costs(case)
-        for entry in ENTRIES:  # compile everything outside the timings
+        for entry in entries_for(name):  # compile everything outside the timings
             entry.run(case, 1e-4)
-        tables[name] = measure(case, rtols, repeats)
-        per_cb, sampled = calibrate(case, tables[name], 1.5 if args.quick else 4.0)
+        tables[name] = measure(case, rtols, 1 if large else repeats)
+        per_cb, sampled = {}, []
+        if not large:  # a profile of 100k-bead runs would take minutes per kind of run
+            per_cb, sampled = calibrate(case, tables[name], 1.5 if args.quick else 4.0)
         cases.append(case)
         c = case.costs
         lines += [
@@ -667,6 +815,11 @@ def main(argv=None):
             f"Reference check: DOP853 at rtol {ref_rtol * 10:g} differs from the reference by "
             f"{ref_err:.1e}. Kernels per call: RHS {c['rhs'] * 1e6:.2f} µs, J·v "
             f"{c['jvp'] * 1e6:.2f} µs, sparse Jacobian fill {c['jac'] * 1e6:.1f} µs.",
+            *(
+                [f"CyRK runs: each sample interval in {case.segments} parts."]
+                if case.segments > 1 and CYRK_ENTRIES
+                else []
+            ),
             "",
         ]
     lines.append(f"Whole benchmark: {time.perf_counter() - t_start:.0f} s.")

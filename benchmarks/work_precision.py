@@ -807,11 +807,17 @@ def main(argv=None):
             "",
             *report(case, tables[name], per_cb),
             "",
-            "Where a CVODE run's time goes, sampled by py-spy (--native) at one tolerance "
-            "per kind of run:",
-            "",
-            *sampled,
-            "",
+            *(
+                [
+                    "Where a CVODE run's time goes, sampled by py-spy (--native) at one "
+                    "tolerance per kind of run:",
+                    "",
+                    *sampled,
+                    "",
+                ]
+                if sampled
+                else []
+            ),
             f"Reference check: DOP853 at rtol {ref_rtol * 10:g} differs from the reference by "
             f"{ref_err:.1e}. Kernels per call: RHS {c['rhs'] * 1e6:.2f} µs, J·v "
             f"{c['jvp'] * 1e6:.2f} µs, sparse Jacobian fill {c['jac'] * 1e6:.1f} µs.",

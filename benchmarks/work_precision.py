@@ -417,15 +417,21 @@ def _jvp_loop(jvp, y, dy, v, jv, p, n):
         jvp(0.0, y, dy, v, jv, p)
 
 
-def _per_call(fn, reps, seconds: float = 1.0):
-    """Time per call of ``fn(n)`` (n calls) over ``reps`` calls, or fewer: about ``seconds``."""
+def _per_call(fn, reps, seconds: float = 1.0, batches: int = 5):
+    """Time per call of ``fn(n)`` (n calls): the fastest of ``batches`` batches of ``reps``
+    calls each, or fewer (all the batches about ``seconds``). The fastest, since the machine
+    is shared: other jobs only ever slow a batch down, and the floor is the kernel alone."""
     fn(10)  # compiled here
     t0 = time.perf_counter()
     fn(10)
-    reps = int(min(reps, max(100, seconds / ((time.perf_counter() - t0) / 10))))
-    t0 = time.perf_counter()
-    fn(reps)
-    return (time.perf_counter() - t0) / reps
+    per = (time.perf_counter() - t0) / 10
+    reps = int(min(reps, max(20, seconds / batches / per)))
+    best = float("inf")
+    for _ in range(batches):
+        t0 = time.perf_counter()
+        fn(reps)
+        best = min(best, (time.perf_counter() - t0) / reps)
+    return best
 
 
 def kernel_costs(case: Case, reps: int = 5000) -> dict:

@@ -416,6 +416,9 @@ LARGE_ENTRIES = (
     "scipy DOP853, compiled RHS",
     CYRK_RK45,
     CYRK_DOP853,
+    "granplug tsit5 (native, compiled loop)",
+    "granplug vern6 (native, compiled loop)",
+    "granplug symplectic4, dt 1.2e-6 (rtol/1e-4)^¼",
 )
 
 
@@ -736,10 +739,12 @@ def plot(
         size = pstyle.figure_size((7.0 * len(cases), 7.5), width)
         fig = Figure(figsize=size, layout="constrained")
         axes = fig.subplots(1, len(cases), squeeze=False)
+        # one look per entry over every panel (the large case runs only some of them)
+        every = list(dict.fromkeys(name for case in cases for name in tables[case.name]))
+        looks = dict(zip(every, pstyle.series_styles(len(every)), strict=True))
         for ax, case in zip(axes[0], cases, strict=True):
-            names = list(tables[case.name])
-            looks = pstyle.series_styles(len(names))
-            for name, look in zip(names, looks, strict=True):
+            for name in tables[case.name]:
+                look = looks[name]
                 rows = tables[case.name][name]
                 if name == DEFAULT:
                     look = {**look, "color": "black", "linestyle": "-"}
@@ -757,7 +762,12 @@ def plot(
             ax.set_xlabel("wall time (s)")
             ax.set_ylabel("velocity-field error (relative $L_2$, worst sample)")
             ax.grid(True, which="both", alpha=0.3)
-        handles, labels = axes[0][0].get_legend_handles_labels()
+        seen: dict = {}  # every entry once, from whichever panel has it
+        for ax in axes[0]:
+            for handle, label in zip(*ax.get_legend_handles_labels(), strict=True):
+                seen.setdefault(label, handle)
+        labels = [name for name in every if name in seen]
+        handles = [seen[name] for name in labels]
         fig.legend(
             handles, labels, loc="outside lower center", ncols=3, fontsize="small", frameon=False
         )

@@ -51,7 +51,7 @@ def child(span: float, pattern: str, inner: int) -> None:
             if np.ndim(base) == 0
             else np.asarray([t for t in base if t <= t_end])
         )
-        times = np.unique(np.append(times, t_end))
+        times = np.unique(np.append(times[times < t_end], t_end))
 
         def once(prob=prob, alg=alg, times=times):
             return granplug.solve(prob, alg, saveat=times, progress=False)

@@ -152,3 +152,31 @@ def test_a_write_refused_by_a_read_only_disk_raises_that_error_alone(read_only):
     assert err.value.errno == errno.EROFS
     assert err.value.__context__ is None and err.value.__cause__ is None
     assert list(read_only.iterdir()) == []
+
+
+def test_solution_npz_failing_on_its_own_thread_is_an_output_error_after_the_others(tmp_path):
+    """solution.npz is written on a thread of its own while the observers write theirs: when
+    it cannot be written (here its temporary's name is taken by a folder), the run raises the
+    OutputError naming it, every observer's file is whole, no temporary is left behind and the
+    folder is free for the next run."""
+    from granplug.app.scenario import load_scenario
+    from granplug.errors import OutputError
+
+    path = tmp_path / "strike.toml"
+    short = SCENARIO.replace("t_end = 3e-4", "t_end = 1e-4")
+    path.write_text(short.replace("times = [1e-4, 2e-4, 3e-4]", "times = [5e-5, 1e-4]"))
+    out = tmp_path / "out"
+    out.mkdir()
+    blocker = out / f".solution.{os.getpid()}.tmp.npz"
+    blocker.mkdir()
+    with pytest.raises(OutputError) as err:
+        load_scenario(path).run(out, progress=False)
+    assert Path(err.value.path).name == "solution.npz"
+    blocker.rmdir()
+    names = {p.name for p in out.iterdir()}
+    assert "solution.npz" not in names and not any(".tmp" in n for n in names)
+    assert {"energy.csv", "energy.png", "snapshots.png", "run.rrd"} <= names
+    check_whole(out)
+    # the lock was released: the same folder takes the next run
+    result = load_scenario(path).run(out, progress=False, overwrite=True)
+    assert (out / "solution.npz").exists() and result.metrics["retcode"] == "Success"

@@ -52,8 +52,33 @@ class _Same:
 _SAME = _Same()
 
 
+class _Crossings:
+    """What the continuous callbacks share about ``affect_neg`` (Julia's ``affect_neg!``):
+    given, ``affect`` runs on upcrossings and ``affect_neg`` on downcrossings."""
+
+    affect: Any
+    affect_neg: Any
+    direction: Any
+
+    def _check_split(self) -> None:
+        if self.split and self.direction != 0:
+            raise ValueError(
+                "give either direction or affect_neg: with affect_neg, affect runs on "
+                "upcrossings and affect_neg on downcrossings"
+            )
+
+    @property
+    def split(self) -> bool:
+        """Whether up- and downcrossings have affects of their own (``affect_neg`` given)."""
+        return self.affect_neg is not _SAME
+
+    def _sides(self) -> list[int]:
+        """The directions looked for when split: +1 (affect), -1 (affect_neg), each given."""
+        return [d for d, fn in ((1, self.affect), (-1, self.affect_neg)) if fn is not None]
+
+
 @dataclass(frozen=True)
-class ContinuousCallback:
+class ContinuousCallback(_Crossings):
     """Fires where ``condition(t, u, p)`` crosses zero: ``direction`` −1 only when it falls,
     +1 only when it rises, 0 both. The crossing time is located by the integrator.
 
@@ -78,24 +103,13 @@ class ContinuousCallback:
     def __post_init__(self) -> None:
         if self.direction not in (-1, 0, 1):
             raise ValueError(f"direction must be -1, 0 or 1, got {self.direction!r}")
-        if self.split and self.direction != 0:
-            raise ValueError(
-                "give either direction or affect_neg: with affect_neg, affect runs on "
-                "upcrossings and affect_neg on downcrossings"
-            )
-
-    @property
-    def split(self) -> bool:
-        """Whether up- and downcrossings have affects of their own (``affect_neg`` given)."""
-        return self.affect_neg is not _SAME
+        self._check_split()
 
     def slots(self) -> list[int]:
         """The directions of this callback's root components: one component, or two (the
         condition rising, then falling) when ``affect_neg`` is given; a crossing with no
         affect is not looked for."""
-        if not self.split:
-            return [self.direction]
-        return [d for d, fn in ((1, self.affect), (-1, self.affect_neg)) if fn is not None]
+        return self._sides() if self.split else [self.direction]
 
     def fire(self, integrator: Integrator, comp: int) -> None:
         """Run the affect of root component ``comp`` (of :meth:`slots`)."""
@@ -114,7 +128,7 @@ class ContinuousCallback:
 
 
 @dataclass(frozen=True)
-class VectorContinuousCallback:
+class VectorContinuousCallback(_Crossings):
     """``n`` conditions at once: ``condition(out, t, u, p)`` fills ``out`` (n,); when component
     ``k`` crosses zero, ``affect(integrator, k)`` runs. ``direction`` is one int or n ints.
     ``native``: as for :class:`ContinuousCallback`, the n conditions compiled.
@@ -133,20 +147,7 @@ class VectorContinuousCallback:
     affect_neg: Any = field(default=_SAME, repr=False)
 
     def __post_init__(self) -> None:
-        if self.split and self.direction != 0:
-            raise ValueError(
-                "give either direction or affect_neg: with affect_neg, affect runs on "
-                "upcrossings and affect_neg on downcrossings"
-            )
-
-    @property
-    def split(self) -> bool:
-        """Whether up- and downcrossings have affects of their own (``affect_neg`` given)."""
-        return self.affect_neg is not _SAME
-
-    def _sides(self) -> list[int]:
-        """The directions looked for when split: +1 (affect), -1 (affect_neg), each given."""
-        return [d for d, fn in ((1, self.affect), (-1, self.affect_neg)) if fn is not None]
+        self._check_split()
 
     def directions(self) -> list[int]:
         """The direction of each root component: n of them, or n per side when split (the

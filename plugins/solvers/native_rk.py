@@ -21,6 +21,8 @@ its steps (cubic Hermite for the symplectic ones) and locates events on its inte
 
 from __future__ import annotations
 
+from dataclasses import replace
+
 from granplug import Algorithm, Option, hookimpl
 from granplug.ode.rk import RKStepper, SymplecticStepper
 from granplug.options import REQUIRED
@@ -72,10 +74,7 @@ class NativeBS3(NativeTsit5):
 
     name = "bs3"
     method = "bs3"
-    options = {**NativeTsit5.options, "beta": Option(
-        float, 0.0, NativeTsit5.options["beta"].doc, check=lambda x: 0 <= x < 0.2,
-        expect="0 ≤ β < 0.2",
-    )}  # fmt: skip
+    options = {**NativeTsit5.options, "beta": replace(NativeTsit5.options["beta"], default=0.0)}
 
 
 class NativeVern6(NativeTsit5):

@@ -304,9 +304,14 @@ def test_a_second_signal_while_the_outputs_are_written_says_what_is_missing(tmp_
     missing = match.group(1).split(", ")
     present = [n for n in OUTPUTS if (out / n).exists()]
     assert sorted(missing + present) == OUTPUTS
-    assert {"metrics.json", "solution.npz"} <= set(missing)
+    # metrics.json comes after every picture; solution.npz, written on a thread of its own
+    # from the integration's end, may be whole by then
+    assert "metrics.json" in missing
     assert set(check_whole(out)) == set(present) - {"run.rrd"}
     assert not (out / ".granplug.lock").exists()
+    # the painter drawing energy.png was ended with the run: nothing appears afterwards
+    time.sleep(1.0)
+    assert [n for n in OUTPUTS if (out / n).exists()] == present
 
 
 def test_a_signal_during_the_last_batch_is_honoured(tmp_path):

@@ -73,7 +73,7 @@ def cmd_run(args: argparse.Namespace) -> int:
     # before it (set-up) a signal ends the process at once: there is nothing to save yet.
     previous = {s: signal.signal(s, _abort) for s in (signal.SIGINT, signal.SIGTERM)}
     try:
-        result = scenario.run(args.out, progress=progress, overwrite=args.overwrite)
+        result = scenario.run(args.out, progress=progress, overwrite=args.overwrite, painter="auto")
     finally:
         for s, handler in previous.items():
             signal.signal(s, handler)

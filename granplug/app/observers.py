@@ -18,6 +18,7 @@ from __future__ import annotations
 
 import os
 import weakref
+from collections.abc import Callable
 from functools import cached_property
 from pathlib import Path
 from typing import TYPE_CHECKING, Any, ClassVar
@@ -27,6 +28,7 @@ import numpy as np
 from ..errors import ScenarioError
 from ..options import Option, resolve_options
 from .output_folder import output_name_problem
+from .painter import Painter, resolve_function
 
 if TYPE_CHECKING:
     from ..ode import Event, ODEProblem, Solution
@@ -149,6 +151,7 @@ class Observer:
     name: ClassVar[str] = ""
     options: ClassVar[dict[str, Option]] = {}
     scenario: dict | None = None
+    painter: Painter | None = None  # set by the runner of a run with a painter process
 
     def __init__(self, out: str | Path = ".", **options: Any):
         self.out = Path(out)
@@ -228,3 +231,19 @@ class Observer:
     def result(self) -> dict:
         """Numbers this observer measured, merged into ``metrics.json`` (default: none)."""
         return {}
+
+    def draw(self, picture: Callable[..., Any] | str, *args: Any, **kwargs: Any) -> None:
+        """Draw a picture: call ``picture(*args, **kwargs)``, a function that writes its file
+        (such as :func:`granplug.app.pictures.energy_plot` given a path), now; or, in a run
+        with a painter process (:mod:`granplug.app.painter`, as ``granplug run`` has), hand
+        it to that process and return at once, the run waiting for it after the last
+        observer's ``on_finish``. ``picture`` may be named as ``"module:function"`` (e.g.
+        ``"granplug.app.pictures:energy_plot"``), so that a run with a painter never imports
+        matplotlib itself. Either way a picture that raises is this observer's
+        :class:`~granplug.errors.ObserverError`. For the painter, ``picture`` must be a
+        module-level function and its arguments picklable (plain data: arrays, numbers,
+        strings, paths; anything else is drawn in the run's process)."""
+        if self.painter is None:
+            resolve_function(picture)(*args, **kwargs)
+        else:
+            self.painter.submit(self.name, picture, args, kwargs)

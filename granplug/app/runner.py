@@ -17,6 +17,7 @@ import logging
 import math
 import os
 import signal
+import sys
 import threading
 import warnings
 from dataclasses import dataclass
@@ -32,8 +33,9 @@ from ..ode.interrupt import StopRequest
 from ..ode.progress import phase
 from ..physics import measures
 from ..physics.overlaps import largest_overlap
-from .observers import Observer, State
+from .observers import PICTURE_FORMATS, Observer, State
 from .output_folder import FolderLock, OutputRecord, claim, output_folder, planned_outputs
+from .painter import Painter
 from .store import round_samples, save_npz
 
 log = logging.getLogger(__name__)
@@ -130,19 +132,45 @@ def run_scenario(
     *,
     progress: bool | str = "auto",
     overwrite: bool = False,
+    painter: bool | str = False,
 ):
     """See :meth:`granplug.app.scenario.Scenario.run`."""
+    if painter not in (True, False, "auto"):
+        raise ValueError(f"painter must be True, False or 'auto', not {painter!r}")
     out_dir = output_folder(out) if out is not None else None
+    # observers write files: without an output folder a run writes nothing, so none is attached
+    observers = scenario.observers(out_dir) if out_dir is not None else []
+    # the painter imports matplotlib on another core while the system is built and solved;
+    # "auto": only where this process would have to import it (a process that has drawn
+    # before draws its next pictures sooner itself)
+    wanted = painter is True or (painter == "auto" and "matplotlib.figure" not in sys.modules)
+    apart = Painter.start() if wanted and _draws(out_dir, observers) else None
+    try:
+        return _run_scenario(scenario, out_dir, observers, progress, overwrite, apart)
+    finally:
+        if apart is not None:
+            apart.close()
+
+
+def _draws(out_dir: Path | None, observers: list[Observer]) -> bool:
+    """Whether any of ``observers`` writes a picture (a file with a picture's suffix)."""
+    return out_dir is not None and any(
+        path.suffix.lower().lstrip(".") in PICTURE_FORMATS
+        for observer in observers
+        for path in observer.outputs().values()
+    )
+
+
+def _run_scenario(scenario, out_dir, observers, progress, overwrite, painter):
     system = scenario.build_system()
     check_overlaps(scenario, system)
     problem = scenario.problem(system)
     alg = scenario.algorithm()
-    # observers write files: without an output folder a run writes nothing, so none is attached
-    observers = scenario.observers(out_dir) if out_dir is not None else []
     for n, observer in enumerate(observers):
         scenario.check_observer(n, observer, system)
+        observer.painter = painter
     times = sample_times(scenario, observers)
-    run = _Run(scenario, system, problem, alg, observers, times, progress)
+    run = _Run(scenario, system, problem, alg, observers, times, progress, painter)
     if out_dir is None:
         return run.result(run.solve(), None)
     planned = planned_outputs(out_dir, list(_outputs(out_dir, observers)), scenario.path)
@@ -151,7 +179,7 @@ def run_scenario(
         # integration at the next sample, or lets the writing finish; a second one aborts,
         # saying which files are missing.
         stop = StopRequest.install()
-        stop.on_abort = functools.partial(_aborted, out_dir, list(planned), lock)
+        stop.on_abort = functools.partial(_aborted, out_dir, list(planned), lock, painter)
         try:
             claim(out_dir, planned, overwrite)
             record = OutputRecord(out_dir, list(planned)).start()
@@ -168,17 +196,20 @@ def run_scenario(
 class _Run:
     """One run's parts, solved and written (:func:`run_scenario`)."""
 
-    def __init__(self, scenario, system, problem, alg, observers, times, progress):
+    def __init__(self, scenario, system, problem, alg, observers, times, progress, painter=None):
         self.scenario, self.system, self.problem, self.alg = scenario, system, problem, alg
         self.observers, self.times, self.progress = observers, times, progress
+        self.painter = painter
 
     def solve(self, stop: StopRequest | None = None, first: list | None = None) -> Solution:
-        """The solve, with ``first`` (ODE-layer observers) before the scenario's."""
+        """The solve, with ``first`` (ODE-layer observers) before the scenario's, and the
+        painter (which waits for their pictures) after them."""
+        last = [self.painter] if self.painter is not None else []
         return solve(
             self.problem,
             self.alg,
             saveat=self.times,
-            observers=[*(first or ()), *observe(self.system, self.observers)],
+            observers=[*(first or ()), *observe(self.system, self.observers), *last],
             save_samples=self.scenario.data["run"]["keep_samples"],
             progress=self.progress,
             stop=stop,
@@ -259,8 +290,13 @@ def _note_stop(out_dir: Path, sol: Solution, stop, record: OutputRecord, metrics
         record.finish()
 
 
-def _aborted(out_dir: Path, planned: list[Path], lock: FolderLock, signum: int) -> None:
-    """A second signal ends the run at once: say which outputs are not there."""
+def _aborted(
+    out_dir: Path, planned: list[Path], lock: FolderLock, painter: Painter | None, signum: int
+) -> None:
+    """A second signal ends the run at once: say which outputs are not there (the painter
+    ended first, so that none appears after it is said to be missing)."""
+    if painter is not None:
+        painter.kill()
     lock.release()
     inside = out_dir.resolve()
     missing = sorted(p.relative_to(inside).as_posix() for p in planned if not os.path.lexists(p))

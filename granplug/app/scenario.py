@@ -349,6 +349,7 @@ class Scenario:
         *,
         progress: bool | str = "auto",
         overwrite: bool = False,
+        painter: bool | str = False,
     ):
         """Build, integrate and (if ``out`` is given) write ``solution.npz``, ``metrics.json``
         and the observers' files into ``out``. Observers write files, so without ``out`` none
@@ -356,8 +357,15 @@ class Scenario:
 
         An output folder holds one run: a folder with an earlier run's outputs is refused
         (:class:`~granplug.errors.ScenarioError`) unless ``overwrite``, which removes them
-        first; two outputs on one path are refused. Both before anything is computed."""
-        return run_scenario(self, out, progress=progress, overwrite=overwrite)
+        first; two outputs on one path are refused. Both before anything is computed.
+
+        ``painter``: True draws the observers' pictures in a second process
+        (:mod:`granplug.app.painter`), started before the system is built, so that importing
+        matplotlib and drawing run on another core while this one integrates and writes (the
+        same files either way); ``"auto"`` (what ``granplug run`` asks for) does so only if
+        this process has not imported matplotlib yet: a script running many runs in one
+        process draws their pictures sooner itself once matplotlib is loaded."""
+        return run_scenario(self, out, progress=progress, overwrite=overwrite, painter=painter)
 
 
 BYTES_PER_BEAD = 1500

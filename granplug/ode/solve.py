@@ -806,6 +806,8 @@ def _call(obs, method, *args, sol, record=None) -> None:
         return
     try:
         fn(*args)
+    except ObserverError:  # another observer's failure it reports (the painter's pictures)
+        raise
     except Exception as exc:  # noqa: BLE001 - re-raised with the observer's name
         name = getattr(obs, "name", None) or type(obs).__name__
         if record is not None:

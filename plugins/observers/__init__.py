@@ -8,8 +8,8 @@ from granplug import Option
 
 
 def _width_ok(width: Any) -> bool:
-    # imported when a width is given only: matplotlib stays out of a run that draws nothing
-    from granplug.app.pictures.style import width_ok
+    # granplug.app.widths, not the pictures: matplotlib stays out of a run's own process
+    from granplug.app.widths import width_ok
 
     return width_ok(width)
 

@@ -84,10 +84,9 @@ class Energy(Observer):
         with atomic_path(self.path("path")) as tmp:
             np.savetxt(tmp, data, delimiter=",", header=",".join(COLUMNS), comments="")
         if self.opts["plot"]:
-            from granplug.app.pictures import energy_plot
-
             series, drift = ledger_series(energies, self.system)
-            energy_plot(
+            self.draw(
+                "granplug.app.pictures:energy_plot",
                 np.asarray(self.t),
                 series,
                 self.path("plot"),

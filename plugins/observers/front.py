@@ -92,9 +92,8 @@ class Front(Observer):
             ),
         )
         if self.opts["plot"] and self.rows is not None:
-            from granplug.app.pictures import arrival_plot
-
-            arrival_plot(
+            self.draw(
+                "granplug.app.pictures:arrival_plot",
                 times,
                 self.path("plot"),
                 row_spacing=float(np.sqrt(3.0) * self.radius),

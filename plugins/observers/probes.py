@@ -260,10 +260,9 @@ class Probes(Observer):
             comments="",
         )
         if self.opts["plot"] and len(s["t"]):
-            from granplug.app.pictures import probe_panels
-
             labels = self.labels()
-            probe_panels(
+            self.draw(
+                "granplug.app.pictures:probe_panels",
                 s["t"],
                 dict(zip(labels, s["speed"].T, strict=True)),
                 dict(zip(labels, s["accel"].T, strict=True)),

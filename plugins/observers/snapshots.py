@@ -5,6 +5,8 @@ Memory: one speed per bead per panel time, whatever the number of samples.
 
 from __future__ import annotations
 
+from types import SimpleNamespace
+
 import numpy as np
 
 from granplug import Observer, Option, hookimpl
@@ -103,7 +105,15 @@ class Snapshots(Observer):
         self.system = system
         g = system.geometry
         self.sites, self.radius = g.sites, g.bead_radii  # each disc at its own size
-        self.walls, self.strikers = list(g.walls), list(system.strikers)
+        # what the pictures need of the walls and strikers, as plain data (the painter
+        # process draws them without importing the physics)
+        self.walls = [
+            SimpleNamespace(start=np.array(w.start), end=np.array(w.end)) for w in g.walls
+        ]
+        self.strikers = [
+            SimpleNamespace(target=int(s.target), direction=np.array(s.direction, dtype=float))
+            for s in system.strikers
+        ]
         names = [m.name for m in system.bead_materials]
         self.outlines = np.zeros((0, 2, 2))
         self.outline_label = None
@@ -160,8 +170,6 @@ class Snapshots(Observer):
         panels = self.reached()
         if not panels:
             return
-        from granplug.app.pictures import snapshot_panels
-
         self.out.mkdir(parents=True, exist_ok=True)
         draw = {
             "walls": self.walls,
@@ -175,7 +183,8 @@ class Snapshots(Observer):
         }
         times = [t for t, _ in panels]
         speeds = np.array([v for _, v in panels])
-        snapshot_panels(
+        self.draw(
+            "granplug.app.pictures:snapshot_panels",
             self.sites,
             self.radius,
             times,
@@ -190,7 +199,8 @@ class Snapshots(Observer):
         if self.opts["each"]:
             suffix = self.path("path").suffix.lower()
             for t, v in panels:
-                snapshot_panels(
+                self.draw(
+                    "granplug.app.pictures:snapshot_panels",
                     self.sites,
                     self.radius,
                     [t],

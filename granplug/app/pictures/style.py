@@ -4,7 +4,6 @@ from __future__ import annotations
 
 import math
 import os
-import re
 from collections.abc import Iterator, Mapping
 from contextlib import contextmanager
 from pathlib import Path
@@ -16,6 +15,10 @@ from matplotlib.figure import Figure
 
 from ...atomic import atomic_path
 from ..observers import PICTURE_FORMATS, picture_format
+from ..widths import WIDTHS as WIDTHS
+from ..widths import Width as Width
+from ..widths import inches as inches
+from ..widths import width_ok as width_ok
 
 DPI = 150
 """Default resolution of the pictures written here, dots per inch (a PNG's pixels; a PDF or
@@ -40,54 +43,9 @@ _MS = 1e3
 
 PathLike = str | os.PathLike
 
-WIDTHS = {"single": 3.4, "onehalf": 5.5, "double": 7.0}
-"""Named figure widths, inches: a journal's single column (3.4 in, 8.6 cm), one and a half
-columns (5.5 in, 14 cm) and the full page width of two columns (7.0 in, 17.8 cm)."""
-
-_UNITS = {"in": 1.0, "cm": 1.0 / 2.54, "mm": 1.0 / 25.4, "pt": 1.0 / 72.0}
-
-Width = float | int | str
-"""A figure width: a number of inches, a string with a unit (``"8.6cm"``, ``"86 mm"``,
-``"3.4in"``, ``"246pt"``) or a name of :data:`WIDTHS` (``"single"``, ``"onehalf"``,
-``"double"``)."""
-
 Style = str | Mapping[str, Any] | None
 """A matplotlib style: a style's name (``"ggplot"``, ``"seaborn-v0_8-paper"``) or file, or a
 dict of rcParams (``{"axes.grid": True}``), or a list of these applied in turn."""
-
-
-def inches(width: Width) -> float:
-    """``width`` (see :data:`Width`) in inches; a ValueError for a width that is not positive
-    and finite or a string that is neither a preset nor a number with a unit."""
-    if isinstance(width, bool):
-        raise ValueError(f"a figure width is a number or a string, not {width!r}")
-    if isinstance(width, int | float):
-        value = float(width)
-    elif isinstance(width, str):
-        key = width.strip().lower()
-        if key in WIDTHS:
-            return WIDTHS[key]
-        m = re.fullmatch(r"([0-9]*\.?[0-9]+(?:e[-+]?[0-9]+)?)\s*(in|cm|mm|pt)?", key)
-        if m is None:
-            raise ValueError(
-                f"figure width {width!r}: expected inches, a number with a unit "
-                f"(in, cm, mm, pt) such as '8.6cm', or one of {', '.join(WIDTHS)}"
-            )
-        value = float(m.group(1)) * _UNITS[m.group(2) or "in"]
-    else:
-        raise ValueError(f"a figure width is a number or a string, not {width!r}")
-    if not (math.isfinite(value) and value > 0):
-        raise ValueError(f"figure width {width!r} is not a positive length")
-    return value
-
-
-def width_ok(width: Any) -> bool:
-    """Whether ``width`` is a valid :data:`Width` (an observer option's check)."""
-    try:
-        inches(width)
-    except ValueError:
-        return False
-    return True
 
 
 def figure_size(default: tuple[float, float], width: Width | None) -> tuple[float, float]:

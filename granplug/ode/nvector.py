@@ -110,9 +110,10 @@ FN = 8  # serial functions' addresses from here, indexed by the F_* ids below
     F_PRINT,
     F_PRINTFILE,
     F_REALLOC,
-) = range(33)
-N_FN = 33
-ENTRIES = FN + N_FN + 7  # 48: entries from here, ENTRY words each
+    F_RUN,
+) = range(34)
+N_FN = 34
+ENTRIES = FN + N_FN + 6  # 48: entries from here, ENTRY words each
 ENTRY = 4  # code, x, y, z (data addresses); two coefficients each in the float64 part
 
 
@@ -436,10 +437,27 @@ def _run(qaddr, red, ra, rb):
     return acc
 
 
+vp, f64, i32, i64 = types.voidptr, types.float64, types.int32, types.int64
+
+
+@nb.cfunc(f64(i64, i64, i64, i64), cache=True)
+def run_queue(qaddr, red, ra, rb):
+    """:func:`_run` as a C function: the operations reach it through its address in the
+    queue (slot F_RUN), so that it is compiled once, not inlined into each of them by LLVM
+    (which took 30 s to compile the table, against 10 s)."""
+    return _run(qaddr, red, ra, rb)
+
+
+@nb.njit(inline="always")
+def _run_queue(qaddr, red, ra, rb):
+    """:func:`_run` through the queue's F_RUN slot (:func:`run_queue`'s address)."""
+    return _call_d(_fn(qaddr, F_RUN), (np.int64(qaddr), np.int64(red), np.int64(ra), np.int64(rb)))
+
+
 @nb.njit(inline="always")
 def _flush(qaddr):
     if _load_i64(qaddr + 8 * COUNT) > 0:
-        _run(qaddr, RED_NONE, 0, 0)
+        _run_queue(qaddr, RED_NONE, 0, 0)
 
 
 @nb.njit(inline="always")
@@ -457,7 +475,7 @@ def _push(qaddr, code, a, b, x, y, z):
     """Queue an operation (data addresses x, y, z); flush first if the queue is full."""
     head = nb.carray(_i64ptr(qaddr), ENTRIES)
     if head[COUNT] >= head[CAP]:
-        _run(qaddr, RED_NONE, 0, 0)
+        _run_queue(qaddr, RED_NONE, 0, 0)
     cap = head[CAP]
     e = head[COUNT]
     ent = nb.carray(_i64ptr(qaddr + 8 * ENTRIES), ENTRY * cap)
@@ -478,7 +496,6 @@ def _same_length(qaddr, v):
 
 
 # --- the operations table -----------------------------------------------------------------
-vp, f64, i32 = types.voidptr, types.float64, types.int32
 
 
 @nb.cfunc(types.void(f64, vp, f64, vp, vp), cache=True)
@@ -586,7 +603,7 @@ def op_wrmsnorm(x, w):
     q = _qaddr(x)
     if _load_i64(q + 8 * COUNT) > 0 and _same_length(q, x) and _same_length(q, w):
         _store_i64(q + 8 * N_FUSED_RED, _load_i64(q + 8 * N_FUSED_RED) + 1)
-        return _run(q, RED_WRMS, _data(x), _data(w))
+        return _run_queue(q, RED_WRMS, _data(x), _data(w))
     _flush(q)
     return _call_d(_fn(q, F_WRMSNORM), (x, w))
 
@@ -596,7 +613,7 @@ def op_dotprod(x, y):
     q = _qaddr(y)  # N_VDotProd dispatches on y
     if _load_i64(q + 8 * COUNT) > 0 and _same_length(q, x) and _same_length(q, y):
         _store_i64(q + 8 * N_FUSED_RED, _load_i64(q + 8 * N_FUSED_RED) + 1)
-        return _run(q, RED_DOT, _data(x), _data(y))
+        return _run_queue(q, RED_DOT, _data(x), _data(y))
     _flush(q)
     return _call_d(_fn(q, F_DOTPROD), (x, y))
 
@@ -606,7 +623,7 @@ def op_min(x):
     q = _qaddr(x)
     if _load_i64(q + 8 * COUNT) > 0 and _same_length(q, x):
         _store_i64(q + 8 * N_FUSED_RED, _load_i64(q + 8 * N_FUSED_RED) + 1)
-        return _run(q, RED_MIN, _data(x), 0)
+        return _run_queue(q, RED_MIN, _data(x), 0)
     _flush(q)
     return _call_d(_fn(q, F_MIN), (x,))
 
@@ -616,7 +633,7 @@ def op_maxnorm(x):
     q = _qaddr(x)
     if _load_i64(q + 8 * COUNT) > 0 and _same_length(q, x):
         _store_i64(q + 8 * N_FUSED_RED, _load_i64(q + 8 * N_FUSED_RED) + 1)
-        return _run(q, RED_MAXNORM, _data(x), 0)
+        return _run_queue(q, RED_MAXNORM, _data(x), 0)
     _flush(q)
     return _call_d(_fn(q, F_MAXNORM), (x,))
 
@@ -861,6 +878,7 @@ def table(lib: sundials.Library, ops_address: int) -> Table:
     for name, (k, _) in FORWARDED.items():
         serial[k] = ctypes.cast(getattr(handle, name), c_void_p).value
     serial[F_REALLOC] = ctypes.cast(ctypes.CDLL(None).realloc, c_void_p).value
+    serial[F_RUN] = run_queue.address  # this process's: the cached operations hold no address
     _TABLE = Table(slots, size, serial)
     return _TABLE
 

@@ -62,6 +62,9 @@ def test_a_second_process_loads_the_kernels_from_disk(tmp_path):
     built.rhs(0.0, y, dy, system.data)
     energy = built.potential(y[: system.nq], system.data)
     assert energy > 0 and np.count_nonzero(dy[system.nq :]) > system.nq // 2
+    # CVODE's J·v callback is compiled when first used (Newton's iteration), not with the set
+    assert built.cvode.jtimes._compiled is None
+    assert built.cvode.jtimes.address != 0 and built.cvode.jtimes._compiled is not None
 
     env = {**os.environ, "GRANPLUG_CACHE_DIR": str(tmp_path)}
     out = subprocess.run(

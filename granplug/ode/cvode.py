@@ -223,8 +223,11 @@ class CVodeStepper:
                 cbs, holder = native.make_callbacks(f, use_jvp, ptype), packed
             self.user_data = c_void_p(int(native.structref_address(holder)))
             self._rhs = sundials.RHS_FN(cbs.rhs.address)
+            # taken (a kernel set's is compiled then) only for Newton's analytic J·v
             self._jtimes = (
-                sundials.JTIMES_FN(cbs.jtimes.address) if cbs.jtimes is not None else None
+                sundials.JTIMES_FN(cbs.jtimes.address)
+                if cbs.jtimes is not None and self.jacobian == "analytic"
+                else None
             )
         else:
             self.user_data = c_void_p()

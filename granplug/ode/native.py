@@ -15,6 +15,7 @@ builds them in memory for any numba ``f`` and ``jvp``.
 
 from __future__ import annotations
 
+import threading
 from typing import Any, NamedTuple
 
 import numba as nb
@@ -329,6 +330,36 @@ class Callbacks(NamedTuple):
         # compiled callbacks do not travel to another process (a Dask worker): they unpickle
         # as None, and the stepper there compiles its own from the problem's numba functions
         return _nothing, ()
+
+
+class LazyCfunc:
+    """A numba cfunc of signature ``sig`` over the module-level function ``fn``, compiled (or
+    loaded from numba's disk cache, with ``cache``) when first used: its ``address`` or any
+    other attribute of numba's cfunc. A kernel set's J·v callback is one: only CVODE's Newton
+    iteration with the analytic product calls it, and compiling it with the set cost every
+    new set of laws about 2 s for nothing under the default Adams method."""
+
+    def __init__(self, sig: Any, fn: Any, cache: bool = False):
+        self.sig, self.fn, self.cache = sig, fn, cache
+        self._compiled = None
+        self._lock = threading.Lock()
+
+    @property
+    def compiled(self):
+        """The numba cfunc itself (compiled on the first call)."""
+        with self._lock:
+            if self._compiled is None:
+                self._compiled = nb.cfunc(self.sig, cache=self.cache)(self.fn)
+        return self._compiled
+
+    @property
+    def address(self) -> int:
+        return self.compiled.address
+
+    def __getattr__(self, name: str):
+        if name.startswith("_"):
+            raise AttributeError(name)
+        return getattr(self.compiled, name)
 
 
 @nb.cfunc(JTIMES_SIG, nopython=True, cache=True)

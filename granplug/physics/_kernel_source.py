@@ -28,7 +28,14 @@ and the torque +d f. The power they take out is f · slip.
 
 import numba as nb
 
-from granplug.ode.native import JTIMES_SIG, RHS_SIG, ROOT_SIG, nvector_array, params_at
+from granplug.ode.native import (
+    JTIMES_SIG,
+    RHS_SIG,
+    ROOT_SIG,
+    LazyCfunc,
+    nvector_array,
+    params_at,
+)
 from granplug.physics.kernels import DATA_TYPE
 from granplug.physics.overlaps import moving_wall_overlap, pair_overlap, wall_overlap
 
@@ -499,18 +506,21 @@ def potentials(states, nq, out, p):
 
 # CVODE's callbacks (granplug.ode.native): the kernel data come through CVODE's user data, so
 # these serve every system of these laws. Compiled (or loaded from the disk cache) when
-# this module is imported.
+# this module is imported, but for J·v: when it is first used.
 @nb.cfunc(RHS_SIG, cache=CACHE)
 def cvode_rhs(t, y, ydot, ud):
     rhs(t, nvector_array(y), nvector_array(ydot), params_at(ud, DATA_TYPE))
     return 0
 
 
-@nb.cfunc(JTIMES_SIG, cache=CACHE)
-def cvode_jtimes(v, jv, t, y, fy, ud, tmp):
+def _cvode_jtimes(v, jv, t, y, fy, ud, tmp):
     p = params_at(ud, DATA_TYPE)
     jvp(t, nvector_array(y), nvector_array(fy), nvector_array(v), nvector_array(jv), p)
     return 0
+
+
+# compiled on first use: only CVODE's Newton iteration with the analytic J·v calls it
+cvode_jtimes = LazyCfunc(JTIMES_SIG, _cvode_jtimes, CACHE)
 
 
 @nb.cfunc(ROOT_SIG, cache=CACHE)

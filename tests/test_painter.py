@@ -36,24 +36,33 @@ def _px(path) -> tuple[int, int]:
 
 @pytest.fixture
 def painter():
+    """A painter of the test's own (one that is killed or signalled)."""
     p = Painter.start()
     assert p is not None
     yield p
     p.close()
 
 
-def test_a_picture_drawn_by_the_painter_is_written_whole_at_its_size(tmp_path, painter):
+@pytest.fixture(scope="module")
+def shared():
+    """One painter for the tests that leave it working: each waits for its own pictures."""
+    p = Painter.start()
+    assert p is not None
+    yield p
+    p.close()
+
+
+def test_a_picture_drawn_by_the_painter_is_written_whole_at_its_size(tmp_path, shared):
     path = tmp_path / "e.png"
     args, kwargs = _energy_args(path)
-    painter.submit("energy", ENERGY, args, kwargs)
-    painter.wait()
+    shared.submit("energy", ENERGY, args, kwargs)
+    shared.wait()
     assert _px(path)[0] == 4 * 50  # width 4 in at 50 dpi
     assert [p.name for p in tmp_path.iterdir()] == ["e.png"]  # no temporary file left
-    painter.close()
-    assert painter.proc.returncode == 0  # it ends when its pipe closes
 
 
-def test_a_failing_picture_is_its_observers_error_with_the_painters_traceback(tmp_path, painter):
+def test_a_failing_picture_is_its_observers_error_with_the_painters_traceback(tmp_path, shared):
+    painter = shared
     good = tmp_path / "e.png"
     args, kwargs = _energy_args(good)
     painter.submit(
@@ -72,7 +81,8 @@ def test_a_failing_picture_is_its_observers_error_with_the_painters_traceback(tm
     assert not (tmp_path / "s.png").exists()
 
 
-def test_what_cannot_reach_the_painter_is_drawn_here(tmp_path, painter):
+def test_what_cannot_reach_the_painter_is_drawn_here(tmp_path, shared):
+    painter = shared
     drawn = []
 
     def local_picture(x, path):  # not importable by name: the painter cannot resolve it
@@ -108,6 +118,8 @@ def test_the_painter_ignores_ctrl_c_and_sigterm_and_draws_on(tmp_path, painter):
     painter.submit("energy", ENERGY, args, kwargs)
     painter.wait()
     assert _px(path)[0] == 200
+    painter.close()
+    assert painter.proc.returncode == 0  # it ends when its pipe closes
 
 
 SCENARIO = {

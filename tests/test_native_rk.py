@@ -132,23 +132,24 @@ def test_the_symplectic_compositions_are_consistent_and_fourth_order():
 
 # --- a closed form ----------------------------------------------------------------------------
 @nb.njit
-def _oscillator(t, u, du, p):
-    du[0] = u[1]
-    du[1] = -p[0] * u[0]
+def _planar(t, u, du, p):
+    """Three planar systems in one compiled function (each function compiles the native loops
+    anew: one serves them all), chosen by p[1]: 0 the harmonic oscillator u'' = -p[0] u, 1 the
+    pendulum u'' = -p[0] sin u, 2 the limit cycle of r' = r(1 − r²), φ' = 1 in polar
+    coordinates, whose radius is r = (1 + (1/r0² − 1) e^{−2t})^{−1/2}."""
+    if p[1] == 0.0:
+        du[0] = u[1]
+        du[1] = -p[0] * u[0]
+    elif p[1] == 1.0:
+        du[0] = u[1]
+        du[1] = -p[0] * math.sin(u[0])
+    else:
+        r2 = u[0] * u[0] + u[1] * u[1]
+        du[0] = -u[1] + u[0] * (1.0 - r2)
+        du[1] = u[0] + u[1] * (1.0 - r2)
 
 
-@nb.njit
-def _pendulum(t, u, du, p):
-    du[0] = u[1]
-    du[1] = -p[0] * math.sin(u[0])
-
-
-@nb.njit
-def _limit_cycle(t, u, du, p):
-    # in polar coordinates r' = r(1 − r²), φ' = 1: r = (1 + (1/r0² − 1) e^{−2t})^{−1/2}
-    r2 = u[0] * u[0] + u[1] * u[1]
-    du[0] = -u[1] + u[0] * (1.0 - r2)
-    du[1] = u[0] + u[1] * (1.0 - r2)
+OSCILLATOR, PENDULUM, LIMIT_CYCLE = 0.0, 1.0, 2.0
 
 
 @nb.njit
@@ -160,7 +161,9 @@ OMEGA = 2.0
 
 
 def _oscillator_problem(t1=10.0):
-    return ODEProblem(ODEFunction(_oscillator), np.array([1.0, 0.0]), (0.0, t1), np.array([4.0]))
+    return ODEProblem(
+        ODEFunction(_planar), np.array([1.0, 0.0]), (0.0, t1), np.array([4.0, OSCILLATOR])
+    )
 
 
 def _closed_form(t):
@@ -184,7 +187,9 @@ def test_observed_order_of_convergence_on_a_closed_form(name):
         prob, exact, hs = _oscillator_problem(), _closed_form(10.0), [0.1, 0.05]
     else:
         t1, r0 = 3.0, 0.5
-        prob = ODEProblem(ODEFunction(_limit_cycle), np.array([r0, 0.0]), (0.0, t1), np.zeros(1))
+        prob = ODEProblem(
+            ODEFunction(_planar), np.array([r0, 0.0]), (0.0, t1), np.array([0.0, LIMIT_CYCLE])
+        )
         r = 1.0 / math.sqrt(1.0 + (1.0 / r0**2 - 1.0) * math.exp(-2.0 * t1))
         exact = np.array([r * math.cos(t1), r * math.sin(t1)])
         hs = {"tsit5": [0.05, 0.025], "bs3": [0.05, 0.025], "vern6": [0.1, 0.05]}[name]
@@ -277,7 +282,9 @@ def test_symplectic_energy_error_stays_bounded_over_100_ms(name):
     """A pendulum of 1 kHz (amplitude 1 rad) for 100 ms, 100 periods: the energy error
     oscillates, it does not drift (an explicit RK's at the same cost grows steadily)."""
     w2 = (2 * math.pi * 1000.0) ** 2
-    prob = ODEProblem(ODEFunction(_pendulum), np.array([1.0, 0.0]), (0.0, 0.1), np.array([w2]))
+    prob = ODEProblem(
+        ODEFunction(_planar), np.array([1.0, 0.0]), (0.0, 0.1), np.array([w2, PENDULUM])
+    )
     dt = {"verlet": 1e-5, "symplectic4": 2e-5}[name]
     sol = solve(prob, name, dt=dt, nq=1, saveat=1e-5, progress=False)
     assert sol.retcode == "Success"

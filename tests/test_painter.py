@@ -172,3 +172,11 @@ def test_a_picture_failing_in_the_painter_fails_the_run_after_the_other_outputs(
     out = tmp_path / "out"
     assert _px(out / "energy.png")[0] == 3 * 40  # the other pictures and files are there
     assert (out / "solution.npz").exists() and (out / "metrics.json").exists()
+
+
+def test_a_painter_never_given_a_picture_is_ended_without_waiting_for_it():
+    """A run that fails before its first picture closes a painter still warming up: it is
+    ended at once (killed), not waited for."""
+    painter = Painter.start()
+    painter.close()
+    assert painter.proc.returncode == -signal.SIGKILL

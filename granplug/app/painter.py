@@ -244,6 +244,8 @@ class Painter:
         if self._closed:
             return
         self._closed = True
+        if self._next == 0:  # never given a picture (a run that failed first): not waited for
+            self.kill()
         self._outbox.put(None)
         self._sender.join(5.0)
         with contextlib.suppress(OSError):
@@ -322,8 +324,13 @@ class Painter:
 def _environment() -> dict[str, str]:
     """The run's environment, with the folder this process imports granplug from first on the
     painter's path (a run from a source tree draws with the same code)."""
+    import site
+
     env = dict(os.environ)
     root = str(Path(__file__).resolve().parents[2])
+    installed = {str(Path(p).resolve()) for p in site.getsitepackages()}
+    if root in installed:  # an installed granplug: found as it is (no site folder up front)
+        return env
     rest = [p for p in env.get("PYTHONPATH", "").split(os.pathsep) if p and p != root]
     env["PYTHONPATH"] = os.pathsep.join([root, *rest])
     return env

@@ -10,6 +10,7 @@ when there is one, else of ``package``.
 from __future__ import annotations
 
 import ast
+import functools
 from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -145,16 +146,24 @@ def cycles(edges) -> list[list[str]]:
     return groups
 
 
-EDGES = graph(ROOT / "granplug")
-MODULES = module_names(ROOT / "granplug")
+@functools.cache
+def _edges() -> dict[str, dict[str, tuple[int, str]]]:
+    """granplug's import graph, read once when a test first needs it (not at collection,
+    which every test worker does)."""
+    return graph(ROOT / "granplug")
+
+
+@functools.cache
+def _modules() -> dict[str, Path]:
+    return module_names(ROOT / "granplug")
 
 
 def _where(module: str) -> str:
-    return str(MODULES[module].relative_to(ROOT))
+    return str(_modules()[module].relative_to(ROOT))
 
 
 def test_every_module_has_a_layer():
-    loose = [m for m in MODULES if layer_of(m) is None]
+    loose = [m for m in _modules() if layer_of(m) is None]
     assert not loose, (
         "modules in no layer (put each in granplug/ode, granplug/physics or granplug/app, or "
         "list it among the utilities in tests/test_layers.py and docs/architecture.md): "
@@ -163,36 +172,36 @@ def test_every_module_has_a_layer():
 
 
 def test_every_import_points_down():
-    bad = upward_imports(EDGES, _where)
+    bad = upward_imports(_edges(), _where)
     assert not bad, "imports of a higher layer (docs/architecture.md):\n" + "\n".join(bad)
     counts = {name: 0 for name, _ in LAYERS}
-    for m in MODULES:
+    for m in _modules():
         counts[LAYERS[layer_of(m)][0]] += 1
     print("layers, bottom to top:", ", ".join(f"{k} ({n} modules)" for k, n in counts.items()))
-    print(f"{sum(map(len, EDGES.values()))} imports between granplug modules, none upwards")
+    print(f"{sum(map(len, _edges().values()))} imports between granplug modules, none upwards")
 
 
 def test_the_import_graph_has_no_cycle():
-    found = cycles(EDGES)
+    found = cycles(_edges())
     lines = []
     for group in found:
         inside = [
             f"  {_where(a)}:{line}: {a} -> {b} [{where}]"
             for a in group
-            for b, (line, where) in sorted(EDGES[a].items())
+            for b, (line, where) in sorted(_edges()[a].items())
             if b in group
         ]
         lines.append(f"{len(group)} modules: {', '.join(group)}\n" + "\n".join(inside))
     assert not found, "import cycles:\n" + "\n".join(lines)
-    print(f"{len(MODULES)} modules, no import cycle")
+    print(f"{len(_modules())} modules, no import cycle")
 
 
 def test_the_ode_layer_imports_only_itself_and_the_utilities():
     # the rule above for the one layer the rest depends on, spelled out: what it may import
-    allowed = {m for m in MODULES if layer_of(m) in (0, 1)}
+    allowed = {m for m in _modules() if layer_of(m) in (0, 1)}
     bad = [
         f"{_where(src)}:{line}: {src} imports {dst}"
-        for src, targets in EDGES.items()
+        for src, targets in _edges().items()
         if layer_of(src) == 1
         for dst, (line, _) in targets.items()
         if dst not in allowed
@@ -205,7 +214,7 @@ def test_granplug_never_imports_its_plugins():
     # them by name (DEFAULT_PLUGINS), never by an import
     bad = [
         f"{_where(m)}:{line}: imports {target}"
-        for m, path in MODULES.items()
+        for m, path in _modules().items()
         for target, _, line, _ in imports(m, path)
         if target.split(".")[0] in ("granplug_plugins", "granplug_square")
     ]

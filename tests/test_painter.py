@@ -180,3 +180,22 @@ def test_a_painter_never_given_a_picture_is_ended_without_waiting_for_it():
     painter = Painter.start()
     painter.close()
     assert painter.proc.returncode == -signal.SIGKILL
+
+
+class _OnlyHere:
+    """A class the painter cannot import (this test module is not on its path as a module):
+    an argument of this kind does not unpickle there."""
+
+    def __init__(self, path):
+        self.path = path
+
+
+def _write_marker(marker):
+    marker.path.write_text(f"drawn in {os.getpid()}")
+
+
+def test_a_job_that_does_not_unpickle_in_the_painter_is_drawn_here(tmp_path, shared):
+    marker = _OnlyHere(tmp_path / "m.txt")
+    shared.submit("mine", _write_marker, (marker,))
+    shared.wait()
+    assert (tmp_path / "m.txt").read_text() == f"drawn in {os.getpid()}"

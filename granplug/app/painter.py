@@ -18,11 +18,12 @@ and ends when the run's end of its pipe closes). What cannot reach the painter (
 cannot be pickled, or a painter that does not start or dies) is drawn in the run's own process
 instead, so a picture is never lost to the painter.
 
-The protocol, over two pipes: each message is an 8-byte length and a pickle. A job is
-``(number, "module:function", args, kwargs)``; a reply ``(number, None)`` when the picture
-is written, ``(number, error)`` when the function raised (the exception, pickled when it can
-be, with the painter's traceback as a note), or ``(number, _UNREACHABLE)`` when the job could
-not be unpickled (it is then drawn in the run's process).
+The protocol, over two pipes: each message is an 8-byte length and its bytes. A job is its
+number (8 bytes) and the pickle of ``("module:function", args, kwargs)``; a reply is the
+pickle of ``(number, None)`` when the picture is written, ``(number, error)`` when the
+function raised (the exception, pickled when it can be, with the painter's traceback as a
+note), or ``(number, _UNREACHABLE)`` when the job could not be unpickled or its function not
+found there (it is then drawn in the run's process).
 """
 
 from __future__ import annotations
@@ -47,7 +48,8 @@ from ..errors import ObserverError
 
 log = logging.getLogger(__name__)
 
-_HEADER = struct.Struct("<Q")
+_HEADER = struct.Struct("<Q")  # a message's length
+_NUMBER = struct.Struct("<q")  # a job's number, ahead of its pickle
 _UNREACHABLE = "unreachable"
 _READY = -1  # the reply number saying the painter has imported and warmed up
 
@@ -187,8 +189,10 @@ class Painter:
                     if isinstance(function, str)
                     else f"{function.__module__}:{function.__qualname__}"
                 )
-                payload = pickle.dumps(
-                    (number, ref, job.args, job.kwargs), protocol=pickle.HIGHEST_PROTOCOL
+                # the number ahead of the pickle: a job that does not unpickle there is
+                # still answered (and drawn here)
+                payload = _NUMBER.pack(number) + pickle.dumps(
+                    (ref, job.args, job.kwargs), protocol=pickle.HIGHEST_PROTOCOL
                 )
             except Exception as err:  # noqa: BLE001 - drawn here instead
                 log.info("picture of %r drawn in this process: %s", owner, err)
@@ -379,11 +383,11 @@ def _serve(jobs_fd: int, replies_fd: int) -> None:
         message = _read(jobs_fd)
         if message is None:
             return
+        (number,) = _NUMBER.unpack_from(message)
         try:
-            number, ref, args, kwargs = pickle.loads(message)
+            ref, args, kwargs = pickle.loads(message[_NUMBER.size :])
             function = resolve_function(ref)
         except Exception:  # noqa: BLE001 - drawn in the run's process instead
-            number = number if "number" in locals() else -2
             _reply(replies_fd, number, _UNREACHABLE)
             continue
         try:

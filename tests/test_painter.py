@@ -199,3 +199,19 @@ def test_a_job_that_does_not_unpickle_in_the_painter_is_drawn_here(tmp_path, sha
     shared.submit("mine", _write_marker, (marker,))
     shared.wait()
     assert (tmp_path / "m.txt").read_text() == f"drawn in {os.getpid()}"
+
+
+def test_auto_starts_a_painter_only_where_it_pays_and_granplug_painter_0_turns_it_off(
+    monkeypatch,
+):
+    """``painter="auto"``: a painter for a process that has not loaded matplotlib's figures,
+    none for one that has, none with GRANPLUG_PAINTER=0; ``painter=True`` always."""
+    from granplug.app.runner import wants_painter
+
+    assert wants_painter(True) and not wants_painter(False)
+    monkeypatch.setitem(sys.modules, "matplotlib.figure", sys.modules.get("matplotlib.figure"))
+    assert not wants_painter("auto")
+    monkeypatch.delitem(sys.modules, "matplotlib.figure")
+    assert wants_painter("auto")
+    monkeypatch.setenv("GRANPLUG_PAINTER", "0")
+    assert not wants_painter("auto") and wants_painter(True)

@@ -140,16 +140,27 @@ def run_scenario(
     out_dir = output_folder(out) if out is not None else None
     # observers write files: without an output folder a run writes nothing, so none is attached
     observers = scenario.observers(out_dir) if out_dir is not None else []
-    # the painter imports matplotlib on another core while the system is built and solved;
-    # "auto": only where this process would have to import it (a process that has drawn
-    # before draws its next pictures sooner itself)
-    wanted = painter is True or (painter == "auto" and "matplotlib.figure" not in sys.modules)
-    apart = Painter.start() if wanted and _draws(out_dir, observers) else None
+    # the painter imports matplotlib on another core while the system is built and solved
+    apart = Painter.start() if wants_painter(painter) and _draws(out_dir, observers) else None
     try:
         return _run_scenario(scenario, out_dir, observers, progress, overwrite, apart)
     finally:
         if apart is not None:
             apart.close()
+
+
+def wants_painter(painter: bool | str) -> bool:
+    """Whether a run asked for ``painter`` (see :meth:`~granplug.app.scenario.Scenario.run`)
+    draws its pictures in a painter process: True always; ``"auto"`` where this process would
+    have to import matplotlib to draw them (one that has drawn before draws its next pictures
+    sooner itself), unless the environment says ``GRANPLUG_PAINTER=0``."""
+    if painter is True:
+        return True
+    return (
+        painter == "auto"
+        and "matplotlib.figure" not in sys.modules
+        and os.environ.get("GRANPLUG_PAINTER", "1") != "0"
+    )
 
 
 def _draws(out_dir: Path | None, observers: list[Observer]) -> bool:

@@ -75,3 +75,10 @@ def test_the_ode_layer_alone_finds_the_plugins_solvers():
     )
     # u(1) = e^-1 = 0.3679
     assert done.stdout.split() == ["cvode-bdf", "Success", "0.3679"]
+
+
+def test_the_painter_loads_only_matplotlib():
+    """The painter process (granplug.app.painter) draws with matplotlib alone: its warm-up
+    figure (the pictures' imports and a drawing) loads no numba, scipy or rerun."""
+    loaded = _loaded_after("from granplug.app.painter import _warm_up\n_warm_up()")
+    assert {m.split(".")[0] for m in loaded} == {"matplotlib"}

@@ -2,9 +2,9 @@
 
 from __future__ import annotations
 
+import functools
 import math
 
-import numba as nb
 import numpy as np
 
 FRONT_FIRST_ROW = 1
@@ -85,11 +85,20 @@ def batch_row_maxima(us: np.ndarray, offset: int, members: tuple[np.ndarray, np.
     the same maxima, NaN included, as ``row_maxima(system.speed(us), rows)``."""
     beads, starts = members
     out = np.zeros((us.shape[0], len(starts) - 1))
-    _row_maxima(us, offset, beads, starts, out)
+    _row_maxima_kernel()(us, offset, beads, starts, out)
     return out
 
 
-@nb.njit(cache=True, nogil=True)
+@functools.cache
+def _row_maxima_kernel():
+    """:func:`_row_maxima` compiled (or loaded from numba's disk cache) on first use: this
+    module is imported without numba, as by the painter process (its picture of the front
+    calls :func:`first_peak_time`)."""
+    import numba as nb
+
+    return nb.njit(cache=True, nogil=True)(_row_maxima)
+
+
 def _row_maxima(us, offset, beads, starts, out):  # pragma: no cover - compiled
     for s in range(us.shape[0]):
         for k in range(starts.shape[0] - 1):

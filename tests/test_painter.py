@@ -215,3 +215,17 @@ def test_auto_starts_a_painter_only_where_it_pays_and_granplug_painter_0_turns_i
     assert wants_painter("auto")
     monkeypatch.setenv("GRANPLUG_PAINTER", "0")
     assert not wants_painter("auto") and wants_painter(True)
+
+
+def test_a_painter_that_cannot_start_leaves_the_pictures_to_the_run(tmp_path, monkeypatch):
+    import granplug.app.painter as painter_module
+
+    def no_process(*args, **kwargs):
+        raise OSError("no processes left")
+
+    monkeypatch.setattr(painter_module.subprocess, "Popen", no_process)
+    assert Painter.start() is None
+    data = {**SCENARIO, "run": {"t_end": 2e-5, "save_every": 1e-5}}
+    data["observers"] = [{"kind": "energy", "width": 3.0, "dpi": 40}]
+    scenario_from_dict(data).run(tmp_path / "out", progress=False, painter=True)
+    assert _px(tmp_path / "out" / "energy.png")[0] == 3 * 40

@@ -157,7 +157,7 @@ class Painter:
                 close_fds=True,
                 env=_environment(),
             )
-        except OSError as err:
+        except (OSError, ValueError) as err:  # ValueError: no pass_fds (not POSIX)
             log.info("no painter process (%s): the pictures are drawn in this one", err)
             for fd in (jobs_r, jobs_w, replies_r, replies_w):
                 if fd >= 0:

@@ -82,3 +82,15 @@ def test_the_painter_loads_only_matplotlib():
     figure (the pictures' imports and a drawing) loads no numba, scipy or rerun."""
     loaded = _loaded_after("from granplug.app.painter import _warm_up\n_warm_up()")
     assert {m.split(".")[0] for m in loaded} == {"matplotlib"}
+
+
+def test_the_outlines_of_the_materials_need_no_matplotlib():
+    """The snapshots observer computes the region and material outlines in the run's process,
+    whose pictures the painter draws: computing them loads no matplotlib."""
+    loaded = _loaded_after(
+        "import numpy as np\n"
+        "from granplug.app.outlines import material_outlines\n"
+        "sites = np.array([[0.0, 0.0], [2.0, 0.0]])\n"
+        "assert material_outlines(sites, 1.0, ['steel', 'polycarbonate']).shape == (1, 2, 2)"
+    )
+    assert "matplotlib" not in {m.split(".")[0] for m in loaded}

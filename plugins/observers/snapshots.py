@@ -119,12 +119,12 @@ class Snapshots(Observer):
         self.outline_label = None
         kinds = " | ".join(dict.fromkeys(names))
         if self.opts["outline"] and system.regions:
-            from granplug.app.pictures import region_outlines
+            from granplug.app.outlines import region_outlines
 
             self.outlines = region_outlines(system.regions, g.sites, g.radius)
             self.outline_label = f"outlines of the material regions ({kinds})"
         elif self.opts["outline"] and len(set(names)) > 1:
-            from granplug.app.pictures import material_outlines
+            from granplug.app.outlines import material_outlines
 
             self.outlines = material_outlines(g.sites, g.radius, names)
             self.outline_label = f"where the materials meet ({kinds})"

@@ -18,7 +18,7 @@ and ends when the run's end of its pipe closes). What cannot reach the painter (
 cannot be pickled, or a painter that does not start or dies) is drawn in the run's own process
 instead, so a picture is never lost to the painter.
 
-The protocol, over two pipes: each message is an 8-byte length and its bytes. A job is its
+The protocol, over two pipes (``multiprocessing.connection.Connection``'s messages): a job is its
 number (8 bytes) and the pickle of ``("module:function", args, kwargs)``; a reply is the
 pickle of ``(number, None)`` when the picture is written, ``(number, error)`` when the
 function raised (the exception, pickled when it can be, with the painter's traceback as a
@@ -41,6 +41,7 @@ import threading
 import traceback
 from collections.abc import Callable
 from dataclasses import dataclass, field
+from multiprocessing.connection import Connection
 from pathlib import Path
 from typing import Any
 
@@ -48,7 +49,6 @@ from ..errors import ObserverError
 
 log = logging.getLogger(__name__)
 
-_HEADER = struct.Struct("<Q")  # a message's length
 _NUMBER = struct.Struct("<q")  # a job's number, ahead of its pickle
 _UNREACHABLE = "unreachable"
 _READY = -1  # the reply number saying the painter has imported and warmed up
@@ -69,36 +69,6 @@ def resolve_function(ref: Callable[..., Any] | str) -> Callable[..., Any]:
     for part in name.split("."):
         obj = getattr(obj, part)
     return obj
-
-
-def _write(fd: int, payload: bytes) -> None:
-    data = memoryview(_HEADER.pack(len(payload)) + payload)
-    while data:
-        n = os.write(fd, data)
-        data = data[n:]
-
-
-def _read(fd: int) -> bytes | None:
-    """One message from ``fd``, or None at the end of the pipe."""
-    head = _read_exactly(fd, _HEADER.size)
-    if head is None:
-        return None
-    (size,) = _HEADER.unpack(head)
-    body = _read_exactly(fd, size)
-    if body is None:
-        return None
-    return body
-
-
-def _read_exactly(fd: int, size: int) -> bytes | None:
-    chunks, left = [], size
-    while left:
-        chunk = os.read(fd, min(left, 1 << 20))
-        if not chunk:
-            return None
-        chunks.append(chunk)
-        left -= len(chunk)
-    return b"".join(chunks)
 
 
 @dataclass
@@ -125,7 +95,8 @@ class Painter:
 
     def __init__(self, proc: subprocess.Popen | None, jobs_fd: int, replies_fd: int):
         self.proc = proc
-        self._jobs_fd, self._replies_fd = jobs_fd, replies_fd
+        self._to_painter = Connection(jobs_fd, readable=False)
+        self._from_painter = Connection(replies_fd, writable=False)
         self._jobs: dict[int, _Job] = {}
         self._outbox: queue.Queue = queue.Queue()
         self._lock = threading.Lock()
@@ -253,7 +224,7 @@ class Painter:
         self._outbox.put(None)
         self._sender.join(5.0)
         with contextlib.suppress(OSError):
-            os.close(self._jobs_fd)
+            self._to_painter.close()
         if self.proc is not None:
             try:
                 self.proc.wait(5.0)
@@ -262,7 +233,7 @@ class Painter:
                 self.proc.wait()
         self._reader.join(5.0)
         with contextlib.suppress(OSError):
-            os.close(self._replies_fd)
+            self._from_painter.close()
 
     def kill(self) -> None:
         """End the painter at once (a run aborted by a second signal): a picture it was
@@ -294,7 +265,7 @@ class Painter:
             if payload is None:
                 return
             try:
-                _write(self._jobs_fd, payload)
+                self._to_painter.send_bytes(payload)
             except OSError:  # the painter is gone: its jobs are drawn here
                 self._give_up()
                 return
@@ -302,8 +273,9 @@ class Painter:
     def _receive(self) -> None:
         try:
             while True:
-                message = _read(self._replies_fd)
-                if message is None:
+                try:
+                    message = self._from_painter.recv_bytes()
+                except EOFError:  # the painter ended
                     break
                 number, outcome = pickle.loads(message)
                 if number == _READY:
@@ -356,19 +328,19 @@ def _warm_up() -> None:
     figure.savefig(io.BytesIO(), format="png", dpi=30)
 
 
-def _reply(fd: int, number: int, outcome: Any) -> None:
+def _reply(replies: Connection, number: int, outcome: Any) -> None:
     try:
         payload = pickle.dumps((number, outcome), protocol=pickle.HIGHEST_PROTOCOL)
     except Exception:  # noqa: BLE001 - an exception that does not pickle: its words
         payload = pickle.dumps((number, RuntimeError(_words(outcome))))
-    _write(fd, payload)
+    replies.send_bytes(payload)
 
 
 def _words(err: BaseException) -> str:
     return f"{type(err).__name__}: {err}"
 
 
-def _serve(jobs_fd: int, replies_fd: int) -> None:
+def _serve(jobs: Connection, replies: Connection) -> None:
     # A terminal's Ctrl-C and a job manager's SIGTERM reach the whole process group: the run
     # decides what a signal means (its first lets the pictures finish); the painter ends when
     # the run's end of the pipe closes.
@@ -378,35 +350,37 @@ def _serve(jobs_fd: int, replies_fd: int) -> None:
         _warm_up()
     except Exception:  # noqa: BLE001 - the jobs will say what is wrong
         log.debug("painter warm-up failed", exc_info=True)
-    _write(replies_fd, pickle.dumps((_READY, None)))
+    replies.send_bytes(pickle.dumps((_READY, None)))
     while True:
-        message = _read(jobs_fd)
-        if message is None:
+        try:
+            message = jobs.recv_bytes()
+        except EOFError:  # the run closed its end: every picture it gave is written
             return
         (number,) = _NUMBER.unpack_from(message)
         try:
             ref, args, kwargs = pickle.loads(message[_NUMBER.size :])
             function = resolve_function(ref)
         except Exception:  # noqa: BLE001 - drawn in the run's process instead
-            _reply(replies_fd, number, _UNREACHABLE)
+            _reply(replies, number, _UNREACHABLE)
             continue
         try:
             function(*args, **kwargs)
         except Exception as err:  # noqa: BLE001 - the observer's failure, sent back
             with contextlib.suppress(Exception):
                 err.add_note("in the painter process:\n" + traceback.format_exc().rstrip())
-            _reply(replies_fd, number, err)
+            _reply(replies, number, err)
         else:
-            _reply(replies_fd, number, None)
+            _reply(replies, number, None)
 
 
 def main(argv: list[str] | None = None) -> None:
     """``python -m granplug.app.painter JOBS_FD REPLIES_FD``: serve pictures until the end of
     the jobs pipe (started by :meth:`Painter.start`, never by hand)."""
     args = sys.argv[1:] if argv is None else argv
-    jobs_fd, replies_fd = int(args[0]), int(args[1])
+    jobs = Connection(int(args[0]), writable=False)
+    replies = Connection(int(args[1]), readable=False)
     try:
-        _serve(jobs_fd, replies_fd)
+        _serve(jobs, replies)
     except (BrokenPipeError, KeyboardInterrupt):
         pass
     # every picture is written and closed: skip the interpreter's teardown of matplotlib

@@ -39,11 +39,20 @@ PICTURE_FORMATS = ("png", "pdf", "svg")
 """The formats a picture is written in, named by its file's suffix."""
 
 
+def _suffix(path: str | os.PathLike) -> str:
+    return Path(path).suffix.lower().lstrip(".")
+
+
+def is_picture(path: str | os.PathLike) -> bool:
+    """Whether ``path`` names a picture file: its suffix is one of :data:`PICTURE_FORMATS`."""
+    return _suffix(path) in PICTURE_FORMATS
+
+
 def picture_format(path: str | os.PathLike) -> str:
     """The format of the picture file ``path`` from its suffix, lower case: ``"png"``,
     ``"pdf"`` or ``"svg"``; any other suffix (or none) is a ValueError naming the three."""
-    suffix = Path(path).suffix.lower().lstrip(".")
-    if suffix not in PICTURE_FORMATS:
+    suffix = _suffix(path)
+    if not is_picture(path):
         got = f"suffix {Path(path).suffix!r}" if suffix else "no suffix"
         raise ValueError(
             f"{os.fspath(path)!r} has {got}: a picture is written as .png, .pdf or .svg, "
@@ -55,7 +64,7 @@ def picture_format(path: str | os.PathLike) -> str:
 def _picture_name_ok(value: str, optional: bool) -> bool:
     if optional and value == "":
         return True
-    return Path(value).suffix.lower().lstrip(".") in PICTURE_FORMATS
+    return is_picture(value)
 
 
 def picture_option(default: str, doc: str, *, optional: bool = True) -> Option:

@@ -33,7 +33,7 @@ from ..ode.interrupt import StopRequest
 from ..ode.progress import phase
 from ..physics import measures
 from ..physics.overlaps import largest_overlap
-from .observers import PICTURE_FORMATS, Observer, State
+from .observers import Observer, State, is_picture
 from .output_folder import FolderLock, OutputRecord, claim, output_folder, planned_outputs
 from .painter import Painter
 from .store import round_samples, save_npz
@@ -166,9 +166,7 @@ def wants_painter(painter: bool | str) -> bool:
 def _draws(out_dir: Path | None, observers: list[Observer]) -> bool:
     """Whether any of ``observers`` writes a picture (a file with a picture's suffix)."""
     return out_dir is not None and any(
-        path.suffix.lower().lstrip(".") in PICTURE_FORMATS
-        for observer in observers
-        for path in observer.outputs().values()
+        is_picture(path) for observer in observers for path in observer.outputs().values()
     )
 
 

@@ -159,6 +159,71 @@ def _norm(err, y0, y1, rtol, atol):
     return np.sqrt(s / n)
 
 
+STEP = -100  # _deliver's flag: no sample or event left in the step, the loop steps on
+
+
+@nb.njit(nogil=True, cache=True)
+def _check_events(g, p, y, st, cnt, gb, gtmp, dirs):
+    """The conditions at the end ``st[T_HI]`` of the step, into ``gtmp``, unless there are none
+    or they were checked there already: -1 (not evaluated), 0 (no sign change since ``gb``) or
+    1 (a change: the step's interpolant is needed to locate it)."""
+    if gb.shape[0] == 0 or st[T_CHK] >= st[T_HI]:
+        return -1
+    g(st[T_HI], y, gtmp, p)
+    cnt[NGEV] += 1
+    return 1 if _any_crossed(gb, gtmp, dirs) else 0
+
+
+@nb.njit(nogil=True, cache=True)
+def _needs_coef(st, checked, times, i, stop):
+    """Whether the step's interpolant (not yet computed) is needed: to locate a crossing, or
+    for a sample inside the step."""
+    return st[COEF] == 0 and (checked > 0 or (i < stop and times[i] <= st[T_HI]))
+
+
+@nb.njit(nogil=True, cache=True)
+def _deliver(g, p, y, coef, deg, st, cnt, gb, gtmp, gbuf, gstart, dirs, ybuf, checked, times,
+             i, stop, tstop, kk, out_t, out_u):  # fmt: skip
+    """What the last step ``(st[T_LO], st[T_HI]]`` (its interpolant ``coef`` computed when
+    :func:`_needs_coef` said so) gives the batch: the earliest crossing located if
+    :func:`_check_events` found one, the samples before it (or up to the step's end) into
+    ``out_t``/``out_u``. Returns ``(kk, i, flag)``: the samples written and the next sample's
+    index, and the batch's return flag (ROOT, 0 for the last sample, TSTOP) or STEP to step
+    on. Shared by :func:`rk_batch` and :func:`symplectic_batch`."""
+    t_hi = st[T_HI]
+    h = t_hi - st[T_LO]
+    root = False
+    troot = t_hi
+    if checked > 0:
+        root, troot = _find_root(
+            g, p, coef, deg, t_hi, h, st[T_CHK], gb, gtmp, dirs, ybuf, gbuf, cnt
+        )
+    if checked >= 0 and not root:
+        st[T_CHK] = t_hi
+        gb[:] = gtmp
+    while i < stop and (times[i] < troot if root else times[i] <= t_hi):
+        if times[i] == t_hi:
+            out_u[kk, :] = y
+        else:
+            _horner(coef, deg, (times[i] - t_hi) / h, out_u[kk])
+        out_t[kk] = times[i]
+        st[T_RET] = times[i]
+        kk += 1
+        i += 1
+    if root:
+        st[T_CHK] = troot
+        gstart[:] = gb
+        gb[:] = gbuf
+        st[T_RET] = troot
+        return kk, i, ROOT
+    if i >= stop:
+        return kk, i, 0
+    if t_hi >= tstop:
+        st[T_RET] = t_hi
+        return kk, i, TSTOP
+    return kk, i, STEP
+
+
 @nb.njit(nogil=True, cache=True)
 def _rk_coef(f, p, y, y0, tmp, k, t, h, a_m, c_v, s, dmat, nz, coef, cnt):
     """The interpolant of the step from ``(t, y0)`` to ``y`` as powers of s: coef[0] = y1,
@@ -211,47 +276,21 @@ def rk_batch(f, g, p, tab, rtol, atol, ctl, y, work, coef, st, cnt, gb, gstart, 
     since = 0
     while True:
         if st[HAVE] > 0:
-            t_hi = st[T_HI]
-            h = t_hi - st[T_LO]
-            root = False
-            troot = t_hi
-            if m > 0 and st[T_CHK] < t_hi:
-                g(t_hi, y, gtmp, p)
-                cnt[NGEV] += 1
-                if _any_crossed(gb, gtmp, dirs):  # the interpolant only when needed
-                    if st[COEF] == 0:
-                        _rk_coef(f, p, y, y0, tmp, k, t_hi - h, h, a_m, c_v, s, dmat, nz, coef, cnt)
-                        st[COEF] = 1
-                    root, troot = _find_root(
-                        g, p, coef, deg, t_hi, h, st[T_CHK], gb, gtmp, dirs, ybuf, gbuf, cnt
-                    )
-                if not root:
-                    st[T_CHK] = t_hi
-                    gb[:] = gtmp
-            while i < stop and (times[i] < troot if root else times[i] <= t_hi):
-                if st[COEF] == 0:
-                    _rk_coef(f, p, y, y0, tmp, k, t_hi - h, h, a_m, c_v, s, dmat, nz, coef, cnt)
-                    st[COEF] = 1
-                if times[i] == t_hi:
-                    out_u[kk, :] = y
-                else:
-                    _horner(coef, deg, (times[i] - t_hi) / h, out_u[kk])
-                out_t[kk] = times[i]
-                st[T_RET] = times[i]
-                kk += 1
-                i += 1
+            checked = _check_events(g, p, y, st, cnt, gb, gtmp, dirs)
+            if _needs_coef(st, checked, times, i, stop):  # the interpolant only when needed
+                t_hi = st[T_HI]
+                h = t_hi - st[T_LO]
+                _rk_coef(f, p, y, y0, tmp, k, t_hi - h, h, a_m, c_v, s, dmat, nz, coef, cnt)
+                st[COEF] = 1
+            written = kk
+            kk, i, flag = _deliver(
+                g, p, y, coef, deg, st, cnt, gb, gtmp, gbuf, gstart, dirs, ybuf, checked,
+                times, i, stop, tstop, kk, out_t, out_u,
+            )  # fmt: skip
+            if kk > written:
                 since = 0
-            if root:
-                st[T_CHK] = troot
-                gstart[:] = gb
-                gb[:] = gbuf
-                st[T_RET] = troot
-                return kk, ROOT
-            if i >= stop:
-                return kk, 0
-            if t_hi >= tstop:
-                st[T_RET] = t_hi
-                return kk, TSTOP
+            if flag != STEP:
+                return kk, flag
         # --- one step from (st[T_HI], y) -----------------------------------------------------
         if dense and (counts[0] >= h_end.shape[0] or counts[1] + deg + 1 > h_z.shape[0]):
             return kk, GROW
@@ -415,46 +454,16 @@ def symplectic_batch(f, g, p, weights, dt, nq, y, work, coef, st, cnt, gb, gstar
     i = start
     while True:
         if st[HAVE] > 0:
-            t_hi = st[T_HI]
-            h = t_hi - st[T_LO]
-            root = False
-            troot = t_hi
-            if m > 0 and st[T_CHK] < t_hi:
-                g(t_hi, y, gtmp, p)
-                cnt[NGEV] += 1
-                if _any_crossed(gb, gtmp, dirs):
-                    if st[COEF] == 0:
-                        _hermite_coef(y0, f0, y, f1, h, coef)
-                        st[COEF] = 1
-                    root, troot = _find_root(
-                        g, p, coef, deg, t_hi, h, st[T_CHK], gb, gtmp, dirs, ybuf, gbuf, cnt
-                    )
-                if not root:
-                    st[T_CHK] = t_hi
-                    gb[:] = gtmp
-            while i < stop and (times[i] < troot if root else times[i] <= t_hi):
-                if st[COEF] == 0:
-                    _hermite_coef(y0, f0, y, f1, h, coef)
-                    st[COEF] = 1
-                if times[i] == t_hi:
-                    out_u[kk, :] = y
-                else:
-                    _horner(coef, deg, (times[i] - t_hi) / h, out_u[kk])
-                out_t[kk] = times[i]
-                st[T_RET] = times[i]
-                kk += 1
-                i += 1
-            if root:
-                st[T_CHK] = troot
-                gstart[:] = gb
-                gb[:] = gbuf
-                st[T_RET] = troot
-                return kk, ROOT
-            if i >= stop:
-                return kk, 0
-            if t_hi >= tstop:
-                st[T_RET] = t_hi
-                return kk, TSTOP
+            checked = _check_events(g, p, y, st, cnt, gb, gtmp, dirs)
+            if _needs_coef(st, checked, times, i, stop):
+                _hermite_coef(y0, f0, y, f1, st[T_HI] - st[T_LO], coef)
+                st[COEF] = 1
+            kk, i, flag = _deliver(
+                g, p, y, coef, deg, st, cnt, gb, gtmp, gbuf, gstart, dirs, ybuf, checked,
+                times, i, stop, tstop, kk, out_t, out_u,
+            )  # fmt: skip
+            if flag != STEP:
+                return kk, flag
         if dense and (counts[0] >= h_end.shape[0] or counts[1] + deg + 1 > h_z.shape[0]):
             return kk, GROW
         t = st[T_HI]

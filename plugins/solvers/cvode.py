@@ -44,6 +44,8 @@ from sksundae.cvode import CVODE, CVODEJacTimes, CVODEPrecond
 from granplug import Algorithm, Option, hookimpl
 from granplug.ode import StepResult
 
+from ._steps import max_num_steps_option
+
 _ITERATIVE = ("gmres", "bicgstab", "tfqmr")
 _LINSOLVERS = (*_ITERATIVE, "sparse", "dense")
 _JACOBIANS = ("none", "analytic", "difference", "auto")
@@ -145,13 +147,7 @@ class CVODEAdams(Algorithm):
             check=lambda x: x >= 0,
             expect="a step ≥ 0 (s)",
         ),
-        "max_num_steps": Option(
-            int,
-            1_000_000,
-            "steps allowed between two saved samples",
-            check=lambda n: n >= 1,
-            expect="an integer ≥ 1",
-        ),
+        "max_num_steps": max_num_steps_option(),
     }
 
     def stepper(self, prob, *, rtol, atol, events):

@@ -33,6 +33,8 @@ from granplug.ode.cvode import (
     CVodeStepper,
 )
 
+from ._steps import first_step_option, max_num_steps_option, max_step_option
+
 
 def _positive_int(doc: str, default: int, low: int = 1) -> Option:
     return Option(int, default, doc, check=lambda n: n >= low, expect=f"an integer ≥ {low}")
@@ -73,17 +75,9 @@ class NativeCVODEAdams(Algorithm):
             expect="a number > 0",
         ),
         "max_order": _positive_int("maximum method order (0: the method's own maximum)", 0, 0),
-        "max_step": Option(
-            float, 0.0, "largest step, s (0: unbounded)", check=lambda x: x >= 0, expect="≥ 0 (s)"
-        ),
-        "first_step": Option(
-            float,
-            0.0,
-            "the first step tried, s (0: CVODE's own estimate); solve's dt",
-            check=lambda x: x >= 0,
-            expect="≥ 0 (s)",
-        ),
-        "max_num_steps": _positive_int("steps allowed between two saved samples", 1_000_000),
+        "max_step": max_step_option(),
+        "first_step": first_step_option("CVODE's own estimate"),
+        "max_num_steps": max_num_steps_option(),
         "vector": Option(
             str,
             "auto",

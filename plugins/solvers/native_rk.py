@@ -27,6 +27,8 @@ from granplug import Algorithm, Option, hookimpl
 from granplug.ode.rk import RKStepper, SymplecticStepper
 from granplug.options import REQUIRED
 
+from ._steps import first_step_option, max_num_steps_option, max_step_option
+
 
 def _positive(doc: str, default: float) -> Option:
     return Option(float, default, doc, check=lambda x: x > 0, expect="a number > 0")
@@ -38,23 +40,9 @@ class NativeTsit5(Algorithm):
     name = "tsit5"
     method = "tsit5"
     options = {
-        "max_step": Option(
-            float, 0.0, "largest step, s (0: unbounded)", check=lambda x: x >= 0, expect="≥ 0 (s)"
-        ),
-        "first_step": Option(
-            float,
-            0.0,
-            "the first step tried, s (0: Hairer's estimate)",
-            check=lambda x: x >= 0,
-            expect="≥ 0 (s)",
-        ),
-        "max_num_steps": Option(
-            int,
-            1_000_000,
-            "steps allowed between two saved samples",
-            check=lambda n: n >= 1,
-            expect="an integer ≥ 1",
-        ),
+        "max_step": max_step_option(),
+        "first_step": first_step_option("Hairer's estimate", dt=False),
+        "max_num_steps": max_num_steps_option(),
         "safety": _positive("safety factor of the step-size controller", 0.9),
         "beta": Option(
             float,

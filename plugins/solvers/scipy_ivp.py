@@ -13,6 +13,8 @@ from scipy.optimize import brentq
 from granplug import Algorithm, Option, hookimpl
 from granplug.ode import StepResult
 
+from ._steps import first_step_option
+
 
 class ScipyRK45(Algorithm):
     """scipy's RK45 (Dormand–Prince 5(4))."""
@@ -23,13 +25,7 @@ class ScipyRK45(Algorithm):
         "max_step": Option(
             float, float("inf"), "largest step, s", check=lambda x: x > 0, expect="a step > 0 (s)"
         ),
-        "first_step": Option(
-            float,
-            0.0,
-            "the first step tried, s (0: scipy's own estimate); solve's dt",
-            check=lambda x: x >= 0,
-            expect="≥ 0 (s)",
-        ),
+        "first_step": first_step_option("scipy's own estimate"),
     }
 
     def stepper(self, prob, *, rtol, atol, events):

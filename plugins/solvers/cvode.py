@@ -254,12 +254,7 @@ class _Stepper:
     def advance(self, tout, tstop):
         res = self.solver.step(tout, tstop=tstop)
         self._last = res
-        if res.status < 0:
-            return StepResult(float(res.t), res.y, "fail", message=f"CVODE: {res.message}")
-        if res.status == 2:  # CV_ROOT_RETURN
-            roots = tuple(int(k) for k in np.nonzero(res.i_events[-1])[0])
-            return StepResult(float(res.t), res.y, "root", roots)
-        return StepResult(float(res.t), res.y, "ok")
+        return self._result(res)
 
     def step(self, tstop):
         """One internal CVODE step (scikit-sundae's "onestep") without passing ``tstop``."""
@@ -268,6 +263,7 @@ class _Stepper:
         return self._result(res)
 
     def _result(self, res):
+        """scikit-sundae's result as a StepResult: a failure, a root (CV_ROOT_RETURN) or ok."""
         if res.status < 0:
             return StepResult(float(res.t), res.y, "fail", message=f"CVODE: {res.message}")
         if res.status == 2:  # CV_ROOT_RETURN

@@ -113,25 +113,12 @@ class _Stepper:
             self._restart(self.t_cur, self._y_at(self.t_cur), t_bound=tstop)
         while True:
             if self.pending is not None and self.pending[0] <= tout:
-                t_root, roots = self.pending
-                self.pending = None
-                y = self._y_at(t_root)
-                self.t_cur = t_root
-                return StepResult(t_root, y, "root", roots)
+                return self._take_root()
             if tout <= self.t_cur:
                 return StepResult(tout, self._y_at(tout), "ok")
-            msg = self.solver.step()
-            self.steps += 1
-            if self.solver.status == "failed":
-                return StepResult(
-                    self.solver.t, self.solver.y, "fail", message=f"{self.alg.name}: {msg}"
-                )
-            self.t_prev, self.t_cur = self.solver.t_old, self.solver.t
-            self.dense = None  # built when a sample or an event needs it, not at every step
-            if self.history is not None:
-                self.history.add(self.t_cur, self._dense())
-            if self.events:
-                self._find_roots()
+            failed = self._step_once()
+            if failed is not None:
+                return failed
 
     def step(self, tstop):
         """One step of the scipy solver, not past ``tstop``: "ok" at its end, "root" at the
@@ -139,24 +126,36 @@ class _Stepper:
         if tstop != self.t_bound:
             self._restart(self.t_cur, self._y_at(self.t_cur), t_bound=tstop)
         if self.pending is None and self.t_cur < tstop:
-            msg = self.solver.step()
-            self.steps += 1
-            if self.solver.status == "failed":
-                return StepResult(
-                    self.solver.t, self.solver.y, "fail", message=f"{self.alg.name}: {msg}"
-                )
-            self.t_prev, self.t_cur = self.solver.t_old, self.solver.t
-            self.dense = None
-            if self.history is not None:
-                self.history.add(self.t_cur, self._dense())
-            if self.events:
-                self._find_roots()
+            failed = self._step_once()
+            if failed is not None:
+                return failed
         if self.pending is not None:
-            t_root, roots = self.pending
-            self.pending = None
-            self.t_cur = t_root
-            return StepResult(t_root, self._y_at(t_root), "root", roots)
+            return self._take_root()
         return StepResult(self.t_cur, self.solver.y, "ok")
+
+    def _step_once(self) -> StepResult | None:
+        """One step of the scipy solver, its events located: the failure, or None."""
+        msg = self.solver.step()
+        self.steps += 1
+        if self.solver.status == "failed":
+            return StepResult(
+                self.solver.t, self.solver.y, "fail", message=f"{self.alg.name}: {msg}"
+            )
+        self.t_prev, self.t_cur = self.solver.t_old, self.solver.t
+        self.dense = None  # built when a sample or an event needs it, not at every step
+        if self.history is not None:
+            self.history.add(self.t_cur, self._dense())
+        if self.events:
+            self._find_roots()
+        return None
+
+    def _take_root(self) -> StepResult:
+        """The event found in the last step: the solver's time moves to it."""
+        t_root, roots = self.pending
+        self.pending = None
+        y = self._y_at(t_root)
+        self.t_cur = t_root
+        return StepResult(t_root, y, "root", roots)
 
     def interpolate(self, t):
         """The state at ``t`` (s) within the last step, from the step's dense output."""

@@ -7,6 +7,7 @@ import importlib
 import json
 import subprocess
 import sys
+from pathlib import Path
 
 import granplug
 
@@ -94,3 +95,33 @@ def test_the_outlines_of_the_materials_need_no_matplotlib():
         "assert material_outlines(sites, 1.0, ['steel', 'polycarbonate']).shape == (1, 2, 2)"
     )
     assert "matplotlib" not in {m.split(".")[0] for m in loaded}
+
+
+def test_building_and_solving_the_demo_loads_no_scipy_beyond_numba_s():
+    """Building the demo's crystal (contacts on a neighbour grid, the contact scale by
+    granplug's own root finder) and integrating it with the default solver loads none of
+    scipy's spatial, optimize, sparse or integrate packages, nor scikit-sundae's Python side:
+    only what numba itself imports (scipy's BLAS check)."""
+    done = subprocess.run(
+        [
+            sys.executable,
+            "-c",
+            "import json, sys\n"
+            "from granplug.app.scenario import load_scenario\n"
+            "from granplug.ode import solve\n"
+            "sc = load_scenario('examples/hexagon_edge_strike.toml', "
+            "overrides={'run.t_end': 2e-5})\n"
+            "sol = solve(sc.problem(sc.build_system()), sc.algorithm(), progress=False)\n"
+            "print(json.dumps([str(sol.retcode), sorted(sys.modules)]))",
+        ],
+        capture_output=True,
+        text=True,
+        timeout=300,
+        check=True,
+        cwd=Path(__file__).resolve().parents[1],
+    )
+    retcode, modules = json.loads(done.stdout.splitlines()[-1])
+    assert retcode == "Success"
+    unwanted = ("scipy.spatial", "scipy.optimize", "scipy.sparse", "scipy.integrate", "sksundae")
+    assert [m for m in modules if m.startswith(unwanted)] == []
+    assert "numba" in modules and "scipy.linalg" in modules  # numba's own, which it needs

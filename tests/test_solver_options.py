@@ -63,8 +63,9 @@ def _solve(system, name, **opts):
 
 @pytest.fixture
 def cvode_kwargs(monkeypatch):
-    """What granplug hands to scikit-sundae's CVODE, call by call."""
-    import granplug_plugins.solvers.cvode as module
+    """What granplug hands to scikit-sundae's CVODE, call by call (the plugin imports it
+    from sksundae.cvode as it makes each solver)."""
+    import sksundae.cvode as module
 
     seen = []
     real = module.CVODE

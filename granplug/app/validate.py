@@ -7,10 +7,10 @@ from __future__ import annotations
 import warnings
 
 import numpy as np
-from scipy.spatial import cKDTree
 
 from ..errors import GeometryWarning, PluginError
-from ..physics.geometry import CONTACT_SKIN, TOUCH, Geometry, bead_pairs
+from ..physics.geometry import CONTACT_SKIN, TOUCH, Geometry, bead_pairs, contact_reach
+from ..physics.neighbours import NeighbourGrid
 
 _SAMPLE_OVERLAPS = (1e-7, 1e-6, 1e-5, 1e-4)  # × the bead radius
 
@@ -39,8 +39,8 @@ def check_geometry(g: Geometry, who: str) -> None:
                 f"number > 0, e.g. bead {bad[0]} of radius {radii[bad[0]]!r} m"
             )
     radii = g.bead_radii
-    tree = cKDTree(g.sites)
-    pairs, gaps = bead_pairs(g.sites, radii, tree, ordered=False)
+    grid = NeighbourGrid(g.sites, contact_reach(radii))
+    pairs, gaps = bead_pairs(g.sites, radii, grid, ordered=False)
     reach = radii[pairs[:, 0]] + radii[pairs[:, 1]]
     close = np.nonzero(gaps < -TOUCH * reach)[0]
     if len(close):
@@ -68,7 +68,7 @@ def check_geometry(g: Geometry, who: str) -> None:
                 f"{who}: wall {wall.name!r} of basin {g.basin!r} has a normal "
                 f"{wall.normal} of length {n:.6g}, not a unit vector"
             )
-        behind = _beads_behind(g, wall, tree)
+        behind = _beads_behind(g, wall, grid)
         if behind:
             warnings.warn(
                 f"{who}: wall {wall.name!r} of basin {g.basin!r} has its normal {wall.normal} "
@@ -79,7 +79,7 @@ def check_geometry(g: Geometry, who: str) -> None:
             )
 
 
-def _beads_behind(g: Geometry, wall, tree: cKDTree) -> int:
+def _beads_behind(g: Geometry, wall, grid: NeighbourGrid) -> int:
     """How many beads a wall would hold with its normal flipped, if it holds none as it is:
     beads one radius (within 1e-6 R) to the skin from its line on the side its normal points
     away from, projecting onto the segment (the core's contact rule,
@@ -89,9 +89,7 @@ def _beads_behind(g: Geometry, wall, tree: cKDTree) -> int:
     if not length > 0:
         return 0
     radii = g.bead_radii
-    near = np.asarray(
-        tree.query_ball_point(0.5 * (p0 + p1), 0.5 * length + 2 * float(radii.max())), dtype=int
-    )
+    near = grid.ball(0.5 * (p0 + p1), 0.5 * length + 2 * float(radii.max()))
     r = radii[near]
     tol = TOUCH * r
     rel = g.sites[near] - p0

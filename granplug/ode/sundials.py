@@ -15,10 +15,12 @@ numpy.
 
 from __future__ import annotations
 
+import contextlib
 import ctypes
 import glob
 import importlib.util
 import os
+import re
 from ctypes import POINTER, byref, c_char_p, c_double, c_int, c_int32, c_int64, c_long, c_void_p
 from dataclasses import dataclass
 from pathlib import Path
@@ -172,14 +174,24 @@ def _find(folder: Path, stem: str) -> Path:
 
 
 def _index_type_reported() -> type | None:
-    """``sunindextype`` as scikit-sundae's build reports it, or None if it cannot say."""
+    """``sunindextype`` as scikit-sundae's build reports it, or None if it cannot say: from
+    the configuration its wheel ships as text (``py_config.pxi``), else from its compiled
+    module (importing scikit-sundae, which imports much of scipy: a third of a second)."""
+    kinds = {"int": c_int32, "int32_t": c_int32, "long": c_int64, "int64_t": c_int64}
+    spec = importlib.util.find_spec("sksundae")
+    if spec is not None and spec.origin is not None:
+        with contextlib.suppress(OSError):
+            config = (Path(spec.origin).parent / "py_config.pxi").read_text(encoding="utf-8")
+            found = re.search(r'^SUNDIALS_INT_TYPE\s*=\s*"([^"]*)"', config, re.MULTILINE)
+            if found and found.group(1) in kinds:
+                return kinds[found.group(1)]
     try:
         from sksundae import _cy_common
 
         kind = _cy_common.config.get("SUNDIALS_INT_TYPE")
     except Exception:  # noqa: BLE001 - any failure: fall back to probing
         return None
-    return {"int": c_int32, "int32_t": c_int32, "long": c_int64, "int64_t": c_int64}.get(kind)
+    return kinds.get(kind)
 
 
 _LIBRARY: Library | None = None

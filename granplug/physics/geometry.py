@@ -11,10 +11,10 @@ from dataclasses import dataclass, field
 from typing import Any, ClassVar
 
 import numpy as np
-from scipy.spatial import cKDTree
 
 from ..errors import ScenarioError
 from ..options import Option, positive, resolve_options
+from .neighbours import NeighbourGrid
 
 SQRT3 = math.sqrt(3.0)
 
@@ -224,24 +224,35 @@ class Basin:
         return None
 
 
+def contact_reach(radii: np.ndarray) -> float:
+    """The distance in m within which every potential contact pair of beads of these radii
+    lies (see :func:`bead_pairs`): the cell of the :class:`NeighbourGrid` that finds them."""
+    big = float(np.max(radii))
+    return (2.0 + CONTACT_SKIN) * big + 2.0 * TOUCH * big
+
+
 def bead_pairs(
-    sites: np.ndarray, radii: np.ndarray, tree: cKDTree | None = None, *, ordered: bool = True
+    sites: np.ndarray,
+    radii: np.ndarray,
+    grid: NeighbourGrid | None = None,
+    *,
+    ordered: bool = True,
 ) -> tuple[np.ndarray, np.ndarray]:
     """Every pair of beads that is a potential contact: (P, 2) int64 pairs i < j, sorted by
-    (i, j) if ``ordered`` (else in the tree's order, which saves a sort of the whole list),
+    (i, j) if ``ordered`` (else in the grid's order, which saves a sort of the whole list),
     and their surface gaps d_ij − R_i − R_j (P,) in m (negative where beads overlap).
     A pair is one when its gap is at most :data:`CONTACT_SKIN` × the smaller radius, plus the
-    touching slack :data:`TOUCH` × (R_i + R_j). A tree search: no N × N distances, memory linear
-    in the number of beads."""
+    touching slack :data:`TOUCH` × (R_i + R_j). A grid search (``grid``, of cells at least
+    :func:`contact_reach` wide, is made if not given): no N × N distances, memory linear in the
+    number of beads."""
     sites = np.asarray(sites, dtype=float).reshape(-1, 2)
     radii = np.asarray(radii, dtype=float).reshape(-1)
     if len(sites) < 2:
         return np.zeros((0, 2), dtype=np.int64), np.zeros(0)
-    tree = tree if tree is not None else cKDTree(sites)
-    big = float(radii.max())
     # every pair within the skin of each other lies within this distance
-    reach = (2.0 + CONTACT_SKIN) * big + 2.0 * TOUCH * big
-    pairs = tree.query_pairs(r=reach, output_type="ndarray").reshape(-1, 2).astype(np.int64)
+    reach = contact_reach(radii)
+    grid = grid if grid is not None else NeighbourGrid(sites, reach)
+    pairs = grid.pairs(reach)
     if ordered:
         pairs = pairs[np.lexsort((pairs[:, 1], pairs[:, 0]))]
     ri, rj = radii[pairs[:, 0]], radii[pairs[:, 1]]

@@ -25,15 +25,17 @@ n nᵀ − (∂d/∂δ̇/r) n Δv⊥ᵀ + (F/r)(I − n nᵀ) and ∂(F n)/∂Δ
 from __future__ import annotations
 
 from dataclasses import replace
-from typing import Any, NamedTuple
+from typing import TYPE_CHECKING, Any, NamedTuple
 
 import numba as nb
 import numpy as np
-import scipy.sparse as sp
 
 from ..ode import remake
 from .kernels import KernelArrays
 from .overlaps import moving_wall_overlap, pair_overlap, wall_overlap
+
+if TYPE_CHECKING:  # scipy.sparse is imported where a sparse Jacobian is made, not by a run
+    import scipy.sparse as sp
 
 
 class SparseJacobian(NamedTuple):
@@ -52,6 +54,8 @@ class SparseJacobian(NamedTuple):
         """J at ``y`` as a scipy CSC matrix (for tests and inspection)."""
         values = np.zeros(self.pattern.nnz)
         self.fill(t, y, np.zeros_like(y), values, d)
+        import scipy.sparse as sp
+
         return sp.csc_matrix(
             (values, self.pattern.indices, self.pattern.indptr), shape=self.pattern.shape
         )
@@ -108,6 +112,8 @@ def sparse_jacobian(
             parts += [velocity_entries(dofs), work_entries(dofs)]
     rows = np.concatenate([p[0] for p in parts]).astype(np.int64)
     cols = np.concatenate([p[1] for p in parts]).astype(np.int64)
+    import scipy.sparse as sp
+
     pattern = sp.csc_matrix((np.ones(len(rows)), (rows, cols)), shape=(n, n))
     pattern.sum_duplicates()
     pattern.sort_indices()

@@ -13,12 +13,10 @@ from functools import cached_property, partial
 
 import numba as nb
 import numpy as np
-from scipy.optimize import brentq
-from scipy.spatial import cKDTree
 
 from ..ode import ODEFunction, ODEProblem, PresetTimeCallback, VectorContinuousCallback
 from ..ode.callbacks import CallbackSet
-from .geometry import CONTACT_SKIN, TOUCH, Corner, Edge, Geometry, bead_pairs
+from .geometry import CONTACT_SKIN, TOUCH, Corner, Edge, Geometry, bead_pairs, contact_reach
 from .kernels import (
     KernelArrays,
     KernelData,
@@ -30,6 +28,8 @@ from .kernels import (
 )
 from .laws import PairLaw, PairTangentialLaw, WallLaw, WallTangentialLaw
 from .materials import Material
+from .neighbours import NeighbourGrid
+from .roots import brentq
 
 _INT = np.int64
 DEFAULT_ATOL_SCALE = 0.1
@@ -246,11 +246,11 @@ class SystemBuilder:
         radius = g.bead_radii
         delta0 = self.precompression * g.radius
 
-        # Bead-bead contacts: every pair whose surface gap is within the skin at t = 0 (tree
+        # Bead-bead contacts: every pair whose surface gap is within the skin at t = 0 (grid
         # search, no N×N). A touching pair rests at R_i + R_j, a gapped one at its distance;
         # precompression shortens each by δ0 (docs/model.md).
-        tree = cKDTree(g.sites)
-        pairs, gap = bead_pairs(g.sites, radius, tree)
+        grid = NeighbourGrid(g.sites, contact_reach(radius))
+        pairs, gap = bead_pairs(g.sites, radius, grid)
         e = g.sites[pairs[:, 1]] - g.sites[pairs[:, 0]]
         dist = np.linalg.norm(e, axis=1)
         e /= dist[:, None]
@@ -259,7 +259,7 @@ class SystemBuilder:
         k_pair = _pair_values(self.pair_law.coefficient, pairs, radius, mats)
 
         # Bead-wall contacts: beads within the skin of a wall's line, over its segment.
-        wall_bead, wall_normal, wall_index, wall_dist = _wall_contacts(g, tree)
+        wall_bead, wall_normal, wall_index, wall_dist = _wall_contacts(g, grid)
         wall_radius = radius[wall_bead]
         k_wall = _wall_values(
             self.wall_law.coefficient, wall_bead, radius, mats, [self.wall_material]
@@ -670,15 +670,15 @@ def _freeze_walls(walls: tuple | list, nq: int, kernels: Kernels) -> VectorConti
     )
 
 
-def _wall_contacts(g: Geometry, tree: cKDTree | None = None) -> tuple[np.ndarray, ...]:
+def _wall_contacts(g: Geometry, grid: NeighbourGrid | None = None) -> tuple[np.ndarray, ...]:
     """(bead, unit normal, wall index, centre-to-line distance in m) of every bead–wall
     potential contact at t = 0: a bead whose centre lies on the side the normal points to, one
     radius from the wall's line or up to the skin (:data:`CONTACT_SKIN` × its radius) further,
-    and projects onto the segment. Each wall only looks at the beads near its segment (a tree
-    query), so the cost is linear in the beads."""
+    and projects onto the segment. Each wall only looks at the beads near its segment (a grid
+    query of ``grid``), so the cost is linear in the beads."""
     radii = g.bead_radii
     big = float(radii.max()) if len(radii) else g.radius
-    tree = tree if tree is not None else cKDTree(g.sites)
+    grid = grid if grid is not None else NeighbourGrid(g.sites, contact_reach(radii))
     beads, normals, index, dists = [], [], [], []
     for w, wall in enumerate(g.walls):
         p0 = np.asarray(wall.start, dtype=float)
@@ -687,10 +687,7 @@ def _wall_contacts(g: Geometry, tree: cKDTree | None = None) -> tuple[np.ndarray
         t_axis = p1 - p0
         length = float(np.hypot(*t_axis))
         t_axis = t_axis / length
-        near = np.asarray(
-            tree.query_ball_point(0.5 * (p0 + p1), 0.5 * length + 2 * big), dtype=_INT
-        )
-        near.sort()
+        near = grid.ball(0.5 * (p0 + p1), 0.5 * length + 2 * big).astype(_INT, copy=False)
         r = radii[near]
         tol = TOUCH * r
         rel = g.sites[near] - p0
@@ -755,7 +752,7 @@ class CrystalScales:
             return max(hi, delta0), float(v)
         delta = brentq(
             lambda d: self.pair_law.potential(d, k) - energy, 0.0, hi, xtol=1e-20, rtol=1e-12
-        )
+        )  # granplug's own: scipy's steps, without importing scipy
         return max(delta, delta0), float(v)
 
     def default_atol(
@@ -780,9 +777,11 @@ class CrystalScales:
         if not sources or not dq > 0:  # no source, or a strike too weak to have a scale
             return 1.0
         reach = 2.0 * self.radius * v / dq * duration
-        tree = cKDTree(self.sites)
-        near = tree.query_ball_point(self.sites[sources], reach)
-        count = len(set().union(*near)) if len(near) else 0
+        grid = NeighbourGrid(self.sites, 2.0 * self.radius)
+        reached = np.zeros(len(self.sites), dtype=bool)
+        for s in sources:
+            reached[grid.ball(self.sites[s], reach)] = True
+        count = int(reached.sum())
         return min(1.0, max(count, 1) / len(self.sites))
 
     def tolerances(

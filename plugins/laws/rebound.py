@@ -17,14 +17,13 @@ from __future__ import annotations
 import math
 from functools import cache
 
-from scipy.integrate import solve_ivp
-from scipy.optimize import brentq
-
 
 @cache
 def restitution(beta: float, p: float) -> float:
     """e(β) of the dimensionless rebound above (β ≥ 0, exponent p of the dissipative force),
     from DOP853 at rtol 1e-12 stopped where the force vanishes."""
+    from scipy.integrate import solve_ivp  # here: a run with no such law imports no scipy
+
     if beta == 0.0:
         return 1.0
 
@@ -57,6 +56,8 @@ def beta_for(e: float, p: float) -> float:
         raise ValueError(f"a coefficient of restitution is in (0, 1], not {e}")
     if e == 1.0:
         return 0.0
+    from scipy.optimize import brentq
+
     hi = 0.1
     while restitution(hi, p) > e:
         hi *= 2.0

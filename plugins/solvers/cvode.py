@@ -36,15 +36,18 @@ table that chose the defaults):
 from __future__ import annotations
 
 import warnings
+from typing import TYPE_CHECKING
 
 import numba as nb
 import numpy as np
-from sksundae.cvode import CVODE, CVODEJacTimes, CVODEPrecond
 
 from granplug import Algorithm, Option, hookimpl
 from granplug.ode import StepResult
 
 from ._steps import max_num_steps_option
+
+if TYPE_CHECKING:  # scikit-sundae (and the scipy it imports) load when a solver here is made
+    from sksundae.cvode import CVODEPrecond
 
 _ITERATIVE = ("gmres", "bicgstab", "tfqmr")
 _LINSOLVERS = (*_ITERATIVE, "sparse", "dense")
@@ -67,6 +70,8 @@ def _psetup(t, y, fy, jok, jcur, gamma, p):
 
 
 def _identity_precond(direct: bool) -> CVODEPrecond:
+    from sksundae.cvode import CVODEPrecond
+
     if direct:
         return CVODEPrecond(_psetup, _identity_psolve)
 
@@ -175,6 +180,8 @@ class CVODEBDF(CVODEAdams):
 
 class _Stepper:
     def __init__(self, alg: CVODEAdams, prob, rtol, atol, events):
+        from sksundae.cvode import CVODE, CVODEJacTimes
+
         o = alg.opts
         f, jvp, p = prob.f.f, prob.f.jvp, prob.f.packed(prob.p)
         kw = dict(

@@ -7,8 +7,6 @@ Brent's method on the step's dense output.
 from __future__ import annotations
 
 import numpy as np
-from scipy.integrate import DOP853, LSODA, RK45
-from scipy.optimize import brentq
 
 from granplug import Algorithm, Option, hookimpl
 from granplug.ode import StepResult
@@ -20,7 +18,7 @@ class ScipyRK45(Algorithm):
     """scipy's RK45 (Dormand–Prince 5(4))."""
 
     name = "scipy-rk45"
-    method = RK45
+    method = "RK45"  # the scipy.integrate class: imported when it solves, not with the plugins
     options = {
         "max_step": Option(
             float, float("inf"), "largest step, s", check=lambda x: x > 0, expect="a step > 0 (s)"
@@ -36,14 +34,14 @@ class ScipyDOP853(ScipyRK45):
     """scipy's DOP853 (Dormand–Prince 8(5,3)), the tight-tolerance reference."""
 
     name = "scipy-dop853"
-    method = DOP853
+    method = "DOP853"
 
 
 class ScipyLSODA(ScipyRK45):
     """scipy's LSODA (Adams/BDF switching)."""
 
     name = "scipy-lsoda"
-    method = LSODA
+    method = "LSODA"
 
 
 class _Stepper:
@@ -86,7 +84,9 @@ class _Stepper:
             self.nfev += self.solver.nfev
         self.restarts += 1
         self.t_bound = t_bound if t_bound is not None else self.alg_t_end
-        self.solver = self.alg.method(
+        import scipy.integrate
+
+        self.solver = getattr(scipy.integrate, self.alg.method)(
             self.fun,
             t,
             np.array(u, dtype=float),
@@ -186,6 +186,8 @@ class _Stepper:
                 # (LSODA's interpolant): then the crossing is placed at the step's end
                 ga, gb = gk(self.t_prev), gk(self.t_cur)
                 if ga * gb < 0:
+                    from scipy.optimize import brentq
+
                     t_r = brentq(gk, self.t_prev, self.t_cur, xtol=1e-15, rtol=1e-14)
                 else:
                     t_r = self.t_cur

@@ -111,17 +111,20 @@ def nvector_array(nv):
 
 @intrinsic
 def params_at(typingctx, address, typeref):
-    """The StructRef of numba type ``typeref`` whose meminfo is at ``address`` (a void*),
-    borrowed: its reference count is raised for the compiled code's own release at the end."""
+    """The StructRef of numba type ``typeref`` whose meminfo is at ``address`` (a void*, or
+    the same address as an integer: :func:`structref_address`), borrowed: its reference count
+    is raised for the compiled code's own release at the end."""
     if not isinstance(typeref, types.TypeRef) or not isinstance(
         typeref.instance_type, types.StructRef
     ):
         return None
     ty = typeref.instance_type
+    as_integer = isinstance(address, types.Integer)
 
     def codegen(context, builder, signature, args):
         st = cgutils.create_struct_proxy(ty)(context, builder)
-        st.meminfo = builder.bitcast(args[0], st.meminfo.type)
+        cast = builder.inttoptr if as_integer else builder.bitcast
+        st.meminfo = cast(args[0], st.meminfo.type)
         value = st._getvalue()
         context.nrt.incref(builder, ty, value)
         return value

@@ -24,8 +24,9 @@ coefficients of each step's polynomial in s = (t − t_end)/h ∈ [−1, 0]).
 
 Every state-sized array the loops use is allocated once, when the stepper is made: nothing
 per step or per sample (two event-sized scratch arrays per batch). The loops take ``f`` and
-``g`` as first-class functions (:func:`compiled`): one machine code per type of parameters,
-cached on disk, serves every problem.
+``g`` as first-class functions and the parameters as an address (:func:`compiled`,
+:func:`erased`): one machine code, cached on disk, serves every problem, whatever its
+parameters' type; only a small wrapper of ``f`` and one of ``g`` are compiled per problem.
 """
 
 from __future__ import annotations
@@ -37,6 +38,7 @@ import numpy as np
 
 from . import tableaux
 from .algorithm import EventFunction, StepResult
+from .native import params_at, structref_address
 
 GROW = 100  # the history is full: grow it and call again (as native.dense_batch)
 ROOT, TSTOP, FAIL_SMALL, FAIL_STEPS, FAIL_NAN = 2, 1, -1, -2, -3
@@ -514,15 +516,41 @@ def symplectic_batch(f, g, p, weights, dt, nq, y, work, coef, st, cnt, gb, gstar
 
 
 _COMPILED: dict = {}
+_ERASED: dict = {}
+
+
+def erased(fn, ref_type, boxed: bool):
+    """``fn(t, u, out, p)`` as ``fn(t, u, out, address)``: ``p`` read from the address of
+    the StructRef of numba type ``ref_type`` (:func:`granplug.ode.native.structref_address`),
+    or, if ``boxed``, the parameters held in that :class:`granplug.ode.boxed.Box`. Compiled in
+    memory once per process per function and type (a call and a read of the address: the
+    loops see the same numbers)."""
+    key = (fn, ref_type, boxed)
+    wrapper = _ERASED.get(key)
+    if wrapper is None:
+        ty = ref_type  # a numba type as a global: typed TypeRef(ty) in the wrapper
+        if boxed:
+            from .boxed import _get_p
+
+            def wrapper(t, u, out, address):  # pragma: no cover - compiled
+                fn(t, u, out, _get_p(params_at(address, ty)))
+
+        else:
+
+            def wrapper(t, u, out, address):  # pragma: no cover - compiled
+                fn(t, u, out, params_at(address, ty))
+
+        wrapper = _ERASED[key] = nb.njit(nogil=True)(wrapper)
+    return wrapper
 
 
 def compiled(loop, args: tuple):
     """``loop`` (:func:`rk_batch` or :func:`symplectic_batch`) compiled for ``args``, its
     first two (the problem's ``f`` and the event conditions ``g``) typed as first-class
-    functions ``(float64, float64[::1], float64[::1], p) -> none`` of the parameters' type:
-    one machine code for every problem whose parameters have that type, cached on disk, the
-    functions called through their addresses (each compiled for that signature on first
-    use)."""
+    functions ``(float64, float64[::1], float64[::1], p) -> none`` of the parameters' type
+    (an int64 address, see :func:`erased`): one machine code for every problem, cached on
+    disk, the functions called through their addresses (each compiled for that signature on
+    first use)."""
     types_ = [nb.typeof(a) for a in args[2:]]
     key = (loop, tuple(types_))
     fn = _COMPILED.get(key)
@@ -561,6 +589,20 @@ class _NativeStepper:
             ) from None
         self.f = f
         n = self.n = prob.u0.size
+        # The loops take the parameters as an address: the StructRef itself (granplug's
+        # KernelData) or a Box holding them, kept alive here for as long as the loops run.
+        ty = nb.typeof(self.p)
+        boxed = not isinstance(ty, nb.types.StructRef)
+        if boxed:
+            from .boxed import BoxType, box
+
+            self._ref = box(self.p, np.zeros(2 + 2 * n))
+            ty = nb.typeof(self._ref)
+            assert isinstance(ty, BoxType)
+        else:
+            self._ref = self.p
+        self._address = int(structref_address(self._ref))
+        self._f = erased(f, ty, boxed)
         self.y = np.array(prob.u0, dtype=float)
         self.work = np.zeros((self.rows, n))
         self.coef = np.zeros((self.deg + 1, n))
@@ -580,9 +622,10 @@ class _NativeStepper:
                     "conditions"
                 )
             self.g = g
+            self._g = erased(g, ty, boxed)
             m = events.n
         else:
-            self.g = _no_events
+            self.g = self._g = _no_events
             m = 0
         self.gb = np.zeros(m)  # the conditions where the events are checked up to
         self.gstart = np.zeros(m)  # ... and at the start of an event's interval
@@ -736,7 +779,7 @@ class RKStepper(_NativeStepper):
 
     def _batch(self, times, start, stop, tstop, out_t, out_u, hist):
         args = (
-            self.f, self.g, self.p, self._tab, self.rtol, self.atol, self._ctl, self.y,
+            self._f, self._g, self._address, self._tab, self.rtol, self.atol, self._ctl, self.y,
             self.work, self.coef, self.st, self.cnt, self.gb, self.gstart, self.dirs, times,
             start, stop, tstop, out_t, out_u, hist, self.history is not None,
         )  # fmt: skip
@@ -785,7 +828,7 @@ class SymplecticStepper(_NativeStepper):
 
     def _batch(self, times, start, stop, tstop, out_t, out_u, hist):
         args = (
-            self.f, self.g, self.p, self.weights, self.dt, self.nq, self.y, self.work,
+            self._f, self._g, self._address, self.weights, self.dt, self.nq, self.y, self.work,
             self.coef, self.st, self.cnt, self.gb, self.gstart, self.dirs, times, start, stop,
             tstop, out_t, out_u, hist, self.history is not None,
         )  # fmt: skip

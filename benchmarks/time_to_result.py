@@ -22,11 +22,19 @@ thread), alternately, with the sizes.
 ``--without KIND`` adds rows for the last tree (the one under test) that run a copy of the
 scenario without its observers of that kind (e.g. ``snapshots``: what is left of the time once
 the snapshots cost nothing).
+
+``--phases`` instead says where the time of one run goes: the demo's ``granplug run`` inside
+a Python of each tree (bytecode written, round-robin, ``--runs`` times after one warm-up),
+with the observers' hooks, the build, the wait for the painter and the writing of
+``metrics.json`` timed as they are called; the table gives each phase's median wall time, in
+the order they happen, and the process's CPU time split into its own and its children's (the
+painter's).
 """
 
 from __future__ import annotations
 
 import argparse
+import json
 import os
 import re
 import resource
@@ -123,6 +131,110 @@ def reset_bytecode(root: Path) -> None:
             shutil.rmtree(cache, ignore_errors=True)
 
 
+# Run inside each tree's Python by --phases: the CLI's own main, with the hooks wrapped.
+PHASE_PROBE = r"""
+import functools, importlib, json, resource, sys, time
+T0 = time.perf_counter()
+spans = []
+import granplug.app.cli as cli
+spans.append(("importing the CLI", 0.0, time.perf_counter() - T0))
+
+def wrap(owner, attr, label):
+    fn = getattr(owner, attr, None)
+    if fn is None:
+        return
+    @functools.wraps(fn)
+    def timed(*a, **k):
+        t = time.perf_counter()
+        try:
+            return fn(*a, **k)
+        finally:
+            spans.append((label, t - T0, time.perf_counter() - T0))
+    setattr(owner, attr, timed)
+
+import granplug.app.runner as runner, granplug.app.scenario as scenario
+wrap(scenario.Scenario, "build_system", "building the crystal")
+wrap(runner, "write_outputs", "metrics.json and the record of outputs")
+try:
+    import granplug.app.painter as painter
+    wrap(painter.Painter, "wait", "waiting for the painter (pictures; solution.npz meanwhile)")
+except ImportError:
+    pass
+for kind in ("rerun", "snapshots", "energy", "front"):
+    module = importlib.import_module("granplug_plugins.observers." + kind)
+    for value in list(vars(module).values()):
+        if isinstance(value, type) and value.__module__ == module.__name__:
+            wrap(value, "on_start", f"on_start: {kind}")
+            wrap(value, "on_finish", f"on_finish: {kind}")
+try:
+    cli.main(sys.argv[1:])
+except SystemExit:
+    pass
+end = time.perf_counter() - T0
+phases = {}
+order = []
+for label, a, b in spans:
+    if label not in phases:
+        order.append(label)
+        phases[label] = 0.0
+    phases[label] += b - a
+starts = [b for label, a, b in spans if label.startswith("on_start")]
+finishes = [a for label, a, b in spans if label.startswith("on_finish")]
+if starts and finishes:  # from the last observer started to the first finished
+    order.insert(order.index(next(l for l in order if l.startswith("on_finish"))),
+                 "integration, with the observers' samples")
+    phases["integration, with the observers' samples"] = min(finishes) - max(starts)
+rest = "the rest: the scenario, plugins, problem, kernels loaded from the cache, painter start"
+phases[rest] = end - sum(phases.values())
+phases["whole run (in-process)"] = end
+order += [rest, "whole run (in-process)"]
+me = resource.getrusage(resource.RUSAGE_SELF)
+kids = resource.getrusage(resource.RUSAGE_CHILDREN)
+phases["CPU of the run's process"] = me.ru_utime + me.ru_stime
+phases["CPU of its children (the painter)"] = kids.ru_utime + kids.ru_stime
+order += ["CPU of the run's process", "CPU of its children (the painter)"]
+print("PHASES " + json.dumps([[label, phases[label]] for label in order]))
+"""
+
+
+def phases_table(trees: list[list[str]], scenario: str, runs: int, tmp: Path) -> str:
+    """The median of each phase of ``runs`` in-process runs per tree (after one warm-up)."""
+    probe = tmp / "phases_probe.py"
+    probe.write_text(PHASE_PROBE)
+    found: dict[str, dict[str, list[float]]] = {name: {} for name, _ in trees}
+    order: list[str] = []
+    for rnd in range(runs + 1):
+        for name, root in trees:
+            root = Path(root).resolve()
+            out = tmp / f"{name}-phases"
+            python = str(root / ".venv" / "bin" / "python")
+            cmd = [python, str(probe), "run", str(root / scenario), "--out", str(out)]
+            cmd += ["--overwrite", "--no-progress"]
+            done = subprocess.run(
+                cmd, env=env_for(root, False), cwd=root, capture_output=True, text=True
+            )
+            lines = [x for x in done.stdout.splitlines() if x.startswith("PHASES ")]
+            if done.returncode != 0 or not lines:
+                raise SystemExit(f"{' '.join(cmd)} failed:\n{done.stdout}\n{done.stderr}")
+            if rnd:
+                for label, value in json.loads(lines[-1][len("PHASES ") :]):
+                    found[name].setdefault(label, []).append(value)
+                    if label not in order:
+                        order.append(label)
+        print(f"  round {rnd}/{runs} done", file=sys.stderr, flush=True)
+    names = [name for name, _ in trees]
+    lines = [f"{'phase (median s)':86s}" + "".join(f" {n:>10s}" for n in names)]
+    for label in order:
+        cells = [
+            f" {statistics.median(found[n][label]):10.2f}"
+            if found[n].get(label)
+            else f" {'-':>10s}"
+            for n in names
+        ]
+        lines.append(f"{label:86s}" + "".join(cells))
+    return "\n".join(lines)
+
+
 def table(configs: list[Config]) -> str:
     first: dict[tuple, float] = {}
     for c in configs:
@@ -203,11 +315,16 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--reset-bytecode", action="append", default=[], metavar="NAME")
     ap.add_argument("--no-import", action="store_true", help="skip the import granplug rows")
     ap.add_argument("--npz", type=Path, help="time writing this solution.npz's arrays instead")
+    ap.add_argument("--phases", action="store_true", help="where one run's time goes instead")
     args = ap.parse_args(argv)
     if args.npz:
         print(npz_table(args.npz, args.runs), flush=True)
         return 0
     trees = [t.split("=", 1) for t in args.tree] or [["this", str(here)]]
+    if args.phases:
+        with tempfile.TemporaryDirectory(prefix="granplug-ttr-") as tmp:
+            print(phases_table(trees, args.scenario, args.runs, Path(tmp)), flush=True)
+        return 0
 
     with tempfile.TemporaryDirectory(prefix="granplug-ttr-") as tmp:
         tmp = Path(tmp)

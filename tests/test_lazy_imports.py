@@ -5,9 +5,12 @@ from __future__ import annotations
 
 import importlib
 import json
+import os
 import subprocess
 import sys
 from pathlib import Path
+
+import numpy as np
 
 import granplug
 
@@ -125,3 +128,32 @@ def test_building_and_solving_the_demo_loads_no_scipy_beyond_numba_s():
     unwanted = ("scipy.spatial", "scipy.optimize", "scipy.sparse", "scipy.integrate", "sksundae")
     assert [m for m in modules if m.startswith(unwanted)] == []
     assert "numba" in modules and "scipy.linalg" in modules  # numba's own, which it needs
+
+
+def test_a_recording_s_colours_are_matplotlib_s_and_cached_without_it(tmp_path):
+    """The recording's colour tables are matplotlib's colormaps; once computed they come
+    from granplug's cache folder, so that a later run's process needs no matplotlib."""
+    import matplotlib
+
+    probe = (
+        "import json, sys\n"
+        "from granplug_plugins.observers.rerun import speed_colors\n"
+        "tables = [speed_colors().tolist(), speed_colors('plasma', 7).tolist()]\n"
+        "print(json.dumps(['matplotlib' in sys.modules, tables]))"
+    )
+    env = {**os.environ, "GRANPLUG_CACHE_DIR": str(tmp_path)}
+    runs = []
+    for _ in range(2):
+        done = subprocess.run(
+            [sys.executable, "-c", probe],
+            capture_output=True, text=True, timeout=300, check=True, env=env,
+        )  # fmt: skip
+        runs.append(json.loads(done.stdout.splitlines()[-1]))
+    (first_imported, first), (second_imported, second) = runs
+    assert first_imported and not second_imported
+    assert first == second
+    for (name, n), table in zip((("viridis", 256), ("plasma", 7)), first, strict=True):
+        rgba = np.rint(matplotlib.colormaps[name](np.linspace(0.0, 1.0, n)) * 255).astype(int)
+        packed = (rgba[:, 0] << 24) | (rgba[:, 1] << 16) | (rgba[:, 2] << 8) | rgba[:, 3]
+        assert table == packed.tolist()
+    assert len(list((tmp_path / "colormaps").glob("*.npy"))) == 2

@@ -182,11 +182,52 @@ def _sim_time(t: np.ndarray | list[float]) -> _TimeColumn:
 
 
 def speed_colors(name: str = COLORMAP, n: int = _LUT_SIZE) -> np.ndarray:
-    """(n,) uint32 packed 0xRRGGBBAA colours of matplotlib colormap ``name``, low to high."""
+    """(n,) uint32 packed 0xRRGGBBAA colours of matplotlib colormap ``name``, low to high.
+
+    Kept in granplug's cache folder once computed (a file per colormap, size and matplotlib
+    version, see :func:`granplug.physics.kernels.cache_dir`), so that a recording does not
+    import matplotlib into the run's process (about 0.2 s) for three small tables."""
+    path = _colors_file(name, n)
+    if path is not None:
+        try:
+            cached = np.load(path, allow_pickle=False)
+        except (OSError, ValueError):
+            pass
+        else:
+            if cached.shape == (n,) and cached.dtype == np.uint32:
+                return cached
     import matplotlib
 
     rgba = np.rint(matplotlib.colormaps[name](np.linspace(0.0, 1.0, n)) * 255).astype(np.uint32)
-    return (rgba[:, 0] << 24) | (rgba[:, 1] << 16) | (rgba[:, 2] << 8) | rgba[:, 3]
+    lut = (rgba[:, 0] << 24) | (rgba[:, 1] << 16) | (rgba[:, 2] << 8) | rgba[:, 3]
+    if path is not None:
+        from granplug.atomic import atomic_path
+
+        try:
+            path.parent.mkdir(parents=True, exist_ok=True)
+            with atomic_path(path) as tmp, open(tmp, "wb") as f:
+                np.save(f, lut, allow_pickle=False)
+        except OSError:  # a read-only cache: computed again next time
+            pass
+    return lut
+
+
+def _colors_file(name: str, n: int):
+    """Where :func:`speed_colors` keeps colormap ``name`` at ``n`` colours, or None (no cache
+    folder, or no matplotlib version to key it by)."""
+    import importlib.metadata
+    import re
+
+    from granplug.physics.kernels import cache_dir
+
+    folder = cache_dir()
+    try:
+        version = importlib.metadata.version("matplotlib")
+    except importlib.metadata.PackageNotFoundError:
+        return None
+    if folder is None or not re.fullmatch(r"[\w.+-]+", f"{name}{version}"):
+        return None
+    return folder.parent / "colormaps" / f"{name}-{n}-matplotlib-{version}.npy"
 
 
 class Rerun(Observer):

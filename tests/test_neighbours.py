@@ -65,6 +65,15 @@ def test_balls_are_the_k_d_tree_s(name, sites, r):
             assert found.tolist() == expected, (centre, radius)
 
 
+def test_balls_of_no_radius_an_infinite_one_or_around_no_point():
+    sites = np.array([[0.0, 0.0], [1.0, 0.0], [5.0, 5.0]])
+    grid = NeighbourGrid(sites, 1.0)
+    assert grid.ball([1.0, 0.0], 0.0).tolist() == [1]
+    assert grid.ball([0.0, 0.0], float("inf")).tolist() == [0, 1, 2]
+    for centre, radius in (([0.0, 0.0], float("nan")), ([0.0, 0.0], -1.0), ([np.nan, 0.0], 1.0)):
+        assert grid.ball(centre, radius).tolist() == []
+
+
 def test_pairs_wider_than_the_cells_are_refused_and_bad_cells_named():
     grid = NeighbourGrid(np.zeros((3, 2)), 1.0)
     with pytest.raises(ValueError, match="cells at least that wide"):

@@ -96,8 +96,10 @@ class NeighbourGrid:
         """The sites at most ``r`` m from ``centre`` (x, y): their indices, ascending."""
         c = np.asarray(centre, dtype=float).reshape(2)
         r = float(r)
-        if not len(self.sites) or not r >= 0:
+        if not len(self.sites) or not r >= 0 or not np.all(np.isfinite(c)):
             return np.zeros(0, dtype=np.int64)
+        if r == np.inf:
+            return np.arange(len(self.sites), dtype=np.int64)
         lo = np.floor((c - r - self.origin) / self.cell)
         hi = np.floor((c + r - self.origin) / self.cell)
         x0, y0 = max(int(lo[0]), 0), max(int(lo[1]), 0)

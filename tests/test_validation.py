@@ -62,6 +62,7 @@ def _build(pl, **contact):
             (Wall("w", (-R, -R), (3 * R, -R), (0.0, 2.0)),),
             "not a unit vector",
         ),
+        ([[0.0, 0.0], [np.nan, 0.0]], (), "sites of shape \\(2, 2\\), 1 of them not finite"),
     ],
 )
 def test_broken_basins_are_named(sites, walls, words):

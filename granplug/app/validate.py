@@ -25,6 +25,14 @@ def check_geometry(g: Geometry, who: str) -> None:
         raise PluginError(f"{who}: basin {g.basin!r} has no beads")
     if not (np.isfinite(g.radius) and g.radius > 0):
         raise PluginError(f"{who}: basin {g.basin!r} has bead radius {g.radius!r}")
+    sites = np.asarray(g.sites, dtype=float)
+    if sites.shape != (g.n_beads, 2) or not np.all(np.isfinite(sites)):
+        bad = np.nonzero(~np.all(np.isfinite(sites.reshape(-1, 2)), axis=1))[0]
+        raise PluginError(
+            f"{who}: basin {g.basin!r} gives sites of shape {sites.shape}"
+            + (f", {len(bad)} of them not finite, e.g. bead {bad[0]}" if len(bad) else "")
+            + f": expected finite (x, y) in m for each of its {g.n_beads} beads"
+        )
     if g.radii is not None:
         radii = np.asarray(g.radii)
         if radii.shape != (g.n_beads,):

@@ -678,7 +678,8 @@ def _wall_contacts(g: Geometry, grid: NeighbourGrid | None = None) -> tuple[np.n
     query of ``grid``), so the cost is linear in the beads."""
     radii = g.bead_radii
     big = float(radii.max()) if len(radii) else g.radius
-    grid = grid if grid is not None else NeighbourGrid(g.sites, contact_reach(radii))
+    if grid is None:
+        grid = NeighbourGrid(g.sites, contact_reach(radii) if len(radii) else g.radius)
     beads, normals, index, dists = [], [], [], []
     for w, wall in enumerate(g.walls):
         p0 = np.asarray(wall.start, dtype=float)

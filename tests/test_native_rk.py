@@ -546,3 +546,26 @@ def test_first_step_replaces_the_starting_estimate():
     assert fixed.stats["steps"] == 20 and fixed.stats["nfev"] == 1 + 6 * 20
     estimated = solve(prob, "tsit5", max_step=0.5, rtol=1e3, atol=1e3, progress=False)
     assert estimated.stats["steps"] > 20  # Hairer's estimate starts smaller, then grows
+
+
+def test_the_loops_take_the_parameters_as_an_address_or_as_they_are_if_need_be(monkeypatch):
+    """The loops take the parameters as an address (one compiled loop for every type of
+    parameters) and the harmonic oscillator follows its closed form; parameters that a Box
+    could not hold would go in as they are (the loops then compiled for their type)."""
+    from granplug.ode import boxed, rk
+
+    t = np.linspace(0.0, 2.0, 21)
+    prob = _oscillator_problem(2.0)
+    sol = solve(prob, "tsit5", saveat=t, rtol=1e-10, atol=1e-12, progress=False)
+    np.testing.assert_allclose(sol.u, _closed_form(t), atol=1e-7)
+    assert any(key[0] is rk.rk_batch and key[1][0] == nb.types.int64 for key in rk._COMPILED)
+    stepper = rk.RKStepper(prob, rtol=1e-6, atol=1e-8, events=None)
+    assert isinstance(stepper._address, int) and stepper._erasure is not None
+
+    def refuse(p, failure):
+        raise TypeError("no box for these")
+
+    monkeypatch.setattr(boxed, "box", refuse)
+    stepper = rk.RKStepper(prob, rtol=1e-6, atol=1e-8, events=None)
+    assert stepper._erasure is None and stepper._f is prob.f.f
+    assert stepper._address is stepper.p

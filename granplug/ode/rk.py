@@ -591,18 +591,25 @@ class _NativeStepper:
         n = self.n = prob.u0.size
         # The loops take the parameters as an address: the StructRef itself (granplug's
         # KernelData) or a Box holding them, kept alive here for as long as the loops run.
-        ty = nb.typeof(self.p)
-        boxed = not isinstance(ty, nb.types.StructRef)
-        if boxed:
-            from .boxed import BoxType, box
+        # Parameters a Box cannot hold go in as they are (loops compiled for their type).
+        self._erasure = self._ref = None
+        self._f, self._address = f, self.p
+        try:
+            ty = nb.typeof(self.p)
+            boxed = not isinstance(ty, nb.types.StructRef)
+            if boxed:
+                from .boxed import box
 
-            self._ref = box(self.p, np.zeros(2 + 2 * n))
-            ty = nb.typeof(self._ref)
-            assert isinstance(ty, BoxType)
+                ref = box(self.p, np.zeros(2 + 2 * n))
+                ty = nb.typeof(ref)
+            else:
+                ref = self.p
+            address = int(structref_address(ref))
+        except (nb.core.errors.NumbaError, TypeError, ValueError):
+            pass
         else:
-            self._ref = self.p
-        self._address = int(structref_address(self._ref))
-        self._f = erased(f, ty, boxed)
+            self._erasure, self._ref, self._address = (ty, boxed), ref, address
+            self._f = erased(f, ty, boxed)
         self.y = np.array(prob.u0, dtype=float)
         self.work = np.zeros((self.rows, n))
         self.coef = np.zeros((self.deg + 1, n))
@@ -622,7 +629,7 @@ class _NativeStepper:
                     "conditions"
                 )
             self.g = g
-            self._g = erased(g, ty, boxed)
+            self._g = erased(g, *self._erasure) if self._erasure is not None else g
             m = events.n
         else:
             self.g = self._g = _no_events

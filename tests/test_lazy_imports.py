@@ -103,19 +103,22 @@ def test_the_outlines_of_the_materials_need_no_matplotlib():
 def test_building_and_solving_the_demo_loads_no_scipy_beyond_numba_s():
     """Building the demo's crystal (contacts on a neighbour grid, the contact scale by
     granplug's own root finder) and integrating it with the default solver loads none of
-    scipy's spatial, optimize, sparse or integrate packages, nor scikit-sundae's Python side:
-    only what numba itself imports (scipy's BLAS check)."""
+    scipy's spatial, optimize, sparse or integrate packages, nor scikit-sundae's Python side,
+    beyond what numba's own use of scipy.linalg (its BLAS check) loads with some scipy
+    versions (scipy 1.13's linalg imports scipy.sparse)."""
     done = subprocess.run(
         [
             sys.executable,
             "-c",
             "import json, sys\n"
+            "import numba, scipy.linalg\n"
+            "baseline = set(sys.modules)\n"
             "from granplug.app.scenario import load_scenario\n"
             "from granplug.ode import solve\n"
             "sc = load_scenario('examples/hexagon_edge_strike.toml', "
             "overrides={'run.t_end': 2e-5})\n"
             "sol = solve(sc.problem(sc.build_system()), sc.algorithm(), progress=False)\n"
-            "print(json.dumps([str(sol.retcode), sorted(sys.modules)]))",
+            "print(json.dumps([str(sol.retcode), sorted(set(sys.modules) - baseline)]))",
         ],
         capture_output=True,
         text=True,
@@ -127,7 +130,7 @@ def test_building_and_solving_the_demo_loads_no_scipy_beyond_numba_s():
     assert retcode == "Success"
     unwanted = ("scipy.spatial", "scipy.optimize", "scipy.sparse", "scipy.integrate", "sksundae")
     assert [m for m in modules if m.startswith(unwanted)] == []
-    assert "numba" in modules and "scipy.linalg" in modules  # numba's own, which it needs
+    assert "granplug.physics.neighbours" in modules and "granplug.physics.roots" in modules
 
 
 def test_a_recording_s_colours_are_matplotlib_s_and_cached_without_it(tmp_path):

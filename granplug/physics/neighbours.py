@@ -54,9 +54,6 @@ class NeighbourGrid:
             return self._start[k], self._start[k + 1]
         return np.searchsorted(self.keys, k, "left"), np.searchsorted(self.keys, k, "right")
 
-    def __len__(self) -> int:
-        return len(self.sites)
-
     def pairs(self, r: float) -> np.ndarray:
         """Every pair of sites at most ``r`` m apart (``r`` ≤ the cell): (P, 2) int64 rows
         (i, j), i < j, in no particular order."""

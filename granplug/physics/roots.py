@@ -1,5 +1,6 @@
-"""A scalar root finder for the set-up's few one-dimensional equations (the contact scale of
-:meth:`granplug.physics.system.System.scales`), in plain Python: building a crystal does not
+"""A scalar root finder for granplug's few one-dimensional equations (the contact scale of
+:meth:`granplug.physics.system.System.scales`, the balancing wall overlap, the restitution
+laws' damping, the scipy steppers' events), in plain Python: building a crystal does not
 import scipy (``scipy.optimize`` alone costs about half a second of every ``granplug run``;
 docs/performance.md, "Time to result").
 

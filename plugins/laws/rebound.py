@@ -17,6 +17,8 @@ from __future__ import annotations
 import math
 from functools import cache
 
+from granplug.physics.roots import brentq
+
 
 @cache
 def restitution(beta: float, p: float) -> float:
@@ -56,8 +58,6 @@ def beta_for(e: float, p: float) -> float:
         raise ValueError(f"a coefficient of restitution is in (0, 1], not {e}")
     if e == 1.0:
         return 0.0
-    from scipy.optimize import brentq
-
     hi = 0.1
     while restitution(hi, p) > e:
         hi *= 2.0

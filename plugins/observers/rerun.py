@@ -215,19 +215,27 @@ def speed_colors(name: str = COLORMAP, n: int = _LUT_SIZE) -> np.ndarray:
 def _colors_file(name: str, n: int):
     """Where :func:`speed_colors` keeps colormap ``name`` at ``n`` colours, or None (no cache
     folder, or no matplotlib version to key it by)."""
-    import importlib.metadata
     import re
 
     from granplug.physics.kernels import cache_dir
 
     folder = cache_dir()
-    try:
-        version = importlib.metadata.version("matplotlib")
-    except importlib.metadata.PackageNotFoundError:
-        return None
-    if folder is None or not re.fullmatch(r"[\w.+-]+", f"{name}{version}"):
+    version = _matplotlib_version()
+    if folder is None or version is None or not re.fullmatch(r"[\w.+-]+", f"{name}{version}"):
         return None
     return folder.parent / "colormaps" / f"{name}-{n}-matplotlib-{version}.npy"
+
+
+@functools.cache
+def _matplotlib_version() -> str | None:
+    """matplotlib's installed version, from its metadata (without importing it): looked up
+    once per process (about 30 ms), not once per colour table."""
+    import importlib.metadata
+
+    try:
+        return importlib.metadata.version("matplotlib")
+    except importlib.metadata.PackageNotFoundError:
+        return None
 
 
 class Rerun(Observer):

@@ -1,7 +1,8 @@
 """scipy's explicit Runge–Kutta and LSODA integrators, step by step, for cross-checks.
 
 Events are located like ``solve_ivp`` does: a sign change of a condition over a step, refined by
-Brent's method on the step's dense output.
+Brent's method on the step's dense output (granplug's :func:`~granplug.physics.roots.brentq`,
+which takes scipy's steps).
 """
 
 from __future__ import annotations
@@ -10,6 +11,7 @@ import numpy as np
 
 from granplug import Algorithm, Option, hookimpl
 from granplug.ode import StepResult
+from granplug.physics.roots import brentq
 
 from ._steps import first_step_option
 
@@ -186,8 +188,6 @@ class _Stepper:
                 # (LSODA's interpolant): then the crossing is placed at the step's end
                 ga, gb = gk(self.t_prev), gk(self.t_cur)
                 if ga * gb < 0:
-                    from scipy.optimize import brentq
-
                     t_r = brentq(gk, self.t_prev, self.t_cur, xtol=1e-15, rtol=1e-14)
                 else:
                     t_r = self.t_cur

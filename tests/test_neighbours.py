@@ -65,6 +65,21 @@ def test_balls_are_the_k_d_tree_s(name, sites, r):
             assert found.tolist() == expected, (centre, radius)
 
 
+@pytest.mark.parametrize(("name", "sites", "r"), CLOUDS, ids=[c[0] for c in CLOUDS])
+def test_points_near_a_site_are_the_k_d_tree_s(name, sites, r):
+    rng = np.random.default_rng(5)
+    lo, hi = (sites.min(axis=0), sites.max(axis=0)) if len(sites) else (np.zeros(2), np.ones(2))
+    points = np.concatenate([rng.uniform(lo - 2 * r, hi + 2 * r, (300, 2)), [[np.nan, 0.0]]])
+    found = NeighbourGrid(sites, r).near(points, r)
+    assert found.dtype == bool and found.shape == (len(points),)
+    assert not found[-1]
+    if len(sites):
+        expected = cKDTree(sites).query(points[:-1], distance_upper_bound=r)[0] <= r
+    else:
+        expected = np.zeros(len(points) - 1, dtype=bool)
+    assert found[:-1].tolist() == expected.tolist()
+
+
 def test_balls_of_no_radius_an_infinite_one_or_around_no_point():
     sites = np.array([[0.0, 0.0], [1.0, 0.0], [5.0, 5.0]])
     grid = NeighbourGrid(sites, 1.0)
@@ -78,6 +93,8 @@ def test_pairs_wider_than_the_cells_are_refused_and_bad_cells_named():
     grid = NeighbourGrid(np.zeros((3, 2)), 1.0)
     with pytest.raises(ValueError, match="cells at least that wide"):
         grid.pairs(1.5)
+    with pytest.raises(ValueError, match="cells at least that wide"):
+        grid.near(np.zeros((1, 2)), 1.5)
     for cell in (0.0, -1.0, float("nan"), float("inf")):
         with pytest.raises(ValueError, match="finite length > 0"):
             NeighbourGrid(np.zeros((3, 2)), cell)

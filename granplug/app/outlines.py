@@ -1,8 +1,9 @@
 """Where a crystal's materials meet, as lines to draw over its beads: the outlines of its
 material regions clipped to the crystal (:func:`region_outlines`), or the segments between
-touching beads of different materials (:func:`material_outlines`). Computed with numpy and
-scipy alone, so that a run whose pictures the painter process draws (:mod:`granplug.app.painter`)
-computes them without importing matplotlib; :mod:`granplug.app.pictures` re-exports them."""
+touching beads of different materials (:func:`material_outlines`). Computed with numpy alone
+(on granplug's :class:`~granplug.physics.neighbours.NeighbourGrid`), so that a run whose
+pictures the painter process draws (:mod:`granplug.app.painter`) computes them without
+importing matplotlib or scipy; :mod:`granplug.app.pictures` re-exports them."""
 
 from __future__ import annotations
 
@@ -12,6 +13,8 @@ from typing import Any
 
 import numpy as np
 
+from ..physics.neighbours import NeighbourGrid
+
 
 def material_outlines(sites: np.ndarray, radius: float, materials: Sequence[str]) -> np.ndarray:
     """Where two materials meet: (K, 2, 2) segments (end points in m), one across each pair
@@ -20,15 +23,15 @@ def material_outlines(sites: np.ndarray, radius: float, materials: Sequence[str]
     of a bead in a hexagonal packing, so that on such a packing the segments join into the
     line between the two regions. Empty for a crystal of one material. ``radius`` is the
     lattice's (the basin's nominal radius, whatever the beads' own)."""
-    from scipy.spatial import cKDTree
-
     xy = np.asarray(sites, dtype=float).reshape(-1, 2)
     names = np.asarray(list(materials))
     if len(names) != len(xy) or len(set(names.tolist())) < 2:
         return np.zeros((0, 2, 2))
-    pairs = cKDTree(xy).query_pairs(2.05 * float(radius), output_type="ndarray")
+    reach = 2.05 * float(radius)
+    pairs = NeighbourGrid(xy, reach).pairs(reach)
     if not len(pairs):
         return np.zeros((0, 2, 2))
+    pairs = pairs[np.lexsort((pairs[:, 1], pairs[:, 0]))]  # in bead order, drawn alike each time
     pairs = pairs[names[pairs[:, 0]] != names[pairs[:, 1]]]
     a, b = xy[pairs[:, 0]], xy[pairs[:, 1]]
     mid = 0.5 * (a + b)
@@ -48,21 +51,19 @@ def region_outlines(regions: Iterable[Any], sites: np.ndarray, radius: float) ->
     crystal without gaps), so that a line stops at the basin's edge and a circle inside the
     crystal is drawn whole, and where no later region contains it: the later region wins
     there, so that part of the boundary separates nothing."""
-    from scipy.spatial import cKDTree
-
     xy = np.asarray(sites, dtype=float).reshape(-1, 2)
     r = float(radius)
     if not len(xy):
         return []
     extent = (tuple(xy.min(axis=0) - 2.0 * r), tuple(xy.max(axis=0) + 2.0 * r))
-    tree = cKDTree(xy)
     reach = 2.0 * r / math.sqrt(3.0) * (1.0 + 1e-9)
+    grid = NeighbourGrid(xy, reach)
     regions = list(regions)
     out = []
     for k, region in enumerate(regions):
         for line in region.outline(extent):
             pts = _densify(np.asarray(line, dtype=float).reshape(-1, 2), 0.25 * r)
-            near = tree.query(pts, distance_upper_bound=reach)[0] <= reach
+            near = grid.near(pts, reach)
             for later in regions[k + 1 :]:
                 near &= ~np.asarray(later.contains(pts), dtype=bool)
             cuts = np.flatnonzero(np.diff(near.astype(np.int8))) + 1

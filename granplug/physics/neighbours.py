@@ -76,18 +76,38 @@ class NeighbourGrid:
             lo, hi = self._ranges(jx[ok] * self.ny + jy[ok])
             if dx == 0 and dy == 0:
                 lo = a + 1  # within a cell, each pair once: the later sites of a's own cell
-            count = np.maximum(hi - lo, 0)
-            total = int(count.sum())
-            if not total:
+            first, second = _candidates(a, lo, hi)
+            if not len(first):
                 continue
-            first = np.repeat(a, count)
-            second = np.arange(total) - np.repeat(np.cumsum(count) - count, count)
-            second += np.repeat(lo, count)
             d = self._sorted[second] - self._sorted[first]
             near = d[:, 0] * d[:, 0] + d[:, 1] * d[:, 1] <= r * r
             i, j = self.order[first[near]], self.order[second[near]]
             found.append(np.stack([np.minimum(i, j), np.maximum(i, j)], axis=1))
         return np.concatenate(found).astype(np.int64, copy=False)
+
+    def near(self, points: np.ndarray, r: float) -> np.ndarray:
+        """Whether each of the (K, 2) ``points`` (m) has a site at most ``r`` m from it
+        (``r`` ≤ the cell): a (K,) bool array, False for a point that is not finite."""
+        r = float(r)
+        if r > self.cell:
+            raise ValueError(
+                f"sites within {r!r} m need cells at least that wide ({self.cell!r} m)"
+            )
+        pts = np.asarray(points, dtype=float).reshape(-1, 2)
+        found = np.zeros(len(pts), dtype=bool)
+        at = np.flatnonzero(np.all(np.isfinite(pts), axis=1))
+        if not len(self.sites) or not len(at):
+            return found
+        ij = np.floor((pts[at] - self.origin) / self.cell).astype(np.int64)
+        for dx in (-1, 0, 1):
+            for dy in (-1, 0, 1):
+                jx, jy = ij[:, 0] + dx, ij[:, 1] + dy
+                ok = (jx >= 0) & (jx < self.nx) & (jy >= 0) & (jy < self.ny)
+                lo, hi = self._ranges(jx[ok] * self.ny + jy[ok])
+                owner, site = _candidates(at[ok], lo, hi)
+                d = self._sorted[site] - pts[owner]
+                found[owner[d[:, 0] * d[:, 0] + d[:, 1] * d[:, 1] <= r * r]] = True
+        return found
 
     def ball(self, centre, r: float) -> np.ndarray:
         """The sites at most ``r`` m from ``centre`` (x, y): their indices, ascending."""
@@ -110,3 +130,13 @@ class NeighbourGrid:
         d = self._sorted[at] - c
         inside = d[:, 0] * d[:, 0] + d[:, 1] * d[:, 1] <= r * r
         return np.sort(self.order[at[inside]]).astype(np.int64, copy=False)
+
+
+def _candidates(owners: np.ndarray, lo: np.ndarray, hi: np.ndarray) -> tuple[np.ndarray, ...]:
+    """Each owner paired with every position from its ``lo`` up to its ``hi`` (the sites of a
+    cell, in the grid's order): (owner per pair, position per pair)."""
+    count = np.maximum(hi - lo, 0)
+    first = np.repeat(owners, count)
+    second = np.arange(int(count.sum())) - np.repeat(np.cumsum(count) - count, count)
+    second += np.repeat(lo, count)
+    return first, second
